@@ -1,0 +1,27 @@
+# One-command set-up: `make run` (install + run the main job on the default world) and
+# `make test` (install + run the tests). Both create .venv with pip if it is missing.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+
+.PHONY: install run test test-all bench clean
+
+$(BIN)/chungus-bullet: pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test]'
+	touch $@
+
+install: $(BIN)/chungus-bullet
+
+run: install
+	$(BIN)/chungus-bullet run
+
+test: install
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-all: install
+	$(BIN)/python -m pytest -q
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,56 @@
+"""`chungus-bullet` console script: a thin argparse layer over the package's functions.
+
+Each stage package contributes its subcommands through a `commands` module exposing
+`register(subparsers)`; every subcommand sets `func(args) -> int`.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .errors import UserError
+
+COMMAND_MODULES = (
+    "chungus_bullet.sim.commands",         # worlds generate | preview, drive
+    "chungus_bullet.perception.commands",  # dataset make, train, eval hdr | novelty
+    "chungus_bullet.hil.commands",         # label
+    "chungus_bullet.nav.commands",         # run
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="chungus-bullet",
+        description="Headless PyBullet simulator for human-in-the-loop traversability learning.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:  # a stage not built yet
+            if exc.name == name:
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
