@@ -12,7 +12,8 @@ import sys
 from .errors import UserError
 
 COMMAND_MODULES = (
-    "chungus_bullet.sim.commands",         # worlds generate | preview, drive
+    "chungus_bullet.sim.commands",         # worlds generate | preview
+    "chungus_bullet.sim.drive",            # drive
     "chungus_bullet.perception.commands",  # dataset make, train, eval hdr | novelty
     "chungus_bullet.hil.commands",         # label
     "chungus_bullet.nav.commands",         # run
