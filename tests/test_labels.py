@@ -1,0 +1,33 @@
+import pytest
+
+from chungus_bullet.errors import UserError
+from chungus_bullet.labels import PairLabel, read_csv, relation_from_values, write_csv
+
+
+def test_relation_from_values_equal_within_tolerance():
+    assert relation_from_values(0.5, 0.55) == 0
+    assert relation_from_values(0.5, 0.7) == 1
+    assert relation_from_values(0.9, 0.2) == -1
+
+
+def test_csv_roundtrip_intra_and_cross(tmp_path):
+    labels = [
+        PairLabel("a.png", 10, 20, "a.png", 30, 40, 1),
+        PairLabel("a.png", 11, 21, "a.png", 31, 41, 0),
+        PairLabel("b.png", 5, 6, "a.png", 7, 8, -1),
+    ]
+    path = write_csv(labels, tmp_path / "labels.csv")
+    text = path.read_text().splitlines()
+    assert text[0] == "imageA,imageB,width,height,labels"
+    assert "(0,10,20,0,30,40,1);(0,11,21,0,31,41,0)" in text[1]
+    assert "(0,5,6,1,7,8,-1)" in text[2]
+    assert read_csv(path) == labels
+
+
+def test_bad_label_value_and_bad_csv(tmp_path):
+    with pytest.raises(ValueError):
+        PairLabel("a", 0, 0, "a", 1, 1, 2)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x,y\n")
+    with pytest.raises(UserError):
+        read_csv(bad)
