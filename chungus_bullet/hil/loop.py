@@ -1,0 +1,326 @@
+"""The human-in-the-loop learner (DESIGN.md sections 3-4; paper Sec. III-B, III-C).
+
+    learner = HilLearner(model, OracleAnnotator(seed=0), HilConfig(alpha=1.0), store=None)
+    for frame_id, frame in frames:
+        res = learner.observe_frame(frame_id, frame)      # or observe(frame_id, rgb, gt=, sky=, segments=)
+        if res.asked:      # the robot was stopped for res.pause_s seconds of episode time
+            ...
+        trav = res.prediction.traversability
+
+Per frame: the class token is checked against the novelty index (tau = mu + alpha * sigma). If the
+frame is novel the learner *pauses* (``paused`` is True and ``on_pause`` is called: the caller
+commands zero twist; nothing else moves the robot), asks the annotator for the intra-image pair
+and, once any image is labelled, a cross-image pair against a random labelled image, retrains the
+head from scratch on every label, recomputes the threshold, then resumes (``on_resume``).
+
+Time accounting per pause: ``annotation_s`` (charged to the episode clock: the measured wall time
+for a person, the paper's 1.5 s / 3.3 s per label for scripted annotators), ``annotation_wall_s``
+(what it really took here) and ``retrain_s`` (measured), kept separately in ``pauses``.
+
+Determinism / resume: every random draw of a novel image comes from a stream named after the
+image (``SeedTree(seed).generator("hil/select/<image>")``), so the same frames with the same seed
+ask the same pairs, and a session resumed from its store (``restore()``) continues bit for bit:
+labels already in the store for an image are not asked again, the head is retrained on the
+same labels in the same order.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..errors import UserError
+from ..labels import EQUAL_TOLERANCE, PairLabel, relation_from_values
+from ..seeding import SeedTree
+from .annotators import PairRequest
+from .selection import SelectionConfig, segment_map, select_cross, select_intra, valid_mask
+
+
+@dataclass(frozen=True)
+class HilConfig:
+    alpha: float = 1.0            # novelty threshold tau = mu + alpha * sigma (paper: 1, 2, 3)
+    selection: str = "smart"      # random | smart | smart-both | manual
+    metric: str = "l2"            # novelty index metric: l2 | cosine
+    margin: int = 8               # [px] never pick pixels closer to the border
+    min_distance: float = 40.0    # [px] minimum distance of an intra pair's pixels
+    seed: int = 0
+
+    def __post_init__(self):
+        if not (isinstance(self.alpha, (int, float)) and math.isfinite(self.alpha) and self.alpha >= 0):
+            raise UserError(f"--alpha must be a finite number >= 0, got {self.alpha!r}")
+        if self.metric not in ("l2", "cosine"):
+            raise UserError(f"novelty metric must be l2 or cosine, got {self.metric!r}")
+        SelectionConfig(self.selection, self.margin, self.min_distance)   # validates
+
+
+@dataclass
+class PauseRecord:
+    frame_id: str
+    n_labels: int
+    annotation_s: float        # charged to the episode clock
+    annotation_wall_s: float   # measured here
+    retrain_s: float           # measured head retrain (from scratch)
+    distance: float
+    threshold: float
+
+
+@dataclass
+class ObserveResult:
+    frame_id: str
+    asked: bool                          # the robot stopped and labels were asked
+    novel: bool
+    distance: float                      # nearest-neighbour distance of the class token
+    threshold: float                     # novelty threshold before this frame (inf: < 2 images)
+    labels: list[PairLabel] = field(default_factory=list)
+    annotation_s: float = 0.0            # charged human time (scripted: 1.5 s / 3.3 s per label)
+    annotation_wall_s: float = 0.0
+    retrain_s: float = 0.0
+    prediction: object = None            # perception Prediction for this frame (after retraining)
+    quit: bool = False                   # the annotator quit (labels so far are saved)
+
+    @property
+    def pause_s(self) -> float:
+        """Episode time the robot stands still for this frame."""
+        return self.annotation_s + self.retrain_s
+
+
+def image_id_for(frame_id) -> str:
+    if isinstance(frame_id, (int, np.integer)):
+        return f"{int(frame_id):06d}"
+    s = str(frame_id)
+    if not s or any(c in s for c in "/\\\0") or s.startswith("."):
+        raise UserError(f"frame id {frame_id!r} cannot name an image file")
+    return s
+
+
+@dataclass
+class _Known:
+    """A labelled image kept for cross pairs."""
+    rgb: np.ndarray
+    valid: np.ndarray
+    gt: np.ndarray | None
+    feats: object
+
+
+class HilLearner:
+    def __init__(self, model, annotator, config: HilConfig = HilConfig(), store=None,
+                 on_pause: Callable[[str], None] | None = None,
+                 on_resume: Callable[[str], None] | None = None, log: Callable[[str], None] | None = None):
+        from ..perception.model import FeatureCache
+        from ..perception.novelty import NoveltyIndex
+        self.model = model
+        self.annotator = annotator
+        self.config = config
+        self.store = store
+        self.on_pause = on_pause
+        self.on_resume = on_resume
+        self.log = log or (lambda msg: None)
+        self.rngs = SeedTree(config.seed)
+        self.cache = FeatureCache()
+        self.index = NoveltyIndex(metric=config.metric)
+        self.known: dict[str, _Known] = {}          # labelled images, in labelling order
+        self.labels: list[PairLabel] = []
+        self.pauses: list[PauseRecord] = []
+        self.paused = False
+        self.frames_seen = 0
+        self.retrain_count = 0
+
+    # -- state --------------------------------------------------------------------------------
+    @property
+    def threshold(self) -> float:
+        return float(self.index.threshold(self.config.alpha))
+
+    @property
+    def labelled_images(self) -> list[str]:
+        return list(self.known)
+
+    def totals(self) -> dict:
+        return {"frames": self.frames_seen, "images_labelled": len(self.known), "labels": len(self.labels),
+                "annotation_s": sum(p.annotation_s for p in self.pauses),
+                "annotation_wall_s": sum(p.annotation_wall_s for p in self.pauses),
+                "retrain_s": sum(p.retrain_s for p in self.pauses), "pauses": len(self.pauses)}
+
+    def _is_novel(self, token) -> tuple[bool, float, float]:
+        thr = self.threshold
+        if len(self.known) < 2 or not math.isfinite(thr):
+            d = float(self.index.distance(token)) if len(self.known) >= 1 else math.inf
+            return True, d, thr
+        d = float(self.index.distance(token))
+        return d >= thr, d, thr
+
+    # -- main entry ---------------------------------------------------------------------------
+    def observe_frame(self, frame_id, frame) -> ObserveResult:
+        """Convenience for simulator CameraFrames (rgb, traversability, sky, segmentation, class_ids)."""
+        return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
+                            sky=getattr(frame, "sky", None),
+                            segments=segment_map(getattr(frame, "segmentation", None), getattr(frame, "class_ids", None)))
+
+    def observe(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
+                segments: np.ndarray | None = None) -> ObserveResult:
+        image = image_id_for(frame_id)
+        self.frames_seen += 1
+        feats = self.model.features(rgb)
+        pred = self._predict(rgb, feats)
+        novel, dist, thr = self._is_novel(pred.class_token)
+        if image in self.known:
+            novel = False   # a frame id seen again (resume): already labelled
+        if not novel:
+            return ObserveResult(image, False, False, dist, thr, prediction=pred)
+
+        self.paused = True
+        if self.on_pause:
+            self.on_pause(image)
+        try:
+            return self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr)
+        finally:
+            self.paused = False
+            if self.on_resume:
+                self.on_resume(image)
+
+    def _predict(self, rgb, feats):
+        fn = getattr(self.model, "predict_features", None)
+        if fn is not None:
+            return fn(feats)
+        return self.model.predict(rgb)
+
+    def _requests(self, image, rgb, pred, gt, valid, segments) -> list[PairRequest]:
+        cfg = self.config
+        rng = self.rngs.generator(f"hil/select/{image}")
+        novelty = np.asarray(pred.novelty)
+        trav = np.asarray(pred.traversability)
+        xa, ya, xb, yb = select_intra(cfg.selection, rng, valid, novelty=novelty, segments=segments,
+                                      min_distance=cfg.min_distance)
+        total = 2 if self.known else 1
+        g = (lambda m, x, y: None if m is None else float(m[y, x]))
+        reqs = [PairRequest(image, rgb, xa, ya, image, rgb, xb, yb,
+                            predicted_t=relation_from_values(float(trav[ya, xa]), float(trav[yb, xb]), EQUAL_TOLERANCE),
+                            index=0, total=total, strategy=cfg.selection, gt_a=g(gt, xa, ya), gt_b=g(gt, xb, yb),
+                            pred_a=trav, pred_b=trav, valid_a=valid, valid_b=valid, gt_map_a=gt, gt_map_b=gt,
+                            frame_id=image)]
+        if self.known:
+            names = list(self.known)
+            old = names[int(rng.integers(len(names)))]
+            k = self.known[old]
+            old_pred = self._predict(k.rgb, k.feats)
+            xn, yn, xo, yo = select_cross(cfg.selection, rng, valid, k.valid, novelty_new=novelty,
+                                          novelty_old=np.asarray(old_pred.novelty))
+            otrav = np.asarray(old_pred.traversability)
+            reqs.append(PairRequest(image, rgb, xn, yn, old, k.rgb, xo, yo,
+                                    predicted_t=relation_from_values(float(trav[yn, xn]), float(otrav[yo, xo]),
+                                                                     EQUAL_TOLERANCE),
+                                    index=1, total=total, strategy=cfg.selection, gt_a=g(gt, xn, yn),
+                                    gt_b=g(k.gt, xo, yo), pred_a=trav, pred_b=otrav, valid_a=valid,
+                                    valid_b=k.valid, gt_map_a=gt, gt_map_b=k.gt, frame_id=image))
+        return reqs
+
+    def _ask(self, image, rgb, feats, pred, gt, sky, segments, dist, thr) -> ObserveResult:
+        cfg = self.config
+        valid = valid_mask(rgb.shape[:2], sky, cfg.margin)
+        if not valid.any():
+            self.log(f"frame {image}: nothing to label (all sky or border); not asked")
+            return ObserveResult(image, False, True, dist, thr, prediction=pred)
+        if self.store is not None:
+            self.store.save_image(image, rgb, sky=sky, gt=gt)
+        reqs = self._requests(image, rgb, pred, gt, valid, segments)
+
+        # pairs of this image already confirmed (a resumed session) are not asked again
+        have: dict[int, PairLabel] = {}
+        if self.store is not None:
+            for rec in self.store.state.labels_of(image):
+                have[rec.pair] = rec.label
+        pending = [r for r in reqs if r.index not in have]
+
+        charged = 0.0
+
+        def on_confirm(req: PairRequest, label: PairLabel, seconds: float) -> None:
+            nonlocal charged
+            charged += seconds
+            if self.store is not None:
+                self.store.append_label(image, image, req.index, label, cfg.selection, seconds)
+
+        def on_undo(req: PairRequest, label: PairLabel) -> None:
+            nonlocal charged
+            if self.store is not None:
+                self.store.undo_last(image)
+
+        t0 = time.perf_counter()
+        answers = self.annotator.annotate_image(pending, on_confirm=on_confirm, on_undo=on_undo) if pending else []
+        wall = time.perf_counter() - t0
+        cost = getattr(self.annotator, "cost_per_label", None)
+        annotation_s = wall if cost is None else charged
+        if answers is None:
+            self.pauses.append(PauseRecord(image, 0, annotation_s, wall, 0.0, dist, thr))
+            return ObserveResult(image, True, True, dist, thr, annotation_s=annotation_s, annotation_wall_s=wall,
+                                 prediction=pred, quit=True)
+        for req, lab in zip(pending, answers):
+            have[req.index] = lab
+        labels = [have[i] for i in sorted(have)]
+
+        # add the image and its labels to the training set, retrain from scratch
+        self._add_labelled(image, rgb, valid, gt, feats, pred.class_token, labels)
+        if self.store is not None:
+            self.store.mark_done(image, image)
+        t1 = time.perf_counter()
+        self._retrain()
+        retrain_s = time.perf_counter() - t1
+        if self.store is not None:
+            self.store.save_head(self.model, self.labels)
+            self.store.save_cache(self.cache)
+        new_thr = self.threshold
+        self.log(f"frame {image}: {len(labels)} label(s), annotation {annotation_s:.2f} s, retrain {retrain_s:.3f} s, "
+                 f"threshold {new_thr:.4g}")
+        self.pauses.append(PauseRecord(image, len(labels), annotation_s, wall, retrain_s, dist, thr))
+        pred_after = self._predict(rgb, feats)
+        return ObserveResult(image, True, True, dist, thr, labels, annotation_s, wall, retrain_s, pred_after)
+
+    def _add_labelled(self, image, rgb, valid, gt, feats, token, labels: list[PairLabel]) -> None:
+        self.cache.add_image(image, np.asarray(token, dtype=np.float32))
+        self.known[image] = _Known(rgb, valid, gt, feats)
+        for lab in labels:
+            fa = self.known[lab.image_a].feats
+            fb = self.known[lab.image_b].feats
+            feat_a = self.model.features_at(fa, np.array([[lab.xa, lab.ya]]))[0]
+            feat_b = self.model.features_at(fb, np.array([[lab.xb, lab.yb]]))[0]
+            self.cache.add_label(lab, feat_a, feat_b)
+            self.labels.append(lab)
+        self.index.add(np.asarray(token, dtype=np.float32)[None, :])
+
+    def _retrain(self) -> None:
+        self.model.retrain(self.cache)
+        self.retrain_count += 1
+
+    # -- resume -------------------------------------------------------------------------------
+    def restore(self) -> int:
+        """Rebuild the learner from its store (labels, images); returns the number of images.
+
+        The head is retrained from scratch on the stored labels in their order (bit-identical to
+        the head the interrupted run had after its last completed image); when the store's head
+        was trained on the same labels it is checked against the retrained one."""
+        if self.store is None:
+            return 0
+        st = self.store.state
+        for image, _frame in st.done:
+            rgb, sky, gt = self.store.load_image(image)
+            feats = self.model.features(rgb)
+            valid = valid_mask(rgb.shape[:2], sky, self.config.margin)
+            labels = [r.label for r in st.labels_of(image)]
+            self._add_labelled(image, rgb, valid, gt, feats, self._predict(rgb, feats).class_token, labels)
+        if self.known:
+            self._retrain()
+            self.store.save_head(self.model, self.labels)
+            self.store.save_cache(self.cache)
+        return len(self.known)
+
+    def resume_frame(self) -> int | None:
+        """Index of the first frame to process on resume (after the last fully labelled one),
+        when frame ids are integers; None for a fresh store."""
+        if self.store is None or not self.store.state.done:
+            return None
+        last = self.store.state.done[-1][1]
+        try:
+            return int(last) + 1
+        except ValueError:
+            return None

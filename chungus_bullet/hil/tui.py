@@ -1,0 +1,470 @@
+"""The terminal labelling app (prompt_toolkit, full screen), one run per novel image.
+
+    app = build_label_app(requests, on_confirm=..., on_undo=..., input=..., output=...)
+    labels = app.run()           # list of PairLabel, or None when the person quit
+
+Screen: the image (cross pairs: the new image and the labelled one side by side, or stacked when
+that is larger), two crosshairs in the colours of the current label (green = more traversable,
+red = less, yellow = equal; ASCII mode: ``+`` / ``x`` / ``=``), a legend line and a status line
+(pair i of n, strategy, elapsed time, short help). The label starts from the network's prediction.
+
+Keys (``HELP`` below is what the status line shows):
+  left/right, space   cycle the label          1 / 2 / 3   first more traversable / equal / second
+  Enter               confirm the label        u           undo the last confirmed label of this image
+  p                   prediction overlay       q, Ctrl-C   save and quit
+  manual selection:   arrows or h/j/k/l move the active crosshair (H/J/K/L: 4x faster), Tab switches
+
+Saved-image mode (``show_image=PATH``): every prompt also writes a full-resolution PNG with the
+crosshairs and the legend to PATH (atomically), for an image viewer next to the terminal.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+import cv2
+import numpy as np
+from prompt_toolkit.application import Application, get_app
+from prompt_toolkit.key_binding import KeyBindings
+from prompt_toolkit.layout import HSplit, Layout, Window
+from prompt_toolkit.layout.controls import FormattedTextControl, UIContent, UIControl
+from prompt_toolkit.output.color_depth import ColorDepth
+from prompt_toolkit.styles import Style
+
+from ..errors import UserError
+from ..labels import PairLabel, relation_from_values
+from .termimage import (LABEL_COLOURS, ROLE_CHARS, Crosshair, annotate_png, fit_cells, grid_fragments,
+                        overlay_prediction, render_cells, roles)
+
+MIN_COLS = 40     # smallest terminal that shows an image worth labelling
+MIN_ROWS = 12
+LABEL_ORDER = (-1, 0, 1)
+LABEL_TEXT = {-1: "1: first more traversable", 0: "2: equal", 1: "3: second more traversable"}
+HELP = "<-/-> 1/2/3 label  Enter ok  u undo  p pred  q quit"
+HELP_MANUAL = "arrows/hjkl move  Tab switch  1/2/3 space label  Enter ok  u undo  p pred  q quit"
+STEP_PX = 4       # manual mode: pixels per key press (x4 with H/J/K/L)
+
+TOO_SMALL = ("terminal too small ({cols}x{rows}; need at least {mc}x{mr}): enlarge it, use --show-image PATH "
+             "to view the image in an image viewer, or --annotator oracle|replay for a scripted session")
+NOT_A_TERMINAL = ("the terminal annotator needs an interactive terminal (at least {mc}x{mr}); use --show-image "
+                  "PATH to view the image in an image viewer, or --annotator oracle|replay for a scripted session")
+
+
+def resolve_mode(mode: str = "auto") -> str:
+    """auto -> truecolor | 256 | ascii from the environment ($COLORTERM, $TERM, $NO_COLOR)."""
+    if mode in ("truecolor", "256", "ascii"):
+        return mode
+    if mode in ("24bit", "24-bit"):
+        return "truecolor"
+    if mode != "auto":
+        raise UserError(f"unknown display mode {mode!r}; choose auto, truecolor, 256 or ascii")
+    if os.environ.get("NO_COLOR"):
+        return "ascii"
+    term = os.environ.get("TERM", "")
+    if term in ("", "dumb"):
+        return "ascii"
+    if os.environ.get("COLORTERM", "").lower() in ("truecolor", "24bit"):
+        return "truecolor"
+    return "256"
+
+
+def check_terminal(stdin=None, stdout=None) -> None:
+    """Raise UserError (exit 2) unless stdin/stdout are a terminal of at least MIN_COLS x MIN_ROWS."""
+    stdin = stdin or sys.stdin
+    stdout = stdout or sys.stdout
+    try:
+        tty = stdin.isatty() and stdout.isatty()
+    except (AttributeError, ValueError):
+        tty = False
+    if not tty:
+        raise UserError(NOT_A_TERMINAL.format(mc=MIN_COLS, mr=MIN_ROWS))
+    try:
+        size = os.get_terminal_size(stdout.fileno())
+        cols, rows = size.columns, size.lines
+    except (OSError, ValueError, AttributeError):
+        cols, rows = shutil.get_terminal_size((0, 0))
+    if cols < MIN_COLS or rows < MIN_ROWS:
+        raise UserError(TOO_SMALL.format(cols=cols, rows=rows, mc=MIN_COLS, mr=MIN_ROWS))
+
+
+def _fmt_elapsed(s: float) -> str:
+    m, s = divmod(max(0.0, s), 60)
+    return f"{int(m):02d}:{s:04.1f}"
+
+
+class LabelUI:
+    """State and drawing of one labelling run (the pairs of one novel image)."""
+
+    def __init__(self, requests: Sequence, on_confirm=None, on_undo=None, mode: str = "truecolor",
+                 show_image: str | os.PathLike | None = None, session_started: float | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        if not requests:
+            raise ValueError("no pair requests to label")
+        self.requests = list(requests)
+        self.on_confirm = on_confirm
+        self.on_undo = on_undo
+        self.mode = mode
+        self.show_image = Path(show_image) if show_image else None
+        self.clock = clock
+        self.started = clock()
+        self.session_started = session_started if session_started is not None else self.started
+        self.i = 0
+        self.t = [int(r.predicted_t) for r in self.requests]
+        self.touched = [False] * len(self.requests)       # label set by a key (manual: stop following the prediction)
+        self.pos = [[[int(r.xa), int(r.ya)], [int(r.xb), int(r.yb)]] for r in self.requests]
+        self.active = 0
+        self.overlay = False
+        self.confirmed: list[tuple[int, PairLabel]] = []
+        self.shown_at = self.started
+        self.message = ""
+        self.version = 0
+        self.result: list[PairLabel] | None = None
+        self._cache_key = None
+        self._cache_lines: list = []
+        self._scaled: dict = {}
+        self.write_png()
+
+    # -- state helpers ------------------------------------------------------------------------
+    @property
+    def req(self):
+        return self.requests[self.i]
+
+    @property
+    def manual(self) -> bool:
+        return self.req.strategy == "manual"
+
+    def changed(self, message: str = "") -> None:
+        self.version += 1
+        self.message = message
+        self.write_png()
+
+    def set_label(self, t: int) -> None:
+        self.t[self.i] = int(t)
+        self.touched[self.i] = True
+        self.changed()
+
+    def cycle(self, step: int) -> None:
+        k = LABEL_ORDER.index(self.t[self.i])
+        self.set_label(LABEL_ORDER[(k + step) % 3])
+
+    def _predicted(self) -> int | None:
+        r = self.req
+        if r.pred_a is None or r.pred_b is None:
+            return None
+        (xa, ya), (xb, yb) = self.pos[self.i]
+        return relation_from_values(float(r.pred_a[ya, xa]), float(r.pred_b[yb, xb]))
+
+    def move(self, dx: int, dy: int) -> None:
+        r = self.req
+        rgb = r.rgb_a if self.active == 0 else r.rgb_b
+        h, w = rgb.shape[:2]
+        p = self.pos[self.i][self.active]
+        p[0] = int(min(max(p[0] + dx, 0), w - 1))
+        p[1] = int(min(max(p[1] + dy, 0), h - 1))
+        if not self.touched[self.i]:
+            pt = self._predicted()
+            if pt is not None:
+                self.t[self.i] = pt
+        self.changed()
+
+    def switch(self) -> None:
+        self.active = 1 - self.active
+        self.changed()
+
+    def toggle_overlay(self) -> None:
+        self.overlay = not self.overlay
+        self.changed("prediction overlay on" if self.overlay else "prediction overlay off")
+
+    def _on_sky(self) -> int | None:
+        r = self.req
+        for k, valid in enumerate((r.valid_a, r.valid_b)):
+            if valid is not None:
+                x, y = self.pos[self.i][k]
+                if not valid[y, x]:
+                    return k + 1
+        return None
+
+    def confirm(self) -> bool:
+        """Confirm the current pair; True when every pair is done."""
+        if self.manual:
+            bad = self._on_sky()
+            if bad is not None:
+                self.changed(f"crosshair {bad} is on the sky or the border: move it first")
+                return False
+        r = self.req
+        (xa, ya), (xb, yb) = self.pos[self.i]
+        label = r.label(self.t[self.i], xa, ya, xb, yb)
+        now = self.clock()
+        if self.on_confirm is not None:
+            self.on_confirm(r, label, now - self.shown_at)
+        self.confirmed.append((self.i, label))
+        self.shown_at = now
+        if self.i + 1 >= len(self.requests):
+            self.result = [lab for _, lab in self.confirmed]
+            return True
+        self.i += 1
+        self.active = 0
+        self.changed(f"saved pair {r.index + 1}")
+        return False
+
+    def undo(self) -> None:
+        if not self.confirmed:
+            self.changed("nothing to undo for this image")
+            return
+        k, label = self.confirmed.pop()
+        if self.on_undo is not None:
+            self.on_undo(self.requests[k], label)
+        self.i = k
+        self.t[k] = label.t
+        self.pos[k] = [[label.xa, label.ya], [label.xb, label.yb]]
+        self.active = 0
+        self.shown_at = self.clock()
+        self.changed(f"undone: pair {self.requests[k].index + 1} is open again")
+
+    # -- drawing ------------------------------------------------------------------------------
+    def crosshairs(self) -> tuple[Crosshair, Crosshair]:
+        ra, rb = roles(self.t[self.i])
+        (xa, ya), (xb, yb) = self.pos[self.i]
+        manual = self.manual
+        return (Crosshair(xa, ya, ra, 1, manual and self.active == 0),
+                Crosshair(xb, yb, rb, 2, manual and self.active == 1))
+
+    def _picture(self, which: int) -> np.ndarray:
+        r = self.req
+        rgb = r.rgb_a if which == 0 else r.rgb_b
+        pred = r.pred_a if which == 0 else r.pred_b
+        if self.overlay and pred is not None:
+            key = (id(rgb), id(pred))
+            out = self._scaled.get(key)
+            if out is None:
+                out = overlay_prediction(rgb, pred)
+                self._scaled = {key: out}
+            return out
+        return rgb
+
+    def image_lines(self, width: int, height: int) -> list:
+        key = (width, height, self.version, self.i)
+        if key == self._cache_key:
+            return self._cache_lines
+        lines = self._render_image(width, height)
+        self._cache_key, self._cache_lines = key, lines
+        return lines
+
+    def _render_image(self, width: int, height: int) -> list:
+        if width < MIN_COLS or height < MIN_ROWS - 2:
+            msg = f"terminal too small ({width}x{height + 2}); need {MIN_COLS}x{MIN_ROWS}: enlarge it, or use --show-image"
+            out = []
+            for row in range(height):
+                text = msg[row * width:(row + 1) * width] if row * width < len(msg) else ""
+                out.append([("class:warning", text.ljust(width))])
+            return out
+        r = self.req
+        cha, chb = self.crosshairs()
+        h, w = r.rgb_a.shape[:2]
+        blank = [("", " " * width)]
+        if r.intra:
+            c, rr = fit_cells(w, h, width, height)
+            grid = render_cells(self._picture(0), c, rr, self.mode, [cha, chb])
+            rows = grid_fragments(grid)
+            pad_l = (width - c) // 2
+            body = [[("", " " * pad_l), *row, ("", " " * (width - c - pad_l))] for row in rows]
+        else:
+            h2, w2 = r.rgb_b.shape[:2]
+            cs, rs = fit_cells(w, h, (width - 2) // 2, height)          # side by side
+            ct, rt = fit_cells(w, h, width, (height - 1) // 2)          # stacked
+            pa, pb = self._picture(0), self._picture(1)
+            if cs * rs >= ct * rt:
+                ga = grid_fragments(render_cells(pa, cs, rs, self.mode, [cha]))
+                gb = grid_fragments(render_cells(pb, cs, rs, self.mode, [chb]))
+                pad_l = (width - 2 * cs - 2) // 2
+                body = [[("", " " * pad_l), *a, ("", "  "), *b, ("", " " * (width - 2 * cs - 2 - pad_l))]
+                        for a, b in zip(ga, gb)]
+            else:
+                ga = grid_fragments(render_cells(pa, ct, rt, self.mode, [cha]))
+                gb = grid_fragments(render_cells(pb, ct, rt, self.mode, [chb]))
+                pad_l = (width - ct) // 2
+                pad = lambda row: [("", " " * pad_l), *row, ("", " " * (width - ct - pad_l))]
+                body = [pad(a) for a in ga] + [blank] + [pad(b) for b in gb]
+        top = (height - len(body)) // 2
+        return [blank] * top + body + [blank] * (height - top - len(body))
+
+    def legend_fragments(self) -> list:
+        frags = []
+        if self.mode == "ascii":
+            for role, text in (("more", "more traversable"), ("less", "less traversable"), ("equal", "equal")):
+                frags += [("", f" {ROLE_CHARS[role]} {text} ")]
+        else:
+            for role, text in (("more", "more traversable"), ("less", "less traversable"), ("equal", "equal")):
+                frags += [("fg:#%02x%02x%02x" % LABEL_COLOURS[role], " \u25a0"), ("", f" {text} ")]
+        frags += [("", " | label "), ("class:label", LABEL_TEXT[self.t[self.i]])]
+        if self.message:
+            frags += [("", "  "), ("class:message", self.message)]
+        return frags
+
+    def status_text(self, width: int = 200) -> str:
+        """Pair i/n, kind, strategy, elapsed time and help; shortened to fit `width` columns."""
+        r = self.req
+        now = self.clock()
+        mv = f" moving {self.active + 1} |" if self.manual else ""
+        help_ = HELP_MANUAL if self.manual else HELP
+        kind = "intra" if r.intra else f"cross {r.image_a} vs {r.image_b}"
+        parts = [f" pair {r.index + 1}/{r.total} {kind} | {r.strategy} | {now - self.shown_at:4.1f} s "
+                 f"(session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
+                 f" {r.index + 1}/{r.total} {'intra' if r.intra else 'cross'} {r.strategy} "
+                 f"{now - self.shown_at:.0f}s |{mv} {help_}",
+                 f" {r.index + 1}/{r.total} {now - self.shown_at:.0f}s |{mv} {help_}"]
+        for text in parts:
+            if len(text) <= width:
+                return text
+        return parts[-1][:width]
+
+    def write_png(self) -> None:
+        if self.show_image is None:
+            return
+        from .session import atomic_write_bytes
+        r = self.req
+        cha, chb = self.crosshairs()
+        status = f"pair {r.index + 1}/{r.total} | {LABEL_TEXT[self.t[self.i]]}"
+        if r.intra:
+            png = annotate_png([self._picture(0)], [[cha, chb]], status)
+        else:
+            png = annotate_png([self._picture(0), self._picture(1)], [[cha], [chb]], status)
+        ok, buf = cv2.imencode(".png", cv2.cvtColor(png, cv2.COLOR_RGB2BGR))
+        if ok:
+            self.show_image.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_bytes(self.show_image, buf.tobytes())
+
+
+class _ImageControl(UIControl):
+    def __init__(self, ui: LabelUI):
+        self.ui = ui
+
+    def create_content(self, width: int, height: int) -> UIContent:
+        lines = self.ui.image_lines(width, height)
+        return UIContent(get_line=lambda i: lines[i] if i < len(lines) else [], line_count=len(lines),
+                         show_cursor=False)
+
+    def is_focusable(self) -> bool:
+        return True
+
+
+COLOR_DEPTHS = {"truecolor": ColorDepth.DEPTH_24_BIT, "256": ColorDepth.DEPTH_8_BIT, "ascii": ColorDepth.DEPTH_1_BIT}
+
+
+def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: str = "truecolor",
+                    show_image=None, input=None, output=None, session_started: float | None = None,
+                    clock: Callable[[], float] = time.monotonic, refresh_interval: float | None = 0.5) -> Application:
+    """The labelling app for the pairs of one image. `app.run()` returns the labels or None (quit)."""
+    mode = resolve_mode(mode)
+    ui = LabelUI(requests, on_confirm, on_undo, mode, show_image, session_started, clock)
+
+    # layout
+    image_window = Window(content=_ImageControl(ui), wrap_lines=False)
+    legend = Window(FormattedTextControl(ui.legend_fragments), height=1, style="class:legend")
+    def _status():
+        try:
+            width = get_app().output.get_size().columns
+        except Exception:
+            width = 80
+        return [("class:status", ui.status_text(width))]
+
+    status = Window(FormattedTextControl(_status), height=1, style="class:status")
+    layout = Layout(HSplit([image_window, legend, status]), focused_element=image_window)
+
+    # key bindings
+    kb = KeyBindings()
+    manual = lambda: ui.manual
+    not_manual = lambda: not ui.manual
+
+    @kb.add("left", filter=_Cond(not_manual))
+    def _prev(event):
+        """Cycle the label backwards."""
+        ui.cycle(-1)
+
+    @kb.add("right", filter=_Cond(not_manual))
+    def _next(event):
+        """Cycle the label forwards."""
+        ui.cycle(+1)
+
+    @kb.add(" ")
+    def _space(event):
+        """Cycle the label forwards."""
+        ui.cycle(+1)
+
+    @kb.add("1")
+    def _one(event):
+        """First pixel more traversable."""
+        ui.set_label(-1)
+
+    @kb.add("2")
+    def _two(event):
+        """Equally traversable."""
+        ui.set_label(0)
+
+    @kb.add("3")
+    def _three(event):
+        """Second pixel more traversable."""
+        ui.set_label(1)
+
+    @kb.add("enter")
+    def _confirm(event):
+        """Confirm the current label (saved at once)."""
+        if ui.confirm():
+            event.app.exit(result=ui.result)
+
+    @kb.add("u")
+    def _undo(event):
+        """Undo the last confirmed label of this image."""
+        ui.undo()
+
+    @kb.add("p")
+    def _overlay(event):
+        """Toggle the prediction overlay."""
+        ui.toggle_overlay()
+
+    @kb.add("q")
+    @kb.add("c-c")
+    def _quit(event):
+        """Save and quit (confirmed labels are already on disk)."""
+        event.app.exit(result=None)
+
+    for keys, (dx, dy) in ((("left",), (-1, 0)), (("right",), (1, 0)), (("up",), (0, -1)), (("down",), (0, 1)),
+                           (("h",), (-1, 0)), (("l",), (1, 0)), (("k",), (0, -1)), (("j",), (0, 1)),
+                           (("H",), (-4, 0)), (("L",), (4, 0)), (("K",), (0, -4)), (("J",), (0, 4))):
+        def _mover(event, dx=dx, dy=dy):
+            """Manual mode: move the active crosshair."""
+            ui.move(dx * STEP_PX, dy * STEP_PX)
+        kb.add(*keys, filter=_Cond(manual))(_mover)
+
+    @kb.add("tab", filter=_Cond(manual))
+    def _switch(event):
+        """Manual mode: switch the active crosshair."""
+        ui.switch()
+
+    style = Style.from_dict({
+        "status": "reverse",
+        "legend": "",
+        "label": "bold",
+        "message": "italic",
+        "warning": "bold",
+    })
+    app = Application(layout=layout, key_bindings=kb, style=style, full_screen=True, input=input, output=output,
+                      color_depth=COLOR_DEPTHS[mode], refresh_interval=refresh_interval, mouse_support=False)
+    app.label_ui = ui
+    return app
+
+
+def _Cond(fn):
+    from prompt_toolkit.filters import Condition
+    return Condition(fn)
+
+
+def run_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: str = "auto", show_image=None,
+                  input=None, output=None, session_started: float | None = None) -> list[PairLabel] | None:
+    app = build_label_app(requests, on_confirm=on_confirm, on_undo=on_undo, mode=mode, show_image=show_image,
+                          input=input, output=output, session_started=session_started)
+    return app.run()

@@ -1,0 +1,105 @@
+"""`chungus-bullet run`: one navigation episode, the project's main command.
+
+    chungus-bullet run                                  # lot task, CHUNGUS, terminal annotator (oracle when
+                                                        # stdin is not a terminal), output in runs/<time>-...
+    chungus-bullet run --method lidar --world forest --seed 3 -o out/forest-lidar
+    chungus-bullet run --annotator oracle --video
+    chungus-bullet run --resume runs/20261212-201500-lot-chungus-s0   # continue a labelling session
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from ..errors import UserError
+from .methods import METHODS
+
+SELECTIONS = ("random", "smart", "smart-both", "manual")
+ANNOTATORS = ("terminal", "oracle", "replay")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "run", help="run one navigation episode (default: the lot task with CHUNGUS)",
+        description="Drive the Jackal through a world's task with one method and write result.json, "
+                    "trajectory.png (and episode.mp4 with --video) to the output folder.")
+    p.add_argument("--world", default=None,
+                   help="preset (forest | warehouse | lot | dark_lot) or a world .json file (default: lot)")
+    p.add_argument("--task", default=None, help="task name in the world (default: its first task)")
+    p.add_argument("--method", default="chungus", choices=METHODS, help="perception method (default: chungus)")
+    p.add_argument("--annotator", default=None, choices=ANNOTATORS,
+                   help="who answers label requests (default: terminal when stdin is a terminal, else oracle)")
+    p.add_argument("--alpha", type=float, default=1.0, help="novelty threshold mu + alpha*sigma (default: 1)")
+    p.add_argument("--selection", default="smart", choices=SELECTIONS, help="pixel selection (default: smart)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episode (default: 0)")
+    p.add_argument("--renderer", default="auto", choices=("auto", "egl", "tiny"), help="camera renderer")
+    p.add_argument("--video", action="store_true", help="also write episode.mp4 (camera | prediction | map)")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the labelling session of an earlier run folder (or session folder)")
+    p.add_argument("-o", "--out", default=None, metavar="OUT", help="output folder (default: runs/<time>-<world>-<method>-s<seed>)")
+    p.add_argument("--checkpoint", default=None, help="big-chungus head checkpoint (default: train or reuse one)")
+    p.add_argument("--replay-file", default=None, help="labels for --annotator replay")
+    p.add_argument("--label-noise", type=float, default=0.0, help="oracle label noise probability")
+    p.add_argument("--timeout", type=float, default=None, help="driving time limit [s] (default: from the route)")
+    p.add_argument("--perception-every", type=int, default=3, help="camera/prediction every n control ticks")
+    p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.set_defaults(func=cmd_run)
+
+
+def _resume_paths(resume: str) -> tuple[Path, Path]:
+    """(run folder, session folder) of --resume DIR."""
+    d = Path(resume)
+    if (d / "session.json").exists():
+        return d.parent if d.name == "session" else d, d
+    if (d / "session" / "session.json").exists():
+        return d, d / "session"
+    raise UserError(f"--resume {resume}: not a run folder with a session (no session.json)")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .episode import EpisodeConfig, resolve_world, run_episode
+
+    annotator = args.annotator
+    if annotator is None:
+        if sys.stdin.isatty() and sys.stdout.isatty():
+            annotator = "terminal"
+        else:
+            annotator = "oracle"
+            if args.method == "chungus":
+                print("stdin is not a terminal: using the scripted oracle annotator "
+                      "(--annotator terminal to label by hand)", file=sys.stderr)
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    session = None
+    out = args.out
+    if args.resume:
+        if args.method != "chungus":
+            raise UserError("--resume continues a CHUNGUS labelling session; use it with --method chungus")
+        run_dir, session = _resume_paths(args.resume)
+        out = out or str(run_dir)
+        meta = json.loads((session / "session.json").read_text()).get("config", {})
+        for key, val in (("seed", args.seed), ("alpha", args.alpha), ("selection", args.selection)):
+            if key in meta and meta[key] != val:
+                raise UserError(f"--resume {args.resume}: the session used --{key} {meta[key]}, not {val}")
+    spec = resolve_world(args.world)
+    task = spec.task(args.task)
+    if out is None:
+        out = str(Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{spec.name}-{args.method}-s{args.seed}")
+    elif not args.resume and (Path(out) / "session" / "session.json").exists():
+        raise UserError(f"{out}: holds a labelling session already; continue it with --resume {out} "
+                        f"or choose another -o")
+    cfg = EpisodeConfig(method=args.method, annotator=annotator, alpha=args.alpha, selection=args.selection,
+                        seed=args.seed, renderer=args.renderer, video=args.video, checkpoint=args.checkpoint,
+                        replay_file=args.replay_file, label_noise=args.label_noise, timeout_s=args.timeout,
+                        perception_every=args.perception_every, status=not args.quiet)
+    who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
+    print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
+          f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)
+    result = run_episode(spec, cfg, task=task.name, out=out, resume=str(session) if session else None)
+    print(result.summary())
+    print(f"wrote {Path(out) / 'result.json'}, {Path(out) / 'trajectory.png'}"
+          + (f", {Path(out) / 'episode.mp4'}" if args.video else ""))
+    return 0 if result.success else 1

@@ -1,0 +1,242 @@
+"""2.5D elevation map with a traversability layer: the BEV map the controller reads.
+
+DESIGN.md section 5 (after elevation_mapping_cupy):
+- height layer, updated from the depth camera: each point's height z carries the variance
+  s2 = 0.05 * d^2 (d = its depth); a cell (height h, variance v) fuses it Kalman-style
+      h' = (h * v + z * s2) / (s2 + v),     v' = s2 * v / (s2 + v);
+- traversability layer, fused from a per-pixel prediction by projecting every cell near the
+  camera into the image (occlusion-aware: the cell's depth in the camera must match the depth
+  image at its pixel), exponential update new = 0.3 * old + 0.7 * pixel; a cell never seen
+  keeps the configured prior.
+
+Grid convention (same as `sim.worldspec.TerrainMap`): world-fixed, cell (i, j) has its centre at
+(origin_x + (j + 0.5) * res, origin_y + (i + 0.5) * res): row i grows with y, column j with x.
+Everything is vectorised numpy; one depth update plus one traversability fusion of a 240x424
+frame take a few milliseconds.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import UserError
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    bounds: tuple[float, float, float, float]   # [m] xmin, ymin, xmax, ymax of the world
+    resolution: float = 0.1             # [m] cell size
+    margin: float = 2.0                 # [m] extra map around the bounds
+    noise_factor: float = 0.05          # per-point height variance = noise_factor * depth^2 [m^2]
+    min_variance: float = 1e-4          # [m^2] floor on a cell's variance (keeps it updatable)
+    max_depth: float = 10.0             # [m] depth points farther than this are ignored
+    min_depth: float = 0.2              # [m]
+    depth_stride: int = 2               # use every n-th pixel row/column for the height update
+    trav_range: float = 8.0             # [m] cells farther from the camera keep their value
+    trav_old_weight: float = 0.3        # new = old_weight * old + (1 - old_weight) * pixel
+    trav_prior: float = 0.5             # traversability of a cell never seen
+    occlusion_tolerance: float = 0.15   # [m] + 0.03 * depth: cell depth vs depth image
+    occluder_radius: float = 0.3        # [m] an occluded cell takes the pixel of what hides it
+                                        #     when that lies this close (the cell's own obstacle)
+    ground_height: float = 0.0          # [m] height assumed for cells the depth never hit
+    step_check: bool = False            # geometric step check (off: the paper's comparison)
+    max_step: float = 0.12              # [m] height step above which a cell is untraversable
+
+    def __post_init__(self):
+        xmin, ymin, xmax, ymax = self.bounds
+        if not (xmax > xmin and ymax > ymin):
+            raise UserError(f"map bounds must be [xmin, ymin, xmax, ymax] with max > min, got {self.bounds}")
+        if not self.resolution > 0:
+            raise UserError(f"map resolution must be positive, got {self.resolution}")
+        if not 0.0 <= self.trav_prior <= 1.0:
+            raise UserError(f"traversability prior must be in [0, 1], got {self.trav_prior}")
+        if not 0.0 <= self.trav_old_weight < 1.0:
+            raise UserError(f"trav_old_weight must be in [0, 1), got {self.trav_old_weight}")
+        if self.depth_stride < 1:
+            raise UserError(f"depth_stride must be >= 1, got {self.depth_stride}")
+
+
+class ElevationMap:
+    """World-fixed 2.5D grid: `elevation`, `variance` (inf = never measured), `traversability`."""
+
+    def __init__(self, config: MapConfig):
+        self.config = c = config
+        xmin, ymin, xmax, ymax = c.bounds
+        self.resolution = float(c.resolution)
+        self.origin = np.array([xmin - c.margin, ymin - c.margin], dtype=float)
+        self.width = int(math.ceil((xmax - xmin + 2 * c.margin) / c.resolution))
+        self.height = int(math.ceil((ymax - ymin + 2 * c.margin) / c.resolution))
+        shape = (self.height, self.width)
+        self.elevation = np.full(shape, c.ground_height, dtype=np.float32)
+        self.variance = np.full(shape, np.inf, dtype=np.float32)
+        self.traversability = np.full(shape, c.trav_prior, dtype=np.float32)
+        self.trav_seen = np.zeros(shape, dtype=bool)
+        # cell centres, for projecting cells into the image
+        self._cx = (self.origin[0] + (np.arange(self.width) + 0.5) * c.resolution).astype(np.float32)
+        self._cy = (self.origin[1] + (np.arange(self.height) + 0.5) * c.resolution).astype(np.float32)
+
+    # ------------------------------------------------------------------ geometry helpers
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.height, self.width)
+
+    def world_to_cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points (..., 2) -> integer (row, col); may be outside the grid."""
+        xy = np.asarray(xy, dtype=float)
+        col = np.floor((xy[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        row = np.floor((xy[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        return row, col
+
+    @staticmethod
+    def _check_frame(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> None:
+        if depth.ndim != 2:
+            raise UserError(f"depth must be a (H, W) array, got shape {depth.shape}")
+        if np.shape(K) != (3, 3) or np.shape(T_world_cam) != (4, 4):
+            raise UserError("K must be 3x3 and T_world_cam 4x4")
+
+    # ------------------------------------------------------------------ height layer
+    def update_depth(self, depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> int:
+        """Fuse one depth image into the height layer; returns the number of points used."""
+        c = self.config
+        depth = np.asarray(depth, dtype=np.float32)
+        self._check_frame(depth, K, T_world_cam)
+        s = c.depth_stride
+        d = depth[::s, ::s]
+        rows, cols = np.mgrid[0 : depth.shape[0] : s, 0 : depth.shape[1] : s]
+        valid = np.isfinite(d) & (d > c.min_depth) & (d < c.max_depth)
+        d = d[valid]
+        u = cols[valid].astype(np.float32)
+        v = rows[valid].astype(np.float32)
+        fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+        pc = np.stack([(u - cx) * d / fx, (v - cy) * d / fy, d], axis=0)      # (3, N) camera
+        pw = T_world_cam[:3, :3].astype(np.float32) @ pc + T_world_cam[:3, 3:4].astype(np.float32)
+        r, q = self.world_to_cell(pw[:2].T)
+        inside = (r >= 0) & (r < self.height) & (q >= 0) & (q < self.width)
+        if not inside.any():
+            return 0
+        flat = r[inside] * self.width + q[inside]
+        z = pw[2][inside].astype(np.float64)
+        s2 = c.noise_factor * d[inside].astype(np.float64) ** 2
+        # several points in one cell: their inverse-variance mean is the same as fusing them
+        # one after another with the Kalman update below.
+        w = 1.0 / np.maximum(s2, 1e-9)
+        cells, inv = np.unique(flat, return_inverse=True)
+        w_sum = np.bincount(inv, weights=w)
+        z_mean = np.bincount(inv, weights=w * z) / w_sum
+        s2_meas = 1.0 / w_sum
+        h = self.elevation.reshape(-1)
+        var = self.variance.reshape(-1)
+        h_old = h[cells].astype(np.float64)
+        v_old = var[cells].astype(np.float64)
+        known = np.isfinite(v_old)
+        h_new = np.where(known, (h_old * s2_meas + z_mean * v_old) / np.where(known, s2_meas + v_old, 1.0), z_mean)
+        v_new = np.where(known, s2_meas * v_old / np.where(known, s2_meas + v_old, 1.0), s2_meas)
+        h[cells] = h_new
+        var[cells] = np.maximum(v_new, c.min_variance)
+        return int(inside.sum())
+
+    # ------------------------------------------------------------------ traversability layer
+    def fuse_traversability(self, trav: np.ndarray, depth: np.ndarray, K: np.ndarray,
+                            T_world_cam: np.ndarray) -> int:
+        """Fuse a per-pixel traversability image into the layer; returns the cells updated.
+
+        Every cell within `trav_range` of the camera is projected into the image at its height
+        (the measured elevation, or `ground_height` if none); a cell is updated only when it
+        lands in the image in front of the camera and is not occluded (its camera depth is at
+        most the depth image's value there plus a tolerance).
+        """
+        c = self.config
+        trav = np.asarray(trav, dtype=np.float32)
+        depth = np.asarray(depth, dtype=np.float32)
+        self._check_frame(depth, K, T_world_cam)
+        if trav.shape != depth.shape:
+            raise UserError(f"traversability image {trav.shape} and depth {depth.shape} differ in shape")
+        H, W = depth.shape
+        cam = T_world_cam[:3, 3]
+        # window of cells around the camera
+        r0, q0 = self.world_to_cell(cam[:2] - c.trav_range)
+        r1, q1 = self.world_to_cell(cam[:2] + c.trav_range)
+        r0, q0 = max(int(r0), 0), max(int(q0), 0)
+        r1, q1 = min(int(r1) + 1, self.height), min(int(q1) + 1, self.width)
+        if r0 >= r1 or q0 >= q1:
+            return 0
+        xs = self._cx[q0:q1]
+        ys = self._cy[r0:r1]
+        known = np.isfinite(self.variance[r0:r1, q0:q1])
+        zs = np.where(known, self.elevation[r0:r1, q0:q1], np.float32(c.ground_height))
+        X = np.broadcast_to(xs[None, :], zs.shape)
+        Y = np.broadcast_to(ys[:, None], zs.shape)
+        R = T_world_cam[:3, :3].astype(np.float32)
+        t = T_world_cam[:3, 3].astype(np.float32)
+        dx, dy, dz = X - t[0], Y - t[1], zs - t[2]
+        # camera-frame coordinates: p_cam = R^T (p_world - t)
+        xc = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+        yc = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
+        zc = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
+        in_range = (dx * dx + dy * dy <= c.trav_range ** 2) & (zc > c.min_depth)
+        zc_safe = np.where(in_range, zc, 1.0)
+        u = np.rint(K[0, 0] * xc / zc_safe + K[0, 2]).astype(np.int64)
+        v = np.rint(K[1, 1] * yc / zc_safe + K[1, 2]).astype(np.int64)
+        ok = in_range & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        if not ok.any():
+            return 0
+        ii, jj = np.nonzero(ok)
+        uu, vv = u[ok], v[ok]
+        z_img = depth[vv, uu]
+        z_cell = zc[ok]
+        visible = z_cell <= z_img + c.occlusion_tolerance + 0.03 * z_cell
+        # a cell hidden behind something standing on the cell itself (the face of a rock whose
+        # top the depth never hit) takes that pixel: the pixel's 3-D point lies over the cell
+        hidden = np.nonzero(~visible)[0]
+        if hidden.size:
+            zi = z_img[hidden]
+            ray = np.stack([(uu[hidden] - K[0, 2]) / K[0, 0], (vv[hidden] - K[1, 2]) / K[1, 1],
+                            np.ones(hidden.size)], axis=0) * zi
+            pw = R[:2].astype(np.float64) @ ray + t[:2, None]
+            near = np.hypot(pw[0] - X[ok][hidden], pw[1] - Y[ok][hidden]) <= c.occluder_radius
+            visible[hidden[near]] = True
+        ii, jj = ii[visible] + r0, jj[visible] + q0
+        pix = np.clip(trav[vv[visible], uu[visible]], 0.0, 1.0)
+        old = self.traversability[ii, jj]
+        seen = self.trav_seen[ii, jj]
+        a = c.trav_old_weight
+        self.traversability[ii, jj] = np.where(seen, a * old + (1.0 - a) * pix, pix)
+        self.trav_seen[ii, jj] = True
+        return int(ii.size)
+
+    # ------------------------------------------------------------------ outputs
+    def traversability_map(self) -> np.ndarray:
+        """(H, W) float32 in [0, 1]: the BEV traversability map (unknown cells = prior)."""
+        m = self.traversability.copy()
+        if self.config.step_check:
+            m[self.step_mask()] = 0.0
+        return m
+
+    def step_mask(self) -> np.ndarray:
+        """Cells whose measured height differs from a measured 8-neighbour by more than max_step."""
+        import cv2
+
+        known = np.isfinite(self.variance)
+        e = np.where(known, self.elevation, np.float32(self.config.ground_height)).astype(np.float32)
+        kernel = np.ones((3, 3), np.uint8)
+        hi = cv2.dilate(e, kernel)
+        lo = cv2.erode(e, kernel)
+        return known & ((hi - e > self.config.max_step) | (e - lo > self.config.max_step))
+
+    def known_mask(self) -> np.ndarray:
+        return np.isfinite(self.variance)
+
+
+def erode_traversability(trav: np.ndarray, radius: float, resolution: float) -> np.ndarray:
+    """Min-filter a traversability map with a disc of `radius` [m]: the worst cell under the
+    robot's footprint, so the controller can treat the robot as a point."""
+    import cv2
+
+    n = int(math.ceil(radius / resolution))
+    if n <= 0:
+        return np.asarray(trav, np.float32).copy()
+    yy, xx = np.mgrid[-n : n + 1, -n : n + 1]
+    disc = ((xx * xx + yy * yy) * resolution ** 2 <= radius ** 2 + 1e-9).astype(np.uint8)
+    return cv2.erode(np.asarray(trav, np.float32), disc, borderType=cv2.BORDER_REPLICATE)

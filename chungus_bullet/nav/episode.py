@@ -1,0 +1,614 @@
+"""Episode runner: world + task + method + annotator + seed -> EpisodeResult (and an output folder).
+
+    result = run_episode(spec, EpisodeConfig(method="chungus", annotator="oracle", seed=0), out="runs/x")
+
+One control tick (10 Hz, DESIGN.md sections 1 and 5):
+    sensors (camera every `perception_every` ticks, LiDAR every tick) -> method's BEV map
+    -> waypoint sequencing -> MPPI (the same controller for every method) -> Simulator.step(v, w)
+
+The HiL learner stops the robot (zero twist until it stands still) before it asks; the
+labelling and retraining pauses are charged to the episode clock but not to the driving time and
+not to the real-time factor. Success = every waypoint reached in order. Failure: a crash
+(RobotState.crashed), stuck (no progress toward the current waypoint for `stuck_time` s of
+driving, or the simulator's own stuck flag for `stuck_time / 4`), or timeout.
+
+The output folder holds result.json, trajectory.png (the BEV map with the path, the waypoints,
+where labels were asked and where it failed) and, with `video`, episode.mp4 (camera, prediction
+and map side by side).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..errors import UserError
+from ..seeding import SeedTree
+from .methods import METHODS, BlindMethod, LidarMethod, MethodEvent, Timings, VisionMethod
+from .mppi import MPPI, MPPIConfig, WaypointFollower
+
+PRESETS = ("forest", "warehouse", "lot", "dark_lot")
+DEFAULT_WORLD = "lot"
+WORLDS_DIR = Path(__file__).resolve().parents[2] / "worlds"
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    method: str = "chungus"             # blind | lidar | chungus | big-chungus
+    annotator: str = "oracle"           # terminal | oracle | replay (chungus only)
+    alpha: float = 1.0                  # novelty threshold tau = mu + alpha * sigma
+    selection: str = "smart"            # random | smart | smart-both | manual
+    seed: int = 0
+    renderer: str = "auto"              # auto | egl | tiny
+    control_dt: float = 0.1             # [s] 10 Hz
+    perception_every: int = 3           # camera + prediction + map fusion every n ticks
+    lidar_every: int = 1
+    max_speed: float = 1.0              # [m/s]
+    max_yaw_rate: float = 1.5           # [rad/s]
+    timeout_s: float | None = None      # [s] of driving; None: 60 + 3 * route length / max_speed
+    stuck_time: float = 20.0            # [s] of driving without `progress_step` of progress
+    progress_step: float = 0.3          # [m]
+    robot_radius: float = 0.3           # [m] footprint used by the map (erosion / inflation)
+    map_resolution: float = 0.1         # [m]
+    trav_prior: float = 0.5             # traversability of cells the camera never saw
+    step_check: bool = False            # optional geometric step check (off: the paper's setup)
+    checkpoint: str | None = None       # big-chungus head checkpoint (None: train one, says so)
+    label_noise: float = 0.0            # oracle label noise
+    replay_file: str | None = None      # replay annotator input
+    video: bool = False
+    mppi: MPPIConfig | None = None      # None: MPPIConfig() with max_speed / max_yaw_rate
+    status: bool = True                 # live status line on stderr
+    max_labels_images: int | None = None  # optional cap on images asked (None: as the novelty says)
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise UserError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
+        if not self.control_dt > 0:
+            raise UserError("control_dt must be positive")
+        if self.perception_every < 1 or self.lidar_every < 1:
+            raise UserError("perception_every and lidar_every must be >= 1")
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise UserError(f"--seed must be a non-negative integer, got {self.seed!r}")
+        if not self.max_speed > 0:
+            raise UserError("max_speed must be positive")
+
+
+@dataclass
+class EpisodeResult:
+    world: str
+    task: str
+    method: str
+    seed: int
+    success: bool
+    outcome: str                         # success | crash | stuck | timeout | quit
+    failure_reason: str | None
+    waypoints_reached: int
+    waypoints_total: int
+    drive_time_s: float                  # sim time spent driving (robot not paused)
+    labelling_time_s: float              # charged annotation time
+    retrain_time_s: float                # measured head retraining
+    elapsed_s: float                     # drive + labelling + retrain (the paper's "time")
+    images_annotated: int
+    labels: int
+    path_length_m: float
+    route_length_m: float
+    wall_time_s: float
+    pause_wall_s: float                  # wall time spent in labelling pauses
+    real_time_factor: float              # drive time / (wall time - pauses)
+    ticks: int
+    stage_ms_per_tick: dict              # render, perception, mapping, control, physics
+    stage_ms_per_call: dict
+    label_events: list                   # [{t, x, y, frame, labels, annotation_s, retrain_s}]
+    failure_pose: list | None
+    trajectory: list                     # [[t, x, y, yaw, v_cmd, w_cmd, v, w], ...]
+    alpha: float | None = None
+    selection: str | None = None
+    annotator: str | None = None
+    notes: list = field(default_factory=list)
+    out_dir: str | None = None
+
+    def summary(self) -> str:
+        s = (f"{self.world}/{self.task} {self.method} seed {self.seed}: {self.outcome}"
+             f" ({self.waypoints_reached}/{self.waypoints_total} waypoints), drive {self.drive_time_s:.1f} s")
+        if self.images_annotated:
+            s += (f", {self.images_annotated} images / {self.labels} labels, labelling {self.labelling_time_s:.1f} s,"
+                  f" retrain {self.retrain_time_s:.1f} s")
+        s += f", path {self.path_length_m:.1f} m, RTF {self.real_time_factor:.2f}"
+        if self.failure_reason:
+            s += f" [{self.failure_reason}]"
+        return s
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=1, default=_json_default) + "\n"
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+# ----------------------------------------------------------------------------- worlds
+
+def resolve_world(world: str | os.PathLike | None):
+    """A preset name (forest | warehouse | lot | dark_lot) or a world .json path -> WorldSpec."""
+    from ..sim.worldspec import load_world
+
+    if world is None:
+        world = DEFAULT_WORLD
+    w = str(world)
+    if w in PRESETS:
+        path = WORLDS_DIR / f"{w}.json"
+        if path.exists():
+            return load_world(path)
+        try:
+            from ..sim.generate import generate_world
+        except ImportError:
+            raise UserError(f"preset world {w!r}: {path} is missing and the generator is not available") from None
+        return generate_world(w, 0)
+    if not w.endswith(".json") and not Path(w).exists():
+        raise UserError(f"unknown world {w!r}: give a preset ({', '.join(PRESETS)}) or a world .json file")
+    return load_world(w)
+
+
+def preset_tasks() -> list[tuple[str, str]]:
+    """(world, task) of every preset task, in the paper's order."""
+    out = []
+    for w in PRESETS:
+        spec = resolve_world(w)
+        out.extend((w, t.name) for t in spec.tasks)
+    return out
+
+
+# ----------------------------------------------------------------------------- perception
+
+def _build_model(seed: int):
+    """A fresh model (no labels) with the default backbone (DINOv2 if weights are cached, else embedded)."""
+    from ..perception.backbone import get_backbone
+    from ..perception.model import TraversabilityModel
+
+    return TraversabilityModel(get_backbone("auto"), seed=seed)
+
+
+def default_checkpoint_path() -> Path:
+    return Path(os.environ.get("CHUNGUS_CACHE", Path.home() / ".cache" / "chungus-bullet")) / "big_chungus.pt"
+
+
+def load_big_chungus(checkpoint: str | None, seed: int, log: Callable[[str], None]):
+    """Load the Big CHUNGUS checkpoint; with none given, use (or train once and cache) the
+    default one, trained on a dataset generated from the preset worlds, and say so."""
+    from ..perception.model import TraversabilityModel
+
+    if checkpoint:
+        if not Path(checkpoint).is_file():
+            raise UserError(f"--checkpoint {checkpoint}: no such file")
+        return TraversabilityModel.load(checkpoint), f"loaded checkpoint {checkpoint}"
+    path = default_checkpoint_path()
+    if path.is_file():
+        log(f"big-chungus: no --checkpoint given; using the cached default {path}")
+        return TraversabilityModel.load(path), f"no checkpoint given; used cached default {path}"
+    log(f"big-chungus: no --checkpoint given; generating a dataset from the preset worlds and "
+        f"training one (cached at {path})")
+    from .big_chungus import train_big_chungus
+
+    train_big_chungus(path, seed=0, log=log)
+    return TraversabilityModel.load(path), f"no checkpoint given; trained a default on a generated dataset ({path})"
+
+
+class ModelPredictor:
+    """Big CHUNGUS: a fixed head, no labels asked."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def __call__(self, frame, tick):
+        return np.asarray(self.model.predict(frame.rgb).traversability, np.float32), None
+
+
+class HilPredictor:
+    """CHUNGUS: the HiL learner decides per frame whether to stop and ask."""
+
+    def __init__(self, learner, max_images: int | None = None):
+        self.learner = learner
+        self.max_images = max_images
+        self.last_result = None
+
+    def __call__(self, frame, tick):
+        if self.max_images is not None and len(self.learner.known) >= self.max_images:
+            pred = self.learner.model.predict(frame.rgb)
+            return np.asarray(pred.traversability, np.float32), None
+        res = self.learner.observe_frame(int(tick), frame)
+        self.last_result = res
+        trav = np.asarray(res.prediction.traversability, np.float32)
+        if not res.asked:
+            return trav, None
+        return trav, MethodEvent(res.frame_id, len(res.labels), res.annotation_s, res.annotation_wall_s,
+                                 res.retrain_s, quit=res.quit)
+
+
+# ----------------------------------------------------------------------------- the runner
+
+class _Status:
+    """One live status line on a terminal (carriage return), a plain line every 10 s otherwise."""
+
+    def __init__(self, enabled: bool, stream=None):
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.tty = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last_wall = 0.0
+        self._last_sim = -1e9
+        self._width = 0
+
+    def update(self, text: str, sim_t: float) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if self.tty:
+            if now - self._last_wall < 0.25:
+                return
+            self._last_wall = now
+            pad = max(0, self._width - len(text))
+            self.stream.write("\r" + text + " " * pad)
+            self.stream.flush()
+            self._width = len(text)
+        elif sim_t - self._last_sim >= 10.0:
+            self._last_sim = sim_t
+            self.stream.write(text + "\n")
+            self.stream.flush()
+
+    def message(self, text: str) -> None:
+        if not self.enabled:
+            return
+        if self.tty and self._width:
+            self.stream.write("\r" + " " * self._width + "\r")
+            self._width = 0
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.tty and self._width:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str | None = None,
+                on_pause=None, annotator=None):
+    """The method object for `cfg.method` (plus notes and the HiL learner, if any)."""
+    notes = []
+    bounds = spec.bounds
+    if cfg.method == "blind":
+        return BlindMethod(bounds, cfg.map_resolution), notes, None
+    if cfg.method == "lidar":
+        return LidarMethod(bounds, cfg.map_resolution, cfg.robot_radius, cfg.lidar_every), notes, None
+    if cfg.method == "big-chungus":
+        model, note = load_big_chungus(cfg.checkpoint, cfg.seed, log)
+        notes.append(note)
+        m = VisionMethod("big-chungus", ModelPredictor(model), bounds, cfg.map_resolution, cfg.robot_radius,
+                         cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check)
+        return m, notes, None
+    # chungus: HiL from no labels
+    from ..hil.annotators import make_annotator
+    from ..hil.loop import HilConfig, HilLearner
+    from ..hil.session import SessionStore
+
+    seeds = SeedTree(cfg.seed)
+    model = _build_model(seeds.int_seed("perception/head"))
+    if annotator is None:
+        annotator = make_annotator(cfg.annotator, label_noise=cfg.label_noise, seed=seeds.int_seed("annotator"),
+                                   replay_file=cfg.replay_file)
+    store = None
+    if resume:
+        store = SessionStore.open(resume)
+    elif out_dir is not None:
+        store = SessionStore.create(out_dir / "session", {
+            "source": "run", "world": spec.name, "method": cfg.method, "seed": cfg.seed, "alpha": cfg.alpha,
+            "selection": cfg.selection, "annotator": cfg.annotator})
+    learner = HilLearner(model, annotator, HilConfig(alpha=cfg.alpha, selection=cfg.selection,
+                                                     seed=seeds.int_seed("hil")),
+                         store=store, on_pause=on_pause, log=log)
+    if resume:
+        n = learner.restore()
+        notes.append(f"resumed session {resume} with {n} labelled images")
+        log(f"resumed {resume}: {n} labelled images, {len(learner.labels)} labels")
+    m = VisionMethod("chungus", HilPredictor(learner, cfg.max_labels_images), bounds, cfg.map_resolution,
+                     cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check)
+    return m, notes, learner
+
+
+def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None = None,
+                out: str | os.PathLike | None = None, resume: str | None = None,
+                annotator=None, sim_factory=None) -> EpisodeResult:
+    """Run one episode; writes the output folder when `out` is given."""
+    from ..sim.simulator import SimConfig, Simulator
+
+    cfg = config
+    tsk = spec.task(task)
+    out_dir = Path(out) if out is not None else None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    status = _Status(cfg.status)
+    log = status.message
+
+    seeds = SeedTree(cfg.seed)
+    if sim_factory is None:
+        sim = Simulator(spec, SimConfig(renderer=cfg.renderer, max_speed=cfg.max_speed,
+                                        max_yaw_rate=max(cfg.max_yaw_rate, 0.1)),
+                        seed=seeds.int_seed("sim"))
+    else:
+        sim = sim_factory(spec, cfg)
+    wall0 = time.perf_counter()
+    try:
+        state = sim.reset(tsk.start)
+        mcfg = cfg.mppi or MPPIConfig(v_max=cfg.max_speed, w_max=cfg.max_yaw_rate, dt=cfg.control_dt,
+                                      seed=seeds.int_seed("mppi"))
+        ctrl = MPPI(mcfg)
+        follower = WaypointFollower(np.array(tsk.waypoints), tsk.reach_tolerance)
+        timings = Timings()
+        traj: list[list[float]] = []
+        label_events: list[dict] = []
+        pause_wall = 0.0
+        labelling = 0.0
+        retrain = 0.0
+        n_images = 0
+        n_labels = 0
+        brake_ticks = [0]
+        crash_info: dict = {}
+
+        def record(st, cmd):
+            p = st.pose
+            traj.append([round(float(st.t), 3), float(p[0]), float(p[1]), float(p[2]), float(cmd[0]),
+                         float(cmd[1]), float(st.vel[0]), float(st.vel[1])])
+
+        def physics(v, w):
+            t0 = time.perf_counter()
+            st = sim.step(v, w, cfg.control_dt)
+            timings.add("physics", time.perf_counter() - t0)
+            record(st, (v, w))
+            if st.crashed and not crash_info:
+                crash_info["with"] = st.crash_with
+            return st
+
+        holder = {"state": state}
+
+        def on_pause(image):
+            """The learner is about to ask: command zero twist until the robot stands still."""
+            st = holder["state"]
+            for _ in range(10):
+                if abs(float(st.vel[0])) < 0.05 and abs(float(st.vel[1])) < 0.1:
+                    break
+                st = physics(0.0, 0.0)
+                brake_ticks[0] += 1
+            holder["state"] = st
+
+        method, notes, learner = make_method(cfg, spec, out_dir, log, resume=resume, on_pause=on_pause,
+                                             annotator=annotator)
+        if cfg.method == "chungus" and cfg.annotator == "terminal":
+            status.enabled = status.enabled  # status keeps running between labelling pauses
+        video = _Video(out_dir / "episode.mp4", fps=1.0 / (cfg.control_dt * cfg.perception_every)) \
+            if (cfg.video and out_dir is not None) else None
+
+        route = tsk.route()
+        route_len = tsk.length()
+        timeout = cfg.timeout_s if cfg.timeout_s is not None else 60.0 + 3.0 * route_len / cfg.max_speed
+        t_start = float(state.t)
+        best_progress = math.inf
+        last_progress_t = t_start
+        stuck_since = None
+        outcome, reason = None, None
+        record(state, (0.0, 0.0))
+        tick = 0
+        follower.update(state.pose[:2], state.t)
+        while outcome is None:
+            holder["state"] = state
+            event = method.update(sim, state, tick, timings)
+            state = holder["state"]                       # braking steps during a pause
+            if event is not None:
+                pause_wall += event.annotation_wall_s + event.retrain_s
+                labelling += event.annotation_s
+                retrain += event.retrain_s
+                n_images += 1 if event.n_labels else 0
+                n_labels += event.n_labels
+                label_events.append({"t": float(state.t), "x": float(state.pose[0]), "y": float(state.pose[1]),
+                                     "frame": event.frame_id, "labels": event.n_labels,
+                                     "annotation_s": event.annotation_s, "retrain_s": event.retrain_s})
+                log(f"  t={state.t - t_start:6.1f} s  labelled frame {event.frame_id}: {event.n_labels} label(s), "
+                    f"annotation {event.annotation_s:.1f} s, retrain {event.retrain_s:.2f} s "
+                    f"({n_images} images so far)")
+                if event.quit:
+                    outcome, reason = "quit", "the annotator quit"
+                    break
+            if crash_info:
+                outcome, reason = "crash", f"collision with {crash_info.get('with') or 'an obstacle'}"
+                break
+            trav, origin, res = method.bev()
+            t0 = time.perf_counter()
+            v, w = ctrl.solve(state.pose, follower.current, trav, origin, res)
+            timings.add("control", time.perf_counter() - t0)
+            if video is not None and method.last_frame is not None and tick % cfg.perception_every == 0:
+                video.add(method, state, follower, ctrl)
+            state = physics(v, w)
+            tick += 1
+            drive_t = float(state.t) - t_start
+            if follower.update(state.pose[:2], state.t):
+                sim.step(0.0, 0.0, cfg.control_dt)
+                outcome = "success"
+                break
+            if crash_info or state.crashed:
+                outcome, reason = "crash", f"collision with {state.crash_with or crash_info.get('with') or 'an obstacle'}"
+                break
+            # progress = waypoints done, then distance to the current one
+            prog = -1000.0 * follower.index + follower.distance(state.pose[:2])
+            if prog < best_progress - cfg.progress_step:
+                best_progress = prog
+                last_progress_t = float(state.t)
+            if float(state.t) - last_progress_t > cfg.stuck_time:
+                outcome, reason = "stuck", f"no progress for {cfg.stuck_time:.0f} s on {state.terrain}"
+                break
+            if getattr(state, "stuck", False):
+                stuck_since = stuck_since if stuck_since is not None else float(state.t)
+                if float(state.t) - stuck_since > cfg.stuck_time / 4:
+                    outcome, reason = "stuck", f"stuck on {state.terrain}"
+                    break
+            else:
+                stuck_since = None
+            if drive_t > timeout:
+                outcome, reason = "timeout", f"timeout after {timeout:.0f} s"
+                break
+            dist = follower.distance(state.pose[:2])
+            wall = time.perf_counter() - wall0 - pause_wall
+            rtf = drive_t / wall if wall > 0 else 0.0
+            status.update(f"[{cfg.method}] t={drive_t:6.1f} s  v={float(state.vel[0]):4.2f} m/s  "
+                          f"wp {follower.index + 1}/{len(follower.waypoints)} {dist:5.1f} m  "
+                          f"labels {n_labels} ({n_images} img)  RTF {rtf:4.2f}", drive_t)
+        status.close()
+        wall_total = time.perf_counter() - wall0
+        drive_t = float(state.t) - t_start
+        if learner is not None:
+            tot = learner.totals()
+            n_images, n_labels = tot["images_labelled"], tot["labels"]
+        path = np.array([[r[1], r[2]] for r in traj])
+        path_len = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) > 1 else 0.0
+        ticks = max(tick, 1)
+        stages = ("render", "perception", "mapping", "control", "physics")
+        per_tick = {s: round(1e3 * getattr(timings, s) / ticks, 3) for s in stages}
+        per_tick["total"] = round(sum(per_tick[s] for s in stages), 3)
+        per_call = {s: round(1e3 * getattr(timings, s) / max(timings.calls[s], 1), 3) for s in stages}
+        driving_wall = wall_total - pause_wall
+        result = EpisodeResult(
+            world=spec.name, task=tsk.name, method=cfg.method, seed=cfg.seed,
+            success=outcome == "success", outcome=outcome, failure_reason=reason,
+            waypoints_reached=follower.index, waypoints_total=len(follower.waypoints),
+            drive_time_s=round(drive_t, 3), labelling_time_s=round(labelling, 3), retrain_time_s=round(retrain, 3),
+            elapsed_s=round(drive_t + labelling + retrain, 3), images_annotated=n_images, labels=n_labels,
+            path_length_m=round(path_len, 3), route_length_m=round(route_len, 3),
+            wall_time_s=round(wall_total, 3), pause_wall_s=round(pause_wall, 3),
+            real_time_factor=round(drive_t / driving_wall, 3) if driving_wall > 0 else 0.0,
+            ticks=tick, stage_ms_per_tick=per_tick, stage_ms_per_call=per_call,
+            label_events=label_events,
+            failure_pose=None if outcome == "success" else [float(v) for v in state.pose],
+            trajectory=traj,
+            alpha=cfg.alpha if cfg.method == "chungus" else None,
+            selection=cfg.selection if cfg.method == "chungus" else None,
+            annotator=cfg.annotator if cfg.method == "chungus" else None,
+            notes=notes, out_dir=str(out_dir) if out_dir is not None else None)
+        if video is not None:
+            video.close()
+        if out_dir is not None:
+            tmp = out_dir / "result.json.tmp"
+            tmp.write_text(result.to_json())
+            os.replace(tmp, out_dir / "result.json")
+            write_trajectory_png(out_dir / "trajectory.png", method, spec, tsk, result)
+        if learner is not None and learner.store is not None:
+            learner.store.close()
+        return result
+    finally:
+        sim.close()
+
+
+# ----------------------------------------------------------------------------- pictures
+
+def _colour_map(trav: np.ndarray, known: np.ndarray | None) -> np.ndarray:
+    """Traversability (H, W) -> BGR image, red 0 -> yellow -> green 1, unknown darkened; y up."""
+    t = np.clip(trav, 0, 1)
+    b = np.zeros_like(t)
+    g = np.clip(2 * t, 0, 1)
+    r = np.clip(2 * (1 - t), 0, 1)
+    img = (np.stack([b, g, r], -1) * 255).astype(np.uint8)
+    if known is not None:
+        img[~known] = (img[~known] * 0.35 + 40).astype(np.uint8)
+    return img[::-1].copy()
+
+
+def write_trajectory_png(path: Path, method, spec, task, result: EpisodeResult) -> Path:
+    import cv2
+
+    trav, origin, res = method.bev()
+    known = method.known() if hasattr(method, "known") else None
+    img = _colour_map(trav, known)
+    H, W = trav.shape
+    scale = max(1, int(math.ceil(900 / max(H, W))))
+    img = cv2.resize(img, (W * scale, H * scale), interpolation=cv2.INTER_NEAREST)
+
+    def px(x, y):
+        return (int(round((x - origin[0]) / res * scale)), int(round((H - (y - origin[1]) / res) * scale)))
+
+    pts = np.array([px(r[1], r[2]) for r in result.trajectory], np.int32)
+    if len(pts) > 1:
+        cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, (255, 120, 0), 2, cv2.LINE_AA)
+    sx, sy = task.start[:2]
+    cv2.circle(img, px(sx, sy), 6, (255, 255, 255), 2, cv2.LINE_AA)
+    for i, (wx, wy) in enumerate(task.waypoints):
+        col = (255, 0, 255)
+        cv2.circle(img, px(wx, wy), max(3, int(task.reach_tolerance / res * scale)), col, 2, cv2.LINE_AA)
+        cv2.putText(img, str(i + 1), px(wx + 0.6, wy + 0.6), cv2.FONT_HERSHEY_SIMPLEX, 0.6, col, 2, cv2.LINE_AA)
+    for ev in result.label_events:
+        cv2.drawMarker(img, px(ev["x"], ev["y"]), (0, 255, 255), cv2.MARKER_DIAMOND, 12, 2)
+    if result.failure_pose is not None and not result.success:
+        cv2.drawMarker(img, px(*result.failure_pose[:2]), (0, 0, 255), cv2.MARKER_TILTED_CROSS, 22, 3)
+    text = f"{result.world}/{result.task} {result.method} seed {result.seed}: {result.outcome}"
+    if result.images_annotated:
+        text += f", {result.images_annotated} images"
+    cv2.putText(img, text, (10, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 4, cv2.LINE_AA)
+    cv2.putText(img, text, (10, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), img)
+    return path
+
+
+class _Video:
+    """camera | prediction | map around the robot, 240 px high, mp4v."""
+
+    def __init__(self, path: Path, fps: float):
+        self.path = path
+        self.fps = fps
+        self.writer = None
+
+    def add(self, method, state, follower, ctrl) -> None:
+        import cv2
+
+        frame = method.last_frame
+        rgb = np.asarray(frame.rgb)
+        h, w = rgb.shape[:2]
+        cam = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+        pred = method.last_prediction
+        pred_img = _colour_map(np.asarray(pred), None)[::-1] if pred is not None else np.zeros_like(cam)
+        pred_img = cv2.resize(pred_img, (w, h))
+        trav, origin, res = method.bev()
+        known = method.known() if hasattr(method, "known") else None
+        half = int(6.0 / res)
+        ci = int((state.pose[1] - origin[1]) / res)
+        cj = int((state.pose[0] - origin[0]) / res)
+        pad = np.pad(_colour_map(trav, known)[::-1], ((half, half), (half, half), (0, 0)))
+        crop = pad[ci : ci + 2 * half, cj : cj + 2 * half][::-1]
+        crop = cv2.resize(np.ascontiguousarray(crop), (h, h), interpolation=cv2.INTER_NEAREST)
+        s = h / (2 * half)
+
+        def px(x, y):
+            return (int((x - state.pose[0]) / res * s + h / 2), int(h / 2 - (y - state.pose[1]) / res * s))
+
+        best = getattr(ctrl.info, "best_states", None)
+        if best is not None:
+            pts = np.array([px(x, y) for x, y, _ in best], np.int32)
+            cv2.polylines(crop, [pts.reshape(-1, 1, 2)], False, (255, 200, 0), 1, cv2.LINE_AA)
+        cv2.circle(crop, (h // 2, h // 2), max(2, int(0.3 / res * s)), (255, 255, 255), 1)
+        end = px(state.pose[0] + 0.6 * math.cos(state.pose[2]), state.pose[1] + 0.6 * math.sin(state.pose[2]))
+        cv2.line(crop, (h // 2, h // 2), end, (255, 255, 255), 2)
+        gx, gy = follower.current
+        cv2.drawMarker(crop, px(gx, gy), (255, 0, 255), cv2.MARKER_CROSS, 10, 2)
+        img = np.concatenate([cam, pred_img, crop], axis=1)
+        if self.writer is None:
+            self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps,
+                                          (img.shape[1], img.shape[0]))
+        self.writer.write(img)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.release()

@@ -1,0 +1,153 @@
+"""What differs between the navigation methods: only how the BEV traversability map is made.
+
+    blind        every cell traversable (1.0)
+    lidar        occupancy grid from the 2D LiDAR (occupied = 0, free = 1, inflated by the radius)
+    chungus      elevation map + traversability layer fused from the HiL-trained head's prediction
+    big-chungus  the same, from a head trained offline (a checkpoint)
+
+Every method exposes `update(sim, state, tick, timings) -> MethodEvent | None` (called once per
+control tick; sensors run at their own rate) and `bev() -> (trav, origin, resolution)`, the map the
+one shared controller reads. The vision methods' map is the elevation map's traversability layer
+min-filtered by the robot's radius (the controller treats the robot as a point); the LiDAR grid is
+already inflated by it. Nothing here knows about the controller or the episode's bookkeeping.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .elevation import ElevationMap, MapConfig, erode_traversability
+from .occupancy import OccupancyConfig, OccupancyGrid
+
+METHODS = ("blind", "lidar", "chungus", "big-chungus")
+
+
+@dataclass
+class MethodEvent:
+    """A HiL pause on this tick (the robot was stopped while a label was asked)."""
+    frame_id: str
+    n_labels: int
+    annotation_s: float        # charged to the episode clock
+    annotation_wall_s: float
+    retrain_s: float
+    quit: bool = False
+
+
+@dataclass
+class Timings:
+    """Wall seconds per stage, summed over the episode (divide by ticks for per-tick)."""
+    render: float = 0.0
+    perception: float = 0.0
+    mapping: float = 0.0
+    control: float = 0.0
+    physics: float = 0.0
+    calls: dict = field(default_factory=lambda: {"render": 0, "perception": 0, "mapping": 0,
+                                                 "control": 0, "physics": 0})
+
+    def add(self, stage: str, seconds: float) -> None:
+        setattr(self, stage, getattr(self, stage) + seconds)
+        self.calls[stage] += 1
+
+    def total(self) -> float:
+        return self.render + self.perception + self.mapping + self.control + self.physics
+
+
+class BlindMethod:
+    name = "blind"
+
+    def __init__(self, bounds, resolution: float = 0.1, margin: float = 2.0):
+        self.map = ElevationMap(MapConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
+                                          trav_prior=1.0))
+        self._trav = np.ones(self.map.shape, np.float32)
+        self.last_frame = None
+        self.last_prediction = None
+
+    def update(self, sim, state, tick, timings: Timings):
+        return None
+
+    def bev(self):
+        return self._trav, self.map.origin, self.map.resolution
+
+    def known(self) -> np.ndarray:
+        return np.ones(self.map.shape, bool)
+
+
+class LidarMethod:
+    name = "lidar"
+
+    def __init__(self, bounds, resolution: float = 0.1, robot_radius: float = 0.3, every: int = 1,
+                 max_range: float = 12.0, margin: float = 2.0):
+        self.grid = OccupancyGrid(OccupancyConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
+                                                  inflation_radius=robot_radius, max_range=max_range))
+        self.every = max(1, int(every))
+        self._trav = self.grid.traversability_map()
+        self.last_frame = None
+        self.last_prediction = None
+
+    def update(self, sim, state, tick, timings: Timings):
+        if tick % self.every:
+            return None
+        t0 = time.perf_counter()
+        scan = sim.lidar()
+        t1 = time.perf_counter()
+        T = np.asarray(scan.T_world_lidar)
+        pose = (T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]))
+        self.grid.update(scan, pose)
+        self._trav = self.grid.traversability_map()
+        t2 = time.perf_counter()
+        timings.add("render", t1 - t0)
+        timings.add("mapping", t2 - t1)
+        return None
+
+    def bev(self):
+        return self._trav, self.grid.origin, self.grid.resolution
+
+    def known(self) -> np.ndarray:
+        return self.grid.seen
+
+
+class VisionMethod:
+    """Camera -> per-pixel traversability -> elevation map layer. `predictor(frame, frame_id)`
+    returns (traversability (H, W), MethodEvent | None)."""
+
+    def __init__(self, name: str, predictor, bounds, resolution: float = 0.1, robot_radius: float = 0.3,
+                 every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False):
+        self.name = name
+        self.predictor = predictor
+        self.map = ElevationMap(MapConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
+                                          trav_prior=trav_prior, step_check=step_check))
+        self.every = max(1, int(every))
+        self.robot_radius = robot_radius
+        self._trav = erode_traversability(self.map.traversability_map(), robot_radius, resolution)
+        self.last_frame = None
+        self.last_prediction = None
+
+    def update(self, sim, state, tick, timings: Timings):
+        if tick % self.every:
+            return None
+        t0 = time.perf_counter()
+        frame = sim.camera()
+        t1 = time.perf_counter()
+        trav, event = self.predictor(frame, tick)
+        t2 = time.perf_counter()
+        self.map.update_depth(frame.depth, frame.K, frame.T_world_cam)
+        self.map.fuse_traversability(trav, frame.depth, frame.K, frame.T_world_cam)
+        self._trav = erode_traversability(self.map.traversability_map(), self.robot_radius, self.map.resolution)
+        t3 = time.perf_counter()
+        timings.add("render", t1 - t0)
+        # a labelling pause is not perception time: take it out of the stage
+        pause_wall = (event.annotation_wall_s + event.retrain_s) if event is not None else 0.0
+        timings.add("perception", max(0.0, (t2 - t1) - pause_wall))
+        timings.add("mapping", t3 - t2)
+        self.last_frame = frame
+        self.last_prediction = trav
+        return event
+
+    def bev(self):
+        return self._trav, self.map.origin, self.map.resolution
+
+    def known(self) -> np.ndarray:
+        return self.map.trav_seen

@@ -1,0 +1,303 @@
+"""MPPI on the BEV traversability map (DESIGN.md section 5; Williams et al. 2017).
+
+Kinodynamic model (Gasparino et al., WayFAST), a unicycle with traction:
+    x' = mu * v * cos(theta),   y' = mu * v * sin(theta),   theta' = nu * omega,
+mu = the map's traversability at the state (floored at `mu_min` so a rollout that starts in a
+bad cell can still leave it), nu = 1.
+
+Each tick: sample K control sequences u + eps (eps ~ N(0, diag(noise_std^2)), a few samples
+around zero instead of u, sample 0 = u itself), roll them out for T steps, cost each
+    S_k = w_goal * terminal_cost(x_T)                       terminal error
+        + w_effort * sum_t (v^2 / v_max^2 + w^2 / w_max^2) dt   control effort
+        + sum_t penalty(trav(x_t)) dt                       low-traversability states
+with penalty = w_lethal for trav < lethal_threshold (obstacles, leaving the map) and
+w_trav * (1 - trav / trav_threshold) below trav_threshold; weights
+    w_k = exp(-(S_k - min S) / lambda) / sum;   u <- u + sum_k w_k eps_k;
+send u[0], shift u by one step (warm start).
+
+Terminal cost: "distance to the waypoint" measured on the map, i.e. a Dijkstra cost-to-go from
+the waypoint over the current BEV map (cell cost grows as traversability drops, obstacles cost
+`lethal_cost` per metre), recomputed every `guide_period` solves or when the goal changes. On a
+map with no obstacles it equals the Euclidean distance; with obstacles it keeps the controller
+out of dead ends that a straight-line terminal cost would drive it into.
+
+All the numerics are pure batched numpy functions (K samples x T steps) testable without pybullet.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UserError
+
+
+@dataclass(frozen=True)
+class MPPIConfig:
+    num_samples: int = 1024             # K
+    horizon: int = 30                   # T steps (3 s at 0.1 s)
+    dt: float = 0.1                     # [s] rollout step = control period (10 Hz)
+    v_min: float = 0.0                  # [m/s]
+    v_max: float = 1.0                  # [m/s]
+    w_max: float = 1.5                  # [rad/s]
+    noise_std: tuple[float, float] = (0.35, 0.8)   # exploration std of (v, w)
+    zero_mean_fraction: float = 0.1     # fraction of samples drawn around zero control
+    temperature: float = 0.3            # lambda
+    mu_min: float = 0.1                 # traction floor in the model
+    nu: float = 1.0                     # yaw-rate factor
+    w_goal: float = 2.0                 # per metre of terminal cost-to-go
+    w_effort: float = 0.05
+    w_trav: float = 10.0                # per second below trav_threshold (scaled linearly)
+    trav_threshold: float = 0.5
+    lethal_threshold: float = 0.2       # below: treated as an obstacle
+    w_lethal: float = 300.0             # per second in a lethal cell
+    guide: str = "dijkstra"             # terminal cost: dijkstra (on the map) | euclidean
+    guide_period: int = 10              # solves between cost-to-go recomputations
+    guide_downsample: int = 2           # cost-to-go grid = map grid / this (min-pooled)
+    guide_trav_weight: float = 4.0      # cell cost = 1 + weight * (1 - trav) per metre
+    lethal_cost: float = 60.0           # per metre through a lethal cell
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.num_samples < 2 or self.horizon < 1:
+            raise UserError("MPPI needs num_samples >= 2 and horizon >= 1")
+        if not self.dt > 0 or not self.temperature > 0:
+            raise UserError("MPPI dt and temperature must be positive")
+        if not self.v_max > self.v_min:
+            raise UserError("MPPI v_max must exceed v_min")
+        if self.guide not in ("dijkstra", "euclidean"):
+            raise UserError(f"unknown MPPI guide {self.guide!r} (dijkstra | euclidean)")
+        if not 0.0 <= self.zero_mean_fraction < 1.0:
+            raise UserError("zero_mean_fraction must be in [0, 1)")
+        if self.guide_downsample < 1 or self.guide_period < 1:
+            raise UserError("guide_downsample and guide_period must be >= 1")
+
+
+# ----------------------------------------------------------------------------- pure functions
+
+def lookup(grid: np.ndarray, origin, resolution: float, x: np.ndarray, y: np.ndarray,
+           outside: float = 0.0) -> np.ndarray:
+    """Nearest-cell value of `grid` (row = y, column = x) at world points; `outside` off the grid."""
+    col = np.floor((x - origin[0]) * (1.0 / resolution)).astype(np.int64)
+    row = np.floor((y - origin[1]) * (1.0 / resolution)).astype(np.int64)
+    h, w = grid.shape
+    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+    vals = grid[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)]
+    return np.where(inside, vals, outside)
+
+
+def bilinear(grid: np.ndarray, origin, resolution: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear value of `grid` at world points (cell centres at +0.5); clamped at the edges."""
+    h, w = grid.shape
+    fc = np.clip((x - origin[0]) / resolution - 0.5, 0.0, w - 1.0)
+    fr = np.clip((y - origin[1]) / resolution - 0.5, 0.0, h - 1.0)
+    c0 = np.minimum(fc.astype(np.int64), w - 2) if w > 1 else np.zeros_like(fc, dtype=np.int64)
+    r0 = np.minimum(fr.astype(np.int64), h - 2) if h > 1 else np.zeros_like(fr, dtype=np.int64)
+    c1 = np.minimum(c0 + 1, w - 1)
+    r1 = np.minimum(r0 + 1, h - 1)
+    ac = fc - c0
+    ar = fr - r0
+    top = grid[r0, c0] * (1 - ac) + grid[r0, c1] * ac
+    bot = grid[r1, c0] * (1 - ac) + grid[r1, c1] * ac
+    return top * (1 - ar) + bot * ar
+
+
+def rollout(state, controls: np.ndarray, trav_map: np.ndarray, origin, resolution: float,
+            dt: float, mu_min: float = 0.1, nu: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Unicycle-with-traction rollouts.
+
+    state (3,) = (x, y, yaw); controls (K, T, 2) = (v, w) -> states (K, T + 1, 3) and the map's
+    traversability at each state before its step, trav (K, T + 1) (0 off the map).
+    """
+    K, T, _ = controls.shape
+    states = np.empty((K, T + 1, 3))
+    trav = np.empty((K, T + 1))
+    x = np.full(K, float(state[0]))
+    y = np.full(K, float(state[1]))
+    th = np.full(K, float(state[2]))
+    v = controls[:, :, 0]
+    w = controls[:, :, 1]
+    for t in range(T):
+        states[:, t, 0], states[:, t, 1], states[:, t, 2] = x, y, th
+        tr = lookup(trav_map, origin, resolution, x, y, 0.0)
+        trav[:, t] = tr
+        mu = np.maximum(tr, mu_min)
+        step = mu * v[:, t] * dt
+        x = x + step * np.cos(th)
+        y = y + step * np.sin(th)
+        th = th + nu * w[:, t] * dt
+    states[:, T, 0], states[:, T, 1], states[:, T, 2] = x, y, th
+    trav[:, T] = lookup(trav_map, origin, resolution, x, y, 0.0)
+    return states, trav
+
+
+def trav_penalty(trav: np.ndarray, cfg: MPPIConfig) -> np.ndarray:
+    """Per-state penalty rate [cost/s] for low traversability (obstacles and off-map: w_lethal)."""
+    soft = cfg.w_trav * np.clip(1.0 - trav / cfg.trav_threshold, 0.0, 1.0)
+    return np.where(trav < cfg.lethal_threshold, cfg.w_lethal, soft)
+
+
+def rollout_costs(states: np.ndarray, trav: np.ndarray, controls: np.ndarray,
+                  terminal: np.ndarray, cfg: MPPIConfig) -> np.ndarray:
+    """S_k (K,) from rollouts; `terminal` (K,) = terminal error of each rollout [m]."""
+    effort = ((controls[:, :, 0] / cfg.v_max) ** 2 + (controls[:, :, 1] / cfg.w_max) ** 2).sum(axis=1)
+    running = trav_penalty(trav[:, 1:], cfg).sum(axis=1)
+    return cfg.w_goal * terminal + cfg.dt * (cfg.w_effort * effort + running)
+
+
+def mppi_weights(costs: np.ndarray, temperature: float) -> np.ndarray:
+    """w_k = exp(-(S_k - min S) / lambda), normalised."""
+    z = np.exp(-(costs - costs.min()) / temperature)
+    return z / z.sum()
+
+
+def cost_to_go(trav_map: np.ndarray, origin, resolution: float, goal, cfg: MPPIConfig
+               ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Dijkstra cost-to-go [m-equivalent] from `goal` over the map, on a grid downsampled by
+    `cfg.guide_downsample` (min-pooled, so thin obstacles survive). Returns (field, origin, res)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    f = cfg.guide_downsample
+    h, w = trav_map.shape
+    hc, wc = h // f, w // f
+    coarse = trav_map[: hc * f, : wc * f].reshape(hc, f, wc, f).min(axis=(1, 3))
+    res = resolution * f
+    cell = np.where(coarse < cfg.lethal_threshold, cfg.lethal_cost,
+                    1.0 + cfg.guide_trav_weight * (1.0 - coarse)).astype(np.float64)
+    idx = np.arange(hc * wc).reshape(hc, wc)
+    rows, cols, data = [], [], []
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = idx[max(0, -dr) : hc - max(0, dr), max(0, -dc) : wc - max(0, dc)]
+        b = idx[max(0, dr) : hc + min(0, dr) or None, max(0, dc) : wc + min(0, dc) or None]
+        ca = cell.reshape(-1)[a.reshape(-1)]
+        cb = cell.reshape(-1)[b.reshape(-1)]
+        length = res * math.hypot(dr, dc)
+        rows.append(a.reshape(-1))
+        cols.append(b.reshape(-1))
+        data.append(0.5 * (ca + cb) * length)
+    graph = coo_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(hc * wc, hc * wc)).tocsr()
+    gc = int(np.clip(np.floor((goal[0] - origin[0]) / res), 0, wc - 1))
+    gr = int(np.clip(np.floor((goal[1] - origin[1]) / res), 0, hc - 1))
+    dist = dijkstra(graph, directed=False, indices=gr * wc + gc).reshape(hc, wc)
+    # from the goal cell's centre to the goal itself
+    centre = np.array([origin[0] + (gc + 0.5) * res, origin[1] + (gr + 0.5) * res])
+    dist = dist + float(np.hypot(*(centre - np.asarray(goal[:2], float))))
+    finite = np.isfinite(dist)
+    if not finite.all():
+        dist[~finite] = dist[finite].max() + 1.0 if finite.any() else 0.0
+    return dist.astype(np.float64), np.asarray(origin, float), res
+
+
+# ----------------------------------------------------------------------------- the controller
+
+@dataclass
+class MPPIInfo:
+    cost_min: float = 0.0
+    cost_mean: float = 0.0
+    guide_recomputed: bool = False
+    best_states: np.ndarray | None = None     # (T + 1, 3) rollout of the updated nominal sequence
+
+
+class MPPI:
+    """Stateful wrapper: the nominal control sequence (warm start) and the cost-to-go guide."""
+
+    def __init__(self, config: MPPIConfig = MPPIConfig()):
+        self.config = config
+        self.rng = np.random.default_rng(config.seed)
+        self.nominal = np.zeros((config.horizon, 2))
+        self.info = MPPIInfo()
+        self._guide = None
+        self._guide_goal = None
+        self._solves_since_guide = 0
+
+    def reset(self) -> None:
+        self.nominal[:] = 0.0
+        self._guide = None
+        self._guide_goal = None
+
+    def _terminal(self, xy: np.ndarray, goal, trav_map, origin, resolution) -> np.ndarray:
+        c = self.config
+        if c.guide == "euclidean":
+            return np.hypot(xy[:, 0] - goal[0], xy[:, 1] - goal[1])
+        goal = (float(goal[0]), float(goal[1]))
+        if (self._guide is None or self._guide_goal != goal
+                or self._solves_since_guide >= c.guide_period):
+            self._guide = cost_to_go(trav_map, origin, resolution, goal, c)
+            self._guide_goal = goal
+            self._solves_since_guide = 0
+            self.info.guide_recomputed = True
+        field, g_origin, g_res = self._guide
+        return bilinear(field, g_origin, g_res, xy[:, 0], xy[:, 1])
+
+    def solve(self, state, goal, trav_map: np.ndarray, map_origin, resolution: float) -> tuple[float, float]:
+        """One MPPI iteration from `state` (x, y, yaw) toward `goal` (x, y) -> twist (v, w)."""
+        c = self.config
+        trav_map = np.asarray(trav_map, dtype=np.float32)
+        if trav_map.ndim != 2:
+            raise UserError(f"trav_map must be (H, W), got shape {trav_map.shape}")
+        self.info = MPPIInfo()
+        self._solves_since_guide += 1
+        K, T = c.num_samples, c.horizon
+        eps = self.rng.standard_normal((K, T, 2)) * np.asarray(c.noise_std)
+        eps[0] = 0.0
+        base = np.broadcast_to(self.nominal, (K, T, 2)).copy()
+        n_zero = int(c.zero_mean_fraction * K)
+        if n_zero:
+            base[K - n_zero :] = 0.0
+        u = base + eps
+        u[:, :, 0] = np.clip(u[:, :, 0], c.v_min, c.v_max)
+        u[:, :, 1] = np.clip(u[:, :, 1], -c.w_max, c.w_max)
+        states, trav = rollout(state, u, trav_map, map_origin, resolution, c.dt, c.mu_min, c.nu)
+        terminal = self._terminal(states[:, -1, :2], goal, trav_map, map_origin, resolution)
+        S = rollout_costs(states, trav, u, terminal, c)
+        wts = mppi_weights(S, c.temperature)
+        # u <- u + sum_k w_k eps_k, with eps_k the (clipped) offset of sample k from the nominal
+        self.nominal = self.nominal + np.tensordot(wts, u - self.nominal[None], axes=1)
+        self.nominal[:, 0] = np.clip(self.nominal[:, 0], c.v_min, c.v_max)
+        self.nominal[:, 1] = np.clip(self.nominal[:, 1], -c.w_max, c.w_max)
+        v, w = float(self.nominal[0, 0]), float(self.nominal[0, 1])
+        self.info.cost_min = float(S.min())
+        self.info.cost_mean = float(S.mean())
+        best, _ = rollout(state, self.nominal[None], trav_map, map_origin, resolution, c.dt, c.mu_min, c.nu)
+        self.info.best_states = best[0]
+        # warm start: shift by one step, repeat the last control
+        self.nominal = np.concatenate([self.nominal[1:], self.nominal[-1:]], axis=0)
+        return v, w
+
+
+@dataclass
+class WaypointFollower:
+    """Waypoint sequencing: the current waypoint advances when the robot is within `tolerance`."""
+
+    waypoints: np.ndarray            # (N, 2)
+    tolerance: float = 1.0           # [m]
+    index: int = 0
+    reached_at: list = field(default_factory=list)   # sim time each waypoint was reached
+
+    def __post_init__(self):
+        self.waypoints = np.asarray(self.waypoints, dtype=float).reshape(-1, 2)
+        if len(self.waypoints) == 0:
+            raise UserError("a route needs at least one waypoint")
+        if not self.tolerance > 0:
+            raise UserError(f"reach tolerance must be positive, got {self.tolerance}")
+
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.waypoints)
+
+    @property
+    def current(self) -> np.ndarray:
+        return self.waypoints[min(self.index, len(self.waypoints) - 1)]
+
+    def distance(self, xy) -> float:
+        return float(np.hypot(*(np.asarray(xy[:2], float) - self.current)))
+
+    def update(self, xy, t: float = 0.0) -> bool:
+        """Advance past every waypoint within tolerance; True when the final goal is reached."""
+        while not self.done and self.distance(xy) <= self.tolerance:
+            self.reached_at.append(float(t))
+            self.index += 1
+        return self.done

@@ -1,0 +1,229 @@
+"""Backbones: RGB image -> coarse 384-D feature grid + 384-D global descriptor (class token).
+
+Every backbone takes the network input (224x224 RGB uint8, DESIGN.md section 2) and returns a
+`CoarseFeatures`: a feature grid on its own coarse lattice (DINOv2: 16x16 patches) and the class
+token. The model upsamples the grid to the image (upsample.py) to get per-pixel features.
+
+A grid may come in factored form: `basis` (384, d) and `grid` (d, h, w), the 384-D feature being
+`basis @ grid[:, i, j]`. The embedded backbone uses this (its 384-D feature is a fixed linear lift
+of a d-dimensional filter bank), which lets the model upsample d channels instead of 128 - the
+result is identical because the upsampler is linear.
+
+Registry: `get_backbone("auto" | "embedded" | "dinov2-vits14", weights=None)`. "auto" is DINOv2
+when its weights are present locally (an explicit file or the torch hub cache), else embedded.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+
+from ..errors import UserError
+from ..seeding import SeedTree
+
+FEATURE_DIM = 384
+INPUT_SIZE = 224
+BACKBONES = ("embedded", "dinov2-vits14")
+
+
+@dataclass
+class CoarseFeatures:
+    grid: torch.Tensor               # (C, h, w) float32: features (C = 384) or coefficients (C = d)
+    class_token: np.ndarray          # (384,) float32
+    basis: torch.Tensor | None = None   # (384, d): feature = basis @ coefficients; None = grid is 384-D
+
+    def full_grid(self) -> torch.Tensor:
+        """(384, h, w) features on the coarse grid."""
+        if self.basis is None:
+            return self.grid
+        d, h, w = self.grid.shape
+        return (self.basis @ self.grid.reshape(d, h * w)).reshape(FEATURE_DIM, h, w)
+
+
+class Backbone:
+    name = "base"
+    dim = FEATURE_DIM
+    input_size = INPUT_SIZE
+
+    def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
+        raise NotImplementedError
+
+    @staticmethod
+    def prepare(rgb: np.ndarray) -> np.ndarray:
+        """Any HxWx3 uint8 image -> the 224x224 network input (area resize)."""
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3:
+            raise UserError(f"expected an HxWx3 RGB image, got shape {rgb.shape}")
+        if rgb.dtype != np.uint8:
+            rgb = np.clip(rgb, 0, 255).astype(np.uint8)
+        if rgb.shape[:2] == (INPUT_SIZE, INPUT_SIZE):
+            return np.ascontiguousarray(rgb)
+        return cv2.resize(rgb, (INPUT_SIZE, INPUT_SIZE), interpolation=cv2.INTER_AREA)
+
+
+# --------------------------------------------------------------------------------------------
+# Embedded backbone: a fixed multi-scale colour + texture filter bank (no weights, no download).
+# --------------------------------------------------------------------------------------------
+
+def _blur(img: np.ndarray, sigma: float) -> np.ndarray:
+    return cv2.GaussianBlur(img, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
+
+
+def _pool(img: np.ndarray, cell: int) -> np.ndarray:
+    h, w = img.shape[:2]
+    return cv2.resize(img, (w // cell, h // cell), interpolation=cv2.INTER_AREA)
+
+
+class EmbeddedBackbone(Backbone):
+    """Multi-scale colour and texture filter bank on a 56x56 grid (stride 4 at 224), lifted to
+    384-D by a fixed, seeded, scaled-orthonormal projection; class token = projected global
+    statistics. Deterministic and needs no training.
+
+    Full-resolution (224) maps: opponent log-chromaticities c1 = log R - log G,
+    c2 = log B - (log R + log G)/2 (a multiplicative light level cancels: the dark lot's asphalt
+    has the same chroma as the day lot's), log-intensity L, its gradients (structure tensor) and
+    chroma gradients. They are pooled over 4x4 cells (means of values and of squares), and the
+    remaining scales are computed on the 56x56 grid (Gaussian sigma 1.5 and 4 cells = 6 and 16 px):
+    - colour: c1, c2 at three scales, their local std at two scales;
+    - intensity: local contrast L - mean_16px(L) (removes flashlight / street-light fall-off),
+      absolute level L - mean(L) (weak), local std of L at three scales;
+    - texture: structure-tensor energies at 4 px and 16 px, chroma-gradient energy,
+      difference-of-Gaussian bands (signed and energy);
+    - position: the image row in [-1, 1] (a weak cue like DINOv2's position embedding).
+    """
+    name = "embedded"
+    grid_size = 56
+    cell = INPUT_SIZE // 56
+    seed = 20250101
+
+    def __init__(self):
+        d = len(self._channel_names())
+        self.d = d
+        rngs = SeedTree(self.seed)
+        g = torch.Generator().manual_seed(rngs.int_seed("embedded/basis"))
+        q, _ = torch.linalg.qr(torch.randn(FEATURE_DIM, d, generator=g, dtype=torch.float64))
+        self.basis = (q * np.sqrt(FEATURE_DIM / d)).float().contiguous()      # (384, d), orthogonal columns
+        self.n_global = self._n_global()
+        g2 = torch.Generator().manual_seed(rngs.int_seed("embedded/class_token"))
+        q2, _ = torch.linalg.qr(torch.randn(FEATURE_DIM, self.n_global, generator=g2, dtype=torch.float64))
+        self.token_basis = (q2 * np.sqrt(FEATURE_DIM / self.n_global)).numpy().astype(np.float32)
+        ys = (np.arange(self.grid_size, dtype=np.float32) + 0.5) / self.grid_size * 2 - 1
+        self._row = np.repeat(ys[:, None], self.grid_size, axis=1)
+
+    @staticmethod
+    def _channel_names() -> list[str]:
+        names = []
+        for c in ("c1", "c2"):
+            names += [f"{c}_0", f"{c}_1", f"{c}_2", f"{c}_s0", f"{c}_s1"]
+        names += ["lc_0", "lc_1", "la_0", "la_1", "l_s0", "l_s1", "l_s2"]
+        names += ["gxx_f", "gyy_f", "gxy_f", "gxx_c", "gyy_c", "gxy_c", "cgrad"]
+        names += ["dog_f", "dog1", "dog2", "dog1e", "dog2e"]
+        names += ["row"]
+        return names
+
+    # global descriptor layout
+    _GRID_ROWS, _GRID_COLS = 3, 4
+    _TOKEN_CH = ("c1_1", "c2_1", "la_1", "l_s1", "gxx_f", "gyy_f")
+
+    def _n_global(self) -> int:
+        d = len(self._channel_names())
+        return 2 * d + self._GRID_ROWS * self._GRID_COLS * len(self._TOKEN_CH) + 16 + 8
+
+    def channels(self, rgb224: np.ndarray) -> np.ndarray:
+        """(224, 224, 3) uint8 -> (d, 56, 56) float32 filter-bank responses."""
+        n, k = self.grid_size, self.cell
+        f = rgb224.astype(np.float32) * (1.0 / 255.0)
+        logc = np.log(f + 0.02)
+        c1 = logc[..., 0] - logc[..., 1]
+        c2 = logc[..., 2] - 0.5 * (logc[..., 0] + logc[..., 1])
+        gray = f @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
+        L = np.log(gray + 0.01)
+        Lb = _blur(L, 1.0)
+        gx = cv2.Sobel(Lb, cv2.CV_32F, 1, 0, ksize=3) * 0.25
+        gy = cv2.Sobel(Lb, cv2.CV_32F, 0, 1, ksize=3) * 0.25
+        cgx1 = cv2.Sobel(c1, cv2.CV_32F, 1, 0, ksize=3) * 0.25
+        cgy1 = cv2.Sobel(c1, cv2.CV_32F, 0, 1, ksize=3) * 0.25
+        cgx2 = cv2.Sobel(c2, cv2.CV_32F, 1, 0, ksize=3) * 0.25
+        cgy2 = cv2.Sobel(c2, cv2.CV_32F, 0, 1, ksize=3) * 0.25
+        fine = L - Lb
+        full = np.stack([c1, c2, L, c1 * c1, c2 * c2, L * L, gx * gx, gy * gy, gx * gy,
+                         cgx1 * cgx1 + cgy1 * cgy1 + cgx2 * cgx2 + cgy2 * cgy2, fine * fine])
+        P = full.reshape(full.shape[0], n, k, n, k).mean(axis=(2, 4))          # 4x4 cell means
+        pc1, pc2, pL, pc1s, pc2s, pLs, pgxx, pgyy, pgxy, pcg, pfine = P
+
+        def b(x, s):
+            return _blur(np.ascontiguousarray(x), s)
+
+        def std(m_sq, m):
+            return np.sqrt(np.maximum(m_sq - m * m, 0.0))
+
+        out = []
+        for pc, pcs in ((pc1, pc1s), (pc2, pc2s)):
+            m1 = b(pc, 1.5)
+            out += [pc * 2, m1 * 2, b(pc, 4.0) * 2, std(pcs, pc) * 6, std(b(pcs, 1.5), m1) * 5]
+        L1, L4 = b(pL, 1.5), b(pL, 4.0)
+        lc = pL - L4
+        mean_l = float(pL.mean())
+        out += [lc * 2, b(lc, 1.5) * 2, pL - mean_l, L1 - mean_l,
+                std(pLs, pL) * 4, std(b(pLs, 1.5), L1) * 3, std(b(pLs, 4.0), L4) * 2]
+        out += [np.sqrt(b(pgxx, 1.0)) * 8, np.sqrt(b(pgyy, 1.0)) * 8, b(pgxy, 1.0) * 40]
+        Lc = b(pL, 1.0)
+        cgx = cv2.Sobel(Lc, cv2.CV_32F, 1, 0, ksize=3) * 0.25
+        cgy = cv2.Sobel(Lc, cv2.CV_32F, 0, 1, ksize=3) * 0.25
+        out += [np.sqrt(b(cgx * cgx, 1.5)) * 8, np.sqrt(b(cgy * cgy, 1.5)) * 8, b(cgx * cgy, 1.5) * 40]
+        out += [np.sqrt(b(pcg, 1.0)) * 4]
+        L25 = b(pL, 2.5)
+        d1, d2 = pL - Lc, Lc - L25
+        out += [np.sqrt(pfine) * 10, d1 * 6, d2 * 6, np.sqrt(b(d1 * d1, 1.5)) * 8, np.sqrt(b(d2 * d2, 1.5)) * 8]
+        out += [self._row]
+        return np.stack(out).astype(np.float32)
+
+    def class_token_from(self, ch: np.ndarray, rgb224: np.ndarray) -> np.ndarray:
+        d, h, w = ch.shape
+        flat = ch.reshape(d, -1)
+        parts = [flat.mean(1), flat.std(1)]
+        names = self._channel_names()
+        idx = [names.index(n) for n in self._TOKEN_CH]
+        gr = torch.nn.functional.adaptive_avg_pool2d(torch.from_numpy(np.ascontiguousarray(ch[idx])),
+                                                     (self._GRID_ROWS, self._GRID_COLS)).numpy()
+        parts.append(gr.reshape(-1))
+        # chroma histogram (4x4 over c1, c2) and absolute brightness histogram (8 bins, log2)
+        c1 = ch[names.index("c1_1")].ravel() / 2
+        c2 = ch[names.index("c2_1")].ravel() / 2
+        hist, _, _ = np.histogram2d(np.clip(c1, -0.6, 0.6), np.clip(c2, -0.6, 0.6), bins=4,
+                                    range=[[-0.6, 0.6], [-0.6, 0.6]])
+        parts.append(hist.ravel().astype(np.float32) / c1.size * 4)
+        n, k = self.grid_size, self.cell
+        gray = rgb224.astype(np.float32).mean(2).reshape(n, k, n, k).mean(axis=(1, 3)).ravel() / 255.0
+        bh, _ = np.histogram(np.log2(gray + 1.0 / 256), bins=8, range=(-8.0, 0.0))
+        parts.append(bh.astype(np.float32) / gray.size * 4)
+        g = np.concatenate(parts).astype(np.float32)
+        return self.token_basis @ g
+
+    def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
+        rgb224 = self.prepare(rgb224)
+        ch = self.channels(rgb224)
+        token = self.class_token_from(ch, rgb224)
+        return CoarseFeatures(torch.from_numpy(np.ascontiguousarray(ch)), token.astype(np.float32), self.basis)
+
+
+# --------------------------------------------------------------------------------------------
+# registry
+# --------------------------------------------------------------------------------------------
+
+def get_backbone(name: str = "auto", weights: str | None = None, allow_download: bool = False) -> Backbone:
+    """Backbone by name. "auto": DINOv2 ViT-S/14 if weights are given or in the torch hub cache,
+    else the embedded backbone."""
+    from . import dinov2
+
+    if name == "auto":
+        if weights is not None or dinov2.cached_weights_path() is not None:
+            return dinov2.DinoV2Backbone(weights=weights)
+        return EmbeddedBackbone()
+    if name == "embedded":
+        return EmbeddedBackbone()
+    if name in ("dinov2-vits14", "dinov2"):
+        return dinov2.DinoV2Backbone(weights=weights, allow_download=allow_download)
+    raise UserError(f"unknown backbone {name!r} (known: auto, {', '.join(BACKBONES)})")

@@ -1,0 +1,226 @@
+"""DINOv2 ViT-S/14 written against the official `dinov2_vits14_pretrain.pth` key layout.
+
+No timm / torchvision (DESIGN.md section 2). The state dict matches the official checkpoint key for
+key and shape for shape: cls_token [1,1,384], pos_embed [1,1370,384] (37x37 grid + class),
+mask_token [1,384], patch_embed.proj.{weight [384,3,14,14], bias}, blocks.{0..11}.{norm1,
+attn.qkv, attn.proj, ls1.gamma, norm2, mlp.fc1, mlp.fc2, ls2.gamma}, norm. LayerNorm eps 1e-6,
+qkv bias on. Position embeddings are interpolated bicubically to the input's patch grid (16x16 for
+224). Output: patch tokens and class token after the final norm.
+
+Weights, in this order: an explicit file (`--backbone-weights PATH`), the torch hub cache
+(`<torch.hub.get_dir()>/checkpoints/dinov2_vits14_pretrain.pth`), a download of the official URL
+when the machine is online (fails fast when not); otherwise a UserError says where to put the file.
+"""
+from __future__ import annotations
+
+import os
+import socket
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from ..errors import UserError
+from .backbone import FEATURE_DIM, INPUT_SIZE, Backbone, CoarseFeatures
+
+WEIGHTS_FILE = "dinov2_vits14_pretrain.pth"
+WEIGHTS_URL = "https://dl.fbaipublicfiles.com/dinov2/dinov2_vits14/dinov2_vits14_pretrain.pth"
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+PATCH = 14
+DEPTH = 12
+HEADS = 6
+PRETRAIN_GRID = 37       # 518 / 14
+
+
+class LayerScale(nn.Module):
+    def __init__(self, dim: int):
+        super().__init__()
+        self.gamma = nn.Parameter(torch.full((dim,), 1e-5))
+
+    def forward(self, x):
+        return x * self.gamma
+
+
+class Attention(nn.Module):
+    def __init__(self, dim: int, heads: int):
+        super().__init__()
+        self.heads = heads
+        self.qkv = nn.Linear(dim, 3 * dim, bias=True)
+        self.proj = nn.Linear(dim, dim)
+
+    def forward(self, x):
+        B, N, C = x.shape
+        qkv = self.qkv(x).reshape(B, N, 3, self.heads, C // self.heads).permute(2, 0, 3, 1, 4)
+        x = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2])
+        return self.proj(x.transpose(1, 2).reshape(B, N, C))
+
+
+class Mlp(nn.Module):
+    def __init__(self, dim: int, hidden: int):
+        super().__init__()
+        self.fc1 = nn.Linear(dim, hidden)
+        self.fc2 = nn.Linear(hidden, dim)
+
+    def forward(self, x):
+        return self.fc2(F.gelu(self.fc1(x)))
+
+
+class Block(nn.Module):
+    def __init__(self, dim: int, heads: int):
+        super().__init__()
+        self.norm1 = nn.LayerNorm(dim, eps=1e-6)
+        self.attn = Attention(dim, heads)
+        self.ls1 = LayerScale(dim)
+        self.norm2 = nn.LayerNorm(dim, eps=1e-6)
+        self.mlp = Mlp(dim, 4 * dim)
+        self.ls2 = LayerScale(dim)
+
+    def forward(self, x):
+        x = x + self.ls1(self.attn(self.norm1(x)))
+        return x + self.ls2(self.mlp(self.norm2(x)))
+
+
+class PatchEmbed(nn.Module):
+    def __init__(self, dim: int):
+        super().__init__()
+        self.proj = nn.Conv2d(3, dim, kernel_size=PATCH, stride=PATCH)
+
+    def forward(self, x):
+        return self.proj(x).flatten(2).transpose(1, 2)
+
+
+class DinoViTS14(nn.Module):
+    def __init__(self, dim: int = FEATURE_DIM, depth: int = DEPTH, heads: int = HEADS):
+        super().__init__()
+        self.patch_embed = PatchEmbed(dim)
+        self.cls_token = nn.Parameter(torch.zeros(1, 1, dim))
+        self.pos_embed = nn.Parameter(torch.zeros(1, PRETRAIN_GRID * PRETRAIN_GRID + 1, dim))
+        self.mask_token = nn.Parameter(torch.zeros(1, dim))
+        self.blocks = nn.ModuleList([Block(dim, heads) for _ in range(depth)])
+        self.norm = nn.LayerNorm(dim, eps=1e-6)
+        self._pos_cache: dict = {}
+
+    def init_random(self, generator: torch.Generator) -> "DinoViTS14":
+        """Random weights (for tests and timing), deterministic given the generator."""
+        with torch.no_grad():
+            for name, p in self.named_parameters():
+                if name.endswith("gamma"):
+                    p.fill_(0.1)
+                elif p.ndim == 1 and "norm" in name and name.endswith("weight"):
+                    p.fill_(1.0)
+                elif p.ndim == 1:
+                    p.zero_()
+                else:
+                    p.copy_(torch.randn(p.shape, generator=generator) * 0.02)
+        self._pos_cache.clear()
+        return self
+
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        self._pos_cache.clear()
+        return super().load_state_dict(state_dict, strict=strict, assign=assign)
+
+    def interpolated_pos_embed(self, gh: int, gw: int) -> torch.Tensor:
+        key = (gh, gw)
+        if key not in self._pos_cache:
+            pe = self.pos_embed.detach()
+            cls, patch = pe[:, :1], pe[:, 1:]
+            n = int(round(patch.shape[1] ** 0.5))
+            if (gh, gw) != (n, n):
+                patch = patch.reshape(1, n, n, -1).permute(0, 3, 1, 2)
+                patch = F.interpolate(patch, size=(gh, gw), mode="bicubic", align_corners=False)
+                patch = patch.permute(0, 2, 3, 1).reshape(1, gh * gw, -1)
+            self._pos_cache[key] = torch.cat([cls, patch], dim=1)
+        return self._pos_cache[key]
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """x (B, 3, H, W) normalised -> (patch tokens (B, gh, gw, 384), class token (B, 384))."""
+        B, _, H, W = x.shape
+        gh, gw = H // PATCH, W // PATCH
+        t = self.patch_embed(x)
+        t = torch.cat([self.cls_token.expand(B, -1, -1), t], dim=1) + self.interpolated_pos_embed(gh, gw)
+        for blk in self.blocks:
+            t = blk(t)
+        t = self.norm(t)
+        return t[:, 1:].reshape(B, gh, gw, -1), t[:, 0]
+
+
+def cached_weights_path() -> Path | None:
+    p = Path(torch.hub.get_dir()) / "checkpoints" / WEIGHTS_FILE
+    return p if p.is_file() else None
+
+
+def _online(host: str = "dl.fbaipublicfiles.com", timeout: float = 3.0) -> bool:
+    try:
+        with socket.create_connection((host, 443), timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
+def load_weights(path: str | os.PathLike) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: no such DINOv2 weights file")
+    try:
+        sd = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # pickle errors, truncated files
+        raise UserError(f"{path}: cannot read DINOv2 weights ({type(exc).__name__}: {exc})".splitlines()[0]) from None
+    if isinstance(sd, dict) and "model" in sd and isinstance(sd["model"], dict):
+        sd = sd["model"]
+    if not isinstance(sd, dict):
+        raise UserError(f"{path}: not a state dict")
+    return sd
+
+
+def resolve_weights(weights: str | os.PathLike | None, allow_download: bool = True) -> dict:
+    if weights is not None:
+        return load_weights(weights)
+    cached = cached_weights_path()
+    if cached is not None:
+        return load_weights(cached)
+    target = Path(torch.hub.get_dir()) / "checkpoints" / WEIGHTS_FILE
+    if allow_download and _online():
+        try:
+            return torch.hub.load_state_dict_from_url(WEIGHTS_URL, map_location="cpu", weights_only=True, progress=False)
+        except Exception as exc:
+            raise UserError(f"DINOv2 weights download failed ({type(exc).__name__}); put "
+                            f"{WEIGHTS_FILE} at {target} or pass --backbone-weights PATH") from None
+    raise UserError(f"no DINOv2 weights: put {WEIGHTS_FILE} (from {WEIGHTS_URL}) at {target} "
+                    f"or pass --backbone-weights PATH (or use --backbone embedded)")
+
+
+class DinoV2Backbone(Backbone):
+    """Frozen DINOv2 ViT-S/14 at 224x224: 16x16 patch grid of 384-D tokens + class token."""
+    name = "dinov2-vits14"
+
+    def __init__(self, weights: str | os.PathLike | None = None, allow_download: bool = True,
+                 model: DinoViTS14 | None = None):
+        if model is None:
+            sd = resolve_weights(weights, allow_download=allow_download)
+            model = DinoViTS14()
+            try:
+                model.load_state_dict(sd, strict=True)
+            except RuntimeError as exc:
+                first = str(exc).splitlines()[0:2]
+                raise UserError(f"DINOv2 weights do not match ViT-S/14: {' '.join(first)[:300]}") from None
+        self.model = model.eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        self._mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
+        self._std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+
+    @classmethod
+    def random(cls, seed: int = 0) -> "DinoV2Backbone":
+        return cls(model=DinoViTS14().init_random(torch.Generator().manual_seed(seed)))
+
+    def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
+        rgb224 = self.prepare(rgb224)
+        x = torch.from_numpy(rgb224).permute(2, 0, 1)[None].float().div_(255.0)
+        x = (x - self._mean) / self._std
+        with torch.no_grad():
+            patches, cls = self.model(x)
+        grid = patches[0].permute(2, 0, 1).contiguous().clone()
+        return CoarseFeatures(grid, cls[0].numpy().astype(np.float32).copy(), None)

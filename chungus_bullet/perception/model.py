@@ -1,0 +1,353 @@
+"""TraversabilityModel: backbone + upsampler + head; FeatureCache of labelled pixel features.
+
+    model = TraversabilityModel(get_backbone("auto"))
+    pred = model.predict(rgb)                  # rgb (240, 424, 3) uint8
+    pred.traversability, pred.novelty, pred.class_token
+    feats = model.features(rgb)                # per image: class token + what features_at needs
+    f = model.features_at(feats, xy)           # (N, 384) at pixels xy (N, 2) = (x col, y row)
+    cache.add_image(id, feats.class_token); cache.add_label(label, f_a, f_b)
+    model.retrain(cache)                       # from scratch, seeded, deterministic
+    model.save(path); TraversabilityModel.load(path)
+
+The network runs at 224x224 (DESIGN.md section 2); the outputs are resized back to the image.
+Speed: the head's first layer is linear and the upsampler is a normalised linear combination of
+source features, so the 384 -> 128 layer is applied on the coarse grid (or, for a factored
+backbone, its d coefficient channels are upsampled and the layer applied after) - identical to
+upsampling 384 channels first. Novelty (reconstruction MSE) is evaluated on a grid of at least
+56x56 (the coarse grid, JBU-refined if coarser) and resized.
+"""
+from __future__ import annotations
+
+import io
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..errors import UserError
+from ..labels import PairLabel
+from ..seeding import SeedTree
+from .backbone import FEATURE_DIM, Backbone, CoarseFeatures, get_backbone
+from .head import HeadConfig, TrainStats, TraversabilityHead, train_head
+from .upsample import JBU, Bilinear, Upsampler, UpsamplePlan, make_upsampler, sample_points
+
+IMAGE_SIZE = (240, 424)
+NOVELTY_MIN_GRID = 56
+CHECKPOINT_VERSION = 1
+
+
+@dataclass
+class Prediction:
+    traversability: np.ndarray   # (H, W) float32 in [0, 1]
+    novelty: np.ndarray          # (H, W) float32 reconstruction MSE per pixel
+    class_token: np.ndarray      # (384,) float32
+
+
+@dataclass
+class ImageFeatures:
+    coarse: CoarseFeatures
+    plan: UpsamplePlan
+    image_size: tuple[int, int]  # (H, W) of the original image
+
+    @property
+    def class_token(self) -> np.ndarray:
+        return self.coarse.class_token
+
+
+class TraversabilityModel:
+    def __init__(self, backbone: Backbone | None = None, head_config: HeadConfig = HeadConfig(), seed: int = 0,
+                 upsampler: str | Upsampler = "jbu"):
+        self.backbone = backbone if backbone is not None else get_backbone("auto")
+        self.head_config = head_config
+        self.seed = int(seed)
+        self.upsampler = make_upsampler(upsampler) if isinstance(upsampler, str) else upsampler
+        self.head = TraversabilityHead(head_config).init_seeded(
+            torch.Generator().manual_seed(SeedTree(self.seed).int_seed("head/init"))).eval()
+        for p in self.head.parameters():
+            p.requires_grad_(False)
+        self.trained = False
+        self.last_stats: TrainStats | None = None
+
+    # ------------------------------------------------------------------ features
+    def _check_rgb(self, rgb) -> np.ndarray:
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3:
+            raise UserError(f"expected an HxWx3 RGB image, got shape {rgb.shape}")
+        if rgb.dtype != np.uint8:
+            rgb = np.clip(rgb, 0, 255).astype(np.uint8)
+        return rgb
+
+    def features(self, rgb) -> ImageFeatures:
+        rgb = self._check_rgb(rgb)
+        rgb224 = Backbone.prepare(rgb)
+        coarse = self.backbone(rgb224)
+        guide = torch.from_numpy(rgb224).permute(2, 0, 1).float().div_(255.0)
+        plan = self.upsampler.plan(guide, tuple(coarse.grid.shape[-2:]))
+        return ImageFeatures(coarse, plan, tuple(rgb.shape[:2]))
+
+    def features_at(self, feats: ImageFeatures, xy) -> np.ndarray:
+        """(N, 384) upsampled features at pixels xy (N, 2) = (x col, y row) of the original image."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        H, W = feats.image_size
+        if xy.size and (xy[:, 0].min() < 0 or xy[:, 0].max() > W - 1 or xy[:, 1].min() < 0 or xy[:, 1].max() > H - 1):
+            raise ValueError(f"pixel coordinates outside the {W}x{H} image")
+        vals = sample_points(self.upsampler, feats.plan, feats.coarse.grid, xy, feats.image_size)
+        if feats.coarse.basis is not None:
+            vals = vals @ feats.coarse.basis.T
+        return vals.numpy().astype(np.float32)
+
+    def dense_features(self, rgb) -> np.ndarray:
+        """(384, H, W) per-pixel features at the image's resolution (slow; for inspection)."""
+        feats = self.features(rgb)
+        up = self.upsampler.apply(feats.plan, feats.coarse.grid)
+        if feats.coarse.basis is not None:
+            c, h, w = up.shape
+            up = (feats.coarse.basis @ up.reshape(c, h * w)).reshape(FEATURE_DIM, h, w)
+        up = F.interpolate(up[None], size=feats.image_size, mode="bilinear", align_corners=False)[0]
+        return up.numpy()
+
+    # ------------------------------------------------------------------ inference
+    def _hidden_pre(self, feats: ImageFeatures) -> torch.Tensor:
+        """W1 x + b1 upsampled to the upsampler's output size, (128, H', W')."""
+        head, cf = self.head, feats.coarse
+        W1, b1 = head.W1(), head.fc1.bias
+        if cf.basis is not None and cf.grid.shape[0] < W1.shape[0]:
+            up = self.upsampler.apply(feats.plan, cf.grid)              # (d, H', W')
+            d, H, W = up.shape
+            hp = torch.addmm(b1[:, None], W1 @ cf.basis, up.reshape(d, H * W))
+            return hp.reshape(-1, H, W)
+        grid = cf.full_grid()
+        c, h, w = grid.shape
+        hp = torch.addmm(b1[:, None], W1, grid.reshape(c, h * w)).reshape(-1, h, w)
+        return self.upsampler.apply(feats.plan, hp)
+
+    def _novelty_grid(self, feats: ImageFeatures) -> torch.Tensor:
+        cf, plan = feats.coarse, feats.plan
+        grid = cf.grid
+        if isinstance(self.upsampler, JBU) and min(grid.shape[-2:]) < NOVELTY_MIN_GRID:
+            for size, wts in zip(plan.stage_sizes, plan.stage_weights):
+                grid = JBU.apply_stage(grid, size, wts)
+                if min(size) >= NOVELTY_MIN_GRID:
+                    break
+        elif min(grid.shape[-2:]) < NOVELTY_MIN_GRID:
+            grid = F.interpolate(grid[None], size=(NOVELTY_MIN_GRID, NOVELTY_MIN_GRID), mode="bilinear",
+                                 align_corners=False)[0]
+        c, h, w = grid.shape
+        x = grid.reshape(c, h * w).T
+        if cf.basis is not None:
+            x = x @ cf.basis.T
+        return self.head.pixel_mse(x).reshape(h, w)
+
+    def predict_features(self, feats: ImageFeatures) -> Prediction:
+        H, W = feats.image_size
+        with torch.no_grad():
+            hp = self._hidden_pre(feats)
+            trav = self.head.traversability_from_hidden_pre(hp).numpy()
+            nov = self._novelty_grid(feats).numpy()
+        trav = cv2.resize(np.ascontiguousarray(trav, dtype=np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+        nov = cv2.resize(np.ascontiguousarray(nov, dtype=np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+        return Prediction(np.clip(trav, 0.0, 1.0), np.maximum(nov, 0.0), feats.class_token.astype(np.float32))
+
+    def predict(self, rgb) -> Prediction:
+        return self.predict_features(self.features(rgb))
+
+    def predict_at(self, feats: ImageFeatures, xy) -> np.ndarray:
+        """Head's traversability at pixels xy, from the exact upsampled features (N,)."""
+        f = torch.from_numpy(self.features_at(feats, xy))
+        with torch.no_grad():
+            p, _ = self.head.forward_pixels(f)
+        return p.numpy()
+
+    # ------------------------------------------------------------------ training
+    def retrain(self, cache: "FeatureCache", config: HeadConfig | None = None) -> TrainStats:
+        """Fresh head trained from scratch on the whole cache (seeded, deterministic)."""
+        X, ia, ib, t = cache.training_arrays()
+        basis = getattr(self.backbone, "basis", None)
+        head, stats = train_head(X, ia, ib, t, config or self.head_config, seed=self.seed, basis=basis)
+        self.head = head
+        self.trained = stats.pairs > 0
+        self.last_stats = stats
+        return stats
+
+    def add_label(self, cache: "FeatureCache", label: PairLabel, feats_a: ImageFeatures,
+                  feats_b: ImageFeatures | None = None) -> None:
+        """Cache the features of a label's two pixels (and both images' class tokens)."""
+        feats_b = feats_a if feats_b is None else feats_b
+        cache.add_image(label.image_a, feats_a.class_token)
+        cache.add_image(label.image_b, feats_b.class_token)
+        if label.intra:
+            f = self.features_at(feats_a, [[label.xa, label.ya], [label.xb, label.yb]])
+            fa, fb = f[0], f[1]
+        else:
+            fa = self.features_at(feats_a, [[label.xa, label.ya]])[0]
+            fb = self.features_at(feats_b, [[label.xb, label.yb]])[0]
+        cache.add_label(label, fa, fb)
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict:
+        return {
+            "version": CHECKPOINT_VERSION,
+            "backbone": self.backbone.name,
+            "upsampler": self.upsampler.kind,
+            "seed": self.seed,
+            "trained": self.trained,
+            "head_config": self.head_config.to_dict(),
+            "head": {k: v.detach().clone() for k, v in self.head.state_dict().items()},
+        }
+
+    def load_state_dict(self, sd: dict) -> None:
+        if sd.get("backbone") != self.backbone.name:
+            raise UserError(f"checkpoint is for backbone {sd.get('backbone')!r}, model has {self.backbone.name!r}")
+        cfg = HeadConfig(**sd["head_config"])
+        head = TraversabilityHead(cfg)
+        head.load_state_dict(sd["head"])
+        head.eval()
+        for p in head.parameters():
+            p.requires_grad_(False)
+        self.head, self.head_config = head, cfg
+        self.trained = bool(sd.get("trained", True))
+
+    def save(self, path: str | os.PathLike) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        torch.save(self.state_dict(), path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, backbone_weights: str | None = None,
+             backbone: Backbone | None = None) -> "TraversabilityModel":
+        path = Path(path)
+        if not path.is_file():
+            raise UserError(f"{path}: no such checkpoint")
+        try:
+            sd = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise UserError(f"{path}: not a chungus-bullet checkpoint ({type(exc).__name__})") from None
+        if not isinstance(sd, dict) or "head" not in sd or "backbone" not in sd:
+            raise UserError(f"{path}: not a chungus-bullet checkpoint")
+        if backbone is None:
+            backbone = get_backbone(sd["backbone"], weights=backbone_weights)
+        model = cls(backbone, HeadConfig(**sd["head_config"]), seed=int(sd.get("seed", 0)),
+                    upsampler=sd.get("upsampler", "jbu"))
+        model.load_state_dict(sd)
+        return model
+
+
+class FeatureCache:
+    """Per labelled image: its id and class token; per labelled pixel: its 384-D feature
+    (deduplicated by (image, x, y)); the pair labels as PairLabel."""
+
+    def __init__(self, dim: int = FEATURE_DIM):
+        self.dim = dim
+        self.image_ids: list[str] = []
+        self._tokens: list[np.ndarray] = []
+        self._image_index: dict[str, int] = {}
+        self._pixel_index: dict[tuple[str, int, int], int] = {}
+        self._features: list[np.ndarray] = []
+        self.labels: list[PairLabel] = []
+        self._pairs: list[tuple[int, int]] = []
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    @property
+    def n_images(self) -> int:
+        return len(self.image_ids)
+
+    def has_image(self, image_id: str) -> bool:
+        return image_id in self._image_index
+
+    def add_image(self, image_id: str, class_token) -> None:
+        if image_id in self._image_index:
+            return
+        tok = np.asarray(class_token, dtype=np.float32).reshape(-1)
+        if tok.shape[0] != self.dim:
+            raise ValueError(f"class token must have {self.dim} values, got {tok.shape[0]}")
+        self._image_index[image_id] = len(self.image_ids)
+        self.image_ids.append(image_id)
+        self._tokens.append(tok)
+
+    def _pixel(self, image_id: str, x: int, y: int, feat) -> int:
+        key = (image_id, int(x), int(y))
+        row = self._pixel_index.get(key)
+        if row is None:
+            f = np.asarray(feat, dtype=np.float32).reshape(-1)
+            if f.shape[0] != self.dim:
+                raise ValueError(f"pixel feature must have {self.dim} values, got {f.shape[0]}")
+            row = len(self._features)
+            self._pixel_index[key] = row
+            self._features.append(f)
+        return row
+
+    def add_label(self, label: PairLabel, feat_a, feat_b) -> None:
+        for img in (label.image_a, label.image_b):
+            if img not in self._image_index:
+                raise ValueError(f"image {img!r} not in the cache: add_image first")
+        ra = self._pixel(label.image_a, label.xa, label.ya, feat_a)
+        rb = self._pixel(label.image_b, label.xb, label.yb, feat_b)
+        self.labels.append(label)
+        self._pairs.append((ra, rb))
+
+    def class_tokens(self) -> np.ndarray:
+        return np.stack(self._tokens) if self._tokens else np.zeros((0, self.dim), np.float32)
+
+    def class_token(self, image_id: str) -> np.ndarray:
+        return self._tokens[self._image_index[image_id]]
+
+    def pixel_features(self) -> np.ndarray:
+        return np.stack(self._features) if self._features else np.zeros((0, self.dim), np.float32)
+
+    def training_arrays(self):
+        """(X (P, 384) float32, ia (L,), ib (L,), t (L,))."""
+        pairs = np.asarray(self._pairs, dtype=np.int64).reshape(-1, 2)
+        t = np.asarray([l.t for l in self.labels], dtype=np.float32)
+        return self.pixel_features(), pairs[:, 0], pairs[:, 1], t
+
+    # persistence (npz, no pickle)
+    def save(self, path: str | os.PathLike) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        pix_keys = sorted(self._pixel_index.items(), key=lambda kv: kv[1])
+        pix_img = np.array([self._image_index[k[0]] for k, _ in pix_keys], dtype=np.int64)
+        pix_xy = np.array([[k[1], k[2]] for k, _ in pix_keys], dtype=np.int64).reshape(-1, 2)
+        lab = np.array([[self._image_index[l.image_a], l.xa, l.ya, self._image_index[l.image_b], l.xb, l.yb, l.t]
+                        for l in self.labels], dtype=np.int64).reshape(-1, 7)
+        buf = io.BytesIO()
+        np.savez(buf, dim=np.array(self.dim), image_ids=np.array(self.image_ids, dtype=np.str_),
+                 tokens=self.class_tokens(), pixel_image=pix_img, pixel_xy=pix_xy,
+                 features=self.pixel_features(), labels=lab, pairs=np.asarray(self._pairs, np.int64).reshape(-1, 2))
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as f:
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "FeatureCache":
+        path = Path(path)
+        if not path.is_file():
+            raise UserError(f"{path}: no such feature cache")
+        try:
+            z = np.load(path, allow_pickle=False)
+        except Exception as exc:
+            raise UserError(f"{path}: not a feature cache ({type(exc).__name__})") from None
+        with z:
+            cache = cls(int(z["dim"]))
+            ids = [str(s) for s in z["image_ids"]]
+            for i, tok in zip(ids, z["tokens"]):
+                cache.add_image(i, tok)
+            feats = z["features"]
+            for (img, (x, y)), f in zip(zip(z["pixel_image"], z["pixel_xy"]), feats):
+                cache._pixel(ids[int(img)], int(x), int(y), f)
+            for row, (ra, rb) in zip(z["labels"], z["pairs"]):
+                ia_, xa, ya, ib_, xb, yb, t = (int(v) for v in row)
+                cache.labels.append(PairLabel(ids[ia_], xa, ya, ids[ib_], xb, yb, t))
+                cache._pairs.append((int(ra), int(rb)))
+        return cache

@@ -1,0 +1,89 @@
+import numpy as np
+import pytest
+
+from chungus_bullet.errors import UserError
+from chungus_bullet.hil.selection import SelectionConfig, select_cross, select_intra, valid_mask, segment_map
+
+from .conftest import H, W, scene
+
+
+def _novelty(seed):
+    return np.random.default_rng(seed).random((H, W)).astype(np.float32)
+
+
+def test_valid_mask_excludes_sky_and_border():
+    _, _, sky, _ = scene(0)
+    m = valid_mask((H, W), sky, margin=8)
+    assert not m[sky].any()
+    assert not m[:8].any() and not m[-8:].any() and not m[:, :8].any() and not m[:, -8:].any()
+    assert m[200, 200]
+
+
+@pytest.mark.parametrize("strategy", ["random", "smart", "manual"])
+def test_random_intra_pairs_are_valid_far_apart_and_on_different_segments(strategy):
+    _, _, sky, seg = scene(1)
+    m = valid_mask((H, W), sky, 8)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        xa, ya, xb, yb = select_intra(strategy, rng, m, novelty=_novelty(0), segments=seg, min_distance=40)
+        assert m[ya, xa] and m[yb, xb]
+        assert (xa - xb) ** 2 + (ya - yb) ** 2 >= 40 ** 2
+        assert seg[ya, xa] != seg[yb, xb]
+
+
+def test_intra_without_segments_keeps_distance_and_relaxes_when_needed():
+    m = np.zeros((H, W), bool)
+    m[100:110, 100:110] = True          # a tiny valid patch: no pixel 40 px away exists
+    rng = np.random.default_rng(1)
+    xa, ya, xb, yb = select_intra("random", rng, m, min_distance=40)
+    assert m[ya, xa] and m[yb, xb] and (xa, ya) != (xb, yb)
+
+
+def test_smart_both_intra_is_highest_vs_lowest_error():
+    _, _, sky, _ = scene(2)
+    m = valid_mask((H, W), sky, 8)
+    nov = _novelty(3)
+    nov[~m] = 10.0                      # the sky has the highest error: must never be picked
+    xa, ya, xb, yb = select_intra("smart-both", np.random.default_rng(0), m, novelty=nov, min_distance=40)
+    assert nov[ya, xa] == nov[m].max()
+    far = m.copy()
+    yy, xx = np.ogrid[:H, :W]
+    far &= (xx - xa) ** 2 + (yy - ya) ** 2 >= 40 ** 2
+    assert nov[yb, xb] == nov[far].min()
+
+
+@pytest.mark.parametrize("strategy", ["smart", "smart-both"])
+def test_smart_cross_is_new_highest_vs_old_lowest(strategy):
+    _, _, sky_new, _ = scene(0)
+    _, _, sky_old, _ = scene(1)
+    mn, mo = valid_mask((H, W), sky_new, 8), valid_mask((H, W), sky_old, 8)
+    nn, no = _novelty(5), _novelty(6)
+    nn[~mn] = 99.0
+    no[~mo] = -1.0
+    xn, yn, xo, yo = select_cross(strategy, np.random.default_rng(0), mn, mo, nn, no)
+    assert nn[yn, xn] == nn[mn].max() and mn[yn, xn]
+    assert no[yo, xo] == no[mo].min() and mo[yo, xo]
+
+
+def test_random_cross_is_uniform_over_valid_pixels():
+    _, _, sky, _ = scene(0)
+    m = valid_mask((H, W), sky, 8)
+    rng = np.random.default_rng(0)
+    xs = []
+    for _ in range(300):
+        xn, yn, xo, yo = select_cross("random", rng, m, m)
+        assert m[yn, xn] and m[yo, xo]
+        xs.append(xn)
+    assert np.std(xs) > 60        # spread over the image, not stuck on one pixel
+
+
+def test_bad_strategy_is_a_user_error():
+    with pytest.raises(UserError):
+        SelectionConfig("clever")
+
+
+def test_segment_map_splits_ground_by_class():
+    seg = np.zeros((4, 4), np.int32)
+    cls = np.array([[0, 0, 4, 4]] * 4, np.uint8)
+    s = segment_map(seg, cls)
+    assert s[0, 0] != s[0, 3] and s[0, 0] == s[1, 1]

@@ -1,0 +1,136 @@
+import math
+
+import numpy as np
+import pytest
+
+from chungus_bullet.errors import UserError
+from chungus_bullet.nav.elevation import ElevationMap, MapConfig, erode_traversability
+
+H, W = 120, 160
+
+
+def camera(x=0.0, y=0.0, z=0.5, yaw=0.0, pitch=0.3):
+    """K and T_world_cam for a camera at (x, y, z) looking along yaw, pitched down by `pitch`."""
+    K = np.array([[100.0, 0, W / 2], [0, 100.0, H / 2], [0, 0, 1]])
+    # OpenCV camera axes in a body frame with x forward, y left, z up: cam z = forward, x = -left, y = -up
+    R_body_cam = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], float)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    R_pitch = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])          # nose down
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    R_yaw = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3] = R_yaw @ R_pitch @ R_body_cam
+    T[:3, 3] = (x, y, z)
+    return K, T
+
+
+def render_depth(K, T, box=None):
+    """z-depth of the ground plane z=0 (and an optional box (xmin, xmax, ymin, ymax, top)) by ray casting."""
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    rays_c = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u, float)], -1)
+    R, t = T[:3, :3], T[:3, 3]
+    rays_w = rays_c @ R.T
+    depth = np.full((H, W), 50.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = -t[2] / rays_w[..., 2]                                      # ray scale to ground
+    ground = (s > 0) & np.isfinite(s)
+    depth[ground] = np.minimum(depth[ground], s[ground])               # z-depth = scale (rays_c z = 1)
+    if box is not None:
+        x0, x1, y0, y1, top = box
+        # front face x = x0 (camera looks along +x)
+        s = (x0 - t[0]) / rays_w[..., 0]
+        p = t + s[..., None] * rays_w
+        hit = (s > 0) & (p[..., 1] >= y0) & (p[..., 1] <= y1) & (p[..., 2] >= 0) & (p[..., 2] <= top)
+        depth[hit] = np.minimum(depth[hit], s[hit])
+        s = (top - t[2]) / rays_w[..., 2]
+        p = t + s[..., None] * rays_w
+        hit = (s > 0) & (p[..., 0] >= x0) & (p[..., 0] <= x1) & (p[..., 1] >= y0) & (p[..., 1] <= y1)
+        depth[hit] = np.minimum(depth[hit], s[hit])
+    return depth.astype(np.float32)
+
+
+def test_variance_fusion_matches_formula():
+    m = ElevationMap(MapConfig(bounds=(-5, -5, 5, 5), margin=0.0, depth_stride=1))
+    K, T = camera()
+    depth = render_depth(K, T)
+    m.update_depth(depth, K, T)
+    known = m.known_mask()
+    assert known.sum() > 100
+    assert np.abs(m.elevation[known]).max() < 1e-3             # flat ground at z = 0
+    # one cell, by hand: fusing a second identical frame halves the variance
+    i, j = np.argwhere(known)[len(np.argwhere(known)) // 2]
+    v1 = float(m.variance[i, j])
+    m.update_depth(depth, K, T)
+    assert m.variance[i, j] == pytest.approx(max(v1 / 2, m.config.min_variance), rel=1e-4)
+
+
+def test_kalman_update_single_point():
+    m = ElevationMap(MapConfig(bounds=(-1, -1, 1, 1), margin=0.0, depth_stride=1))
+    h, v = 0.2, 0.01
+    m.elevation[10, 10], m.variance[10, 10] = h, v
+    # a point at depth d has variance 0.05 d^2; put it in cell (10, 10) with height z
+    z, d = 0.5, 1.0
+    s2 = 0.05 * d * d
+    K = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3] = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1]])     # camera z along world z
+    cx, cy = m._cx[10], m._cy[10]
+    T[:3, 3] = (cx, cy, z - d)                                  # pixel (0, 0) -> point straight above
+    depth = np.zeros((1, 1), np.float32)
+    depth[0, 0] = d
+    m.update_depth(depth, K, T)
+    assert m.elevation[10, 10] == pytest.approx((h * s2 + z * v) / (s2 + v), rel=1e-5)
+    assert m.variance[10, 10] == pytest.approx(s2 * v / (s2 + v), rel=1e-5)
+
+
+def test_traversability_fusion_exponential_and_prior():
+    cfg = MapConfig(bounds=(-5, -5, 10, 5), margin=0.0, trav_prior=0.42)
+    m = ElevationMap(cfg)
+    K, T = camera()
+    depth = render_depth(K, T)
+    n = m.fuse_traversability(np.full((H, W), 0.8, np.float32), depth, K, T)
+    assert n > 100
+    seen = m.trav_seen
+    assert np.allclose(m.traversability[seen], 0.8)
+    assert np.allclose(m.traversability[~seen], 0.42)           # unknown keeps the prior
+    assert not seen[:, : m.world_to_cell(np.array([0.0, 0.0]))[1]].any()   # nothing behind the camera
+    m.fuse_traversability(np.full((H, W), 0.0, np.float32), depth, K, T)
+    assert np.allclose(m.traversability[seen], 0.3 * 0.8)       # new = 0.3 old + 0.7 pixel
+
+
+def test_traversability_fusion_is_occlusion_aware():
+    cfg = MapConfig(bounds=(-2, -5, 12, 5), margin=0.0, depth_stride=1)
+    m = ElevationMap(cfg)
+    K, T = camera(pitch=0.15)
+    box = (3.0, 3.5, -1.0, 1.0, 0.3)                             # a low box (rock) ahead
+    depth = render_depth(K, T, box)
+    m.update_depth(depth, K, T)
+    m.fuse_traversability(np.ones((H, W), np.float32), depth, K, T)
+    r, c = m.world_to_cell(np.array([[5.0, 0.0], [2.0, 0.0], [3.2, 0.0]]))
+    assert not m.trav_seen[r[0], c[0]]                           # behind the box: occluded
+    assert m.trav_seen[r[1], c[1]]                               # in front: seen
+    assert m.elevation[r[2], c[2] - 2 : c[2] + 3].max() > 0.2    # the box raised its cells
+    assert m.trav_seen[r[2], c[2] - 2 : c[2] + 1].all()          # its front cells take its pixels
+
+
+def test_step_check_off_by_default_and_on_marks_box():
+    cfg = MapConfig(bounds=(-2, -5, 12, 5), margin=0.0)
+    K, T = camera(pitch=0.15)
+    depth = render_depth(K, T, (3.0, 3.5, -1.0, 1.0, 0.8))
+    off = ElevationMap(cfg)
+    off.update_depth(depth, K, T)
+    assert (off.traversability_map() == cfg.trav_prior).all()
+    on = ElevationMap(MapConfig(bounds=cfg.bounds, margin=0.0, step_check=True))
+    on.update_depth(depth, K, T)
+    assert (on.traversability_map() == 0).sum() > 5
+
+
+def test_erode_and_bad_config():
+    t = np.ones((21, 21), np.float32)
+    t[10, 10] = 0.0
+    e = erode_traversability(t, 0.3, 0.1)
+    assert e[10, 13] == 0 and e[10, 14] == 1 and e[13, 10] == 0
+    with pytest.raises(UserError):
+        MapConfig(bounds=(0, 0, -1, 1))
+    with pytest.raises(UserError):
+        MapConfig(bounds=(0, 0, 1, 1), trav_prior=2.0)

@@ -1,0 +1,112 @@
+"""End-to-end episodes on a small hand-written world (tests/nav/worlds.py), one per method."""
+import json
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from chungus_bullet.errors import UserError
+from chungus_bullet.nav.episode import EpisodeConfig, run_episode
+
+from .worlds import corridor_spec, corridor_world
+
+
+def check_folder(out, result):
+    data = json.loads((out / "result.json").read_text())
+    assert data["outcome"] == result.outcome and data["method"] == result.method
+    assert (out / "trajectory.png").stat().st_size > 1000
+    for key in ("drive_time_s", "labelling_time_s", "retrain_time_s", "images_annotated", "labels",
+                "path_length_m", "trajectory", "stage_ms_per_tick", "real_time_factor"):
+        assert key in data
+    assert len(data["trajectory"]) == result.ticks + 1 or len(data["trajectory"]) >= result.ticks
+
+
+def test_blind_drives_straight_into_the_low_block(tmp_path):
+    r = run_episode(corridor_spec(), EpisodeConfig(method="blind", status=False), out=tmp_path)
+    assert r.outcome == "crash" and "parking_block" in r.failure_reason
+    assert 3.0 < r.trajectory[-1][1] < 4.2                          # at the block (x = 4)
+    assert r.images_annotated == 0 and r.labels == 0
+    check_folder(tmp_path, r)
+
+
+def test_lidar_misses_the_low_block(tmp_path):
+    r = run_episode(corridor_spec(), EpisodeConfig(method="lidar", status=False), out=tmp_path)
+    assert r.outcome == "crash" and "parking_block" in r.failure_reason
+    assert r.stage_ms_per_call["render"] > 0 and r.stage_ms_per_call["mapping"] > 0
+    check_folder(tmp_path, r)
+
+
+def test_episode_is_deterministic():
+    a = run_episode(corridor_spec(), EpisodeConfig(method="lidar", status=False, seed=4))
+    b = run_episode(corridor_spec(), EpisodeConfig(method="lidar", status=False, seed=4))
+    assert a.trajectory == b.trajectory
+
+
+# ----------------------------------------------------------------------------- runner logic, fake sim
+
+class FakeSim:
+    """Kinematic unicycle with a 'mud' band of traction 0 (stuck) at x in [2, 3]."""
+
+    def __init__(self, spec, cfg, mud=True):
+        self.t, self.pose, self.mud = 0.0, np.zeros(3), mud
+
+    def reset(self, pose):
+        self.pose = np.array(pose, float)
+        return self.state((0, 0))
+
+    def state(self, cmd, vel=(0.0, 0.0)):
+        return SimpleNamespace(t=self.t, pose=self.pose.copy(), cmd=np.array(cmd), vel=np.array(vel),
+                               crashed=False, crash_with=None, stuck=False, terrain="asphalt")
+
+    def step(self, v, w, dt):
+        mu = 0.0 if (self.mud and 2.0 <= self.pose[0] <= 3.0) else 1.0
+        self.pose += [mu * v * math.cos(self.pose[2]) * dt, mu * v * math.sin(self.pose[2]) * dt, w * dt]
+        self.t += dt
+        return self.state((v, w), (mu * v, w))
+
+    def close(self):
+        pass
+
+
+def test_stuck_and_timeout_and_success_with_fake_sim():
+    spec = corridor_spec()
+    stuck = run_episode(spec, EpisodeConfig(method="blind", status=False, stuck_time=3.0),
+                        sim_factory=lambda s, c: FakeSim(s, c))
+    assert stuck.outcome == "stuck" and 1.9 < stuck.trajectory[-1][1] < 3.0
+    timeout = run_episode(spec, EpisodeConfig(method="blind", status=False, stuck_time=100.0, timeout_s=5.0),
+                          sim_factory=lambda s, c: FakeSim(s, c))
+    assert timeout.outcome == "timeout"
+    ok = run_episode(spec, EpisodeConfig(method="blind", status=False),
+                     sim_factory=lambda s, c: FakeSim(s, c, mud=False))
+    assert ok.success and ok.waypoints_reached == 1
+    assert abs(ok.trajectory[-1][1] - 10.0) <= 0.8 + 0.15
+
+
+def test_bad_method_is_a_user_error():
+    with pytest.raises(UserError):
+        EpisodeConfig(method="wvn")
+
+
+def test_run_command_writes_folder(tmp_path):
+    from chungus_bullet.cli import main
+
+    world = tmp_path / "corridor.json"
+    world.write_text(json.dumps(corridor_world()))
+    out = tmp_path / "run"
+    rc = main(["run", "--world", str(world), "--method", "blind", "--quiet", "-o", str(out)])
+    assert rc == 1                                                  # the blind robot crashes
+    assert json.loads((out / "result.json").read_text())["outcome"] == "crash"
+    assert main(["run", "--world", str(tmp_path / "nope.json"), "--method", "blind"]) == 2
+
+
+@pytest.mark.slow
+def test_chungus_with_oracle_reaches_goal(tmp_path):
+    r = run_episode(corridor_spec(), EpisodeConfig(method="chungus", annotator="oracle", status=False, video=True),
+                    out=tmp_path)
+    assert r.success, r.summary()
+    assert 1 <= r.images_annotated <= 25 and r.labels >= r.images_annotated
+    assert r.labelling_time_s == pytest.approx(1.5 * r.labels)
+    assert (tmp_path / "episode.mp4").stat().st_size > 10000
+    assert (tmp_path / "session" / "labels.jsonl").exists()
+    check_folder(tmp_path, r)

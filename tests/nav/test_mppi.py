@@ -1,0 +1,116 @@
+import time
+
+import numpy as np
+import pytest
+
+from chungus_bullet.errors import UserError
+from chungus_bullet.nav.mppi import (MPPI, MPPIConfig, WaypointFollower, cost_to_go, lookup,
+                                     mppi_weights, rollout)
+
+RES = 0.1
+ORIGIN = np.array([-10.0, -10.0])
+
+
+def open_map(v=1.0):
+    return np.full((200, 200), v, np.float32)
+
+
+def cell(x, y):
+    return int((y - ORIGIN[1]) / RES), int((x - ORIGIN[0]) / RES)
+
+
+def test_rollout_unicycle_with_traction():
+    m = open_map()
+    r0, c0 = cell(0, 0)
+    m[:, c0 + 10 :] = 0.5                                      # half traction beyond x = 1
+    u = np.zeros((2, 20, 2))
+    u[:, :, 0] = 1.0
+    u[1, :, 1] = 0.5
+    s, trav = rollout((0.0, 0.0, 0.0), u, m, ORIGIN, RES, dt=0.1)
+    assert s.shape == (2, 21, 3) and trav.shape == (2, 21)
+    # straight: 1 m at full speed, then 1 s at mu = 0.5 -> x = 1.5
+    assert s[0, -1, 0] == pytest.approx(1.5, abs=0.11)
+    assert s[0, -1, 1] == pytest.approx(0.0)
+    assert s[1, -1, 2] == pytest.approx(1.0)                   # theta' = nu * w
+    assert trav[0, 0] == 1.0 and trav[0, -1] == 0.5
+
+
+def test_lookup_outside_and_weights():
+    m = open_map()
+    assert lookup(m, ORIGIN, RES, np.array([50.0]), np.array([0.0]), outside=0.0)[0] == 0.0
+    w = mppi_weights(np.array([0.0, 1.0, 100.0]), 1.0)
+    assert w.sum() == pytest.approx(1.0) and w[0] > w[1] > w[2]
+
+
+def test_cost_to_go_goes_around_a_wall():
+    m = open_map()
+    r, c = cell(0, 0)
+    m[r - 50 : r + 50, c : c + 3] = 0.0                        # wall x in [0, 0.3], y in [-5, 5]
+    cfg = MPPIConfig()
+    field, org, res = cost_to_go(m, ORIGIN, RES, (2.0, 0.0), cfg)
+    f = lambda x, y: field[int((y - org[1]) / res), int((x - org[0]) / res)]
+    assert f(2.0, 0.0) < 0.3
+    assert f(-1.0, 0.0) > 10.0                                 # around the 10 m wall, not 3 m
+    assert f(-1.0, 6.0) < f(-1.0, 0.0)
+
+
+def drive(ctrl, m, start, goal, steps=120, tol=0.4):
+    state = np.array(start, float)
+    path = [state.copy()]
+    for _ in range(steps):
+        v, w = ctrl.solve(state, goal, m, ORIGIN, RES)
+        mu = max(lookup(m, ORIGIN, RES, np.array([state[0]]), np.array([state[1]]))[0], 0.0)
+        state = state + np.array([mu * v * np.cos(state[2]) * 0.1, mu * v * np.sin(state[2]) * 0.1, w * 0.1])
+        path.append(state.copy())
+        if np.hypot(*(state[:2] - goal)) < tol:
+            break
+    return np.array(path)
+
+
+def test_mppi_reaches_goal_in_open_map():
+    ctrl = MPPI(MPPIConfig(seed=1))
+    path = drive(ctrl, open_map(), (0, 0, 0), np.array([4.0, 2.0]))
+    assert np.hypot(*(path[-1, :2] - [4.0, 2.0])) < 0.4
+
+
+def test_mppi_avoids_obstacle_and_low_traversability():
+    m = open_map()
+    r, c = cell(2.0, 0.0)
+    m[r - 8 : r + 8, c - 5 : c + 5] = 0.0                      # block on the straight line
+    ctrl = MPPI(MPPIConfig(seed=2))
+    goal = np.array([5.0, 0.0])
+    path = drive(ctrl, m, (0, 0, 0), goal, steps=200)
+    tr = lookup(m, ORIGIN, RES, path[:, 0], path[:, 1])
+    assert tr.min() > 0.0                                      # never entered the block
+    assert np.hypot(*(path[-1, :2] - goal)) < 0.4
+
+
+def test_mppi_deterministic_with_seed():
+    a = MPPI(MPPIConfig(seed=3)).solve((0, 0, 0), (3, 1), open_map(), ORIGIN, RES)
+    b = MPPI(MPPIConfig(seed=3)).solve((0, 0, 0), (3, 1), open_map(), ORIGIN, RES)
+    assert a == b
+
+
+def test_mppi_solve_is_fast():
+    ctrl = MPPI(MPPIConfig(guide="euclidean"))
+    m = open_map()
+    ctrl.solve((0, 0, 0), (3, 1), m, ORIGIN, RES)
+    times = []
+    for _ in range(15):
+        t0 = time.perf_counter()
+        ctrl.solve((0, 0, 0), (3, 1), m, ORIGIN, RES)
+        times.append(time.perf_counter() - t0)
+    assert np.median(times) < 0.05          # 20 ms target measured by tools/bench_mppi.py; slack for CI
+
+
+def test_waypoint_follower_and_config_checks():
+    wf = WaypointFollower(np.array([[1.0, 0.0], [2.0, 0.0]]), tolerance=0.5)
+    assert not wf.update((0.0, 0.0), 0.0)
+    assert not wf.update((0.8, 0.0), 1.0) and wf.index == 1
+    assert wf.update((2.2, 0.0), 2.0) and wf.reached_at == [1.0, 2.0]
+    with pytest.raises(UserError):
+        MPPIConfig(num_samples=1)
+    with pytest.raises(UserError):
+        MPPIConfig(guide="astar")
+    with pytest.raises(UserError):
+        WaypointFollower(np.zeros((0, 2)))
