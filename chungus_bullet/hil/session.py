@@ -311,19 +311,8 @@ class SessionStore:
             return None
 
     def save_cache(self, cache) -> None:
-        """Write the feature cache atomically (cache.save into a temporary folder, then replace)."""
-        final = self.root / "features.npz"
-        tmpdir = self.root / f".features.tmp{os.getpid()}"
-        tmpdir.mkdir(exist_ok=True)
-        tmp = tmpdir / "features.npz"
-        cache.save(tmp)
-        written = tmp if tmp.exists() else next(iter(tmpdir.iterdir()))
-        with open(written, "rb") as f:
-            os.fsync(f.fileno())
-        os.replace(written, final)
-        for leftover in tmpdir.iterdir():
-            leftover.unlink()
-        tmpdir.rmdir()
+        """Write the feature cache (FeatureCache.save writes a temporary file and replaces)."""
+        cache.save(self.root / "features.npz")
         _fsync_dir(self.root)
 
     def export_csv(self, path: str | os.PathLike | None = None) -> Path:

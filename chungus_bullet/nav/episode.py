@@ -314,7 +314,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
             "selection": cfg.selection, "annotator": cfg.annotator})
     learner = HilLearner(model, annotator, HilConfig(alpha=cfg.alpha, selection=cfg.selection,
                                                      seed=seeds.int_seed("hil")),
-                         store=store, on_pause=on_pause, log=log)
+                         store=store, on_pause=on_pause, log=None)   # the runner logs each pause
     if resume:
         n = learner.restore()
         notes.append(f"resumed session {resume} with {n} labelled images")
@@ -406,6 +406,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
         outcome, reason = None, None
         record(state, (0.0, 0.0))
         tick = 0
+        wall0 = time.perf_counter()          # the real-time factor counts from the first tick
         follower.update(state.pose[:2], state.t)
         while outcome is None:
             holder["state"] = state
@@ -420,9 +421,10 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 label_events.append({"t": float(state.t), "x": float(state.pose[0]), "y": float(state.pose[1]),
                                      "frame": event.frame_id, "labels": event.n_labels,
                                      "annotation_s": event.annotation_s, "retrain_s": event.retrain_s})
-                log(f"  t={state.t - t_start:6.1f} s  labelled frame {event.frame_id}: {event.n_labels} label(s), "
-                    f"annotation {event.annotation_s:.1f} s, retrain {event.retrain_s:.2f} s "
-                    f"({n_images} images so far)")
+                thr = getattr(getattr(method.predictor, "last_result", None), "threshold", float("nan"))
+                log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
+                    f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
+                    f"{event.retrain_s:.2f} s, novelty threshold was {thr:.3g}")
                 if event.quit:
                     outcome, reason = "quit", "the annotator quit"
                     break
@@ -533,13 +535,46 @@ def write_trajectory_png(path: Path, method, spec, task, result: EpisodeResult) 
 
     trav, origin, res = method.bev()
     known = method.known() if hasattr(method, "known") else None
-    img = _colour_map(trav, known)
     H, W = trav.shape
     scale = max(1, int(math.ceil(900 / max(H, W))))
-    img = cv2.resize(img, (W * scale, H * scale), interpolation=cv2.INTER_NEAREST)
+    panels = []
+    gt = ground_truth_on(spec, origin, res, (H, W))
+    for m, k in ((trav, known), gt or (None, None)):
+        if m is None:
+            continue
+        panels.append(cv2.resize(_colour_map(m, k), (W * scale, H * scale), interpolation=cv2.INTER_NEAREST))
 
     def px(x, y):
         return (int(round((x - origin[0]) / res * scale)), int(round((H - (y - origin[1]) / res) * scale)))
+
+    for i, img in enumerate(panels):
+        _draw_run(img, px, task, result, res, scale, "method map" if i == 0 else "ground truth")
+    img = np.concatenate(panels, axis=1) if len(panels) > 1 else panels[0]
+    cv2.imwrite(str(path), img)
+    return path
+
+
+def ground_truth_on(spec, origin, res: float, shape):
+    """(traversability, inside-the-world mask) of the ground truth (terrain; solid objects = 0)
+    sampled on a map grid, or None without the planner."""
+    try:
+        from ..sim.planner import plan_grid
+    except ImportError:
+        return None
+    g = plan_grid(spec, resolution=res)
+    gt = np.where(g.solid, 0.0, g.traversability).astype(np.float32)
+    H, W = shape
+    xs = origin[0] + (np.arange(W) + 0.5) * res
+    ys = origin[1] + (np.arange(H) + 0.5) * res
+    j = np.floor((xs - g.xmin) / g.resolution).astype(int)
+    i = np.floor((ys - g.ymin) / g.resolution).astype(int)
+    inside = (i[:, None] >= 0) & (i[:, None] < gt.shape[0]) & (j[None, :] >= 0) & (j[None, :] < gt.shape[1])
+    out = gt[np.clip(i, 0, gt.shape[0] - 1)[:, None], np.clip(j, 0, gt.shape[1] - 1)[None, :]]
+    return np.where(inside, out, 0.5).astype(np.float32), inside
+
+
+def _draw_run(img, px, task, result: EpisodeResult, res: float, scale: int, title: str) -> None:
+    import cv2
 
     pts = np.array([px(r[1], r[2]) for r in result.trajectory], np.int32)
     if len(pts) > 1:
@@ -554,13 +589,13 @@ def write_trajectory_png(path: Path, method, spec, task, result: EpisodeResult) 
         cv2.drawMarker(img, px(ev["x"], ev["y"]), (0, 255, 255), cv2.MARKER_DIAMOND, 12, 2)
     if result.failure_pose is not None and not result.success:
         cv2.drawMarker(img, px(*result.failure_pose[:2]), (0, 0, 255), cv2.MARKER_TILTED_CROSS, 22, 3)
-    text = f"{result.world}/{result.task} {result.method} seed {result.seed}: {result.outcome}"
+    text = f"{title}: {result.world}/{result.task} {result.method} seed {result.seed}: {result.outcome}"
     if result.images_annotated:
         text += f", {result.images_annotated} images"
-    cv2.putText(img, text, (10, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 4, cv2.LINE_AA)
-    cv2.putText(img, text, (10, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 1, cv2.LINE_AA)
-    cv2.imwrite(str(path), img)
-    return path
+    if result.failure_reason:
+        text += f" ({result.failure_reason})"
+    cv2.rectangle(img, (0, 0), (img.shape[1], 34), (30, 30, 30), -1)
+    cv2.putText(img, text, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
 
 
 class _Video:

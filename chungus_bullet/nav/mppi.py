@@ -212,6 +212,7 @@ class MPPI:
         self._guide = None
         self._guide_goal = None
         self._solves_since_guide = 0
+        self._no_scipy = False
 
     def reset(self) -> None:
         self.nominal[:] = 0.0
@@ -220,12 +221,19 @@ class MPPI:
 
     def _terminal(self, xy: np.ndarray, goal, trav_map, origin, resolution) -> np.ndarray:
         c = self.config
-        if c.guide == "euclidean":
+        if c.guide == "euclidean" or self._no_scipy:
             return np.hypot(xy[:, 0] - goal[0], xy[:, 1] - goal[1])
         goal = (float(goal[0]), float(goal[1]))
         if (self._guide is None or self._guide_goal != goal
                 or self._solves_since_guide >= c.guide_period):
-            self._guide = cost_to_go(trav_map, origin, resolution, goal, c)
+            try:
+                self._guide = cost_to_go(trav_map, origin, resolution, goal, c)
+            except ImportError:             # scipy missing: the straight-line terminal cost
+                import warnings
+
+                warnings.warn("scipy is not installed: MPPI falls back to a Euclidean terminal cost")
+                self._no_scipy = True
+                return np.hypot(xy[:, 0] - goal[0], xy[:, 1] - goal[1])
             self._guide_goal = goal
             self._solves_since_guide = 0
             self.info.guide_recomputed = True

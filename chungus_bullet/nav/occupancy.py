@@ -28,6 +28,7 @@ class OccupancyConfig:
     inflation_radius: float = 0.3    # [m] robot radius: obstacles grow by it
     unknown_prior: float = 1.0       # traversability of cells no ray has seen
     max_range: float | None = None   # [m] clip rays (None: the scan's own max_range)
+    ray_step: float = 0.75           # free-space samples along a ray, in cells
 
     def __post_init__(self):
         xmin, ymin, xmax, ymax = self.bounds
@@ -58,8 +59,9 @@ class OccupancyGrid:
 
     def _flat(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Flat cell index of world points; -1 outside the grid."""
-        col = np.floor((x - self.origin[0]) / self.resolution).astype(np.int64)
-        row = np.floor((y - self.origin[1]) / self.resolution).astype(np.int64)
+        inv = 1.0 / self.resolution
+        col = np.floor((x - self.origin[0]) * inv).astype(np.int32)
+        row = np.floor((y - self.origin[1]) * inv).astype(np.int32)
         inside = (row >= 0) & (row < self.height) & (col >= 0) & (col < self.width)
         return np.where(inside, row * self.width + col, -1)
 
@@ -80,16 +82,21 @@ class OccupancyGrid:
         r = np.where(np.isfinite(ranges), np.minimum(ranges, max_range), max_range)
         a = angles + yaw
         ca, sa = np.cos(a), np.sin(a)
-        step = 0.5 * self.resolution
-        s = np.arange(0.0, max_range, step)
-        free = s[None, :] < (r[:, None] - step)                       # stop short of the hit
-        fx = x0 + ca[:, None] * s[None, :]
-        fy = y0 + sa[:, None] * s[None, :]
-        free_cells = np.unique(self._flat(fx[free], fy[free]))
-        hit_cells = np.unique(self._flat(x0 + ca[hit] * r[hit], y0 + sa[hit] * r[hit]))
-        free_cells = free_cells[free_cells >= 0]
-        hit_cells = hit_cells[hit_cells >= 0]
-        free_cells = np.setdiff1d(free_cells, hit_cells, assume_unique=True)
+        step = c.ray_step * self.resolution
+        s = np.arange(0.0, max_range, step, dtype=np.float32)
+        free = s[None, :] < (r[:, None] - step).astype(np.float32)    # stop short of the hit
+        fx = (np.float32(x0) + ca[:, None].astype(np.float32) * s[None, :])[free]
+        fy = (np.float32(y0) + sa[:, None].astype(np.float32) * s[None, :])[free]
+        # each cell counts once per scan; a cell hit by one ray is not freed by another
+        n_cells = self.height * self.width
+        mark = np.zeros(n_cells + 1, dtype=np.int8)                # last slot: outside the grid
+        f = self._flat(fx, fy)
+        mark[np.where(f >= 0, f, n_cells)] = 1
+        h = self._flat(x0 + ca[hit] * r[hit], y0 + sa[hit] * r[hit])
+        mark[np.where(h >= 0, h, n_cells)] = 2
+        mark[n_cells] = 0
+        free_cells = np.flatnonzero(mark == 1)
+        hit_cells = np.flatnonzero(mark == 2)
         lo = self.log_odds.reshape(-1)
         lo[free_cells] += c.l_free
         lo[hit_cells] += c.l_occ

@@ -132,31 +132,114 @@ def head_loss(pa, pb, t, mse_a, mse_b, margin: float = 0.5, gamma: float = 0.1) 
     return rizz_loss(pa, pb, t, margin) + gamma * (mse_a.mean() + mse_b.mean())
 
 
-class _Factored:
-    """Evaluates the head on features x = B phi from the coefficients phi (d per pixel)."""
+def _rizz_grad(pa, pb, t, margin):
+    """L_RIZZ and dL/dd (d = p_b - p_a) per pair."""
+    d = pb - pa
+    ineq = t != 0
+    n_i = int(ineq.sum())
+    n_e = int(t.numel()) - n_i
+    hinge = torch.clamp(margin - t * d, min=0.0)
+    loss = d.new_zeros(())
+    gd = torch.zeros_like(d)
+    if n_i:
+        loss = loss + (hinge[ineq] ** 2).sum() / n_i
+        gd = torch.where(ineq, -2.0 * t * hinge / n_i, gd)
+    if n_e:
+        eq = ~ineq
+        loss = loss + (d[eq] ** 2).sum() / n_e
+        gd = torch.where(eq, 2.0 * d / n_e, gd)
+    return loss, gd
 
-    def __init__(self, basis: torch.Tensor, X: torch.Tensor):
-        self.B = basis.float()
-        s2 = float((self.B[:, 0] ** 2).sum())
-        self.phi = (X @ self.B) / s2                          # (P, d)
-        self.xx = (X * X).sum(1)                              # |x|^2 per pixel
 
-    def forward(self, head: TraversabilityHead, idx: torch.Tensor | None = None):
-        phi = self.phi if idx is None else self.phi[idx]
-        xx = self.xx if idx is None else self.xx[idx]
-        W1, Wr, br = head.W1(), head.Wr(), head.recon.bias
-        h = F.relu(phi @ (W1 @ self.B).T + head.fc1.bias)
-        p = torch.sigmoid(h @ head.W2().T + head.fc2.bias)[:, 0]
-        G = Wr.T @ Wr
-        M = Wr.T @ self.B                                      # (128, d)
-        v = Wr.T @ br
-        u = self.B.T @ br
-        sq = ((h @ G) * h).sum(1) + 2 * (h @ v) - 2 * ((h @ M) * phi).sum(1) - 2 * (phi @ u) + (br * br).sum() + xx
-        return p, sq.clamp_min(0.0) / self.B.shape[0]
+class _Problem:
+    """Loss and hand-written gradients of the head on a fixed set of pixels and pairs.
+
+    Pixel weights for the reconstruction term are fixed per problem: gamma * (#times the pixel is
+    an a-endpoint + #times a b-endpoint) / #pairs, so the loss is
+    L_RIZZ(p[ia], p[ib], t) + sum_p c_p MSE_p, exactly head_loss. With a basis the same values are
+    computed from the d coefficients (factored form)."""
+
+    def __init__(self, X, ia, ib, t, config: HeadConfig, basis=None):
+        self.cfg = config
+        self.D = X.shape[1]
+        n = ia.numel()
+        used, inv = torch.unique(torch.cat([ia, ib]), return_inverse=True)
+        self.ia, self.ib = inv[:n], inv[n:]
+        self.t = t
+        Xu = X[used]
+        c = torch.zeros(used.numel(), dtype=torch.float32)
+        c.index_add_(0, inv, torch.full((2 * n,), config.gamma / n))
+        self.c = c
+        self.fact = basis is not None
+        if self.fact:
+            self.B = basis.float()
+            s2 = float((self.B[:, 0] ** 2).sum())
+            self.phi = (Xu @ self.B) / s2
+            self.xx = (Xu * Xu).sum(1)
+        else:
+            self.X = Xu
+
+    def loss_and_grads(self, head: "TraversabilityHead"):
+        cfg, D = self.cfg, self.D
+        W1, b1 = head.W1(), head.fc1.bias
+        w2, b2 = head.W2(), head.fc2.bias
+        Wr, br = head.Wr(), head.recon.bias
+        c = self.c
+        if self.fact:
+            B, phi = self.B, self.phi
+            A1 = W1 @ B                                         # (H, d)
+            hpre = torch.addmm(b1, phi, A1.T)
+        else:
+            hpre = torch.addmm(b1, self.X, W1.T)
+        h = torch.relu(hpre)
+        z = torch.addmm(b2, h, w2.T)[:, 0]
+        p = torch.sigmoid(z)
+        lr_, gd = _rizz_grad(p[self.ia], p[self.ib], self.t, cfg.margin)
+        gp = torch.zeros_like(p)
+        gp.index_add_(0, self.ib, gd)
+        gp.index_add_(0, self.ia, -gd)
+        gz = gp * p * (1 - p)
+        if self.fact:
+            G = Wr.T @ Wr
+            M = Wr.T @ B                                        # (H, d)
+            v = Wr.T @ br
+            u = B.T @ br
+            hG = h @ G
+            hM = phi @ M.T                                      # (P, H) = M phi
+            sq = (hG * h).sum(1) + 2 * (h @ v) - 2 * (hM * h).sum(1) - 2 * (phi @ u) + (br * br).sum() + self.xx
+            mse = sq / D
+            rec = (c * mse).sum()
+            ch = h * c[:, None]                                 # (P, H)
+            gh = gz[:, None] * w2 + (2.0 / D) * c[:, None] * (hG + v - hM)
+            S = h.T @ ch                                        # (H, H)
+            sc = ch.sum(0)                                      # (H,)
+            phic = phi.T @ ch                                   # (d, H)
+            gWr = (2.0 / D) * (Wr @ S + torch.outer(br, sc) - B @ phic)
+            gbr = (2.0 / D) * (Wr @ sc - B @ (phi.T @ c) + br * c.sum())
+        else:
+            r = torch.addmm(br, h, Wr.T)
+            e = r - self.X
+            mse = (e * e).mean(1)
+            rec = (c * mse).sum()
+            dr = e * ((2.0 / D) * c)[:, None]
+            gh = torch.addmm(dr @ Wr, gz[:, None], w2)
+            gWr = dr.T @ h
+            gbr = dr.sum(0)
+        gpre = gh * (hpre > 0)
+        if self.fact:
+            gW1 = (gpre.T @ phi) @ B.T
+        else:
+            gW1 = gpre.T @ self.X
+        grads = {
+            "fc1.weight": gW1.reshape(head.fc1.weight.shape), "fc1.bias": gpre.sum(0),
+            "fc2.weight": (gz @ h).reshape(head.fc2.weight.shape), "fc2.bias": gz.sum().reshape(1),
+            "recon.weight": gWr.reshape(head.recon.weight.shape), "recon.bias": gbr,
+        }
+        return lr_ + rec, grads
 
 
 def factorable(X: torch.Tensor, basis: torch.Tensor | None, tol: float = 1e-4) -> bool:
-    """True when every row of X lies in the span of the basis' columns (checked numerically)."""
+    """True when every row of X lies in the span of the basis' orthogonal columns."""
     if basis is None or X.shape[0] == 0:
         return False
     B = basis.float()
@@ -169,55 +252,49 @@ def train_head(X, ia, ib, t, config: HeadConfig = HeadConfig(), seed: int = 0,
                basis: torch.Tensor | None = None) -> tuple[TraversabilityHead, TrainStats]:
     """Train a fresh head from scratch on pixel features X (P, 384) and pairs (ia, ib, t).
 
-    Same inputs + seed -> bit-identical weights."""
+    Full-batch Adam on the exact loss (hand-written gradients, checked against autograd in the
+    tests); more than `batch_pairs` pairs: seeded mini-batches of pairs. Same inputs + seed ->
+    bit-identical weights."""
     t0 = time.perf_counter()
-    X = torch.as_tensor(np.asarray(X, dtype=np.float32)) if not torch.is_tensor(X) else X.float()
-    ia = torch.as_tensor(np.asarray(ia, dtype=np.int64))
-    ib = torch.as_tensor(np.asarray(ib, dtype=np.int64))
-    t = torch.as_tensor(np.asarray(t, dtype=np.float32))
+    X = X.float() if torch.is_tensor(X) else torch.as_tensor(np.asarray(X, dtype=np.float32))
+    ia = torch.as_tensor(np.asarray(ia, dtype=np.int64)).reshape(-1)
+    ib = torch.as_tensor(np.asarray(ib, dtype=np.int64)).reshape(-1)
+    t = torch.as_tensor(np.asarray(t, dtype=np.float32)).reshape(-1)
     rngs = SeedTree(int(seed))
     head = TraversabilityHead(config).init_seeded(torch.Generator().manual_seed(rngs.int_seed("head/init")))
+    for prm in head.parameters():
+        prm.requires_grad_(False)
     n = int(ia.numel())
     if n == 0 or config.steps == 0:
+        head.eval()
         return head, TrainStats(0, n, int(X.shape[0]), float("nan"), float("nan"), time.perf_counter() - t0)
-    fact = _Factored(basis, X) if factorable(X, basis) else None
-    opt = torch.optim.Adam(head.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
-    gen = torch.Generator().manual_seed(rngs.int_seed("head/batches"))
+    if basis is not None and not factorable(X, basis):
+        basis = None
+    params = dict(head.named_parameters())
+    opt = torch.optim.Adam(list(params.values()), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
     full = n <= config.batch_pairs
+    problem = _Problem(X, ia, ib, t, config, basis) if full else None
+    gen = torch.Generator().manual_seed(rngs.int_seed("head/batches"))
     perm, pos = None, 0
     first = last = float("nan")
     for step in range(config.steps):
-        if full:
-            if fact is not None:
-                p, mse = fact.forward(head)
-            else:
-                p, r = head.forward_pixels(X)
-                mse = ((r - X) ** 2).mean(1)
-            pa, pb, ma, mb, tt = p[ia], p[ib], mse[ia], mse[ib], t
-        else:
+        if not full:
             if perm is None or pos + config.batch_pairs > n:
                 perm, pos = torch.randperm(n, generator=gen), 0
             sel = perm[pos:pos + config.batch_pairs]
             pos += config.batch_pairs
-            idx = torch.cat([ia[sel], ib[sel]])
-            if fact is not None:
-                p, mse = fact.forward(head, idx)
-            else:
-                p, r = head.forward_pixels(X[idx])
-                mse = ((r - X[idx]) ** 2).mean(1)
-            k = sel.numel()
-            pa, pb, ma, mb, tt = p[:k], p[k:], mse[:k], mse[k:], t[sel]
-        loss = head_loss(pa, pb, tt, ma, mb, config.margin, config.gamma)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
+            problem = _Problem(X, ia[sel], ib[sel], t[sel], config, basis)
+        loss, grads = problem.loss_and_grads(head)
+        for name, prm in params.items():
+            prm.grad = grads[name]
         opt.step()
-        lv = float(loss.detach())
+        lv = float(loss)
         if step == 0:
             first = lv
         last = lv
+    for prm in params.values():
+        prm.grad = None
     head.eval()
-    for prm in head.parameters():
-        prm.requires_grad_(False)
     return head, TrainStats(config.steps, n, int(X.shape[0]), first, last, time.perf_counter() - t0)
 
 

@@ -25,6 +25,7 @@ import trimesh
 from . import textures
 
 ATLAS_CELL = 128         # texels per material cell in a mesh's atlas
+MATERIAL_VARIANTS = 3    # distinct seeds per object material
 
 
 # ----------------------------------------------------------------------------- data
@@ -152,7 +153,8 @@ class _Parts:
                 if mat in custom:
                     cells.append(custom[mat]())
                 else:
-                    cells.append(textures.material(mat, ATLAS_CELL, (seed * 31 + k) % (1 << 31)))
+                    # three variants of each material: meshes share (and memoise) them
+                    cells.append(textures.material(mat, ATLAS_CELL, (seed + k) % MATERIAL_VARIANTS))
             return np.concatenate(cells, axis=1)
         vs, fs, uvs = [], [], []
         off = 0
@@ -314,7 +316,7 @@ def _tree(seed: int, params: dict) -> MeshAsset:
     bark = {"oak": "bark", "pine": "pine_bark", "birch": "birch_bark", "maple": "bark"}[kind]
     if kind == "pine":
         trunk_h = height * 0.95
-        V, F, UV = _frustum(r_trunk * 1.15, r_trunk * 0.3, trunk_h, 10, -0.1, rng=rng, wobble=0.04, rings=3)
+        V, F, UV = _frustum(r_trunk * 1.15, r_trunk * 0.3, trunk_h, 8, -0.1, rng=rng, wobble=0.04, rings=2)
         P.add(V, F, UV, bark)
         tiers = int(rng.integers(4, 6))
         z = height * 0.22
@@ -322,15 +324,15 @@ def _tree(seed: int, params: dict) -> MeshAsset:
             frac = k / tiers
             rad = (1.0 - 0.75 * frac) * _p(params, "canopy_radius", 1.8) * rng.uniform(0.9, 1.1)
             th = (height - z) / (tiers - k) * 1.6
-            V, F, UV = _frustum(rad, 0.05, th, 12, z, caps=False, rng=rng, wobble=0.08, rings=2)
-            P.add(*_double_sided(V, F, UV), "needles")
-            # underside disc so the tier looks closed from below
-            V, F, UV = _frustum(rad, rad * 0.1, 0.15, 12, z - 0.12, caps=False, rng=rng, wobble=0.08)
-            P.add(*_double_sided(V, F, UV), "needles")
+            V, F, UV = _frustum(rad, 0.05, th, 11, z, caps=False, rng=rng, wobble=0.08, rings=2)
+            P.add(V, F, UV, "needles")
+            # underside: a shallow cone closing the tier from below
+            V, F, UV = _frustum(rad, rad * 0.15, 0.25, 11, z - 0.05, caps=False, rng=rng, wobble=0.05)
+            P.add(V, F[:, ::-1], UV, "needles")
             z += th * 0.5
     else:
         trunk_h = height * (0.55 if kind != "birch" else 0.75)
-        V, F, UV = _frustum(r_trunk * 1.2, r_trunk * 0.7, trunk_h, 10, -0.1, rng=rng, wobble=0.05, rings=3)
+        V, F, UV = _frustum(r_trunk * 1.2, r_trunk * 0.7, trunk_h, 8, -0.1, rng=rng, wobble=0.05, rings=2)
         P.add(V, F, UV, bark)
         leaves = {"oak": "leaves", "birch": "leaves", "maple": "autumn_leaves"}[kind]
         if kind == "oak" and rng.random() < 0.4:
@@ -343,7 +345,7 @@ def _tree(seed: int, params: dict) -> MeshAsset:
             cz = trunk_h + rng.uniform(0.2, 0.9) * (height - trunk_h) * 0.6
             rr = crown_r * rng.uniform(0.55, 0.8)
             rz = rr * (1.4 if kind == "birch" else rng.uniform(0.7, 0.95))
-            V, F, UV = _blob((rr, rr, rz), 14, rng, 0.25, (off * math.cos(a), off * math.sin(a), cz))
+            V, F, UV = _blob((rr, rr, rz), 11, rng, 0.25, (off * math.cos(a), off * math.sin(a), cz))
             P.add(V, F, UV, leaves)
             # a branch from the trunk top towards the blob
             if off > 0.2 * crown_r:
@@ -353,7 +355,7 @@ def _tree(seed: int, params: dict) -> MeshAsset:
                 V = _rotate(_rotate(V, "y", tilt), "z", a) + np.array([0, 0, trunk_h * 0.85])
                 P.add(V, F, UV, bark)
     # roots flare: a low wide frustum
-    V, F, UV = _frustum(r_trunk * 1.9, r_trunk * 1.1, 0.35, 10, -0.05, caps=False, rng=rng, wobble=0.1)
+    V, F, UV = _frustum(r_trunk * 1.9, r_trunk * 1.1, 0.35, 8, -0.05, caps=False, rng=rng, wobble=0.1)
     P.add(V, F, UV, bark)
     coll = [CollisionPiece("cylinder", pos=(0, 0, 1.5), radius=r_trunk * 1.25, height=3.0)]
     return P.build("tree", coll)
@@ -391,8 +393,9 @@ def _log(seed: int, params: dict) -> MeshAsset:
         P.add(cV, cF if sgn > 0 else cF[:, ::-1], cUV, "wood")
     # a broken branch stub
     if rng.random() < 0.7:
-        V, F, UV = _frustum(r * 0.3, r * 0.15, r * 2.5, 6, 0)
-        V = _rotate(V, "x", rng.uniform(-0.9, 0.9)) + np.array([rng.uniform(-L / 3, L / 3), 0, r * 1.4])
+        V, F, UV = _frustum(r * 0.3, r * 0.15, r * 2.2, 6, 0)
+        tilt = rng.uniform(1.05, 1.35) * (1 if rng.random() < 0.5 else -1)     # mostly sideways
+        V = _rotate(V, "x", tilt) + np.array([rng.uniform(-L / 3, L / 3), 0, r * 0.95])
         P.add(V, F, UV, "log_bark")
     pts = np.array([[x, y, z] for x in (-L / 2, L / 2) for y in (-r, r) for z in (0, 2 * r * 0.95)])
     return P.build("log", [CollisionPiece("hull", vertices=pts)])
@@ -410,7 +413,7 @@ def _bush(seed: int, params: dict) -> MeshAsset:
         rr = r * rng.uniform(0.5, 0.75)
         rz = h * rng.uniform(0.45, 0.6)
         c = (off * math.cos(a), off * math.sin(a), rz * 0.8)
-        V, F, UV = _blob((rr, rr, rz), 12, rng, 0.3, c, flatten_bottom=0.0)
+        V, F, UV = _blob((rr, rr, rz), 10, rng, 0.3, c, flatten_bottom=0.0)
         P.add(V, F, UV, "bush_leaves" if k % 2 == 0 else "dark_leaves")
         pts.append(V)
     pts = np.vstack(pts)

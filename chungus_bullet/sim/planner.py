@@ -221,7 +221,7 @@ def path_length(path: np.ndarray) -> float:
 @dataclass
 class LineHit:
     blocked: bool              # the straight line meets a solid object or impassable ground
-    solid_objects: list[int]   # object indices touched by the robot's swept strip, in order
+    solid_objects: list[int]   # indices of the objects the robot's swept strip touches (sorted)
     bad_ground: bool           # crosses terrain with traversability < blocked_below
     soft_ground: bool          # crosses mud/spill (slow ground, traversability < 0.5)
     tall_grass: bool
@@ -233,23 +233,15 @@ def straight_line_hit(grid: PlanGrid, points, half_width: float = ROBOT_HALF_WID
     pts = np.asarray(points, float)
     h, w = grid.shape
     strip = np.zeros((h, w), np.uint8)
-    cells = []
+    thick = max(1, int(round(2 * half_width / grid.resolution)))
     for a, b in zip(pts[:-1], pts[1:]):
-        ca = grid.to_cell(a)[::-1].astype(float)
-        cb = grid.to_cell(b)[::-1].astype(float)
-        thick = max(1, int(round(2 * half_width / grid.resolution)))
+        ca = grid.to_cell(a)[::-1]
+        cb = grid.to_cell(b)[::-1]
         cv2.line(strip, (int(ca[0]), int(ca[1])), (int(cb[0]), int(cb[1])), 1, thick)
-        n = int(np.linalg.norm(b - a) / (grid.resolution * 0.5)) + 2
-        cells.append(grid.to_cell(a + (b - a) * np.linspace(0, 1, n)[:, None]))
     m = strip.astype(bool)
-    order = np.vstack(cells)
     seen: list[int] = []
     if grid.owner is not None:
-        for r, c in order:
-            # the owner of any strip cell on the perpendicular through this centre-line cell
-            pass
-        hit_ids = grid.owner[m & grid.solid]
-        seen = sorted(set(int(v) for v in hit_ids if v >= 0))
+        seen = sorted(set(int(v) for v in grid.owner[m & grid.solid] if v >= 0))
     bad = bool((grid.traversability[m] < grid.blocked_below).any())
     soft = bool(((grid.traversability[m] < 0.5) & (grid.traversability[m] >= grid.blocked_below)).any())
     tg = False

@@ -7,6 +7,12 @@
 Once the EGL plugin is loaded in a client, getCameraImage ignores its `renderer=` flag, so the
 two renderers need separate pybullet clients (one `Renderer` per client).
 
+One EGL client per process: the plugin keeps one renderer for the whole process, so a second
+client loading it corrupts the first one's images (measured: a third of the first client's
+segmentation changed, the other robot appeared in it) and unloading it in one client kills the
+other's context. So while one Renderer holds EGL, `auto` in another client falls back to
+TinyRenderer (logged once) and `egl` is a UserError; `close()` releases it.
+
 Lighting (spec.lighting, schema in sim/worldspec.py):
 - day: pybullet's own light (direction, ambient/diffuse/specular coefficients), sky pixels
   painted with a gradient from `sky_color`;
@@ -18,8 +24,11 @@ Lighting (spec.lighting, schema in sim/worldspec.py):
 """
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import logging
+import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,10 +39,35 @@ from ..errors import UserError
 log = logging.getLogger(__name__)
 RENDERERS = ("auto", "egl", "tiny")
 _fallback_logged = False
+_busy_logged = False
+_egl_owner: tuple[int, int] | None = None     # (pid, client) holding the EGL plugin
 
 DEFAULT_SKY = (0.62, 0.75, 0.90)
 STREET_LIGHT_COLOR = np.array([1.0, 0.82, 0.55])   # sodium-ish warm white
 FLASHLIGHT_COLOR = np.array([1.0, 0.97, 0.90])
+FLASHLIGHT_GAIN = 3.0     # light at the cone's centre, close by, for intensity 1
+STREET_POOL_GAIN = 1.5    # light under a street light (intensity 1), fading to 0 at its radius
+STREET_GLOW_GAIN = 0.3    # inverse-square-like glow beyond the pool
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence C-level stdout (the EGL plugin prints its GL strings on load, first frame and
+    unload) so commands and the terminal UI keep a clean output."""
+    try:
+        sys.stdout.flush()
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):   # no real file descriptor (captured stream)
+        yield
+        return
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
 
 
 def _load_egl_plugin(client: int) -> int:
@@ -41,7 +75,8 @@ def _load_egl_plugin(client: int) -> int:
     spec = importlib.util.find_spec("eglRenderer")
     if spec is None or not spec.origin:
         raise RuntimeError("the eglRenderer module is not installed with pybullet")
-    plugin = p.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=client)
+    with _quiet_stdout():
+        plugin = p.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=client)
     if plugin < 0:
         raise RuntimeError("pybullet could not load the EGL plugin")
     return plugin
@@ -58,10 +93,21 @@ class Renderer:
         self.requested = mode
         self.plugin = -1
         self.active = "tiny"
+        self._rendered = 0
         if mode in ("auto", "egl"):
+            global _busy_logged, _egl_owner
+            if _egl_owner is not None and _egl_owner[0] == os.getpid():
+                if mode == "egl":
+                    raise UserError("the EGL renderer is already used by another simulator in this process "
+                                    "(one per process); close it or use --renderer tiny")
+                if not _busy_logged:
+                    log.warning("EGL renderer already in use in this process; this simulator uses TinyRenderer")
+                    _busy_logged = True
+                return
             try:
                 self.plugin = _load_egl_plugin(client)
                 self.active = "egl"
+                _egl_owner = (os.getpid(), client)
             except Exception as exc:  # noqa: BLE001 - any failure of the plugin means fallback
                 if mode == "egl":
                     raise UserError(f"the EGL renderer is not available ({exc}); use --renderer tiny") from None
@@ -91,19 +137,29 @@ class Renderer:
                     "lightSpecularCoeff", "shadow"):
             if key in light:
                 kwargs[key] = light[key]
-        _, _, rgba, zbuf, seg = p.getCameraImage(**kwargs)
+        if self.active == "egl" and self._rendered < 3:   # the plugin prints on its first frames
+            with _quiet_stdout():
+                _, _, rgba, zbuf, seg = p.getCameraImage(**kwargs)
+            self._rendered += 1
+        else:
+            _, _, rgba, zbuf, seg = p.getCameraImage(**kwargs)
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
         zbuf = np.asarray(zbuf, dtype=np.float32).reshape(height, width)
         seg = np.asarray(seg, dtype=np.int32).reshape(height, width)
         return np.ascontiguousarray(rgba[..., :3]), zbuf, seg
 
     def close(self) -> None:
+        """Unload the EGL plugin (call before disconnecting the client)."""
+        global _egl_owner
         if self.plugin >= 0:
             try:
-                p.unloadPlugin(self.plugin, physicsClientId=self.client)
+                with _quiet_stdout():
+                    p.unloadPlugin(self.plugin, physicsClientId=self.client)
             except Exception:  # noqa: BLE001 - client already gone
                 pass
             self.plugin = -1
+            if _egl_owner == (os.getpid(), self.client):
+                _egl_owner = None
 
 
 # ----------------------------------------------------------------------------- lighting
@@ -173,62 +229,96 @@ def paint_sky(rgb: np.ndarray, sky: np.ndarray, ray_dirs_world: np.ndarray, sky_
     rgb[sky] = np.clip(np.rint(col), 0, 255).astype(np.uint8)
 
 
+def add_sensor_noise(img: np.ndarray, lighting: Lighting, rng: np.random.Generator | None) -> np.ndarray:
+    """Shot noise (variance `shot` * signal) + read noise (variance `read_std`^2) on a [0, 1]
+    float image: one Gaussian draw per value with the summed variance."""
+    if rng is None or (lighting.shot <= 0 and lighting.read_std <= 0):
+        return img
+    img = img.astype(np.float32, copy=False)
+    std = np.sqrt(np.maximum(img, 0.0) * np.float32(lighting.shot) + np.float32(lighting.read_std) ** 2)
+    return img + std * rng.standard_normal(img.shape, dtype=np.float32)
+
+
+def noisy_day_image(rgb: np.ndarray, lighting: Lighting, rng: np.random.Generator | None) -> np.ndarray:
+    """The spec's sensor noise on a day image (uint8 in, uint8 out); unchanged without noise."""
+    if rng is None or (lighting.shot <= 0 and lighting.read_std <= 0):
+        return rgb
+    img = add_sensor_noise(rgb.astype(np.float32) * np.float32(1 / 255.0), lighting, rng)
+    return np.clip(img * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
 def normals_from_points(P: np.ndarray) -> np.ndarray:
     """Unit surface normals (H, W, 3) of a point image by central differences (edge-replicated)."""
     Pp = np.pad(P, ((1, 1), (1, 1), (0, 0)), mode="edge")
     dx = Pp[1:-1, 2:] - Pp[1:-1, :-2]
     dy = Pp[2:, 1:-1] - Pp[:-2, 1:-1]
     n = np.cross(dx, dy)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    norm = np.sqrt(np.einsum("...i,...i->...", n, n))[..., None]
     return n / np.maximum(norm, 1e-9)
 
 
-def night_pass(albedo_rgb: np.ndarray, depth: np.ndarray, sky: np.ndarray, points_world: np.ndarray,
-               cam_pos: np.ndarray, cam_axis: np.ndarray, lighting: Lighting,
-               rng: np.random.Generator | None) -> np.ndarray:
-    """Relight a flat-lit image for the night (see module docstring) -> uint8 RGB."""
-    albedo = albedo_rgb.astype(np.float32) / 255.0
+def night_light(points_world: np.ndarray, cam_pos: np.ndarray, cam_axis: np.ndarray,
+                lighting: Lighting) -> np.ndarray:
+    """Light reaching each point (H, W, 3) float32 at night: ambient + flashlight + street lights,
+    each with distance falloff and Lambert shading on a normal estimated from the points."""
     P = points_world.astype(np.float32)
     n = normals_from_points(P).astype(np.float32)
-    to_cam = cam_pos.astype(np.float32) - P
-    dist_cam = np.linalg.norm(to_cam, axis=-1)
-    view_dir = to_cam / np.maximum(dist_cam[..., None], 1e-6)
-    # orient normals towards the camera (the cross product's sign depends on the pixel layout)
-    flip = np.sum(n * view_dir, axis=-1) < 0
-    n[flip] *= -1
-    light = np.full(albedo.shape, max(lighting.ambient, 0.0), np.float32)
-
+    nx, ny, nz = n[..., 0], n[..., 1], n[..., 2]
+    X, Y, Z = P[..., 0], P[..., 1], P[..., 2]
+    cx, cy, cz = (np.float32(v) for v in cam_pos)
+    vx, vy, vz = cx - X, cy - Y, cz - Z                       # towards the camera
+    dist_cam = np.sqrt(vx * vx + vy * vy + vz * vz)
+    inv = 1.0 / np.maximum(dist_cam, 1e-6)
+    vx, vy, vz = vx * inv, vy * inv, vz * inv
+    facing = nx * vx + ny * vy + nz * vz
+    sign = np.where(facing < 0, -1.0, 1.0).astype(np.float32)  # orient normals towards the camera
+    nx, ny, nz = nx * sign, ny * sign, nz * sign
+    # softened Lambert (sqrt of the cosine): the ground seen at a grazing angle from 0.3 m up
+    # stays readable, as with a real wide-beam robot light
+    facing = np.sqrt(np.abs(facing))
+    light = np.full(P.shape, max(lighting.ambient, 0.0), np.float32)
     fl = lighting.flashlight
     if fl:
         rng_m = float(fl.get("range", 8.0))
         half = float(fl.get("half_angle", 0.45))
         inten = float(fl.get("intensity", 1.0))
-        cos_a = np.sum(-view_dir * cam_axis.astype(np.float32), axis=-1)
-        cos_h = np.cos(half)
+        ax, ay, az = (np.float32(v) for v in cam_axis)
+        cos_a = -(vx * ax + vy * ay + vz * az)
+        cos_h = np.float32(np.cos(half))
         cone = np.clip((cos_a - cos_h) / max(1.0 - cos_h, 1e-6), 0.0, 1.0) ** 0.6
-        window = np.clip(1.0 - (dist_cam / rng_m) ** 4, 0.0, 1.0) ** 2
-        fall = 1.0 / (1.0 + (dist_cam / (0.35 * rng_m)) ** 2)
-        lam = np.clip(np.sum(n * view_dir, axis=-1), 0.0, 1.0)
-        light += (inten * 1.6 * cone * window * fall * lam)[..., None] * FLASHLIGHT_COLOR
-
-    for s in lighting.street_lights:
-        pos = np.asarray(s["position"], np.float32)
-        radius = float(s.get("radius", 6.0))
-        inten = float(s.get("intensity", 1.0))
-        to_l = pos - P
-        d = np.linalg.norm(to_l, axis=-1)
-        d_h = np.linalg.norm(to_l[..., :2], axis=-1)
-        lam = np.clip(np.sum(n * to_l, axis=-1) / np.maximum(d, 1e-6), 0.0, 1.0)
-        pool = np.clip(1.0 - (d_h / radius) ** 2, 0.0, 1.0) ** 2
+        r = dist_cam / np.float32(rng_m)
+        window = np.clip(1.0 - r ** 4, 0.0, 1.0) ** 2
+        fall = 1.0 / (1.0 + (r / np.float32(0.35)) ** 2)
+        s = np.float32(inten * FLASHLIGHT_GAIN) * cone * window * fall * facing
+        light += s[..., None] * FLASHLIGHT_COLOR.astype(np.float32)
+    for st in lighting.street_lights:
+        lx, ly, lz = (np.float32(v) for v in st["position"])
+        radius = np.float32(st.get("radius", 6.0))
+        inten = np.float32(st.get("intensity", 1.0))
+        tx, ty, tz = lx - X, ly - Y, lz - Z
+        dh2 = tx * tx + ty * ty
+        d = np.sqrt(dh2 + tz * tz)
+        lam = np.clip((nx * tx + ny * ty + nz * tz) / np.maximum(d, 1e-6), 0.0, 1.0)
+        pool = np.clip(1.0 - dh2 / (radius * radius), 0.0, 1.0) ** 2
         glow = 1.0 / (1.0 + (d / radius) ** 2)
-        light += (inten * (0.9 * pool + 0.25 * glow) * lam)[..., None] * STREET_LIGHT_COLOR
+        s = inten * (np.float32(STREET_POOL_GAIN) * pool + np.float32(STREET_GLOW_GAIN) * glow) * lam
+        light += s[..., None] * STREET_LIGHT_COLOR.astype(np.float32)
+    return light
 
-    img = albedo * light
+
+def night_pass(albedo_rgb: np.ndarray, depth: np.ndarray, sky: np.ndarray, points_world: np.ndarray,
+               cam_pos: np.ndarray, cam_axis: np.ndarray, lighting: Lighting,
+               rng: np.random.Generator | None) -> np.ndarray:
+    """Relight a flat-lit image for the night (see module docstring) -> uint8 RGB.
+
+    The light field is smooth, so it is computed on every second pixel and resized back
+    (4x less work; illumination edges at depth discontinuities blur by a pixel)."""
+    import cv2
+
+    H, W = depth.shape
+    light_half = night_light(points_world[::2, ::2], cam_pos, cam_axis, lighting)
+    light = cv2.resize(light_half, (W, H), interpolation=cv2.INTER_LINEAR)
+    img = albedo_rgb.astype(np.float32) * np.float32(1 / 255.0) * light
     img[sky] = np.asarray(lighting.sky_color, np.float32) * max(lighting.ambient, 0.0) * 0.5
-    if rng is not None and (lighting.shot > 0 or lighting.read_std > 0):
-        shot_std = np.sqrt(np.maximum(img, 0.0) * lighting.shot)
-        noise = rng.standard_normal(img.shape, dtype=np.float32)
-        img = img + shot_std * noise
-        if lighting.read_std > 0:
-            img = img + lighting.read_std * rng.standard_normal(img.shape, dtype=np.float32)
-    return np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
+    img = add_sensor_noise(img, lighting, rng)
+    return np.clip(img * 255.0 + 0.5, 0, 255).astype(np.uint8)

@@ -61,7 +61,7 @@ class Camera:
             fov=self.vfov_deg, aspect=W / H, nearVal=config.near, farVal=config.far)
         # unit-z rays through every pixel centre, camera frame: (H, W, 3) with z = 1
         u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
-        self.rays = np.stack([(u - self.K[0, 2]) / f, (v - self.K[1, 2]) / f, np.ones_like(u)], -1)
+        self.rays = np.stack([(u - self.K[0, 2]) / f, (v - self.K[1, 2]) / f, np.ones_like(u)], -1).astype(np.float32)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -90,7 +90,8 @@ class Camera:
     def points_world(self, depth: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
         """(H, W, 3) world points of every pixel (sky pixels land on the far plane)."""
         pc = self.points_camera(depth)
-        return pc @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+        R = T_world_cam[:3, :3].T.astype(np.float32)
+        return pc @ R + T_world_cam[:3, 3].astype(np.float32)
 
 
 def pixels_to_world(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, x, y) -> np.ndarray:

@@ -23,7 +23,7 @@ import pybullet as p
 from ..errors import UserError
 from ..seeding import SeedTree
 from .classes import CLASSES, CLASSES_BY_ID, MAX_CLASS_ID, ROBOT_ID, SKY_ID, traction_lut, traversability_lut
-from .render import Lighting, Renderer, night_pass, paint_sky
+from .render import Lighting, Renderer, night_pass, noisy_day_image, paint_sky
 from .robot import Jackal, Odometry, RobotConfig
 from .sensors import Camera, CameraConfig, Lidar2D, LidarConfig, LidarScan, pixels_to_world
 from .world import build_world
@@ -214,19 +214,26 @@ class Simulator:
         return self._render(T_world_cam)
 
     def camera_at(self, pose) -> CameraFrame:
-        """The camera frame with the robot teleported to `pose` (x, y, yaw); the physics state
-        (pose, velocities, contacts) is restored afterwards, so a drive is unaffected."""
+        """The camera frame with the robot teleported to `pose` (x, y, yaw). The robot's pose,
+        velocity and wheel states are put back before anything steps: a drive continues as if
+        nothing happened up to round-off (~1e-11 m over 2 s, tests/sim/test_simulator.py), and
+        the same calls give the same trajectory bit for bit. (saveState/restoreState would be
+        exact but costs ~12 ms per frame on the lot world.)"""
         x, y, yaw = self._check_pose(pose)
-        saved = p.saveState(physicsClientId=self.client)
+        c, uid = self.client, self.robot.uid
+        pos, orn = p.getBasePositionAndOrientation(uid, physicsClientId=c)
+        lin, ang = p.getBaseVelocity(uid, physicsClientId=c)
+        joints = [p.getJointState(uid, j, physicsClientId=c)[:2] for j in self.robot.wheels]
         try:
-            p.resetBasePositionAndOrientation(
-                self.robot.uid, [x, y, self.robot.config.wheel_radius + 0.001],
-                p.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=self.client)
+            p.resetBasePositionAndOrientation(uid, [x, y, self.robot.config.wheel_radius + 0.001],
+                                              p.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=c)
             T_world_cam = Camera.T_world_cam_from_link(self.robot.link_pose("camera_link"))
             frame = self._render(T_world_cam)
         finally:
-            p.restoreState(saved, physicsClientId=self.client)
-            p.removeState(saved, physicsClientId=self.client)
+            p.resetBasePositionAndOrientation(uid, pos, orn, physicsClientId=c)
+            p.resetBaseVelocity(uid, lin, ang, physicsClientId=c)
+            for j, (q, qd) in zip(self.robot.wheels, joints):
+                p.resetJointState(uid, j, q, qd, physicsClientId=c)
         return frame
 
     def _render(self, T_world_cam: np.ndarray) -> CameraFrame:
@@ -252,6 +259,7 @@ class Simulator:
             rgb = night_pass(rgb, depth, sky, P, cam_pos, cam_axis, self.lighting, self._noise_rng)
         else:
             paint_sky(rgb, sky, P - T_world_cam[:3, 3], self.lighting.sky_color)
+            rgb = noisy_day_image(rgb, self.lighting, self._noise_rng)
         return CameraFrame(rgb=rgb, depth=depth, segmentation=seg, class_ids=cls.astype(np.uint8),
                            traversability=trav.astype(np.float32), sky=sky, K=cam.K.copy(),
                            T_world_cam=T_world_cam, t=self.t)

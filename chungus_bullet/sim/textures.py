@@ -12,6 +12,7 @@ coordinates modulo the period without visible seams.
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable
 
@@ -91,7 +92,49 @@ def _stones(img: np.ndarray, rng: np.random.Generator, count: int, rmin: float, 
 def _strokes(img: np.ndarray, rng: np.random.Generator, count: int, length: tuple[float, float],
              palette: np.ndarray, thickness: int = 1, angle_center: float | None = None,
              angle_spread: float = math.pi) -> None:
-    """Short line strokes (grass blades, straw) with wrap-around, in place."""
+    """Short line strokes (grass blades, straw, twigs), tileable, in place.
+
+    Vectorised: random coloured impulses are smeared along a line kernel per orientation bin
+    (cv2.filter2D on a wrap-padded canvas), then composited over the image by coverage."""
+    h, w = img.shape[:2]
+    if count < 400:
+        _strokes_direct(img, rng, count, length, palette, thickness, angle_center, angle_spread)
+        return
+    n_bins = 8 if angle_center is None else 4
+    lmax = int(math.ceil(length[1])) + 1
+    pad = lmax + 2
+    acc_col = np.zeros((h + 2 * pad, w + 2 * pad, 3), np.float32)
+    acc_cov = np.zeros((h + 2 * pad, w + 2 * pad), np.float32)
+    per_bin = max(1, count // n_bins)
+    for b in range(n_bins):
+        if angle_center is None:
+            ang = math.pi * (b + rng.random()) / n_bins
+        else:
+            ang = angle_center + angle_spread * (2 * (b + rng.random()) / n_bins - 1)
+        for ln in (length[0] + (length[1] - length[0]) * f for f in (0.3, 0.8)):
+            k = 2 * pad + 1
+            ker = np.zeros((k, k), np.float32)
+            dx, dy = math.cos(ang) * ln, math.sin(ang) * ln
+            cv2.line(ker, (pad * 4, pad * 4), (int((pad + dx) * 4), int((pad + dy) * 4)), 1.0, thickness,
+                     cv2.LINE_AA, 2)
+            m = per_bin // 2
+            ys, xs = rng.integers(0, h, m), rng.integers(0, w, m)
+            shade = rng.uniform(0.75, 1.2, m)[:, None]
+            c = palette[rng.integers(len(palette), size=m)] * shade
+            src = np.zeros((h, w, 4), np.float32)       # colour (3) + coverage (1), one filter pass
+            src[ys, xs, :3] = c
+            src[ys, xs, 3] = 1.0
+            src = np.pad(src, ((pad, pad), (pad, pad), (0, 0)), mode="wrap")
+            out = cv2.filter2D(src, -1, ker, borderType=cv2.BORDER_CONSTANT)
+            acc_cov += out[..., 3]
+            acc_col += out[..., :3]
+    cov = acc_cov[pad:pad + h, pad:pad + w]
+    colr = acc_col[pad:pad + h, pad:pad + w] / np.maximum(cov, 1e-6)[..., None]
+    a = np.clip(cov, 0, 1)[..., None]
+    img[...] = img * (1 - a) + colr * a
+
+
+def _strokes_direct(img, rng, count, length, palette, thickness=1, angle_center=None, angle_spread=math.pi):
     h, w = img.shape[:2]
     for _ in range(count):
         x, y = rng.uniform(0, w), rng.uniform(0, h)
@@ -148,7 +191,7 @@ def _concrete(s, rng):
     pal = np.array([[150, 148, 142], [175, 172, 165], [135, 133, 128]], float)
     _stones(img, rng, int(s * s / 400), 0.3, 0.9, pal, 0.1)
     # slab joints every half period (tileable), slightly darker
-    for k in (0, s // 2):
+    for k in (s // 4, 3 * s // 4):
         img[k:k + 1, :] *= 0.72
         img[:, k:k + 1] *= 0.72
     stain = np.clip(_band((s, s), rng, 30), 1.2, 3) - 1.2
@@ -439,12 +482,20 @@ MATERIALS = tuple(GROUND) + tuple(OBJECT)
 
 
 def material(name: str, size: int = 256, seed: int = 0) -> np.ndarray:
-    """A named material as an RGB uint8 (size, size, 3) image (ground materials are tileable)."""
-    fn = GROUND.get(name) or OBJECT.get(name)
-    if fn is None:
+    """A named material as an RGB uint8 (size, size, 3) image (ground materials are tileable).
+    Deterministic in (name, size, seed); results are memoised per process (a copy is returned)."""
+    if name not in GROUND and name not in OBJECT:
         raise KeyError(f"unknown material {name!r} (known: {', '.join(MATERIALS)})")
-    rng = np.random.default_rng([int(seed), _stable_hash(name)])
-    return _to_u8(fn(int(size), rng))
+    return _material_cached(name, int(size), int(seed)).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _material_cached(name: str, size: int, seed: int) -> np.ndarray:
+    fn = GROUND.get(name) or OBJECT.get(name)
+    rng = np.random.default_rng([seed, _stable_hash(name)])
+    img = _to_u8(fn(size, rng))
+    img.setflags(write=False)
+    return img
 
 
 def _stable_hash(name: str) -> int:

@@ -30,7 +30,7 @@ from . import textures as T
 from .classes import CLASSES
 from .worldspec import TerrainMap, WorldSpec
 
-BUILD_VERSION = "world-v1"      # bump when the generated assets change
+BUILD_VERSION = "world-v2"      # bump when the generated assets change
 TILE_SIZE = 10.0                # [m] target ground tile edge
 TILE_TEXELS = 512               # texels per ground tile edge
 GROUND_THICKNESS = 0.5          # [m] ground collision box below z = 0
@@ -78,7 +78,11 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def _write_png(path: Path, rgb: np.ndarray) -> None:
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    """PNG, or JPEG (quality 92: fast to encode, both renderers load it) for a .jpg path."""
+    if path.suffix == ".jpg":
+        ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 92])
+    else:
+        ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 1])
     if not ok:
         raise OSError(f"cannot encode {path}")
     _atomic_write_bytes(path, buf.tobytes())
@@ -154,6 +158,17 @@ def _bilinear(field: np.ndarray, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
 
+def _field_tile(field: np.ndarray, x0: float, y1: float, tw: float, th: float, period: float, n: int) -> np.ndarray:
+    """A periodic noise field (one cell = `period` metres) sampled over a tile at n x n texels
+    (row 0 = the tile's +y edge): bilinear on a coarse grid, then resized."""
+    m = 65
+    xs = (x0 + np.linspace(0, tw, m)) / period
+    ys = (y1 - np.linspace(0, th, m)) / period
+    X, Y = np.meshgrid(xs, ys)
+    coarse = _bilinear(field, X, Y)
+    return cv2.resize(coarse, (n, n), interpolation=cv2.INTER_LINEAR)
+
+
 def paint_ground(spec: WorldSpec, terrain: TerrainMap, ix: int, iy: int,
                  palette: dict[int, np.ndarray], fields: dict[str, np.ndarray]) -> np.ndarray:
     """RGB texture (TILE_TEXELS^2) of ground tile (ix, iy): row 0 is the tile's +y edge."""
@@ -167,47 +182,53 @@ def paint_ground(spec: WorldSpec, terrain: TerrainMap, ix: int, iy: int,
     ys = y0 + th - np.arange(n) * (th / (n - 1))
     X, Y = np.meshgrid(xs, ys)
     # texture-only border wobble
-    wx = _bilinear(fields["warp_x"], X / 0.25, Y / 0.25) * WARP_AMPLITUDE
-    wy = _bilinear(fields["warp_y"], X / 0.25, Y / 0.25) * WARP_AMPLITUDE
+    wx = _field_tile(fields["warp_x"], x0, y0 + th, tw, th, 0.25, n) * WARP_AMPLITUDE
+    wy = _field_tile(fields["warp_y"], x0, y0 + th, tw, th, 0.25, n) * WARP_AMPLITUDE
     cls = terrain.class_at(X + wx, Y + wy)
     # material texel indices (world-anchored so tiles join seamlessly)
-    ti = np.floor(-Y / T.GROUND_TEXEL).astype(np.int64)
-    tj = np.floor(X / T.GROUND_TEXEL).astype(np.int64)
+    ti = np.floor(-ys / T.GROUND_TEXEL).astype(np.int64)
+    tj = np.floor(xs / T.GROUND_TEXEL).astype(np.int64)
     out = np.empty((n, n, 3), np.float32)
-    for cid in np.unique(cls):
-        m = cls == cid
+    ids = np.unique(cls)
+    for cid in ids:
         tex = palette[int(cid)]
         s = tex.shape[0]
-        out[m] = tex[ti[m] % s, tj[m] % s]
+        full = tex[(ti % s)[:, None], (tj % s)[None, :]]
+        if len(ids) == 1:
+            out[:] = full
+        else:
+            m = cls == cid
+            out[m] = full[m]
     # large-scale brightness and hue variation (breaks the material's period)
-    lf = _bilinear(fields["tint"], X / 2.0, Y / 2.0)
+    lf = _field_tile(fields["tint"], x0, y0 + th, tw, th, 2.0, n)
+    hue = _field_tile(fields["hue"], x0, y0 + th, tw, th, 3.0, n)
     out *= (1.0 + 0.10 * lf)[..., None]
-    hue = _bilinear(fields["hue"], X / 3.0, Y / 3.0)
     out[..., 0] *= 1.0 + 0.03 * hue
     out[..., 2] *= 1.0 - 0.03 * hue
-    # painted markings (texture only)
-    marks = spec.terrain.get("markings", [])
-    if marks:
-        wear = 0.75 + 0.25 * np.clip(_bilinear(fields["wear"], X / 0.08, Y / 0.08), -1, 1)
-        for mk in marks:
-            pts = np.asarray(mk.get("points", []), float)
-            if len(pts) < 2:
-                continue
-            col = np.asarray(mk.get("color", (0.9, 0.9, 0.85)), float)
-            col = col * 255.0 if col.max() <= 1.0 else col
-            width = float(mk.get("width", 0.1))
-            px = np.stack([(pts[:, 0] - x0) / tw * (n - 1), (y0 + th - pts[:, 1]) / th * (n - 1)], -1)
-            lo, hi = px.min(0), px.max(0)
-            pad = width / tw * n + 2
-            if hi[0] < -pad or lo[0] > n + pad or hi[1] < -pad or lo[1] > n + pad:
-                continue
+    # painted markings (texture only), grouped by colour and width: one mask per group
+    groups: dict[tuple, list[np.ndarray]] = {}
+    for mk in spec.terrain.get("markings", []):
+        pts = np.asarray(mk.get("points", []), float)
+        if len(pts) < 2:
+            continue
+        width = float(mk.get("width", 0.1))
+        px = np.stack([(pts[:, 0] - x0) / tw * (n - 1), (y0 + th - pts[:, 1]) / th * (n - 1)], -1)
+        lo, hi = px.min(0), px.max(0)
+        pad = width / tw * n + 2
+        if hi[0] < -pad or lo[0] > n + pad or hi[1] < -pad or lo[1] > n + pad:
+            continue
+        col = np.asarray(mk.get("color", (0.9, 0.9, 0.85)), float)
+        col = col * 255.0 if col.max() <= 1.0 else col
+        key = (tuple(np.round(col, 3)), max(1, int(round(width / tw * n))), bool(mk.get("closed", False)))
+        groups.setdefault(key, []).append((px * 16).round().astype(np.int32).reshape(-1, 1, 2))
+    if groups:
+        wear = 0.75 + 0.25 * np.clip(_field_tile(fields["wear"], x0, y0 + th, tw, th, 0.08, n), -1, 1)
+        for (col, thick, closed), polys in groups.items():
             mask = np.zeros((n, n), np.uint8)
-            thick = max(1, int(round(width / tw * n)))
-            cv2.polylines(mask, [(px * 16).round().astype(np.int32).reshape(-1, 1, 2)],
-                          bool(mk.get("closed", False)), 255, thick, cv2.LINE_AA, 4)
+            cv2.polylines(mask, polys, closed, 255, thick, cv2.LINE_AA, 4)
             a = (mask.astype(np.float32) / 255.0) * wear
-            out = out * (1 - a[..., None]) + a[..., None] * col[None, None, :].astype(np.float32) * \
-                (0.9 + 0.1 * lf[..., None])
+            c = np.asarray(col, np.float32)[None, None, :] * (0.9 + 0.1 * lf[..., None])
+            out += a[..., None] * (c - out)
     return np.clip(out, 0, 255).astype(np.uint8)
 
 
@@ -226,7 +247,7 @@ def ground_files(spec: WorldSpec, terrain: TerrainMap, cache_dir: Path) -> list[
     rngs = SeedTree(spec.seed)
     palette = {}
     for name in {terrain_name for terrain_name in _terrain_names(spec)}:
-        palette[CLASSES[name].id] = T.material(name, 256, rngs.int_seed(f"ground/{name}") % (1 << 30))
+        palette[CLASSES[name].id] = T.material(name, 256, ground_material_seed(spec, name))
     fields = {}
     for nm, shape in (("warp_x", 64), ("warp_y", 64), ("tint", 64), ("hue", 64), ("wear", 128)):
         fields[nm] = T.periodic_noise((shape, shape), rngs.generator(f"ground/field/{nm}"), beta=2.5
@@ -234,7 +255,7 @@ def ground_files(spec: WorldSpec, terrain: TerrainMap, cache_dir: Path) -> list[
     xmin, ymin = spec.bounds[0], spec.bounds[1]
     for obj, (ix, iy) in out:
         img = paint_ground(spec, terrain, ix, iy, palette, fields)
-        png = obj.with_suffix(".png")
+        png = obj.with_suffix(".jpg")
         _write_png(png, img)
         x0, y0 = xmin + ix * tw, ymin + iy * th
         V = np.array([[x0, y0, 0.0], [x0 + tw, y0, 0.0], [x0 + tw, y0 + th, 0.0], [x0, y0 + th, 0.0]])
@@ -243,6 +264,12 @@ def ground_files(spec: WorldSpec, terrain: TerrainMap, cache_dir: Path) -> list[
         write_obj(obj, V, np.array([[0, 1, 2], [0, 2, 3]]), UV, png.name)
     _atomic_write_bytes(done, b"ok\n")
     return out
+
+
+def ground_material_seed(spec: WorldSpec, name: str) -> int:
+    from ..seeding import SeedTree
+
+    return SeedTree(spec.seed).int_seed(f"ground/{name}") % (1 << 30)
 
 
 def _terrain_names(spec: WorldSpec) -> list[str]:
@@ -334,15 +361,16 @@ def _skirt(p, cid: int, spec: WorldSpec, handle: WorldHandle, cache: Path) -> No
     base = spec.terrain["base"]
     folder = cache / BUILD_VERSION / "skirt"
     folder.mkdir(parents=True, exist_ok=True)
-    png = folder / f"{base}.png"
+    seed = ground_material_seed(spec, base)
+    png = folder / f"{base}_{seed}.png"
     if not png.exists():
-        _write_png(png, T.material(base, 256, 1))
+        _write_png(png, T.material(base, 256, seed))
     xmin, ymin, xmax, ymax = spec.bounds
     m = 60.0
     rects = [(xmin - m, ymin - m, xmax + m, ymin), (xmin - m, ymax, xmax + m, ymax + m),
              (xmin - m, ymin, xmin, ymax), (xmax, ymin, xmax + m, ymax)]
     for k, (a, b, c, d) in enumerate(rects):
-        obj = folder / f"skirt_{_hash([spec.bounds, base])}_{k}.obj"
+        obj = folder / f"skirt_{_hash([spec.bounds, base, seed])}_{k}.obj"
         if not obj.exists():
             V = np.array([[a, b, -0.002], [c, b, -0.002], [c, d, -0.002], [a, d, -0.002]])
             rep = 5.12

@@ -42,7 +42,7 @@ def _run(keys, requests=None, store=None, **kw):
             store.undo_last(req.frame_id)
 
     with create_pipe_input() as inp:
-        inp.send_text(keys)
+        inp.send_text(keys + "q")      # a trailing q: a test that expected an exit fails instead of hanging
         app = build_label_app(requests, on_confirm=on_confirm, on_undo=on_undo, input=inp, output=DummyOutput(),
                               refresh_interval=None, **kw)
         result = app.run()
@@ -122,10 +122,13 @@ def test_manual_mode_moves_the_active_crosshair_and_tab_switches():
 
 def test_manual_label_follows_the_prediction_until_set():
     reqs = _requests("manual", predicted=(1, 1))
-    # prediction rises left -> right: moving crosshair 2 far left of crosshair 1 flips it to -1
-    keys = TAB + "H" * 20 + ENTER + ENTER
+    # prediction rises left -> right: moving crosshair 1 right of crosshair 2 flips the label to -1
+    keys = "L" * 20 + ENTER + ENTER
     result, _, _, _ = _run(keys, requests=reqs)
-    assert result[0].xb == 300 - 20 * 16 and result[0].t == -1
+    assert result[0].xa == 60 + 20 * 16 and result[0].t == -1
+    keys = "L" * 20 + "3" + "h" + ENTER + ENTER           # a label set by key stays
+    result, _, _, _ = _run(keys, requests=reqs)
+    assert result[0].t == 1
 
 
 def test_manual_mode_refuses_a_crosshair_on_the_sky():

@@ -110,3 +110,32 @@ def test_chungus_with_oracle_reaches_goal(tmp_path):
     assert (tmp_path / "episode.mp4").stat().st_size > 10000
     assert (tmp_path / "session" / "labels.jsonl").exists()
     check_folder(tmp_path, r)
+
+
+class QuitAfter:
+    """Oracle that quits (returns None) once `n` images are labelled."""
+
+    def __init__(self, n):
+        from chungus_bullet.hil.annotators import OracleAnnotator
+
+        self.oracle, self.n, self.images = OracleAnnotator(seed=0), n, 0
+        self.cost_per_label = self.oracle.cost_per_label
+
+    def annotate_image(self, requests, on_confirm=None, on_undo=None):
+        if self.images >= self.n:
+            return None
+        self.images += 1
+        return self.oracle.annotate_image(requests, on_confirm=on_confirm, on_undo=on_undo)
+
+
+@pytest.mark.slow
+def test_chungus_resume_continues_the_session(tmp_path):
+    spec = corridor_spec()
+    first = run_episode(spec, EpisodeConfig(method="chungus", status=False), out=tmp_path, annotator=QuitAfter(3))
+    assert first.outcome == "quit" and first.images_annotated == 3
+    again = run_episode(spec, EpisodeConfig(method="chungus", status=False), out=tmp_path,
+                        resume=str(tmp_path / "session"))
+    assert any("resumed" in n for n in again.notes)
+    assert again.images_annotated >= 3
+    # the first three images were not asked again: the resumed run asked for fewer new images
+    assert len(again.label_events) <= again.images_annotated - 3 + 1

@@ -117,3 +117,19 @@ def test_lighting_is_validated():
         Lighting.from_spec({"street_lights": [{"position": [1, 2]}]})
     lit = Lighting.from_spec({})
     assert not lit.night and lit.pybullet_light()["lightAmbientCoeff"] == 0.6
+
+
+def test_one_egl_simulator_per_process():
+    """The EGL plugin is process-wide: a second simulator falls back (auto) or refuses (egl)."""
+    spec = small_spec(OBJECTS, ZONES)
+    with Simulator(spec, SimConfig(renderer="egl")) as first:
+        before = first.camera()
+        with Simulator(spec, SimConfig(renderer="auto")) as second:
+            assert second.renderer.active == "tiny"
+            with pytest.raises(UserError):
+                Simulator(spec, SimConfig(renderer="egl"))
+            assert second.camera().rgb.std() > 10
+            after = first.camera()
+        assert np.array_equal(before.segmentation, after.segmentation)   # not disturbed
+    with Simulator(spec, SimConfig(renderer="egl")) as again:          # released by close()
+        assert again.renderer.active == "egl" and again.camera().rgb.std() > 10

@@ -171,7 +171,9 @@ def test_scripted_drive_is_deterministic(sim):
 def test_camera_at_leaves_the_physics_untouched(sim):
     a = scripted(sim, SCRIPT[:2], (0.0, LANE["free"], 0.0))
     b = scripted(sim, SCRIPT[:2], (0.0, LANE["free"], 0.0), with_camera=True)
-    assert np.array_equal(a, b)
+    c = scripted(sim, SCRIPT[:2], (0.0, LANE["free"], 0.0), with_camera=True)
+    assert np.allclose(a, b, rtol=0, atol=1e-9)          # robot put back (up to round-off)
+    assert np.array_equal(b, c)                           # and still deterministic
 
 
 def test_bad_settings_are_user_errors():

@@ -1,0 +1,282 @@
+"""`chungus-bullet label`: the HiL labelling loop over a world's scripted drive or an image folder.
+
+    chungus-bullet label worlds/lot.json --annotator oracle --frames 200     # scripted, seeded
+    chungus-bullet label worlds/lot.json                                      # you, in the terminal
+    chungus-bullet label my_images/ --annotator terminal --ascii
+    chungus-bullet label --resume runs/label-20261212-201500                 # continue a session
+
+Frames: a world (a .json spec, or a kind name: forest | warehouse | lot | dark_lot) is driven by
+pure pursuit along the ground-truth planner's path through its task's waypoints, one frame every
+--frame-every control ticks (0.1 s); the simulation stands still while the annotator answers. A
+folder gives its *.png / *.jpg images in name order (resized to 424x240 when needed); it has no
+ground truth, so the oracle needs a ground-truth folder beside the images: DIR/gt/<name>.npy
+(float32 HxW traversability in [0, 1]); an optional DIR/sky/<name>.png marks sky pixels.
+
+The session folder (--session, default runs/label-<time>) holds the images, labels.jsonl, the
+feature cache, the head and labels.csv (the reference pair-label format); see hil/session.py.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+from ..errors import UserError
+from .annotators import ANNOTATORS, make_annotator
+from .selection import STRATEGIES, segment_map
+
+IMAGE_SIZE = (240, 424)
+WORLD_KINDS = ("forest", "warehouse", "lot", "dark_lot")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+@dataclass
+class Frame:
+    """What the learner needs of one camera frame (a CameraFrame has the same fields)."""
+    rgb: np.ndarray
+    traversability: np.ndarray | None = None
+    sky: np.ndarray | None = None
+    segmentation: np.ndarray | None = None
+    class_ids: np.ndarray | None = None
+
+
+# ----------------------------------------------------------------------------- frame sources
+
+def load_world_arg(world: str, seed: int = 0):
+    """A world spec from a .json path or a kind name (worlds/<kind>.json when present)."""
+    from ..sim.worldspec import load_world
+    p = Path(world)
+    if p.suffix == ".json" or p.exists():
+        if not p.exists():
+            raise UserError(f"{world}: no such world file")
+        return load_world(p)
+    if world in WORLD_KINDS:
+        shipped = Path(__file__).resolve().parents[2] / "worlds" / f"{world}.json"
+        if shipped.exists() and seed == 0:
+            return load_world(shipped)
+        from ..sim.generate import generate_world
+        return generate_world(world, seed)
+    raise UserError(f"{world}: neither an image folder, a world .json nor a world kind ({', '.join(WORLD_KINDS)})")
+
+
+def drive_path(spec, task=None) -> np.ndarray:
+    """Route the scripted drive follows: the ground-truth planner's path through the task's
+    waypoints (the straight line is blocked by design), thinned to ~1 m spacing."""
+    from ..sim import planner
+    t = spec.task(task)
+    path = planner.plan_route(planner.plan_grid(spec), t.route())
+    if path is None:
+        return t.route()
+    keep = [0]
+    for i in range(1, len(path)):
+        if np.hypot(*(path[i] - path[keep[-1]])) >= 1.0:
+            keep.append(i)
+    if keep[-1] != len(path) - 1:
+        keep.append(len(path) - 1)
+    return path[keep]
+
+
+def world_frames(spec, seed: int = 0, frames: int | None = None, frame_every: int = 5, dt: float = 0.1,
+                 renderer: str = "auto", start: int = 0, night_spec=None, night_from: int | None = None,
+                 log=None) -> Iterator[tuple[int, object]]:
+    """(frame index, CameraFrame) along the scripted drive; frames before `start` are driven
+    past without rendering. With `night_spec` (e.g. the dark lot of the same layout), frames from
+    `night_from` on are rendered in that world at the same robot pose (the scene changes)."""
+    from ..sim.drive import PurePursuit, PursuitConfig
+    from ..sim.simulator import SimConfig, Simulator
+    if frame_every < 1:
+        raise UserError("--frame-every must be >= 1")
+    route = drive_path(spec)
+    sim = Simulator(spec, SimConfig(renderer=renderer), seed=seed)
+    night = Simulator(night_spec, SimConfig(renderer=renderer), seed=seed) if night_spec is not None else None
+    try:
+        state = sim.reset(spec.task().start)
+        if night is not None:
+            night.reset(spec.task().start)
+        pursuit = PurePursuit(route, 0.6, PursuitConfig(speed=min(0.8, sim.config.max_speed)))
+        i = 0
+        while frames is None or i < frames:
+            if i >= start:
+                if night is not None and night_from is not None and i >= night_from:
+                    frame = night.camera_at(state.pose)
+                else:
+                    frame = sim.camera()
+                yield i, frame
+            i += 1
+            if pursuit.done:
+                if log:
+                    log(f"drive: reached the goal after {i} frames")
+                return
+            for _ in range(frame_every):
+                v, w = pursuit(state.pose)
+                state = sim.step(v, w, dt)
+                if state.crashed or state.stuck:
+                    if log:
+                        log(f"drive: {'crashed into ' + str(state.crash_with) if state.crashed else 'stuck'} "
+                            f"after {i} frames; stopping")
+                    return
+    finally:
+        sim.close()
+        if night is not None:
+            night.close()
+
+
+def folder_frames(folder: Path, start: int = 0, frames: int | None = None,
+                  need_gt: bool = False) -> Iterator[tuple[int, Frame]]:
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+    if not files:
+        raise UserError(f"{folder}: no .png/.jpg images")
+    gt_dir, sky_dir = folder / "gt", folder / "sky"
+    if need_gt and not gt_dir.is_dir():
+        raise UserError(f"{folder}: images have no ground truth (no {gt_dir}/<name>.npy), so --annotator oracle "
+                        "cannot answer; use --annotator terminal or replay, or label a world")
+    H, W = IMAGE_SIZE
+    for i, p in enumerate(files):
+        if frames is not None and i >= frames:
+            return
+        if i < start:
+            continue
+        bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise UserError(f"{p}: unreadable image")
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        resized = rgb.shape[:2] != (H, W)
+        if resized:
+            rgb = cv2.resize(rgb, (W, H), interpolation=cv2.INTER_AREA)
+        gt = sky = None
+        if (gt_dir / f"{p.stem}.npy").exists():
+            gt = np.load(gt_dir / f"{p.stem}.npy").astype(np.float32)
+            if gt.shape != (H, W):
+                gt = cv2.resize(gt, (W, H), interpolation=cv2.INTER_NEAREST)
+        elif need_gt:
+            raise UserError(f"{p}: no ground truth {gt_dir / (p.stem + '.npy')} for the oracle")
+        if (sky_dir / f"{p.stem}.png").exists():
+            s = cv2.imread(str(sky_dir / f"{p.stem}.png"), cv2.IMREAD_GRAYSCALE)
+            sky = cv2.resize(s, (W, H), interpolation=cv2.INTER_NEAREST) > 127
+        yield i, Frame(rgb, gt, sky)
+
+
+# ----------------------------------------------------------------------------- the command
+
+def run_label(source: str | None = None, *, annotator: str = "terminal", selection: str = "smart",
+              alpha: float = 1.0, metric: str = "l2", session: str | None = None, resume: str | None = None,
+              show_image: str | None = None, ascii: bool = False, label_noise: float = 0.0,
+              replay_file: str | None = None, seed: int = 0, frames: int | None = None, frame_every: int = 5,
+              renderer: str = "auto", annotator_obj=None, model=None, log=None) -> dict:
+    """The `label` subcommand as a function; returns a summary dict."""
+    from ..perception.backbone import get_backbone
+    from ..perception.model import TraversabilityModel
+    from .loop import HilConfig, HilLearner
+    from .session import SessionStore
+
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    if frames is not None and frames < 1:
+        raise UserError(f"--frames must be >= 1, got {frames}")
+    if resume:
+        store = SessionStore.open(resume)
+        cfg = store.config
+        if source is not None and str(source) != cfg.get("source"):
+            raise UserError(f"{resume} labels {cfg.get('source')!r}; drop SOURCE or start a new --session")
+        source, selection, alpha, metric = cfg["source"], cfg["selection"], cfg["alpha"], cfg.get("metric", "l2")
+        seed, frame_every = cfg["seed"], cfg.get("frame_every", frame_every)
+        frames = frames if frames is not None else cfg.get("frames")
+        renderer = cfg.get("renderer", renderer)
+    else:
+        if source is None:
+            raise UserError("label needs a world or an image folder (or --resume DIR)")
+    hil_cfg = HilConfig(alpha=float(alpha), selection=selection, metric=metric, seed=int(seed))
+    if annotator not in ANNOTATORS:
+        raise UserError(f"unknown annotator {annotator!r}; choose one of {', '.join(ANNOTATORS)}")
+    src_path = Path(source)
+    is_folder = src_path.is_dir()
+    spec = None
+    if not is_folder:
+        spec = load_world_arg(str(source), seed)
+    elif annotator == "oracle" and not (src_path / "gt").is_dir():
+        raise UserError(f"{source}: images have no ground truth (no {src_path / 'gt'}/<name>.npy), so --annotator "
+                        "oracle cannot answer; use --annotator terminal or replay, or label a world")
+    ann = annotator_obj or make_annotator(annotator, label_noise=label_noise, seed=seed, replay_file=replay_file,
+                                          mode="ascii" if ascii else "auto", show_image=show_image)
+    if not resume:
+        session = session or f"runs/label-{time.strftime('%Y%m%d-%H%M%S')}"
+        store = SessionStore.create(session, {"source": str(source), "selection": selection, "alpha": float(alpha),
+                                              "metric": metric, "seed": int(seed), "frame_every": int(frame_every),
+                                              "frames": frames, "renderer": renderer, "annotator": annotator,
+                                              "label_noise": float(label_noise)})
+    if model is None:
+        model = TraversabilityModel(get_backbone("auto"), seed=int(seed))
+    learner = HilLearner(model, ann, hil_cfg, store=store, log=log)
+    t_wall = time.monotonic()
+    asked_frames: list[int] = []
+    quit_, n_frames = False, 0
+    try:
+        start = 0
+        if resume:
+            n = learner.restore()
+            start = learner.resume_frame() or 0
+            log(f"resumed {store.root}: {n} labelled image(s), {len(learner.labels)} label(s); from frame {start}")
+        if is_folder:
+            it = folder_frames(src_path, start=start, frames=frames, need_gt=annotator == "oracle")
+        else:
+            it = world_frames(spec, seed=int(seed), frames=frames, frame_every=int(frame_every), renderer=renderer,
+                              start=start, log=log)
+        for i, frame in it:
+            n_frames += 1
+            res = learner.observe_frame(i, frame)
+            if res.asked:
+                asked_frames.append(i)
+            if res.quit:
+                quit_ = True
+                break
+    except KeyboardInterrupt:
+        quit_ = True
+        log("interrupted: every confirmed label is saved")
+    finally:
+        csv_path = store.export_csv()
+        store.close()
+    tot = learner.totals()
+    summary = {"session": str(store.root), "source": str(source), "frames": n_frames,
+               "asked_frames": asked_frames, "quit": quit_,
+               "labels_csv": str(csv_path), "wall_s": round(time.monotonic() - t_wall, 3), **tot}
+    return summary
+
+
+def _cmd_label(args) -> int:
+    s = run_label(args.source, annotator=args.annotator, selection=args.selection, alpha=args.alpha,
+                  metric=args.metric, session=args.session, resume=args.resume, show_image=args.show_image,
+                  ascii=args.ascii, label_noise=args.label_noise, replay_file=args.replay_file, seed=args.seed,
+                  frames=args.frames, frame_every=args.frame_every, renderer=args.renderer)
+    how = "stopped by the annotator; " if s["quit"] else ""
+    print(f"label: {how}{s['frames']} frames, asked on {s['pauses']}, {s['images_labelled']} images / "
+          f"{s['labels']} labels; annotation {s['annotation_s']:.1f} s, retrain {s['retrain_s']:.1f} s; "
+          f"session {s['session']} (resume with --resume {s['session']}), labels {s['labels_csv']}")
+    return 0
+
+
+def register(subparsers) -> None:
+    ap = subparsers.add_parser("label", help="label traversability pairs in the HiL loop (terminal or scripted)",
+                               description=__doc__.split("\n\n")[0])
+    ap.add_argument("source", nargs="?", metavar="DIR_OR_WORLD",
+                    help="image folder, world .json, or world kind (forest|warehouse|lot|dark_lot)")
+    ap.add_argument("--annotator", choices=ANNOTATORS, default="terminal", help="who answers (default: terminal)")
+    ap.add_argument("--selection", choices=STRATEGIES, default="smart", help="pixel selection (default: smart)")
+    ap.add_argument("--alpha", type=float, default=1.0, help="novelty threshold mu + alpha*sigma (default: 1)")
+    ap.add_argument("--metric", choices=("l2", "cosine"), default="l2", help="novelty index metric (default: l2)")
+    ap.add_argument("--session", metavar="DIR", default=None, help="new session folder (default: runs/label-<time>)")
+    ap.add_argument("--resume", metavar="DIR", default=None, help="continue the session in DIR")
+    ap.add_argument("--show-image", metavar="PATH", default=None,
+                    help="also write every prompt as a full-resolution PNG to PATH (view it in an image viewer)")
+    ap.add_argument("--ascii", action="store_true", help="plain ASCII drawing for terminals without colour")
+    ap.add_argument("--label-noise", type=float, default=0.0, help="oracle: probability of a wrong answer")
+    ap.add_argument("--replay-file", metavar="FILE", default=None, help="replay: labels.jsonl, session dir or CSV")
+    ap.add_argument("--seed", type=int, default=0, help="seed of selection, oracle noise, head and drive")
+    ap.add_argument("--frames", type=int, default=None, help="stop after N frames (default: the whole drive)")
+    ap.add_argument("--frame-every", type=int, default=5, help="control ticks (0.1 s) between frames (default: 5)")
+    ap.add_argument("--renderer", choices=("auto", "egl", "tiny"), default="auto", help="simulator renderer")
+    ap.set_defaults(func=_cmd_label)

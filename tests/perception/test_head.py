@@ -1,0 +1,102 @@
+import numpy as np
+import pytest
+import torch
+
+from chungus_bullet.perception.backbone import EmbeddedBackbone
+from chungus_bullet.perception.head import (HeadConfig, TraversabilityHead, _Problem, head_loss, rizz_loss,
+                                            train_head)
+
+
+def test_rizz_loss_by_hand():
+    pa = torch.tensor([0.2, 0.9, 0.5, 0.3])
+    pb = torch.tensor([0.6, 0.1, 0.5, 0.4])
+    t = torch.tensor([1, 1, -1, 0])
+    # d = 0.4, -0.8, 0.0, 0.1
+    # unequal: max(0, 0.5 - 1*0.4)^2 = 0.01 ; max(0, 0.5 + 0.8)^2 = 1.69 ; max(0, 0.5 - (-1)*0)^2 = 0.25
+    # mean = 1.95 / 3 = 0.65 ; equal: 0.1^2 = 0.01
+    assert float(rizz_loss(pa, pb, t)) == pytest.approx(0.65 + 0.01, abs=1e-6)
+    # empty terms are 0
+    assert float(rizz_loss(pa[:1], pb[:1], t[:1])) == pytest.approx(0.01, abs=1e-7)
+    assert float(rizz_loss(pa[3:], pb[3:], t[3:])) == pytest.approx(0.01, abs=1e-7)
+    # with the reconstruction term: + 0.1 * (mean mse_a + mean mse_b)
+    ma = torch.tensor([1.0, 2.0, 3.0, 4.0])
+    mb = torch.tensor([0.0, 0.0, 0.0, 2.0])
+    assert float(head_loss(pa, pb, t, ma, mb)) == pytest.approx(0.66 + 0.1 * (2.5 + 0.5), abs=1e-6)
+
+
+def test_head_architecture():
+    h = TraversabilityHead()
+    shapes = {k: tuple(v.shape) for k, v in h.state_dict().items()}
+    assert shapes == {"fc1.weight": (128, 384, 1, 1), "fc1.bias": (128,), "fc2.weight": (1, 128, 1, 1),
+                      "fc2.bias": (1,), "recon.weight": (384, 128, 1, 1), "recon.bias": (384,)}
+    x = torch.randn(2, 384, 5, 7)
+    p, r = h(x)
+    assert p.shape == (2, 1, 5, 7) and r.shape == (2, 384, 5, 7)
+    assert float(p.min()) >= 0 and float(p.max()) <= 1
+
+
+def _toy(P=40, L=30, seed=0, in_span=False):
+    g = torch.Generator().manual_seed(seed)
+    if in_span:
+        B = EmbeddedBackbone().basis
+        X = torch.randn(P, B.shape[1], generator=g) @ B.T
+    else:
+        B = None
+        X = torch.randn(P, 384, generator=g)
+    ia = torch.randint(0, P, (L,), generator=g)
+    ib = torch.randint(0, P, (L,), generator=g)
+    t = torch.randint(-1, 2, (L,), generator=g).float()
+    return X, ia, ib, t, B
+
+
+@pytest.mark.parametrize("factored", [False, True])
+def test_hand_written_gradients_match_autograd(factored):
+    X, ia, ib, t, B = _toy(in_span=factored)
+    cfg = HeadConfig()
+    head = TraversabilityHead(cfg).init_seeded(torch.Generator().manual_seed(3))
+    prob = _Problem(X, ia, ib, t, cfg, B if factored else None)
+    loss, grads = prob.loss_and_grads(head)
+    # autograd on the plain definition
+    head.zero_grad()
+    p, r = head.forward_pixels(X)
+    mse = ((r - X) ** 2).mean(1)
+    ref = head_loss(p[ia], p[ib], t, mse[ia], mse[ib], cfg.margin, cfg.gamma)
+    ref.backward()
+    assert float(loss) == pytest.approx(float(ref), rel=1e-4)
+    for name, prm in head.named_parameters():
+        assert torch.allclose(grads[name], prm.grad, rtol=1e-3, atol=1e-5), name
+
+
+def test_training_is_bit_identical_and_seeded():
+    X, ia, ib, t, _ = _toy(P=60, L=50)
+    cfg = HeadConfig(steps=50)
+    h1, s1 = train_head(X, ia, ib, t, cfg, seed=7)
+    h2, s2 = train_head(X, ia, ib, t, cfg, seed=7)
+    h3, _ = train_head(X, ia, ib, t, cfg, seed=8)
+    for k, v in h1.state_dict().items():
+        assert torch.equal(v, h2.state_dict()[k])
+    assert not torch.equal(h1.fc1.weight, h3.fc1.weight)
+    assert s1.loss_last < s1.loss_first
+
+
+def test_minibatch_path_deterministic():
+    X, ia, ib, t, _ = _toy(P=80, L=200)
+    cfg = HeadConfig(steps=20, batch_pairs=64)
+    h1, _ = train_head(X, ia, ib, t, cfg, seed=1)
+    h2, _ = train_head(X, ia, ib, t, cfg, seed=1)
+    assert all(torch.equal(v, h2.state_dict()[k]) for k, v in h1.state_dict().items())
+
+
+def test_training_learns_an_ordering():
+    g = torch.Generator().manual_seed(0)
+    X = torch.randn(200, 384, generator=g)
+    value = torch.sigmoid(X[:, 0] * 2)
+    ia = torch.randint(0, 200, (300,), generator=g)
+    ib = torch.randint(0, 200, (300,), generator=g)
+    d = value[ib] - value[ia]
+    t = torch.where(d.abs() <= 0.1, 0.0, torch.sign(d))
+    head, _ = train_head(X, ia, ib, t, HeadConfig(steps=200), seed=0)
+    p, _ = head.forward_pixels(X)
+    pred = torch.sign(p[ib] - p[ia])
+    unequal = t != 0
+    assert float((pred[unequal] == t[unequal]).float().mean()) > 0.95

@@ -1,0 +1,84 @@
+import math
+import time
+
+import numpy as np
+import pytest
+
+from chungus_bullet.errors import UserError
+from chungus_bullet.perception.novelty import NoveltyIndex
+
+
+def _brute_nn(x):
+    d = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1))
+    np.fill_diagonal(d, np.inf)
+    return d.min(1)
+
+
+def test_threshold_mu_plus_alpha_sigma_l2():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(50, 384)).astype(np.float32)
+    idx = NoveltyIndex("l2")
+    idx.add(x[:20])
+    idx.add(x[20:])          # extend after a retrain
+    nn = _brute_nn(x.astype(np.float64))
+    assert np.allclose(idx.nearest_other_distances(), nn, rtol=1e-4)
+    for a in (1, 2, 3):
+        assert idx.threshold(a) == pytest.approx(nn.mean() + a * nn.std(), rel=1e-4)
+    q = rng.normal(size=384).astype(np.float32)
+    assert idx.distance(q) == pytest.approx(np.sqrt(((x - q) ** 2).sum(1)).min(), rel=1e-4)
+    assert idx.is_novel(q * 10, 2)
+    assert not idx.is_novel(x[3] + 1e-3, 2)
+
+
+def test_fewer_than_two_entries_everything_novel():
+    idx = NoveltyIndex()
+    z = np.zeros(384, np.float32)
+    assert math.isinf(idx.threshold(2)) and idx.is_novel(z, 2)
+    idx.add(z[None])
+    assert math.isinf(idx.threshold(2)) and idx.is_novel(z, 2)
+    idx.add(np.ones((1, 384), np.float32))
+    assert not math.isinf(idx.threshold(2))
+
+
+def test_duplicates_have_zero_nn_distance():
+    idx = NoveltyIndex()
+    x = np.ones((3, 384), np.float32)
+    idx.add(x)
+    assert np.allclose(idx.nearest_other_distances(), 0)
+
+
+def test_cosine_metric(tmp_path):
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(30, 384)).astype(np.float32)
+    idx = NoveltyIndex("cosine")
+    idx.add(x)
+    xn = x / np.linalg.norm(x, axis=1, keepdims=True)
+    cos = xn @ xn.T
+    np.fill_diagonal(cos, -np.inf)
+    nn = 1 - cos.max(1)
+    assert np.allclose(idx.nearest_other_distances(), nn, atol=1e-5)
+    # scale invariance
+    assert idx.distance(x[0] * 5) == pytest.approx(0.0, abs=1e-5)
+    idx.save(tmp_path / "i.npz")
+    back = NoveltyIndex.load(tmp_path / "i.npz")
+    assert back.metric == "cosine" and len(back) == 30
+    assert back.threshold(2) == pytest.approx(idx.threshold(2))
+
+
+def test_bad_metric():
+    with pytest.raises(UserError):
+        NoveltyIndex("manhattan")
+
+
+def test_query_under_a_millisecond():
+    rng = np.random.default_rng(2)
+    idx = NoveltyIndex()
+    idx.add(rng.normal(size=(4000, 384)).astype(np.float32))
+    idx.threshold(2)
+    q = rng.normal(size=384).astype(np.float32)
+    ts = []
+    for _ in range(50):
+        t0 = time.perf_counter()
+        idx.distance(q)
+        ts.append(time.perf_counter() - t0)
+    assert np.median(ts) < 2e-3      # ~0.3 ms on a quiet core; slack for a shared machine

@@ -1,0 +1,127 @@
+"""Navigation table (DESIGN.md section 7): success per method per preset task over seeds.
+
+    .venv/bin/python tools/bench_nav.py                                  # all methods, all 5 tasks, seeds 0-9
+    .venv/bin/python tools/bench_nav.py --methods blind lidar --seeds 0 1 2
+    .venv/bin/python tools/bench_nav.py --tasks lot:lot forest:forest --methods chungus --seeds 0-4
+
+Each episode writes its folder under --out (result.json, trajectory.png); the table is printed
+and saved as <out>/table.md and <out>/results.json (no trajectories). Episodes already done in
+--out (result.json present) are reused, so an interrupted bench continues where it stopped.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+STAGES = ("render", "perception", "mapping", "control", "physics")
+
+
+def parse_seeds(items: list[str]) -> list[int]:
+    out = []
+    for it in items:
+        if "-" in it:
+            a, b = it.split("-", 1)
+            out.extend(range(int(a), int(b) + 1))
+        else:
+            out.append(int(it))
+    return out
+
+
+def median(xs):
+    xs = sorted(xs)
+    if not xs:
+        return float("nan")
+    n = len(xs)
+    return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--methods", nargs="+", default=["blind", "lidar", "chungus", "big-chungus"])
+    ap.add_argument("--tasks", nargs="+", default=None, help="world:task (default: every preset task)")
+    ap.add_argument("--seeds", nargs="+", default=["0-9"])
+    ap.add_argument("--alpha", type=float, default=1.0)
+    ap.add_argument("--selection", default="smart")
+    ap.add_argument("--checkpoint", default=None, help="big-chungus checkpoint (default: the cached/trained one)")
+    ap.add_argument("--perception-every", type=int, default=3)
+    ap.add_argument("--out", default="runs/bench_nav")
+    ap.add_argument("--fresh", action="store_true", help="rerun episodes already in --out")
+    args = ap.parse_args()
+
+    from chungus_bullet.nav.episode import EpisodeConfig, preset_tasks, resolve_world, run_episode
+
+    tasks = [tuple(t.split(":", 1)) for t in args.tasks] if args.tasks else preset_tasks()
+    seeds = parse_seeds(args.seeds)
+    out = Path(args.out)
+    rows = []
+    specs = {}
+    t_all = time.perf_counter()
+    for world, task in tasks:
+        specs.setdefault(world, resolve_world(world))
+        for method in args.methods:
+            for seed in seeds:
+                tag = f"a{args.alpha:g}" if method == "chungus" else ""
+                d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
+                if (d / "result.json").exists() and not args.fresh:
+                    r = json.loads((d / "result.json").read_text())
+                else:
+                    if (d / "session").exists():
+                        import shutil
+                        shutil.rmtree(d / "session")
+                    cfg = EpisodeConfig(method=method, annotator="oracle", alpha=args.alpha, selection=args.selection,
+                                        seed=seed, checkpoint=args.checkpoint, status=False,
+                                        perception_every=args.perception_every)
+                    t0 = time.perf_counter()
+                    res = run_episode(specs[world], cfg, task=task, out=d)
+                    print(f"[{time.perf_counter() - t0:6.0f} s] {res.summary()}", flush=True)
+                    r = json.loads((d / "result.json").read_text())
+                r.pop("trajectory", None)
+                rows.append(r)
+
+    lines = ["| task | method | success | median time s (succ.) | median labelling s | median images | "
+             "median RTF | failures |", "|---|---|---|---|---|---|---|---|"]
+    for world, task in tasks:
+        for method in args.methods:
+            rs = [r for r in rows if r["world"] == specs[world].name and r["task"] == task and r["method"] == method]
+            if not rs:
+                continue
+            ok = [r for r in rs if r["success"]]
+            fails = {}
+            for r in rs:
+                if not r["success"]:
+                    key = r["failure_reason"] or r["outcome"]
+                    fails[key] = fails.get(key, 0) + 1
+            name = f"{method} a={args.alpha:g}" if method == "chungus" else method
+            lines.append(
+                f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "
+                + (f"{median([r['labelling_time_s'] for r in ok]):.1f} | {median([r['images_annotated'] for r in rs]):.0f} | "
+                   if method == "chungus" else "- | - | ")
+                + f"{median([r['real_time_factor'] for r in rs]):.2f} | "
+                + ("; ".join(f"{k} x{v}" for k, v in sorted(fails.items(), key=lambda kv: -kv[1])) or "-") + " |")
+    lines.append("")
+    lines.append("| method | " + " | ".join(f"{s} ms/tick" for s in STAGES) + " | total ms/tick | ticks |")
+    lines.append("|---|" + "---|" * (len(STAGES) + 2))
+    for method in args.methods:
+        rs = [r for r in rows if r["method"] == method]
+        if not rs:
+            continue
+        ticks = sum(r["ticks"] for r in rs)
+        per = {s: sum(r["stage_ms_per_tick"][s] * r["ticks"] for r in rs) / max(ticks, 1) for s in STAGES}
+        lines.append(f"| {method} | " + " | ".join(f"{per[s]:.1f}" for s in STAGES)
+                     + f" | {sum(per.values()):.1f} | {ticks} |")
+    table = "\n".join(lines)
+    print(table)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(table + "\n")
+    (out / "results.json").write_text(json.dumps(rows, indent=1) + "\n")
+    print(f"({len(rows)} episodes, {time.perf_counter() - t_all:.0f} s; seeds {seeds})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
