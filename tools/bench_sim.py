@@ -2,13 +2,18 @@
 
     .venv/bin/python tools/bench_sim.py [WORLD.json ...] [--frames 7] [--renderers egl,tiny]
 
-Per world and renderer (medians of --frames runs after one warm-up):
-  render ms   pybullet getCameraImage alone (RGB + depth + segmentation, 424x240)
-  frame ms    Simulator.camera(): render + depth/segmentation decoding + ground truth per pixel
-              + lighting/noise pass
+Per world and renderer, "median wall (min wall) cpu median CPU" of --frames runs after one
+warm-up, in ms:
+  render   pybullet getCameraImage alone (RGB + depth + segmentation, 424x240)
+  frame    Simulator.camera(): render + depth/segmentation decoding + ground truth per pixel
+           + lighting/noise pass
+The machine is shared, so the header prints the load average; the min is the least disturbed
+run and the CPU time is what the frame costs whatever the load.
 Per world: physics steps/s (240 Hz, driving), LiDAR scan ms (1081 rays), generation s (the
-generator for the world's kind and seed, when sim/generate.py is there), load s (Simulator
-construction: pybullet client, renderer, world bodies from the asset cache, robot).
+generator for the world's kind and seed, when sim/generate.py is there), cold load s (Simulator
+construction with an empty asset cache: meshes and textures built), load s (Simulator
+construction with the cache warm: pybullet client, renderer, world bodies, robot). Python
+imports (~2-3 s, mostly trimesh/scipy) are not included.
 """
 from __future__ import annotations
 
@@ -29,14 +34,19 @@ from chungus_bullet.sim.simulator import SimConfig, Simulator  # noqa: E402
 from chungus_bullet.sim.worldspec import load_world  # noqa: E402
 
 
-def _median_ms(fn, n: int) -> float:
+def _median_ms(fn, n: int) -> tuple[float, float, float]:
+    """(median wall, min wall, median CPU) time of fn() over n runs after one warm-up [ms].
+    CPU = this process's CPU time (all its threads, llvmpipe's included): unlike wall time it
+    barely moves when other processes compete for the cores, and it bounds the wall time of an
+    undisturbed run from above when the work is single-threaded."""
     fn()
-    ts = []
+    ts, cs = [], []
     for _ in range(n):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t0)
-    return 1000.0 * statistics.median(ts)
+        cs.append(time.process_time() - c0)
+    return 1000.0 * statistics.median(ts), 1000.0 * min(ts), 1000.0 * statistics.median(cs)
 
 
 def _generation_s(spec) -> float | None:
@@ -52,9 +62,28 @@ def _generation_s(spec) -> float | None:
     return time.perf_counter() - t0
 
 
+def _cold_load_s(spec) -> float:
+    """Simulator construction with an empty asset cache (meshes and textures built from scratch)."""
+    import tempfile
+
+    old = os.environ.get("CHUNGUS_CACHE")
+    with tempfile.TemporaryDirectory(prefix="bench_sim_cache_") as tmp:
+        os.environ["CHUNGUS_CACHE"] = tmp
+        try:
+            t0 = time.perf_counter()
+            Simulator(spec, SimConfig(renderer="tiny"), seed=0).close()
+            return time.perf_counter() - t0
+        finally:
+            if old is None:
+                os.environ.pop("CHUNGUS_CACHE", None)
+            else:
+                os.environ["CHUNGUS_CACHE"] = old
+
+
 def bench_world(spec, renderers, frames: int) -> dict:
     row = {"world": spec.name, "objects": len(spec.objects), "render": {}, "frame": {}}
     row["gen_s"] = _generation_s(spec)
+    row["cold_s"] = _cold_load_s(spec)
     for r in renderers:
         t0 = time.perf_counter()
         sim = Simulator(spec, SimConfig(renderer=r), seed=0)
@@ -73,7 +102,7 @@ def bench_world(spec, renderers, frames: int) -> dict:
                 lambda: sim.renderer.render(W, H, view, cam.projection_matrix, light), frames)
             row["frame"][sim.renderer.active] = _median_ms(sim.camera, frames)
             if r == renderers[0]:
-                row["lidar_ms"] = _median_ms(sim.lidar, frames)
+                row["lidar_ms"] = _median_ms(sim.lidar, frames)[0]
                 sim.reset()
                 n_ctrl = 20
                 t0 = time.perf_counter()
@@ -100,20 +129,27 @@ def main(argv=None) -> int:
     else:
         from chungus_bullet.sim.generate import generate_world
         specs = [generate_world(k, 0) for k in ("forest", "warehouse", "lot", "dark_lot")]
-    print(f"# bench_sim: {os.cpu_count()} CPUs visible, frames={args.frames}, image 424x240, physics 240 Hz")
-    head = ["world", "objects"] + [f"render {r} ms" for r in renderers] + [f"frame {r} ms" for r in renderers] + \
-        ["phys steps/s", "lidar ms", "gen s"] + [f"load {r} s" for r in renderers]
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"# bench_sim: {os.cpu_count()} CPUs visible, load average {load:.1f} at start, frames={args.frames}, "
+          f"image 424x240, physics 240 Hz; render/frame cells: median wall (min wall) median CPU, ms")
+    head = ["world", "objects"] + [f"render {r}" for r in renderers] + [f"frame {r}" for r in renderers] + \
+        ["phys steps/s", "lidar ms", "gen s", "cold load s"] + [f"load {r} s" for r in renderers]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for spec in specs:
         row = bench_world(spec, renderers, args.frames)
 
         def f(v, fmt):
-            return "-" if v is None else format(v, fmt)
+            if v is None:
+                return "-"
+            if isinstance(v, tuple):
+                return f"{format(v[0], fmt)} ({format(v[1], fmt)}) cpu {format(v[2], fmt)}"
+            return format(v, fmt)
         cells = [row["world"], str(row["objects"])]
         cells += [f(row["render"].get(r), ".1f") for r in renderers]
         cells += [f(row["frame"].get(r), ".1f") for r in renderers]
-        cells += [f(row.get("steps_per_s"), ".0f"), f(row.get("lidar_ms"), ".1f"), f(row.get("gen_s"), ".2f")]
+        cells += [f(row.get("steps_per_s"), ".0f"), f(row.get("lidar_ms"), ".1f"), f(row.get("gen_s"), ".2f"),
+                  f(row.get("cold_s"), ".2f")]
         cells += [f(row.get("load_s", {}).get(r), ".2f") for r in renderers]
         print("| " + " | ".join(cells) + " |", flush=True)
     return 0

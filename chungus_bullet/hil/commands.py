@@ -241,6 +241,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
         csv_path = store.export_csv()
         store.close()
     tot = learner.totals()
+    tot["labels"] = len(store.labels)          # every confirmed label, also of an unfinished image
     summary = {"session": str(store.root), "source": str(source), "frames": n_frames,
                "asked_frames": asked_frames, "quit": quit_,
                "labels_csv": str(csv_path), "wall_s": round(time.monotonic() - t_wall, 3), **tot}

@@ -44,7 +44,7 @@ class HilConfig:
     alpha: float = 1.0            # novelty threshold tau = mu + alpha * sigma (paper: 1, 2, 3)
     selection: str = "smart"      # random | smart | smart-both | manual
     metric: str = "l2"            # novelty index metric: l2 | cosine
-    margin: int = 8               # [px] never pick pixels closer to the border
+    margin: int = 16              # [px] never pick pixels closer to the border
     min_distance: float = 40.0    # [px] minimum distance of an intra pair's pixels
     seed: int = 0
 
@@ -263,6 +263,7 @@ class HilLearner:
         self._add_labelled(image, rgb, valid, gt, feats, pred.class_token, labels)
         if self.store is not None:
             self.store.mark_done(image, image)
+        self.log(f"frame {image}: retraining the head on {len(self.labels)} label(s)...")
         t1 = time.perf_counter()
         self._retrain()
         retrain_s = time.perf_counter() - t1
@@ -289,7 +290,16 @@ class HilLearner:
         self.index.add(np.asarray(token, dtype=np.float32)[None, :])
 
     def _retrain(self) -> None:
-        self.model.retrain(self.cache)
+        """Retrain the head from scratch on the whole cache, on one thread: the problem is tiny
+        (a few hundred 384-D rows), and on a busy machine OpenMP's worker threads made the same
+        retrain 10-30x slower (0.6 s vs 6-22 s measured on 2 shared cores)."""
+        import torch
+        n = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            self.model.retrain(self.cache)
+        finally:
+            torch.set_num_threads(n)
         self.retrain_count += 1
 
     # -- resume -------------------------------------------------------------------------------

@@ -34,7 +34,7 @@ STRATEGIES = ("random", "smart", "smart-both", "manual")
 @dataclass(frozen=True)
 class SelectionConfig:
     strategy: str = "smart"
-    margin: int = 8             # [px] keep away from the image border
+    margin: int = 16            # [px] keep away from the image border (room for the crosshair)
     min_distance: float = 40.0  # [px] minimum distance between the two pixels of an intra pair
 
     def __post_init__(self):
@@ -46,7 +46,7 @@ class SelectionConfig:
             raise UserError(f"selection min_distance must be >= 0, got {self.min_distance}")
 
 
-def valid_mask(shape: tuple[int, int], sky: np.ndarray | None = None, margin: int = 8) -> np.ndarray:
+def valid_mask(shape: tuple[int, int], sky: np.ndarray | None = None, margin: int = 16) -> np.ndarray:
     """(H, W) bool: pixels that may be picked (inside the border margin, not sky)."""
     h, w = shape[:2]
     mask = np.zeros((h, w), dtype=bool)

@@ -126,6 +126,7 @@ class LabelUI:
         self._cache_key = None
         self._cache_lines: list = []
         self._scaled: dict = {}
+        self.arrangement = ("left", "right")     # where the cross pair's two images are drawn
         self.write_png()
 
     # -- state helpers ------------------------------------------------------------------------
@@ -277,6 +278,7 @@ class LabelUI:
             cs, rs = fit_cells(w, h, (width - 2) // 2, height)          # side by side
             ct, rt = fit_cells(w, h, width, (height - 1) // 2)          # stacked
             pa, pb = self._picture(0), self._picture(1)
+            self.arrangement = ("left", "right") if cs * rs >= ct * rt else ("top", "bottom")
             if cs * rs >= ct * rt:
                 ga = grid_fragments(render_cells(pa, cs, rs, self.mode, [cha]))
                 gb = grid_fragments(render_cells(pb, cs, rs, self.mode, [chb]))
@@ -292,15 +294,18 @@ class LabelUI:
         top = (height - len(body)) // 2
         return [blank] * top + body + [blank] * (height - top - len(body))
 
-    def legend_fragments(self) -> list:
+    def legend_fragments(self, width: int = 200) -> list:
+        """Colour key (ASCII: character key), the current label and the last message."""
+        short = width < 110
+        names = (("more", "more" if short else "more traversable"), ("less", "less" if short else "less traversable"),
+                 ("equal", "equal"))
         frags = []
-        if self.mode == "ascii":
-            for role, text in (("more", "more traversable"), ("less", "less traversable"), ("equal", "equal")):
-                frags += [("", f" {ROLE_CHARS[role]} {text} ")]
-        else:
-            for role, text in (("more", "more traversable"), ("less", "less traversable"), ("equal", "equal")):
-                frags += [("fg:#%02x%02x%02x" % LABEL_COLOURS[role], " \u25a0"), ("", f" {text} ")]
-        frags += [("", " | label "), ("class:label", LABEL_TEXT[self.t[self.i]])]
+        for role, text in names:
+            if self.mode == "ascii":
+                frags.append(("", f" {ROLE_CHARS[role]} {text}"))
+            else:
+                frags += [("fg:#%02x%02x%02x" % LABEL_COLOURS[role], " \u25a0"), ("", f" {text}")]
+        frags += [("", " | label " if not short else " | "), ("class:label", LABEL_TEXT[self.t[self.i]])]
         if self.message:
             frags += [("", "  "), ("class:message", self.message)]
         return frags
@@ -311,7 +316,8 @@ class LabelUI:
         now = self.clock()
         mv = f" moving {self.active + 1} |" if self.manual else ""
         help_ = HELP_MANUAL if self.manual else HELP
-        kind = "intra" if r.intra else f"cross {r.image_a} vs {r.image_b}"
+        kind = "intra" if r.intra else (f"cross: {self.arrangement[0]} new {r.image_a}, "
+                                        f"{self.arrangement[1]} labelled {r.image_b}")
         parts = [f" pair {r.index + 1}/{r.total} {kind} | {r.strategy} | {now - self.shown_at:4.1f} s "
                  f"(session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
                  f" {r.index + 1}/{r.total} {'intra' if r.intra else 'cross'} {r.strategy} "
@@ -364,13 +370,15 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
 
     # layout
     image_window = Window(content=_ImageControl(ui), wrap_lines=False)
-    legend = Window(FormattedTextControl(ui.legend_fragments), height=1, style="class:legend")
-    def _status():
+    def _width() -> int:
         try:
-            width = get_app().output.get_size().columns
+            return get_app().output.get_size().columns
         except Exception:
-            width = 80
-        return [("class:status", ui.status_text(width))]
+            return 80
+
+    legend = Window(FormattedTextControl(lambda: ui.legend_fragments(_width())), height=1, style="class:legend")
+    def _status():
+        return [("class:status", ui.status_text(_width()))]
 
     status = Window(FormattedTextControl(_status), height=1, style="class:status")
     layout = Layout(HSplit([image_window, legend, status]), focused_element=image_window)

@@ -53,9 +53,10 @@ class EpisodeConfig:
     max_speed: float = 1.0              # [m/s]
     max_yaw_rate: float = 1.5           # [rad/s]
     timeout_s: float | None = None      # [s] of driving; None: 60 + 3 * route length / max_speed
-    stuck_time: float = 20.0            # [s] of driving without `progress_step` of progress
+    stuck_time: float = 30.0            # [s] of driving without `progress_step` of progress
     progress_step: float = 0.3          # [m]
-    robot_radius: float = 0.3           # [m] footprint used by the map (erosion / inflation)
+    robot_radius: float = 0.35          # [m] footprint used by the map (erosion / inflation);
+                                        #     the Jackal's half diagonal is 0.33 m
     map_resolution: float = 0.1         # [m]
     trav_prior: float = 0.5             # traversability of cells the camera never saw
     step_check: bool = False            # optional geometric step check (off: the paper's setup)
@@ -65,6 +66,8 @@ class EpisodeConfig:
     video: bool = False
     mppi: MPPIConfig | None = None      # None: MPPIConfig() with max_speed / max_yaw_rate
     status: bool = True                 # live status line on stderr
+    torch_threads: int | None = 1       # torch intra-op threads during the episode (None: leave);
+                                        # 1 is far faster on 2 shared cores (no OpenMP spinning)
     max_labels_images: int | None = None  # optional cap on images asked (None: as the novelty says)
 
     def __post_init__(self):
@@ -289,6 +292,10 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         return BlindMethod(bounds, cfg.map_resolution), notes, None
     if cfg.method == "lidar":
         return LidarMethod(bounds, cfg.map_resolution, cfg.robot_radius, cfg.lidar_every), notes, None
+    if cfg.method == "gt-vision":
+        m = VisionMethod("gt-vision", lambda frame, tick: (frame.traversability, None), bounds, cfg.map_resolution,
+                         cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check)
+        return m, ["gt-vision: ground-truth pixels instead of a prediction (diagnostic upper bound)"], None
     if cfg.method == "big-chungus":
         model, note = load_big_chungus(cfg.checkpoint, cfg.seed, log)
         notes.append(note)
@@ -339,6 +346,12 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
     log = status.message
 
     seeds = SeedTree(cfg.seed)
+    threads_before = None
+    if cfg.torch_threads is not None:
+        import torch
+
+        threads_before = torch.get_num_threads()
+        torch.set_num_threads(int(cfg.torch_threads))
     if sim_factory is None:
         sim = Simulator(spec, SimConfig(renderer=cfg.renderer, max_speed=cfg.max_speed,
                                         max_yaw_rate=max(cfg.max_yaw_rate, 0.1)),
@@ -514,6 +527,10 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
         return result
     finally:
         sim.close()
+        if threads_before is not None:
+            import torch
+
+            torch.set_num_threads(threads_before)
 
 
 # ----------------------------------------------------------------------------- pictures

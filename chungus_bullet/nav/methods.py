@@ -22,7 +22,9 @@ import numpy as np
 from .elevation import ElevationMap, MapConfig, erode_traversability
 from .occupancy import OccupancyConfig, OccupancyGrid
 
-METHODS = ("blind", "lidar", "chungus", "big-chungus")
+METHODS = ("blind", "lidar", "chungus", "big-chungus", "gt-vision")
+# gt-vision: the camera's ground-truth traversability image fused like a prediction - an upper
+# bound for the mapping + controller (not a method of the paper; for diagnosis)
 
 
 @dataclass

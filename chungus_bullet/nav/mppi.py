@@ -10,8 +10,9 @@ around zero instead of u, sample 0 = u itself), roll them out for T steps, cost 
     S_k = w_goal * terminal_cost(x_T)                       terminal error
         + w_effort * sum_t (v^2 / v_max^2 + w^2 / w_max^2) dt   control effort
         + sum_t penalty(trav(x_t)) dt                       low-traversability states
-with penalty = w_lethal for trav < lethal_threshold (obstacles, leaving the map) and
-w_trav * (1 - trav / trav_threshold) below trav_threshold; weights
+with penalty = w_lethal for trav < lethal_threshold (obstacles, leaving the map),
+w_trav * (1 - trav / trav_threshold) below trav_threshold, plus w_clearance within `clearance`
+of a lethal cell (the robot's dynamics lag the model; keep a margin); weights
     w_k = exp(-(S_k - min S) / lambda) / sum;   u <- u + sum_k w_k eps_k;
 send u[0], shift u by one step (warm start).
 
@@ -52,11 +53,14 @@ class MPPIConfig:
     trav_threshold: float = 0.5
     lethal_threshold: float = 0.2       # below: treated as an obstacle
     w_lethal: float = 300.0             # per second in a lethal cell
+    clearance: float = 0.3              # [m] band around lethal cells with a soft penalty
+    w_clearance: float = 6.0            # per second inside the band
     guide: str = "dijkstra"             # terminal cost: dijkstra (on the map) | euclidean
     guide_period: int = 10              # solves between cost-to-go recomputations
     guide_downsample: int = 2           # cost-to-go grid = map grid / this (min-pooled)
     guide_trav_weight: float = 4.0      # cell cost = 1 + weight * (1 - trav) per metre
-    lethal_cost: float = 60.0           # per metre through a lethal cell
+    lethal_cost: float = 1000.0         # per metre through a lethal cell (only if no other way)
+    guide_clearance_cost: float = 8.0   # per metre through the clearance band
     seed: int = 0
 
     def __post_init__(self):
@@ -139,11 +143,27 @@ def trav_penalty(trav: np.ndarray, cfg: MPPIConfig) -> np.ndarray:
 
 
 def rollout_costs(states: np.ndarray, trav: np.ndarray, controls: np.ndarray,
-                  terminal: np.ndarray, cfg: MPPIConfig) -> np.ndarray:
-    """S_k (K,) from rollouts; `terminal` (K,) = terminal error of each rollout [m]."""
+                  terminal: np.ndarray, cfg: MPPIConfig, near: np.ndarray | None = None) -> np.ndarray:
+    """S_k (K,) from rollouts; `terminal` (K,) = terminal error of each rollout [m];
+    `near` (K, T + 1) bool = state within `clearance` of a lethal cell (optional)."""
     effort = ((controls[:, :, 0] / cfg.v_max) ** 2 + (controls[:, :, 1] / cfg.w_max) ** 2).sum(axis=1)
     running = trav_penalty(trav[:, 1:], cfg).sum(axis=1)
+    if near is not None:
+        running = running + cfg.w_clearance * near[:, 1:].sum(axis=1)
     return cfg.w_goal * terminal + cfg.dt * (cfg.w_effort * effort + running)
+
+
+def clearance_band(trav_map: np.ndarray, resolution: float, cfg: MPPIConfig) -> np.ndarray:
+    """(H, W) uint8: 1 within `cfg.clearance` of a lethal cell (lethal cells included)."""
+    import cv2
+
+    lethal = (trav_map < cfg.lethal_threshold).astype(np.uint8)
+    n = int(math.ceil(cfg.clearance / resolution))
+    if n <= 0 or not lethal.any():
+        return lethal
+    yy, xx = np.mgrid[-n : n + 1, -n : n + 1]
+    disc = ((xx * xx + yy * yy) * resolution ** 2 <= cfg.clearance ** 2 + 1e-9).astype(np.uint8)
+    return cv2.dilate(lethal, disc)
 
 
 def mppi_weights(costs: np.ndarray, temperature: float) -> np.ndarray:
@@ -166,6 +186,10 @@ def cost_to_go(trav_map: np.ndarray, origin, resolution: float, goal, cfg: MPPIC
     res = resolution * f
     cell = np.where(coarse < cfg.lethal_threshold, cfg.lethal_cost,
                     1.0 + cfg.guide_trav_weight * (1.0 - coarse)).astype(np.float64)
+    if cfg.clearance > 0 and cfg.guide_clearance_cost > 0:
+        # the clearance band costs extra, so the guide prefers gaps the controller fits through
+        band = clearance_band(trav_map, resolution, cfg)[: hc * f, : wc * f].reshape(hc, f, wc, f).max(axis=(1, 3))
+        cell = cell + cfg.guide_clearance_cost * band
     idx = np.arange(hc * wc).reshape(hc, wc)
     rows, cols, data = [], [], []
     for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
@@ -260,7 +284,11 @@ class MPPI:
         u[:, :, 1] = np.clip(u[:, :, 1], -c.w_max, c.w_max)
         states, trav = rollout(state, u, trav_map, map_origin, resolution, c.dt, c.mu_min, c.nu)
         terminal = self._terminal(states[:, -1, :2], goal, trav_map, map_origin, resolution)
-        S = rollout_costs(states, trav, u, terminal, c)
+        near = None
+        if c.clearance > 0 and c.w_clearance > 0:
+            band = clearance_band(trav_map, resolution, c)
+            near = lookup(band, map_origin, resolution, states[:, :, 0], states[:, :, 1], 1).astype(bool)
+        S = rollout_costs(states, trav, u, terminal, c, near)
         wts = mppi_weights(S, c.temperature)
         # u <- u + sum_k w_k eps_k, with eps_k the (clipped) offset of sample k from the nominal
         self.nominal = self.nominal + np.tensordot(wts, u - self.nominal[None], axes=1)

@@ -8,7 +8,8 @@ put on the straight lines between the start and the waypoints (low solid obstacl
 LiDAR's scan plane, tall grass, soft and impassable ground), then the scenery is scattered.
 Every task is checked (`check_task`): a route exists on the ground truth, and driving straight at
 the waypoints meets a solid obstacle or impassable ground, with a low obstacle (and tall grass and
-soft ground, where the world has them) near the straight line. A layout that fails is re-sampled
+soft ground, where the world has them) near the straight line; a route also exists with obstacles
+inflated by CLEARANCE_RADIUS (room to steer, not only to squeeze through). A layout that fails is re-sampled
 from the next attempt's sub-seed; an unchecked task is never returned.
 """
 from __future__ import annotations
@@ -135,7 +136,7 @@ def _route_keepout(L: _Layout, route, r: float = 2.0) -> None:
 
 
 def _grass_patch(L: _Layout, name: str, cx: float, cy: float, sx: float, sy: float, yaw: float,
-                 density: float = 3.0) -> None:
+                 density: float = 2.5) -> None:
     """A tall-grass terrain zone with a patch of grass tufts over it (one body)."""
     L.zone("tall_grass", "rect", center=[_r(cx), _r(cy)], size=[_r(sx), _r(sy)], yaw=_r(yaw, 4))
     mesh = L.mesh(name, "grass_tuft", {"size": [_r(sx - 0.3), _r(sy - 0.3)], "density": density,
@@ -169,9 +170,13 @@ class TaskCheck:
     path: np.ndarray | None = None
 
 
+CLEARANCE_RADIUS = 0.5    # [m] a route must also exist with obstacles inflated this much (room to steer)
+
+
 def check_task(spec: WorldSpec, task: Task, grid=None, terrain: TerrainMap | None = None,
-               near: float = 3.0) -> TaskCheck:
-    """The generation-time checks of one task (see the module docstring)."""
+               near: float = 3.0, wide_grid=None) -> TaskCheck:
+    """The generation-time checks of one task (see the module docstring). With `wide_grid`
+    (a plan grid inflated by CLEARANCE_RADIUS), the route must also exist on it."""
     from . import planner
 
     terrain = terrain or TerrainMap(spec)
@@ -183,6 +188,8 @@ def check_task(spec: WorldSpec, task: Task, grid=None, terrain: TerrainMap | Non
     path = planner.plan_route(grid, route, snap=0.0)
     if path is None:
         return TaskCheck(False, "no route on the ground truth")
+    if wide_grid is not None and planner.plan_route(wide_grid, route, snap=0.3) is None:
+        return TaskCheck(False, f"no route with {CLEARANCE_RADIUS} m clearance")
     hit = planner.straight_line_hit(grid, route, terrain=terrain)
     hits = [spec.objects[i].cls for i in hit.solid_objects] + (["impassable ground"] if hit.bad_ground else [])
     if not hit.blocked:
@@ -234,7 +241,14 @@ def _forest(rng: np.random.Generator, seed: int) -> _Layout:
     L.zone("dirt", "polyline", points=[[_r(x), _r(y)] for x, y in trail], width=_r(rng.uniform(1.4, 2.0)))
     cross = [[-28.0, _r(8 + j(4))], [_r(-8 + j(3)), _r(14 + j(3))], [_r(10 + j(3)), _r(26 + j(2))]]
     L.zone("dirt", "polyline", points=cross, width=1.4)
-    # off-route scenery zones first (later zones paint on top)
+    # forest floor: irregular patches of leaf litter (dirt) under the trees, painted first
+    for _ in range(6):
+        cx, cy = rng.uniform(-26, 26, 2)
+        n = 10
+        ang = np.sort(rng.uniform(0, 2 * math.pi, n))
+        rad = rng.uniform(3.0, 7.0) * rng.uniform(0.6, 1.2, n)
+        L.zone("dirt", "polygon", points=[[_r(cx + a * math.cos(t)), _r(cy + a * math.sin(t))] for a, t in zip(rad, ang)])
+    # off-route scenery zones (later zones paint on top)
     for _ in range(3):
         x, y = rng.uniform(-26, 26, 2)
         if _dist_to_polyline(x, y, route) > 8:
@@ -242,9 +256,9 @@ def _forest(rng: np.random.Generator, seed: int) -> _Layout:
     _route_keepout(L, route, 2.2)
 
     tree_meshes = [L.mesh(f"tree_{k}_{i}", "tree", {"kind": k}) for k in ("oak", "pine", "birch", "maple") for i in range(2)]
-    rock_meshes = [L.mesh(f"rock_{i}", "rock", {"radius": _r(rng.uniform(0.3, 0.55)), "height": _r(rng.uniform(0.22, 0.38))})
+    rock_meshes = [L.mesh(f"rock_{i}", "rock", {"radius": _r(rng.uniform(0.3, 0.55)), "height": _r(rng.uniform(0.2, 0.32))})
                    for i in range(4)]
-    log_meshes = [L.mesh(f"log_{i}", "log", {"length": _r(rng.uniform(2.2, 3.2)), "radius": _r(rng.uniform(0.13, 0.18))})
+    log_meshes = [L.mesh(f"log_{i}", "log", {"length": _r(rng.uniform(2.2, 3.2)), "radius": _r(rng.uniform(0.13, 0.17))})
                   for i in range(3)]
     bush_meshes = [L.mesh(f"bush_{i}", "bush", {"radius": _r(rng.uniform(0.55, 0.85)), "height": _r(rng.uniform(0.8, 1.2))})
                    for i in range(3)]
@@ -299,11 +313,22 @@ def _forest(rng: np.random.Generator, seed: int) -> _Layout:
 
     region = lambda: (float(rng.uniform(-29, 29)), float(rng.uniform(-29, 29)))   # noqa: E731
     not_on_line = lambda x, y: _dist_to_polyline(x, y, route) > 1.6              # noqa: E731
-    for x, y in L.scatter(70, 1.2, region, not_on_line):
+    for x, y in L.scatter(85, 1.2, region, not_on_line):
         m = tree_meshes[int(rng.integers(len(tree_meshes)))]
         L.add("tree", m, x, y, rng.uniform(-math.pi, math.pi), scale=_r(rng.choice([0.85, 1.0, 1.15]), 2), radius=1.2)
-    for x, y in L.scatter(18, 0.9, region, not_on_line):
+    for x, y in L.scatter(24, 0.9, region, not_on_line):
         L.add("bush", bush_meshes[int(rng.integers(3))], x, y, rng.uniform(-math.pi, math.pi), radius=0.9)
+    # undergrowth: small bushes at the feet of trees
+    small = L.mesh("bush_small", "bush", {"radius": 0.45, "height": 0.6})
+    trees_xy = [(o.pose[0], o.pose[1]) for o in L.objects if o.cls == "tree"]
+    for k in rng.permutation(len(trees_xy))[:14]:
+        tx, ty = trees_xy[int(k)]
+        a = rng.uniform(0, 2 * math.pi)
+        x, y = tx + 0.75 * math.cos(a), ty + 0.75 * math.sin(a)
+        others = [(ox, oy, r) for ox, oy, r in L.occupied if (ox - tx) ** 2 + (oy - ty) ** 2 > 1e-6]
+        free = all((x - ox) ** 2 + (y - oy) ** 2 >= (0.5 + r) ** 2 for ox, oy, r in others + L.keepout)
+        if free and not_on_line(x, y):
+            L.add("bush", small, x, y, rng.uniform(-math.pi, math.pi), radius=0.5)
     for x, y in L.scatter(14, 0.5, region):
         L.add("rock", rock_meshes[int(rng.integers(4))], x, y, rng.uniform(-math.pi, math.pi), radius=0.5)
     for x, y in L.scatter(5, 1.3, region):
@@ -404,9 +429,10 @@ def _warehouse(rng: np.random.Generator, seed: int) -> _Layout:
         x, y = region_aisle() if rng.random() < 0.6 else region_stage()
         L.zone("spill", "circle", center=[_r(x), _r(y)], radius=_r(rng.uniform(0.5, 1.1)))
     L.tasks.append(Task("warehouse", (_r(S[0]), _r(S[1]), 0.0), ((_r(W1[0]), _r(W1[1])), (_r(W2[0]), _r(W2[1]))), 1.0))
+    # indoor: light from the ceiling panels, so no sun shadows (the roof would shadow everything)
     L.lighting = {"ambient": 0.6, "diffuse": 0.45, "specular": 0.15, "sun_direction": [0.1, 0.2, 1.0],
                   "sky_color": [0.25, 0.25, 0.27], "night": False, "flashlight": None, "street_lights": [],
-                  "noise": {"read_std": 0.008, "shot": 0.008}}
+                  "shadow": False, "noise": {"read_std": 0.008, "shot": 0.008}}
     return L
 
 
@@ -518,7 +544,7 @@ def _lot(rng: np.random.Generator, seed: int, night: bool = False) -> _Layout:
     logm = L.mesh("log_0", "log", {"length": 2.4})
     region = lambda: (float(rng.uniform(park[0] + 1.0, park[1])), float(rng.uniform(-29.0, 29.0)))   # noqa: E731
     away = lambda x, y: _dist_to_polyline(x, y, route) > 1.6 and _dist_to_polyline(x, y, route_s) > 1.6  # noqa: E731
-    for x, y in L.scatter(24, 1.4, region, away):
+    for x, y in L.scatter(34, 1.4, region, away):
         L.add("tree", trees[int(rng.integers(len(trees)))], x, y, rng.uniform(-math.pi, math.pi),
               scale=_r(rng.choice([0.9, 1.0, 1.1]), 2), radius=1.4)
     for x, y in L.scatter(10, 0.9, region, away):
@@ -578,7 +604,8 @@ def generate_world(kind: str, seed: int = 0, return_checks: bool = False):
         spec = L.spec(kind)
         terrain = TerrainMap(spec)
         grid = planner.plan_grid(spec, terrain=terrain)
-        checks = [check_task(spec, t, grid, terrain) for t in spec.tasks]
+        wide = planner.plan_grid(spec, robot_radius=CLEARANCE_RADIUS, terrain=terrain)
+        checks = [check_task(spec, t, grid, terrain, wide_grid=wide) for t in spec.tasks]
         if all(c.ok for c in checks):
             if kind == "lot":
                 spec.tasks = spec.tasks[:1]

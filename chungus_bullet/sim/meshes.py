@@ -26,6 +26,7 @@ from . import textures
 
 ATLAS_CELL = 128         # texels per material cell in a mesh's atlas
 MATERIAL_VARIANTS = 3    # distinct seeds per object material
+ROCK_MAX_HEIGHT = 0.36   # [m] rocks stay under the 2D LiDAR's scan plane (~0.40 m)
 
 
 # ----------------------------------------------------------------------------- data
@@ -318,16 +319,16 @@ def _tree(seed: int, params: dict) -> MeshAsset:
         trunk_h = height * 0.95
         V, F, UV = _frustum(r_trunk * 1.15, r_trunk * 0.3, trunk_h, 8, -0.1, rng=rng, wobble=0.04, rings=2)
         P.add(V, F, UV, bark)
-        tiers = int(rng.integers(4, 6))
+        tiers = int(rng.integers(3, 5))
         z = height * 0.22
         for k in range(tiers):
             frac = k / tiers
             rad = (1.0 - 0.75 * frac) * _p(params, "canopy_radius", 1.8) * rng.uniform(0.9, 1.1)
             th = (height - z) / (tiers - k) * 1.6
-            V, F, UV = _frustum(rad, 0.05, th, 11, z, caps=False, rng=rng, wobble=0.08, rings=2)
+            V, F, UV = _frustum(rad, 0.05, th, 9, z, caps=False, rng=rng, wobble=0.08, rings=2)
             P.add(V, F, UV, "needles")
             # underside: a shallow cone closing the tier from below
-            V, F, UV = _frustum(rad, rad * 0.15, 0.25, 11, z - 0.05, caps=False, rng=rng, wobble=0.05)
+            V, F, UV = _frustum(rad, rad * 0.15, 0.25, 9, z - 0.05, caps=False, rng=rng, wobble=0.05)
             P.add(V, F[:, ::-1], UV, "needles")
             z += th * 0.5
     else:
@@ -338,14 +339,14 @@ def _tree(seed: int, params: dict) -> MeshAsset:
         if kind == "oak" and rng.random() < 0.4:
             leaves = "dark_leaves"
         crown_r = _p(params, "canopy_radius", {"oak": 2.4, "birch": 1.4, "maple": 2.0}[kind])
-        n_blobs = int(rng.integers(3, 6))
+        n_blobs = int(rng.integers(2, 5))
         for b in range(n_blobs):
             a = rng.uniform(0, 2 * math.pi)
             off = rng.uniform(0.0, 0.6) * crown_r
             cz = trunk_h + rng.uniform(0.2, 0.9) * (height - trunk_h) * 0.6
-            rr = crown_r * rng.uniform(0.55, 0.8)
+            rr = crown_r * rng.uniform(0.6, 0.85)
             rz = rr * (1.4 if kind == "birch" else rng.uniform(0.7, 0.95))
-            V, F, UV = _blob((rr, rr, rz), 11, rng, 0.25, (off * math.cos(a), off * math.sin(a), cz))
+            V, F, UV = _blob((rr, rr, rz), 9, rng, 0.25, (off * math.cos(a), off * math.sin(a), cz))
             P.add(V, F, UV, leaves)
             # a branch from the trunk top towards the blob
             if off > 0.2 * crown_r:
@@ -370,6 +371,10 @@ def _rock(seed: int, params: dict) -> MeshAsset:
     sink = 0.25 * h
     V, F, UV = _blob((r, r * rng.uniform(0.6, 1.0), h + sink), 16, rng, 0.28,
                      (0, 0, -sink), flatten_bottom=-sink, lumps=4)
+    # keep the top under the 2D LiDAR's scan plane whatever the noise did (a "low obstacle")
+    top = min(1.2 * h, ROCK_MAX_HEIGHT)
+    if V[:, 2].max() > top:
+        V[:, 2] = np.where(V[:, 2] > 0, V[:, 2] * (top / V[:, 2].max()), V[:, 2])
     P.add(V, F, UV, mat)
     hull = V[V[:, 2] >= -sink - 1e-9]
     return P.build("rock", [CollisionPiece("hull", vertices=np.unique(np.round(hull, 6), axis=0))])
@@ -446,7 +451,7 @@ def _grass(seed: int, params: dict) -> MeshAsset:
         centers = np.c_[rr * np.cos(aa), rr * np.sin(aa)]
     else:
         centers = np.zeros((1, 2))
-    blades = int(_p(params, "blades", 9))
+    blades = int(_p(params, "blades", 7))
     allV, allF, allUV = [], [], []
     cV, cF = [], []
     base = 0
@@ -457,7 +462,7 @@ def _grass(seed: int, params: dict) -> MeshAsset:
             a = rng.uniform(0, math.pi)
             ox, oy = rng.normal(0, tr * 0.4, 2)
             lean = rng.normal(0, 0.25)
-            w = rng.uniform(0.08, 0.16)
+            w = rng.uniform(0.1, 0.19)
             bh = th * rng.uniform(0.7, 1.0)
             ca, sa = math.cos(a), math.sin(a)
             # a crossed card: a tapered quad (4 verts) leaning outwards

@@ -104,6 +104,8 @@ def render_map(spec: WorldSpec, ppm: float | None = None, checks=None) -> np.nda
     right = _trav_colours(trav)
     blocked = cv.grid_image(grid.blocked, grid.xmin, grid.ymin, grid.resolution)
     right[blocked] = (right[blocked] * 0.55).astype(np.uint8)
+    # tree canopies and bushes: translucent discs (what a satellite view shows), under the footprints
+    _canopies(spec, cv, left)
     # object footprints
     for idx, poly in planner.object_footprints(spec, solid_only=False):
         o = spec.objects[idx]
@@ -160,12 +162,28 @@ def render_map(spec: WorldSpec, ppm: float | None = None, checks=None) -> np.nda
     head = np.full((28, W, 3), 255, np.uint8)
     n_solid = sum(1 for o in spec.objects if CLASSES[o.cls].solid)
     title = (f"{spec.name} ({spec.kind}, seed {spec.seed}): {len(spec.objects)} objects ({n_solid} solid), "
-             f"{len(spec.meshes)} meshes  |  left: terrain + objects   right: ground-truth traversability")
+             f"{len(spec.meshes)} meshes  |  left: terrain, objects, canopies   right: ground-truth traversability")
     cv2.putText(head, title, (8, 19), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     present = {CLASSES_BY_ID[int(c)].name for c in np.unique(terrain.class_ids)} | {o.cls for o in spec.objects}
     names = [n for n in CLASS_COLOURS if n in present]
     legend = _legend(names, W, spec, checks)
     return np.vstack([head, body, legend])
+
+
+def _canopies(spec: WorldSpec, cv: "_Canvas", img: np.ndarray, alpha: float = 0.35) -> None:
+    from .meshes import build_mesh
+
+    radius: dict[str, float] = {}
+    layer = img.copy()
+    for o in spec.objects:
+        if o.cls != "tree" or "procedural" not in spec.meshes[o.mesh]:
+            continue
+        if o.mesh not in radius:
+            v = np.asarray(build_mesh(spec.meshes[o.mesh]).mesh.vertices)
+            radius[o.mesh] = float(np.percentile(np.hypot(v[:, 0], v[:, 1]), 95))
+        c = tuple(int(v) for v in cv.px([o.pose[0], o.pose[1]]))
+        cv2.circle(layer, c, max(2, int(radius[o.mesh] * o.scale * cv.ppm)), (34, 110, 40), -1, cv2.LINE_AA)
+    img[:] = cv2.addWeighted(layer, alpha, img, 1 - alpha, 0)
 
 
 def _legend(names: list[str], width: int, spec: WorldSpec, checks) -> np.ndarray:

@@ -229,21 +229,40 @@ def paint_sky(rgb: np.ndarray, sky: np.ndarray, ray_dirs_world: np.ndarray, sky_
     rgb[sky] = np.clip(np.rint(col), 0, 255).astype(np.uint8)
 
 
-def add_sensor_noise(img: np.ndarray, lighting: Lighting, rng: np.random.Generator | None) -> np.ndarray:
+class NoiseSource:
+    """Seeded standard-normal noise images, cheap per frame: a bank of 2H x 2W x 3 values is drawn
+    once (lazily), each frame takes a random window of it with a random channel order and sign
+    (~0.5 ms instead of ~5 ms for fresh draws). Deterministic given the generator."""
+
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+        self.bank: np.ndarray | None = None
+
+    def sample(self, shape: tuple[int, int, int]) -> np.ndarray:
+        H, W, C = shape
+        if self.bank is None or self.bank.shape[0] < 2 * H or self.bank.shape[1] < 2 * W or self.bank.shape[2] != C:
+            self.bank = self.rng.standard_normal((2 * H, 2 * W, C), dtype=np.float32)
+        dy, dx = (int(v) for v in self.rng.integers(0, (self.bank.shape[0] - H + 1, self.bank.shape[1] - W + 1)))
+        perm = self.rng.permutation(C)
+        sign = np.float32(1.0 if self.rng.random() < 0.5 else -1.0)
+        return self.bank[dy:dy + H, dx:dx + W][..., perm] * sign
+
+
+def add_sensor_noise(img: np.ndarray, lighting: Lighting, noise: NoiseSource | None) -> np.ndarray:
     """Shot noise (variance `shot` * signal) + read noise (variance `read_std`^2) on a [0, 1]
-    float image: one Gaussian draw per value with the summed variance."""
-    if rng is None or (lighting.shot <= 0 and lighting.read_std <= 0):
+    float image: one Gaussian value per pixel and channel with the summed variance."""
+    if noise is None or (lighting.shot <= 0 and lighting.read_std <= 0):
         return img
     img = img.astype(np.float32, copy=False)
     std = np.sqrt(np.maximum(img, 0.0) * np.float32(lighting.shot) + np.float32(lighting.read_std) ** 2)
-    return img + std * rng.standard_normal(img.shape, dtype=np.float32)
+    return img + std * noise.sample(img.shape)
 
 
-def noisy_day_image(rgb: np.ndarray, lighting: Lighting, rng: np.random.Generator | None) -> np.ndarray:
+def noisy_day_image(rgb: np.ndarray, lighting: Lighting, noise: NoiseSource | None) -> np.ndarray:
     """The spec's sensor noise on a day image (uint8 in, uint8 out); unchanged without noise."""
-    if rng is None or (lighting.shot <= 0 and lighting.read_std <= 0):
+    if noise is None or (lighting.shot <= 0 and lighting.read_std <= 0):
         return rgb
-    img = add_sensor_noise(rgb.astype(np.float32) * np.float32(1 / 255.0), lighting, rng)
+    img = add_sensor_noise(rgb.astype(np.float32) * np.float32(1 / 255.0), lighting, noise)
     return np.clip(img * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
@@ -308,7 +327,7 @@ def night_light(points_world: np.ndarray, cam_pos: np.ndarray, cam_axis: np.ndar
 
 def night_pass(albedo_rgb: np.ndarray, depth: np.ndarray, sky: np.ndarray, points_world: np.ndarray,
                cam_pos: np.ndarray, cam_axis: np.ndarray, lighting: Lighting,
-               rng: np.random.Generator | None) -> np.ndarray:
+               noise: NoiseSource | None) -> np.ndarray:
     """Relight a flat-lit image for the night (see module docstring) -> uint8 RGB.
 
     The light field is smooth, so it is computed on every second pixel and resized back
@@ -320,5 +339,5 @@ def night_pass(albedo_rgb: np.ndarray, depth: np.ndarray, sky: np.ndarray, point
     light = cv2.resize(light_half, (W, H), interpolation=cv2.INTER_LINEAR)
     img = albedo_rgb.astype(np.float32) * np.float32(1 / 255.0) * light
     img[sky] = np.asarray(lighting.sky_color, np.float32) * max(lighting.ambient, 0.0) * 0.5
-    img = add_sensor_noise(img, lighting, rng)
+    img = add_sensor_noise(img, lighting, noise)
     return np.clip(img * 255.0 + 0.5, 0, 255).astype(np.uint8)

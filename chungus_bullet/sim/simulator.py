@@ -9,8 +9,20 @@
 
 One headless pybullet client (p.DIRECT) per Simulator; every pybullet call names it. The
 physics runs at `physics_hz`; a control period `dt` must be a whole number of physics steps.
-Same spec + seed + commands -> same trajectory and same images (the night sensor noise draws
-from a generator seeded by `seed`, restarted by `reset`).
+Same spec + seed + commands -> same trajectory and same images (the sensor noise draws from a
+generator seeded by `seed`, restarted by `reset`).
+
+Beyond the contract, read-only for the other stages: `sim.client` (pybullet client id),
+`sim.world` (sim/world.py's WorldHandle), `sim.robot` (sim/robot.py's Jackal), `sim.terrain`
+(TerrainMap), `sim.body_class` (object uid -> class name), `sim.renderer.active` ("egl" or
+"tiny"), `sim.camera_model` / `sim.lidar_model` (sim/sensors.py), `RobotState.contacts` (class
+names touching the robot during the last step) and `LidarScan.T_world_lidar` / `.t`.
+
+Physics (sim/robot.py): skid-steer with a yaw-rate PI loop; the terrain's traction under the
+robot's centre scales the wheel speeds (mud slows, deep mud / water: traction 0, stuck); grass
+tufts (the world's passable bodies) do not collide with the robot but stop LiDAR rays; touching
+any body of a solid class is a crash (latched until reset; the physics keeps running).
+`stuck`: a non-zero command with under 10 % of it achieved for `stuck_after` seconds.
 """
 from __future__ import annotations
 
@@ -22,8 +34,8 @@ import pybullet as p
 
 from ..errors import UserError
 from ..seeding import SeedTree
-from .classes import CLASSES, CLASSES_BY_ID, MAX_CLASS_ID, ROBOT_ID, SKY_ID, traction_lut, traversability_lut
-from .render import Lighting, Renderer, night_pass, noisy_day_image, paint_sky
+from .classes import CLASSES, CLASSES_BY_ID, ROBOT_ID, SKY_ID, traction_lut, traversability_lut
+from .render import Lighting, NoiseSource, Renderer, night_pass, noisy_day_image, paint_sky
 from .robot import Jackal, Odometry, RobotConfig
 from .sensors import Camera, CameraConfig, Lidar2D, LidarConfig, LidarScan, pixels_to_world
 from .world import build_world
@@ -99,6 +111,7 @@ class Simulator:
 
     def _setup(self) -> None:
         c, cfg = self.client, self.config
+        self.lighting = Lighting.from_spec(self.spec.lighting)
         self.renderer = Renderer(c, cfg.renderer)
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(1.0 / cfg.physics_hz, physicsClientId=c)
@@ -114,7 +127,6 @@ class Simulator:
         H, W = (int(v) for v in cfg.image_size)
         self.camera_model = Camera(CameraConfig(height=H, width=W))
         self.lidar_model = Lidar2D(LidarConfig())
-        self.lighting = Lighting.from_spec(self.spec.lighting)
         # per-uid lookup tables for the ground truth: class id; ground (terrain) bodies = 255
         n = max([self.robot.uid, *self.body_class]) + 1
         self._uid_class = np.full(n, 255, np.uint8)
@@ -142,7 +154,7 @@ class Simulator:
         self.crash_with: str | None = None
         self._stuck_time = 0.0
         self._contacts: list[str] = []
-        self._noise_rng = SeedTree(self.seed).generator("sim/camera_noise")
+        self._noise = NoiseSource(SeedTree(self.seed).generator("sim/camera_noise"))
         return self.state()
 
     def _check_pose(self, pose) -> tuple[float, float, float]:
@@ -256,10 +268,10 @@ class Simulator:
         trav[sky] = 0.0
         if self.lighting.night:
             cam_pos, cam_axis = T_world_cam[:3, 3], T_world_cam[:3, 2]
-            rgb = night_pass(rgb, depth, sky, P, cam_pos, cam_axis, self.lighting, self._noise_rng)
+            rgb = night_pass(rgb, depth, sky, P, cam_pos, cam_axis, self.lighting, self._noise)
         else:
             paint_sky(rgb, sky, P - T_world_cam[:3, 3], self.lighting.sky_color)
-            rgb = noisy_day_image(rgb, self.lighting, self._noise_rng)
+            rgb = noisy_day_image(rgb, self.lighting, self._noise)
         return CameraFrame(rgb=rgb, depth=depth, segmentation=seg, class_ids=cls.astype(np.uint8),
                            traversability=trav.astype(np.float32), sky=sky, K=cam.K.copy(),
                            T_world_cam=T_world_cam, t=self.t)

@@ -273,12 +273,17 @@ def _water(s, rng):
 
 
 def _spill(s, rng):
-    img = _concrete(s, rng) * 0.45
-    yy, xx = np.mgrid[0:s, 0:s] / s * 2 * math.pi
+    # a dark, wet oil stain on concrete: darker where thicker, a faint oily sheen
+    img = _concrete(s, rng)
+    thick = 0.8 + 0.2 * np.tanh(1.5 * _band((s, s), rng, 30))
+    img *= (1.0 - 0.55 * thick)[..., None]
+    img[..., 0] *= 1.06
+    img[..., 2] *= 0.95
     ph = 3 * _band((s, s), rng, 40)
     irid = np.stack([np.sin(ph + 0.0), np.sin(ph + 2.1), np.sin(ph + 4.2)], -1)
-    img += 18 * irid + 10
-    img[..., 0] *= 1.05                           # slightly warm, oily
+    img += 6 * irid * thick[..., None]
+    gloss = np.clip(periodic_noise((s, s), rng, 2.2), 1.2, 4) - 1.2
+    img += (gloss * 25 * thick)[..., None]
     return img
 
 
@@ -489,11 +494,37 @@ def material(name: str, size: int = 256, seed: int = 0) -> np.ndarray:
     return _material_cached(name, int(size), int(seed)).copy()
 
 
+# optional folder of already-painted materials (PNG), shared by every world built on this machine;
+# set by sim/world.py to a folder keyed by the code's hash, None = paint in memory only
+DISK_CACHE = None
+
+
 @functools.lru_cache(maxsize=256)
 def _material_cached(name: str, size: int, seed: int) -> np.ndarray:
+    path = None
+    if DISK_CACHE is not None:
+        from pathlib import Path
+
+        path = Path(DISK_CACHE) / f"{name}_{size}_{seed}.png"
+        if path.is_file():
+            img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if img is not None and img.shape == (size, size, 3):
+                img = np.ascontiguousarray(img[:, :, ::-1])
+                img.setflags(write=False)
+                return img
     fn = GROUND.get(name) or OBJECT.get(name)
     rng = np.random.default_rng([seed, _stable_hash(name)])
     img = _to_u8(fn(size, rng))
+    if path is not None:
+        try:
+            import os
+
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
+            cv2.imwrite(str(tmp), img[:, :, ::-1].copy())     # PNG: lossless, same bytes back
+            os.replace(tmp, path)
+        except OSError:
+            pass
     img.setflags(write=False)
     return img
 

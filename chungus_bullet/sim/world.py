@@ -30,7 +30,19 @@ from . import textures as T
 from .classes import CLASSES
 from .worldspec import TerrainMap, WorldSpec
 
-BUILD_VERSION = "world-v2"      # bump when the generated assets change
+def _code_version() -> str:
+    """Hash of the asset-making code: a change to meshes/textures/world never reuses stale files."""
+    h = hashlib.sha256()
+    here = Path(__file__).resolve().parent
+    for name in ("meshes.py", "textures.py", "world.py"):
+        try:
+            h.update((here / name).read_bytes())
+        except OSError:
+            h.update(name.encode())
+    return h.hexdigest()[:10]
+
+
+BUILD_VERSION = f"world-{_code_version()}"     # cache folder for the generated assets
 TILE_SIZE = 10.0                # [m] target ground tile edge
 TILE_TEXELS = 512               # texels per ground tile edge
 GROUND_THICKNESS = 0.5          # [m] ground collision box below z = 0
@@ -193,12 +205,11 @@ def paint_ground(spec: WorldSpec, terrain: TerrainMap, ix: int, iy: int,
     for cid in ids:
         tex = palette[int(cid)]
         s = tex.shape[0]
-        full = tex[(ti % s)[:, None], (tj % s)[None, :]]
+        full = np.take(np.take(tex, ti % s, axis=0), tj % s, axis=1)
         if len(ids) == 1:
             out[:] = full
         else:
-            m = cls == cid
-            out[m] = full[m]
+            np.copyto(out, full, where=(cls == cid)[..., None])
     # large-scale brightness and hue variation (breaks the material's period)
     lf = _field_tile(fields["tint"], x0, y0 + th, tw, th, 2.0, n)
     hue = _field_tile(fields["hue"], x0, y0 + th, tw, th, 3.0, n)
@@ -226,9 +237,14 @@ def paint_ground(spec: WorldSpec, terrain: TerrainMap, ix: int, iy: int,
         for (col, thick, closed), polys in groups.items():
             mask = np.zeros((n, n), np.uint8)
             cv2.polylines(mask, polys, closed, 255, thick, cv2.LINE_AA, 4)
-            a = (mask.astype(np.float32) / 255.0) * wear
-            c = np.asarray(col, np.float32)[None, None, :] * (0.9 + 0.1 * lf[..., None])
-            out += a[..., None] * (c - out)
+            ys_, xs_ = np.nonzero(mask.any(1))[0], np.nonzero(mask.any(0))[0]
+            if not len(ys_):
+                continue
+            r0, r1, c0, c1 = ys_[0], ys_[-1] + 1, xs_[0], xs_[-1] + 1     # blend only the lines' box
+            a = (mask[r0:r1, c0:c1].astype(np.float32) / 255.0) * wear[r0:r1, c0:c1]
+            c = np.asarray(col, np.float32)[None, None, :] * (0.9 + 0.1 * lf[r0:r1, c0:c1, None])
+            win = out[r0:r1, c0:c1]
+            win += a[..., None] * (c - win)
     return np.clip(out, 0, 255).astype(np.uint8)
 
 
@@ -311,6 +327,7 @@ def build_world(client_id: int, spec: WorldSpec, cache_dir: str | os.PathLike | 
 
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     cache.mkdir(parents=True, exist_ok=True)
+    T.DISK_CACHE = cache / BUILD_VERSION / "materials"      # painted materials, shared by worlds
     terrain = TerrainMap(spec)
     handle = WorldHandle(client_id=client_id, spec=spec, terrain=terrain, cache_dir=cache)
 

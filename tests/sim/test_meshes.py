@@ -98,3 +98,11 @@ def test_unknown_kind_and_tree_kind():
         M.build_mesh({"procedural": "spaceship"})
     with pytest.raises(ValueError):
         M.build_mesh({"procedural": "tree", "params": {"kind": "palm"}})
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_rocks_and_logs_stay_low_for_any_seed(seed):
+    rock = M.build_mesh({"procedural": "rock", "seed": seed, "params": {"height": 0.32, "radius": 0.55}})
+    assert np.asarray(rock.mesh.vertices)[:, 2].max() <= M.ROCK_MAX_HEIGHT + 1e-9
+    log = M.build_mesh({"procedural": "log", "seed": seed, "params": {"radius": 0.17}})
+    assert np.asarray(log.mesh.vertices)[:, 2].max() < LIDAR_PLANE

@@ -147,7 +147,7 @@ def scripted(sim, script, pose, with_camera=False):
     for v, w, n in script:
         for _ in range(n):
             st = sim.step(v, w)
-            if with_camera:
+            if with_camera and len(out) % 4 == 0:
                 sim.camera_at((st.pose[0] - 1.0, st.pose[1], 0.3))
             out.append(np.r_[st.pose, st.odom, st.vel])
     return np.array(out)

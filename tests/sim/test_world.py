@@ -8,7 +8,7 @@ import pytest
 from chungus_bullet.sim import world as W
 from chungus_bullet.sim.worldspec import load_world
 
-from ._specs import field_spec
+from .test_planner import field_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -144,3 +144,21 @@ def test_same_world_gives_the_same_first_camera_frame(tmp_path):
     assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
     assert np.array_equal(a.class_ids, b.class_ids)
     assert a.rgb.reshape(-1, 3).std(0).max() > 10
+
+
+def test_a_mesh_file_from_the_world_folder_is_built(client, tmp_path):
+    import json
+    from chungus_bullet.sim.worldspec import load_world as lw
+
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "tet.obj").write_text(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    d = json.loads(json.dumps(field_spec().to_dict()))
+    d["meshes"] = {"tet": {"file": "meshes/tet.obj"}}
+    d["objects"] = [{"class": "rock", "mesh": "tet", "pose": [2.0, 0.0, 0.0, 0.0], "scale": 0.5}]
+    (tmp_path / "w.json").write_text(json.dumps(d))
+    spec = lw(tmp_path / "w.json")
+    h = W.build_world(client, spec, cache_dir=tmp_path / "cache")
+    (uid,) = h.object_uids
+    assert h.body_class[uid] == "rock" and uid in h.solid_uids
+    assert _ray(client, (1.0, 0.1, 0.1), (3.0, 0.1, 0.1)) == uid

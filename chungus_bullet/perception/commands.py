@@ -1,0 +1,284 @@
+"""CLI: `dataset make`, `train`, `eval hdr`, `eval novelty` (DESIGN.md sections 2, 3, 7).
+
+    chungus-bullet dataset make -o data/big [--images 4858] [--seed 0]
+    chungus-bullet train data/big -o big_chungus.pt [--backbone auto|embedded|dinov2-vits14]
+    chungus-bullet eval hdr --dataset data/big --checkpoint big_chungus.pt [--strips DIR]
+    chungus-bullet eval novelty --dataset data/big [--alpha 2]
+
+Features of the labelled pixels and the class tokens are cached in the dataset folder per backbone
+(cache_train_<backbone>.npz, tokens_<backbone>.npz); `--no-cache` recomputes them.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import UserError
+
+
+def _add_backbone_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backbone", default="auto", choices=("auto", "embedded", "dinov2-vits14"),
+                   help="feature backbone (auto: DINOv2 if its weights are present, else embedded)")
+    p.add_argument("--backbone-weights", default=None, metavar="PATH",
+                   help="dinov2_vits14_pretrain.pth (default: the torch hub cache)")
+
+
+def register(subparsers) -> None:
+    ds = subparsers.add_parser("dataset", help="datasets of frames with sparse pair labels")
+    dsub = ds.add_subparsers(dest="dataset_command", metavar="ACTION")
+    mk = dsub.add_parser("make", help="drive through the four worlds and save labelled frames (Big CHUNGUS)")
+    mk.add_argument("-o", "--output", required=True, metavar="DIR", help="new (empty) output folder")
+    mk.add_argument("--images", type=int, default=4858, help="frames in all (default 4858, the paper's)")
+    mk.add_argument("--val-images", type=int, default=None, help="validation frames (default: 858 of 4858, scaled)")
+    mk.add_argument("--seed", type=int, default=0, help="dataset seed (world seeds are derived from it)")
+    mk.add_argument("--worlds-per-env", type=int, default=3, help="fresh worlds per environment (default 3)")
+    mk.add_argument("--renderer", default="auto", choices=("auto", "egl", "tiny"))
+    mk.set_defaults(func=_cmd_dataset_make)
+    ds.set_defaults(func=lambda a: (ds.print_help(), 2)[1])
+
+    tr = subparsers.add_parser("train", help="train the traversability head on a dataset (Big CHUNGUS)")
+    tr.add_argument("dataset", metavar="DATASET", help="folder made by `dataset make`")
+    tr.add_argument("-o", "--output", required=True, metavar="CKPT", help="checkpoint file to write")
+    _add_backbone_args(tr)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--steps", type=int, default=None, help="Adam steps (default: the head config's)")
+    tr.add_argument("--no-cache", action="store_true", help="recompute the pixel features")
+    tr.set_defaults(func=_cmd_train)
+
+    ev = subparsers.add_parser("eval", help="evaluate a checkpoint (HDR) or the novelty detector")
+    esub = ev.add_subparsers(dest="eval_command", metavar="WHAT")
+    eh = esub.add_parser("hdr", help="HDR_0.1 / 0.25 / 0.5 on the validation split")
+    eh.add_argument("--dataset", required=True, metavar="DIR")
+    eh.add_argument("--checkpoint", required=True, metavar="CKPT")
+    eh.add_argument("--backbone-weights", default=None, metavar="PATH")
+    eh.add_argument("--split", default="val", choices=("val", "train"))
+    eh.add_argument("--strips", default=None, metavar="DIR",
+                    help="write a PNG strip per environment here (default: DATASET/strips)")
+    eh.set_defaults(func=_cmd_eval_hdr)
+    en = esub.add_parser("novelty", help="per-environment novelty detection on the validation split")
+    en.add_argument("--dataset", required=True, metavar="DIR")
+    _add_backbone_args(en)
+    en.add_argument("--alpha", type=float, default=2.0)
+    en.add_argument("--no-cache", action="store_true", help="recompute the class tokens")
+    en.set_defaults(func=_cmd_eval_novelty)
+    ev.set_defaults(func=lambda a: (ev.print_help(), 2)[1])
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def _backbone(args):
+    from .backbone import get_backbone
+    return get_backbone(args.backbone, weights=args.backbone_weights)
+
+
+def _progress(i: int, n: int, t0: float, what: str) -> None:
+    if i and (i % 500 == 0 or i == n):
+        print(f"  {what}: {i}/{n} [{time.perf_counter() - t0:.0f} s]", flush=True)
+
+
+def build_cache(ds, split: str, model, path: Path | None = None, use_cache: bool = True):
+    """FeatureCache of a split's labelled pixels (features via model.features_at)."""
+    from .model import FeatureCache
+    if path is not None and use_cache and path.is_file():
+        cache = FeatureCache.load(path)
+        if len(cache) == len(ds.labels[split]):
+            return cache
+    labels = ds.labels[split]
+    if not labels:
+        raise UserError(f"{ds.root}: no {split} labels")
+    need: dict[str, list[tuple[int, int]]] = {}
+    for lab in labels:
+        need.setdefault(lab.image_a, []).append((lab.xa, lab.ya))
+        need.setdefault(lab.image_b, []).append((lab.xb, lab.yb))
+    feats: dict[tuple[str, int, int], np.ndarray] = {}
+    tokens: dict[str, np.ndarray] = {}
+    t0 = time.perf_counter()
+    for i, (name, pts) in enumerate(need.items(), 1):
+        pts = sorted(set(pts))
+        f = model.features(ds.rgb(name))
+        vals = model.features_at(f, np.asarray(pts))
+        tokens[name] = f.class_token
+        for (x, y), v in zip(pts, vals):
+            feats[(name, x, y)] = v
+        _progress(i, len(need), t0, f"{split} features")
+    cache = FeatureCache()
+    for name in need:
+        cache.add_image(name, tokens[name])
+    for lab in labels:
+        cache.add_label(lab, feats[(lab.image_a, lab.xa, lab.ya)], feats[(lab.image_b, lab.xb, lab.yb)])
+    if path is not None:
+        cache.save(path)
+    return cache
+
+
+def class_tokens(ds, backbone, path: Path | None = None, use_cache: bool = True) -> dict[str, np.ndarray]:
+    names = [f.name for f in ds.frames]
+    if path is not None and use_cache and path.is_file():
+        with np.load(path, allow_pickle=False) as z:
+            cached = dict(zip([str(n) for n in z["names"]], z["tokens"]))
+        if all(n in cached for n in names):
+            return cached
+    out = {}
+    t0 = time.perf_counter()
+    for i, n in enumerate(names, 1):
+        out[n] = backbone(backbone.prepare(ds.rgb(n))).class_token
+        _progress(i, len(names), t0, "class tokens")
+    if path is not None:
+        np.savez(path, names=np.array(names, dtype=np.str_), tokens=np.stack([out[n] for n in names]))
+    return out
+
+
+def colorize(values: np.ndarray, invalid=None, vmax: float = 1.0) -> np.ndarray:
+    """[0, vmax] -> RGB with a warm = high colour map (TURBO); invalid pixels grey."""
+    v = np.nan_to_num(np.clip(values / vmax, 0, 1), nan=0.0)
+    rgb = cv2.cvtColor(cv2.applyColorMap((v * 255).astype(np.uint8), cv2.COLORMAP_TURBO), cv2.COLOR_BGR2RGB)
+    if invalid is not None:
+        rgb[invalid] = (60, 60, 60)
+    return rgb
+
+
+def write_strips(ds, model, out_dir: Path, per_env: int = 3, split: str = "val") -> list[Path]:
+    """Per environment one PNG: rows of [image | predicted traversability | ground truth | novelty]."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for env in ds.environments:
+        names = ds.names(split, env)
+        if not names:
+            continue
+        pick = [names[int(i)] for i in np.linspace(0, len(names) - 1, min(per_env, len(names)))]
+        rows = []
+        for n in pick:
+            rgb = ds.rgb(n)
+            pred = model.predict(rgb)
+            gt = ds.gt(n)
+            nov = pred.novelty
+            vmax = float(np.percentile(nov, 99)) or 1.0
+            row = np.concatenate([rgb, colorize(pred.traversability), colorize(gt, np.isnan(gt)),
+                                  colorize(nov, vmax=vmax)], axis=1)
+            rows.append(row)
+        img = np.concatenate(rows, axis=0)
+        p = out_dir / f"strip_{env}.png"
+        cv2.imwrite(str(p), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        paths.append(p)
+    return paths
+
+
+# ----------------------------------------------------------------------------- commands
+
+def _cmd_dataset_make(args) -> int:
+    from .dataset import DatasetConfig, make_dataset
+    cfg = DatasetConfig(images=args.images, val_images=args.val_images, seed=args.seed,
+                        worlds_per_env=args.worlds_per_env, renderer=args.renderer)
+    meta = make_dataset(cfg, args.output)
+    c = meta["counts"]
+    print(f"wrote {args.output}: {c['train']['images']} train + {c['val']['images']} val images, "
+          f"{c['train']['labels']} + {c['val']['labels']} pair labels, {meta['seconds']} s "
+          f"({meta['frames'] / max(meta['seconds'], 1e-9):.1f} images/s)")
+    return 0
+
+
+def _cmd_train(args) -> int:
+    from dataclasses import replace
+
+    from .dataset import Dataset
+    from .head import HeadConfig
+    from .model import TraversabilityModel
+    ds = Dataset.load(args.dataset)
+    cfg = HeadConfig() if args.steps is None else replace(HeadConfig(), steps=args.steps)
+    model = TraversabilityModel(_backbone(args), cfg, seed=args.seed)
+    t0 = time.perf_counter()
+    cache = build_cache(ds, "train", model, ds.root / f"cache_train_{model.backbone.name}.npz", not args.no_cache)
+    t_feat = time.perf_counter() - t0
+    stats = model.retrain(cache)
+    out = model.save(args.output)
+    print(f"features: {cache.n_images} images, {len(cache.pixel_features())} pixels ({t_feat:.1f} s)")
+    print(f"trained head on {stats.pairs} pairs in {stats.seconds:.2f} s ({stats.steps} steps, "
+          f"loss {stats.loss_first:.4f} -> {stats.loss_last:.4f}); backbone {model.backbone.name}")
+    print(f"wrote {out}")
+    return 0
+
+
+def evaluate_hdr(ds, model, split: str = "val") -> dict:
+    from .metrics import hdr_table
+    labels = ds.labels[split]
+    if not labels:
+        raise UserError(f"{ds.root}: no {split} labels")
+    need: dict[str, set] = {}
+    for lab in labels:
+        need.setdefault(lab.image_a, set()).add((lab.xa, lab.ya))
+        need.setdefault(lab.image_b, set()).add((lab.xb, lab.yb))
+    val: dict[tuple[str, int, int], float] = {}
+    t0 = time.perf_counter()
+    for i, (name, pts) in enumerate(need.items(), 1):
+        trav = model.predict(ds.rgb(name)).traversability
+        for x, y in pts:
+            val[(name, x, y)] = float(trav[y, x])
+        _progress(i, len(need), t0, "predictions")
+    pa = np.array([val[(l.image_a, l.xa, l.ya)] for l in labels])
+    pb = np.array([val[(l.image_b, l.xb, l.yb)] for l in labels])
+    t = np.array([l.t for l in labels])
+    return hdr_table(pa, pb, t)
+
+
+def _cmd_eval_hdr(args) -> int:
+    from .dataset import Dataset
+    from .model import TraversabilityModel
+    ds = Dataset.load(args.dataset)
+    model = TraversabilityModel.load(args.checkpoint, backbone_weights=args.backbone_weights)
+    tab = evaluate_hdr(ds, model, args.split)
+    c = tab["counts"]
+    print(f"HDR on {args.split} ({c['all']} pairs: {c['equal']} equal, {c['unequal']} unequal), "
+          f"backbone {model.backbone.name}")
+    print(f"{'':10s} {'HDR_0.1':>8s} {'HDR_0.25':>9s} {'HDR_0.5':>8s}")
+    for key in ("all", "equal", "unequal"):
+        print(f"{key:10s} {tab[0.1][key]:8.3f} {tab[0.25][key]:9.3f} {tab[0.5][key]:8.3f}")
+    strips = Path(args.strips) if args.strips else ds.root / "strips"
+    for p in write_strips(ds, model, strips, split=args.split):
+        print(f"wrote {p}")
+    return 0
+
+
+def evaluate_novelty(ds, tokens: dict, alpha: float = 2.0, metrics=("l2", "cosine")) -> dict:
+    from .metrics import novelty_metrics
+    from .novelty import NoveltyIndex
+    val = ds.names("val")
+    if not val:
+        raise UserError(f"{ds.root}: no validation images")
+    res = {}
+    for metric in metrics:
+        per_env = {}
+        for env in ds.environments:
+            train = ds.names("train", env)
+            if len(train) < 2:
+                continue
+            idx = NoveltyIndex(metric)
+            idx.add(np.stack([tokens[n] for n in train]))
+            tau = idx.threshold(alpha)
+            scores = idx.distances(np.stack([tokens[n] for n in val]))
+            labels = np.array([ds.by_name[n].env != env for n in val])
+            per_env[env] = novelty_metrics(scores, labels, tau)
+        mean = {k: float(np.mean([m[k] for m in per_env.values()])) for k in ("accuracy", "f1", "roc_auc", "pr_auc")}
+        res[metric] = {"mean": mean, "per_env": per_env}
+    return res
+
+
+def _cmd_eval_novelty(args) -> int:
+    from .dataset import Dataset
+    ds = Dataset.load(args.dataset)
+    bb = _backbone(args)
+    tokens = class_tokens(ds, bb, ds.root / f"tokens_{bb.name}.npz", not args.no_cache)
+    res = evaluate_novelty(ds, tokens, args.alpha)
+    print(f"Novelty detection (index per environment from its training images, all {len(ds.names('val'))} "
+          f"validation images scored, alpha={args.alpha:g}, backbone {bb.name}; mean over environments)")
+    print(f"{'Distance':10s} {'Accuracy':>9s} {'F1':>7s} {'ROC-AUC':>8s} {'PR-AUC':>7s}")
+    for metric, name in (("l2", "L2"), ("cosine", "Cosine")):
+        m = res[metric]["mean"]
+        print(f"{name:10s} {m['accuracy']:9.3f} {m['f1']:7.3f} {m['roc_auc']:8.3f} {m['pr_auc']:7.3f}")
+    print("per environment (L2):")
+    for env, m in res["l2"]["per_env"].items():
+        print(f"  {env:10s} {m['accuracy']:9.3f} {m['f1']:7.3f} {m['roc_auc']:8.3f} {m['pr_auc']:7.3f}  tau={m['threshold']:.3f}")
+    return 0

@@ -1,0 +1,137 @@
+import numpy as np
+import pytest
+import torch
+
+from chungus_bullet.errors import UserError
+from chungus_bullet.labels import PairLabel, relation_from_values
+from chungus_bullet.perception.backbone import EmbeddedBackbone
+from chungus_bullet.perception.dinov2 import DinoV2Backbone
+from chungus_bullet.perception.head import HeadConfig
+from chungus_bullet.perception.metrics import hdr
+from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
+
+from .synth import scene
+
+
+@pytest.fixture(scope="module")
+def model():
+    return TraversabilityModel(EmbeddedBackbone(), seed=0)
+
+
+def test_predict_shapes_and_range(model):
+    rgb, _, _ = scene(0)
+    pred = model.predict(rgb)
+    assert pred.traversability.shape == (240, 424) and pred.traversability.dtype == np.float32
+    assert pred.novelty.shape == (240, 424) and pred.class_token.shape == (384,)
+    assert 0 <= pred.traversability.min() and pred.traversability.max() <= 1
+    assert (pred.novelty >= 0).all()
+    with pytest.raises(UserError):
+        model.predict(np.zeros((240, 424), np.uint8))
+
+
+def test_embedded_backbone_deterministic():
+    rgb, _, _ = scene(1)
+    a, b = EmbeddedBackbone()(rgb), EmbeddedBackbone()(rgb)
+    assert torch.equal(a.grid, b.grid) and np.array_equal(a.class_token, b.class_token)
+    assert a.full_grid().shape == (384, 56, 56)
+
+
+@pytest.mark.parametrize("which", ["embedded", "dinov2"])
+def test_first_layer_on_coarse_grid_is_identical(which):
+    """Applying 384->128 before upsampling (or upsampling d coefficients) equals upsampling all
+    384 channels first and then applying the head."""
+    bb = EmbeddedBackbone() if which == "embedded" else DinoV2Backbone.random(0)
+    m = TraversabilityModel(bb, seed=1)
+    rgb, _, _ = scene(2)
+    f = m.features(rgb)
+    fast = m._hidden_pre(f)
+    full = m.upsampler.apply(f.plan, f.coarse.full_grid())          # (384, H', W')
+    c, H, W = full.shape
+    ref = (m.head.W1() @ full.reshape(c, H * W) + m.head.fc1.bias[:, None]).reshape(-1, H, W)
+    assert torch.allclose(fast, ref, atol=1e-4, rtol=1e-4)
+    # and the traversability from the full per-pixel head
+    p_ref, _ = m.head.forward_pixels(full.reshape(c, H * W).T)
+    p_fast = m.head.traversability_from_hidden_pre(fast).reshape(-1)
+    assert torch.allclose(p_fast, p_ref, atol=1e-5)
+
+
+def test_features_at_matches_dense(model):
+    rgb, _, _ = scene(3)
+    f = model.features(rgb)
+    xy = np.array([[5, 7], [211, 120], [423, 239], [300, 200]])
+    got = model.features_at(f, xy)
+    dense = model.dense_features(rgb)
+    assert np.allclose(got, dense[:, xy[:, 1], xy[:, 0]].T, atol=1e-4)
+    with pytest.raises(ValueError):
+        model.features_at(f, [[424, 0]])
+
+
+def _label_scenes(model, seeds, n_pairs, rng, dark=False):
+    cache = FeatureCache()
+    prev = None
+    for s in seeds:
+        rgb, gt, sky = scene(s, dark=dark)
+        f = model.features(rgb)
+        iid = f"img{s}"
+        ground = np.argwhere(~sky)
+        for _ in range(n_pairs):
+            (ya, xa), (yb, xb) = ground[rng.integers(0, len(ground), 2)]
+            lab = PairLabel(iid, int(xa), int(ya), iid, int(xb), int(yb), relation_from_values(gt[ya, xa], gt[yb, xb]))
+            model.add_label(cache, lab, f)
+        if prev is not None:
+            pf, pgt, pid, pground = prev
+            (ya, xa) = ground[rng.integers(0, len(ground))]
+            (yb, xb) = pground[rng.integers(0, len(pground))]
+            lab = PairLabel(iid, int(xa), int(ya), pid, int(xb), int(yb), relation_from_values(gt[ya, xa], pgt[yb, xb]))
+            model.add_label(cache, lab, f, pf)
+        prev = (f, gt, iid, ground)
+    return cache
+
+
+def _hdr_on(model, seeds, rng, dark=False):
+    pa, pb, t = [], [], []
+    for s in seeds:
+        rgb, gt, sky = scene(s, dark=dark)
+        pred = model.predict(rgb).traversability
+        ground = np.argwhere(~sky)
+        for _ in range(100):
+            (ya, xa), (yb, xb) = ground[rng.integers(0, len(ground), 2)]
+            pa.append(pred[ya, xa]); pb.append(pred[yb, xb]); t.append(relation_from_values(gt[ya, xa], gt[yb, xb]))
+    return hdr(pa, pb, t, 0.1)
+
+
+@pytest.mark.parametrize("dark", [False, True])
+def test_learns_synthetic_terrain(dark):
+    model = TraversabilityModel(EmbeddedBackbone(), seed=0)
+    rng = np.random.default_rng(0)
+    cache = _label_scenes(model, range(100, 130), 8, rng, dark=dark)
+    before = _hdr_on(model, range(200, 205), np.random.default_rng(1), dark=dark)
+    stats = model.retrain(cache)
+    assert stats.pairs == len(cache) and model.trained
+    after = _hdr_on(model, range(200, 205), np.random.default_rng(1), dark=dark)
+    assert after < 0.25 and after < before
+
+
+def test_retrain_deterministic_and_cache_roundtrip(tmp_path, model):
+    rng = np.random.default_rng(5)
+    cache = _label_scenes(model, range(10, 16), 2, rng)
+    assert cache.n_images == 6 and len(cache) == 6 * 2 + 5
+    cache.save(tmp_path / "cache.npz")
+    back = FeatureCache.load(tmp_path / "cache.npz")
+    assert back.labels == cache.labels and back.image_ids == cache.image_ids
+    for a, b in zip(cache.training_arrays(), back.training_arrays()):
+        assert np.array_equal(a, b)
+    m1 = TraversabilityModel(EmbeddedBackbone(), seed=4)
+    m2 = TraversabilityModel(EmbeddedBackbone(), seed=4)
+    m1.retrain(cache)
+    m2.retrain(back)
+    for k, v in m1.head.state_dict().items():
+        assert torch.equal(v, m2.head.state_dict()[k])
+    # checkpoint
+    m1.save(tmp_path / "head.pt")
+    m3 = TraversabilityModel.load(tmp_path / "head.pt")
+    rgb, _, _ = scene(99)
+    assert np.array_equal(m1.predict(rgb).traversability, m3.predict(rgb).traversability)
+    assert m3.backbone.name == "embedded" and m3.trained
+    with pytest.raises(UserError):
+        TraversabilityModel.load(tmp_path / "missing.pt")
