@@ -170,12 +170,12 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
               replay_file: str | None = None, seed: int = 0, frames: int | None = None, frame_every: int = 5,
               renderer: str = "auto", annotator_obj=None, model=None, log=None) -> dict:
     """The `label` subcommand as a function; returns a summary dict."""
-    from ..perception.backbone import get_backbone
-    from ..perception.model import TraversabilityModel
-    from .loop import HilConfig, HilLearner
     from .session import SessionStore
 
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    if annotator == "terminal" and annotator_obj is None:
+        from .tui import check_terminal
+        check_terminal()              # fail fast, before the slow imports
     if frames is not None and frames < 1:
         raise UserError(f"--frames must be >= 1, got {frames}")
     if resume:
@@ -190,6 +190,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
     else:
         if source is None:
             raise UserError("label needs a world or an image folder (or --resume DIR)")
+    from .loop import HilConfig
     hil_cfg = HilConfig(alpha=float(alpha), selection=selection, metric=metric, seed=int(seed))
     if annotator not in ANNOTATORS:
         raise UserError(f"unknown annotator {annotator!r}; choose one of {', '.join(ANNOTATORS)}")
@@ -209,6 +210,9 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
                                               "metric": metric, "seed": int(seed), "frame_every": int(frame_every),
                                               "frames": frames, "renderer": renderer, "annotator": annotator,
                                               "label_noise": float(label_noise)})
+    from ..perception.backbone import get_backbone
+    from ..perception.model import TraversabilityModel
+    from .loop import HilConfig, HilLearner
     if model is None:
         model = TraversabilityModel(get_backbone("auto"), seed=int(seed))
     learner = HilLearner(model, ann, hil_cfg, store=store, log=log)

@@ -9,8 +9,8 @@ One control tick (10 Hz, DESIGN.md sections 1 and 5):
 The HiL learner stops the robot (zero twist until it stands still) before it asks; the
 labelling and retraining pauses are charged to the episode clock but not to the driving time and
 not to the real-time factor. Success = every waypoint reached in order. Failure: a crash
-(RobotState.crashed), stuck (no progress toward the current waypoint for `stuck_time` s of
-driving, or the simulator's own stuck flag for `stuck_time / 4`), or timeout.
+(RobotState.crashed), stuck (the robot stayed within `stuck_radius` for `stuck_time` s of
+driving, or the simulator's own stuck flag held for `stuck_time / 4`), or timeout.
 
 The output folder holds result.json, trajectory.png (the BEV map with the path, the waypoints,
 where labels were asked and where it failed) and, with `video`, episode.mp4 (camera, prediction
@@ -53,8 +53,8 @@ class EpisodeConfig:
     max_speed: float = 1.0              # [m/s]
     max_yaw_rate: float = 1.5           # [rad/s]
     timeout_s: float | None = None      # [s] of driving; None: 60 + 3 * route length / max_speed
-    stuck_time: float = 30.0            # [s] of driving without `progress_step` of progress
-    progress_step: float = 0.3          # [m]
+    stuck_time: float = 20.0            # [s] of driving that ends within `stuck_radius` of where it began
+    stuck_radius: float = 1.0           # [m]
     robot_radius: float = 0.35          # [m] footprint used by the map (erosion / inflation);
                                         #     the Jackal's half diagonal is 0.33 m
     map_resolution: float = 0.1         # [m]
@@ -413,8 +413,6 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
         route_len = tsk.length()
         timeout = cfg.timeout_s if cfg.timeout_s is not None else 60.0 + 3.0 * route_len / cfg.max_speed
         t_start = float(state.t)
-        best_progress = math.inf
-        last_progress_t = t_start
         stuck_since = None
         outcome, reason = None, None
         record(state, (0.0, 0.0))
@@ -446,7 +444,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 break
             trav, origin, res = method.bev()
             t0 = time.perf_counter()
-            v, w = ctrl.solve(state.pose, follower.current, trav, origin, res)
+            v, w = ctrl.solve(state.pose, follower.current, trav, origin, res, method.traction())
             timings.add("control", time.perf_counter() - t0)
             if video is not None and method.last_frame is not None and tick % cfg.perception_every == 0:
                 video.add(method, state, follower, ctrl)
@@ -460,14 +458,15 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             if crash_info or state.crashed:
                 outcome, reason = "crash", f"collision with {state.crash_with or crash_info.get('with') or 'an obstacle'}"
                 break
-            # progress = waypoints done, then distance to the current one
-            prog = -1000.0 * follower.index + follower.distance(state.pose[:2])
-            if prog < best_progress - cfg.progress_step:
-                best_progress = prog
-                last_progress_t = float(state.t)
-            if float(state.t) - last_progress_t > cfg.stuck_time:
-                outcome, reason = "stuck", f"no progress for {cfg.stuck_time:.0f} s on {state.terrain}"
-                break
+            # stuck: every pose of the last stuck_time seconds within stuck_radius of the current one
+            # (a detour that moves away from the goal is not "stuck"; oscillating in place is)
+            if float(state.t) - t_start >= cfg.stuck_time and tick % 5 == 0:
+                here = np.asarray(state.pose[:2], float)
+                window = np.array([r[1:3] for r in traj[-int(cfg.stuck_time / cfg.control_dt) - 1 :]])
+                if np.hypot(*(window - here).T).max() < cfg.stuck_radius:
+                    outcome, reason = "stuck", (f"moved less than {cfg.stuck_radius:g} m in {cfg.stuck_time:.0f} s "
+                                                f"on {state.terrain}")
+                    break
             if getattr(state, "stuck", False):
                 stuck_since = stuck_since if stuck_since is not None else float(state.t)
                 if float(state.t) - stuck_since > cfg.stuck_time / 4:

@@ -6,8 +6,9 @@
     big-chungus  the same, from a head trained offline (a checkpoint)
 
 Every method exposes `update(sim, state, tick, timings) -> MethodEvent | None` (called once per
-control tick; sensors run at their own rate) and `bev() -> (trav, origin, resolution)`, the map the
-one shared controller reads. The vision methods' map is the elevation map's traversability layer
+control tick; sensors run at their own rate), `bev() -> (trav, origin, resolution)`, the map the
+one shared controller reads, and `traction()`, the same grid before the footprint growth (the
+model's mu). The vision methods' map is the elevation map's traversability layer
 min-filtered by the robot's radius (the controller treats the robot as a point); the LiDAR grid is
 already inflated by it. Nothing here knows about the controller or the episode's bookkeeping.
 """
@@ -73,6 +74,9 @@ class BlindMethod:
     def bev(self):
         return self._trav, self.map.origin, self.map.resolution
 
+    def traction(self) -> np.ndarray:
+        return self._trav
+
     def known(self) -> np.ndarray:
         return np.ones(self.map.shape, bool)
 
@@ -86,6 +90,7 @@ class LidarMethod:
                                                   inflation_radius=robot_radius, max_range=max_range))
         self.every = max(1, int(every))
         self._trav = self.grid.traversability_map()
+        self._raw = self._trav
         self.last_frame = None
         self.last_prediction = None
 
@@ -99,6 +104,7 @@ class LidarMethod:
         pose = (T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]))
         self.grid.update(scan, pose)
         self._trav = self.grid.traversability_map()
+        self._raw = self.grid.traversability_map(inflate=False)
         t2 = time.perf_counter()
         timings.add("render", t1 - t0)
         timings.add("mapping", t2 - t1)
@@ -106,6 +112,9 @@ class LidarMethod:
 
     def bev(self):
         return self._trav, self.grid.origin, self.grid.resolution
+
+    def traction(self) -> np.ndarray:
+        return self._raw
 
     def known(self) -> np.ndarray:
         return self.grid.seen
@@ -123,7 +132,8 @@ class VisionMethod:
                                           trav_prior=trav_prior, step_check=step_check))
         self.every = max(1, int(every))
         self.robot_radius = robot_radius
-        self._trav = erode_traversability(self.map.traversability_map(), robot_radius, resolution)
+        self._raw = self.map.traversability_map()
+        self._trav = erode_traversability(self._raw, robot_radius, resolution)
         self.last_frame = None
         self.last_prediction = None
 
@@ -137,7 +147,8 @@ class VisionMethod:
         t2 = time.perf_counter()
         self.map.update_depth(frame.depth, frame.K, frame.T_world_cam)
         self.map.fuse_traversability(trav, frame.depth, frame.K, frame.T_world_cam)
-        self._trav = erode_traversability(self.map.traversability_map(), self.robot_radius, self.map.resolution)
+        self._raw = self.map.traversability_map()
+        self._trav = erode_traversability(self._raw, self.robot_radius, self.map.resolution)
         t3 = time.perf_counter()
         timings.add("render", t1 - t0)
         # a labelling pause is not perception time: take it out of the stage
@@ -150,6 +161,9 @@ class VisionMethod:
 
     def bev(self):
         return self._trav, self.map.origin, self.map.resolution
+
+    def traction(self) -> np.ndarray:
+        return self._raw
 
     def known(self) -> np.ndarray:
         return self.map.trav_seen

@@ -9,6 +9,7 @@ Each tick: sample K control sequences u + eps (eps ~ N(0, diag(noise_std^2)), a 
 around zero instead of u, sample 0 = u itself), roll them out for T steps, cost each
     S_k = w_goal * terminal_cost(x_T)                       terminal error
         + w_effort * sum_t (v^2 / v_max^2 + w^2 / w_max^2) dt   control effort
+        + w_smooth * sum_t (w_t+1 - w_t)^2                     (and its smoothness)
         + sum_t penalty(trav(x_t)) dt                       low-traversability states
 with penalty = w_lethal for trav < lethal_threshold (obstacles, leaving the map),
 w_trav * (1 - trav / trav_threshold) below trav_threshold, plus w_clearance within `clearance`
@@ -42,13 +43,14 @@ class MPPIConfig:
     v_min: float = 0.0                  # [m/s]
     v_max: float = 1.0                  # [m/s]
     w_max: float = 1.5                  # [rad/s]
-    noise_std: tuple[float, float] = (0.35, 0.8)   # exploration std of (v, w)
+    noise_std: tuple[float, float] = (0.3, 0.6)    # exploration std of (v, w)
     zero_mean_fraction: float = 0.1     # fraction of samples drawn around zero control
-    temperature: float = 0.3            # lambda
+    temperature: float = 1.0            # lambda
     mu_min: float = 0.1                 # traction floor in the model
     nu: float = 1.0                     # yaw-rate factor
     w_goal: float = 2.0                 # per metre of terminal cost-to-go
     w_effort: float = 0.05
+    w_smooth: float = 0.5               # per (rad/s)^2 of yaw-rate change between steps
     w_trav: float = 10.0                # per second below trav_threshold (scaled linearly)
     trav_threshold: float = 0.5
     lethal_threshold: float = 0.2       # below: treated as an obstacle
@@ -150,7 +152,8 @@ def rollout_costs(states: np.ndarray, trav: np.ndarray, controls: np.ndarray,
     running = trav_penalty(trav[:, 1:], cfg).sum(axis=1)
     if near is not None:
         running = running + cfg.w_clearance * near[:, 1:].sum(axis=1)
-    return cfg.w_goal * terminal + cfg.dt * (cfg.w_effort * effort + running)
+    smooth = (np.diff(controls[:, :, 1], axis=1) ** 2).sum(axis=1)
+    return cfg.w_goal * terminal + cfg.dt * (cfg.w_effort * effort + running) + cfg.w_smooth * smooth
 
 
 def clearance_band(trav_map: np.ndarray, resolution: float, cfg: MPPIConfig) -> np.ndarray:
@@ -232,6 +235,7 @@ class MPPI:
         self.config = config
         self.rng = np.random.default_rng(config.seed)
         self.nominal = np.zeros((config.horizon, 2))
+        self.nominal[:, 0] = 0.5 * (config.v_min + config.v_max)   # start from half speed, straight
         self.info = MPPIInfo()
         self._guide = None
         self._guide_goal = None
@@ -240,6 +244,7 @@ class MPPI:
 
     def reset(self) -> None:
         self.nominal[:] = 0.0
+        self.nominal[:, 0] = 0.5 * (self.config.v_min + self.config.v_max)
         self._guide = None
         self._guide_goal = None
 
@@ -264,12 +269,20 @@ class MPPI:
         field, g_origin, g_res = self._guide
         return bilinear(field, g_origin, g_res, xy[:, 0], xy[:, 1])
 
-    def solve(self, state, goal, trav_map: np.ndarray, map_origin, resolution: float) -> tuple[float, float]:
-        """One MPPI iteration from `state` (x, y, yaw) toward `goal` (x, y) -> twist (v, w)."""
+    def solve(self, state, goal, trav_map: np.ndarray, map_origin, resolution: float,
+              traction_map: np.ndarray | None = None) -> tuple[float, float]:
+        """One MPPI iteration from `state` (x, y, yaw) toward `goal` (x, y) -> twist (v, w).
+
+        `trav_map` is the BEV traversability map the costs read (footprint-aware: obstacles grown
+        by the robot's radius); `traction_map` (same grid, default `trav_map`) gives the model's
+        mu - the ground itself, so a robot that stands close to an obstacle can still drive away."""
         c = self.config
         trav_map = np.asarray(trav_map, dtype=np.float32)
         if trav_map.ndim != 2:
             raise UserError(f"trav_map must be (H, W), got shape {trav_map.shape}")
+        mu_map = trav_map if traction_map is None else np.asarray(traction_map, dtype=np.float32)
+        if mu_map.shape != trav_map.shape:
+            raise UserError("traction_map and trav_map must have the same shape")
         self.info = MPPIInfo()
         self._solves_since_guide += 1
         K, T = c.num_samples, c.horizon
@@ -282,7 +295,8 @@ class MPPI:
         u = base + eps
         u[:, :, 0] = np.clip(u[:, :, 0], c.v_min, c.v_max)
         u[:, :, 1] = np.clip(u[:, :, 1], -c.w_max, c.w_max)
-        states, trav = rollout(state, u, trav_map, map_origin, resolution, c.dt, c.mu_min, c.nu)
+        states, _ = rollout(state, u, mu_map, map_origin, resolution, c.dt, c.mu_min, c.nu)
+        trav = lookup(trav_map, map_origin, resolution, states[:, :, 0], states[:, :, 1], 0.0)
         terminal = self._terminal(states[:, -1, :2], goal, trav_map, map_origin, resolution)
         near = None
         if c.clearance > 0 and c.w_clearance > 0:
@@ -297,7 +311,7 @@ class MPPI:
         v, w = float(self.nominal[0, 0]), float(self.nominal[0, 1])
         self.info.cost_min = float(S.min())
         self.info.cost_mean = float(S.mean())
-        best, _ = rollout(state, self.nominal[None], trav_map, map_origin, resolution, c.dt, c.mu_min, c.nu)
+        best, _ = rollout(state, self.nominal[None], mu_map, map_origin, resolution, c.dt, c.mu_min, c.nu)
         self.info.best_states = best[0]
         # warm start: shift by one step, repeat the last control
         self.nominal = np.concatenate([self.nominal[1:], self.nominal[-1:]], axis=0)

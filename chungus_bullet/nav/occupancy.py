@@ -108,15 +108,15 @@ class OccupancyGrid:
     def occupied(self) -> np.ndarray:
         return self.log_odds > self.config.occupied_threshold
 
-    def traversability_map(self) -> np.ndarray:
-        """(H, W) float32: 0 on inflated obstacles, 1 on free cells, unknown_prior elsewhere."""
+    def traversability_map(self, inflate: bool = True) -> np.ndarray:
+        """(H, W) float32: 0 on (inflated) obstacles, 1 on free cells, unknown_prior elsewhere."""
         import cv2
 
         c = self.config
         m = np.where(self.seen, 1.0, c.unknown_prior).astype(np.float32)
         occ = self.occupied().astype(np.uint8)
         n = int(math.ceil(c.inflation_radius / self.resolution))
-        if n > 0 and occ.any():
+        if inflate and n > 0 and occ.any():
             yy, xx = np.mgrid[-n : n + 1, -n : n + 1]
             disc = ((xx * xx + yy * yy) * self.resolution ** 2 <= c.inflation_radius ** 2 + 1e-9).astype(np.uint8)
             occ = cv2.dilate(occ, disc)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 
@@ -507,8 +507,8 @@ def _lot(rng: np.random.Generator, seed: int, night: bool = False) -> _Layout:
     park = (11.5, 29.5)
     S = (-27.0 + j(1.0), -2.0 + j(4.0))
     G = (21.0 + j(2.0), S[1] + 7.0 + j(5.0))
-    Ss = (-11.0 + j(1.0), 22.0 + j(2.0))
-    Gs = (22.0 + j(2.0), -8.0 + j(3.0))
+    Ss = (-11.0 + j(1.0), 27.2 + j(0.6))       # north end of the middle lane, clear of the cars
+    Gs = (20.0 + j(2.0), -6.0 + j(3.0))
     route, route_s = [S, G], [Ss, Gs]
     for oc, _ in opens:
         pts = [[curb_x + 1.0, _r(oc)], [_r(15 + j(1)), _r(oc + j(3))], [_r(22 + j(2)), _r(oc * 0.4 + j(3))], [_r(27.0), _r(j(6))]]
@@ -520,7 +520,7 @@ def _lot(rng: np.random.Generator, seed: int, night: bool = False) -> _Layout:
     x, y, h = _along(S, G, 0.74 + j(0.02), (2.2 + j(0.5)) * (1 if rng.random() < 0.5 else -1))
     _mud_pit(L, max(x, park[0] + 2.5), y, rng.uniform(1.6, 2.1))
     # and for the star task
-    x, y, h = _along(Ss, Gs, 0.8 + j(0.03), j(0.3))
+    x, y, h = _along(Ss, Gs, 0.86 + j(0.02), j(0.3))
     if x > park[0] + 2.5:
         _grass_patch(L, "grass_star", x, y, rng.uniform(4.0, 5.0), rng.uniform(6.0, 8.0), h + math.pi / 2)
     x, y, h = _along(Ss, Gs, 0.92 + j(0.02), j(0.3))

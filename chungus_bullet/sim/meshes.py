@@ -215,8 +215,6 @@ def _frustum(r0: float, r1: float, h: float, n: int = 12, z0: float = 0.0, caps:
             rr = r * (1 + (wobble * rng.standard_normal() if (rng is not None and j < n) else 0.0))
             V.append((center[0] + rr * math.cos(a), center[1] + rr * math.sin(a), z))
             UV.append((j / n * u_repeat % 1.0000001, t))
-    for j in range(n + 1):  # make the seam column match the first (closed)
-        pass
     for i in range(rings):
         for j in range(n):
             a = i * (n + 1) + j
@@ -425,11 +423,24 @@ def _bush(seed: int, params: dict) -> MeshAsset:
     return P.build("bush", [CollisionPiece("hull", vertices=_decimate_hull(pts))])
 
 
-def _decimate_hull(pts: np.ndarray) -> np.ndarray:
-    try:
-        return trimesh.convex.convex_hull(pts).vertices
-    except Exception:
+def _decimate_hull(pts: np.ndarray, keep: int = 256) -> np.ndarray:
+    """Points for a convex-hull collision shape (pybullet builds the hull): the 2D-hull extremes
+    of horizontal slices, so no scipy is needed and the point count stays small."""
+    import cv2
+
+    pts = np.unique(np.round(np.asarray(pts, float), 5), axis=0)
+    if len(pts) <= keep:
         return pts
+    z = pts[:, 2]
+    out = []
+    for lo, hi in zip(np.linspace(z.min(), z.max(), 9)[:-1], np.linspace(z.min(), z.max(), 9)[1:]):
+        sl = pts[(z >= lo) & (z <= hi)]
+        if len(sl) < 3:
+            out.append(sl)
+            continue
+        idx = cv2.convexHull(sl[:, :2].astype(np.float32), returnPoints=False).reshape(-1)
+        out.append(sl[idx])
+    return np.vstack(out)
 
 
 def _grass(seed: int, params: dict) -> MeshAsset:
@@ -453,7 +464,7 @@ def _grass(seed: int, params: dict) -> MeshAsset:
         centers = np.zeros((1, 2))
     blades = int(_p(params, "blades", 7))
     allV, allF, allUV = [], [], []
-    cV, cF = [], []
+    cV, cF = [], []          # collision: one 8-corner box per tuft
     base = 0
     for cx, cy in centers:
         th = h * rng.uniform(0.7, 1.2)
@@ -479,7 +490,6 @@ def _grass(seed: int, params: dict) -> MeshAsset:
             allF.append(np.array([[0, 1, 2], [0, 2, 3], [0, 2, 1], [0, 3, 2]]) + base)
             base += 4
         # collision box per tuft (LiDAR sees a wall; the robot drives through)
-        bV, _, _ = _box((2 * tr + 0.1, 2 * tr + 0.1, th), (cx, cy, th / 2))
         corner = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
         corner = corner * np.array([tr + 0.05, tr + 0.05, th / 2]) + np.array([cx, cy, th / 2])
         k = len(cV) * 8

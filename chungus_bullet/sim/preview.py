@@ -82,7 +82,6 @@ def _dashed(img, pts: np.ndarray, colour, thick: int, dash: float = 10.0) -> Non
 def render_map(spec: WorldSpec, ppm: float | None = None, checks=None) -> np.ndarray:
     """The two-panel top-down map as an RGB uint8 image."""
     from . import planner
-    from .world import TILE_SIZE  # noqa: F401  (keeps the preview in step with the builder)
 
     extent = max(spec.bounds[2] - spec.bounds[0], spec.bounds[3] - spec.bounds[1])
     ppm = ppm or max(6.0, min(14.0, 840.0 / extent))

@@ -86,7 +86,7 @@ class Renderer:
     """One renderer bound to one pybullet client. `active` is "egl" or "tiny"."""
 
     def __init__(self, client: int, mode: str = "auto"):
-        global _fallback_logged
+        global _fallback_logged, _busy_logged, _egl_owner
         if mode not in RENDERERS:
             raise UserError(f"unknown renderer {mode!r} (choose from {', '.join(RENDERERS)})")
         self.client = client
@@ -95,7 +95,6 @@ class Renderer:
         self.active = "tiny"
         self._rendered = 0
         if mode in ("auto", "egl"):
-            global _busy_logged, _egl_owner
             if _egl_owner is not None and _egl_owner[0] == os.getpid():
                 if mode == "egl":
                     raise UserError("the EGL renderer is already used by another simulator in this process "

@@ -302,7 +302,6 @@ def _collision_shape(p, cid: int, pieces: list, scale: float) -> int:
     if len(pieces) == 1:
         pc = pieces[0]
         if pc.kind == "box":
-            from .meshes import _rotate  # noqa: F401
             q = p.getQuaternionFromEuler([0, 0, pc.yaw])
             return p.createCollisionShape(p.GEOM_BOX, halfExtents=[h * s for h in pc.half_extents],
                                           collisionFramePosition=[v * s for v in pc.pos],

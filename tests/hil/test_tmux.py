@@ -91,6 +91,7 @@ def _check_drawn(screen: str, cols: int, rows: int, ascii=False, cross=False):
     assert "more" in "".join(c for r in cells for c, _, _ in r)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cols,rows", [(80, 24), (200, 60)])
 def test_draws_image_and_crosshairs_and_takes_keys(folder, tmp_path, cols, rows):
     s = tmp_path / "session"
@@ -116,6 +117,7 @@ def test_draws_image_and_crosshairs_and_takes_keys(folder, tmp_path, cols, rows)
         tm.close()
 
 
+@pytest.mark.slow
 def test_resize_redraws(folder, tmp_path):
     tm = Tmux(200, 60, _command(folder, "--session", tmp_path / "s"))
     try:

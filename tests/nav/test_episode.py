@@ -71,7 +71,7 @@ class FakeSim:
 
 def test_stuck_and_timeout_and_success_with_fake_sim():
     spec = corridor_spec()
-    stuck = run_episode(spec, EpisodeConfig(method="blind", status=False, stuck_time=3.0),
+    stuck = run_episode(spec, EpisodeConfig(method="blind", status=False, stuck_time=4.0),
                         sim_factory=lambda s, c: FakeSim(s, c))
     assert stuck.outcome == "stuck" and 1.9 < stuck.trajectory[-1][1] < 3.0
     timeout = run_episode(spec, EpisodeConfig(method="blind", status=False, stuck_time=100.0, timeout_s=5.0),
