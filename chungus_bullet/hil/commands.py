@@ -168,7 +168,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
               alpha: float = 1.0, metric: str = "l2", session: str | None = None, resume: str | None = None,
               show_image: str | None = None, ascii: bool = False, label_noise: float = 0.0,
               replay_file: str | None = None, seed: int = 0, frames: int | None = None, frame_every: int = 5,
-              renderer: str = "auto", annotator_obj=None, model=None, log=None) -> dict:
+              renderer: str = "auto", threads: int | None = 1, annotator_obj=None, model=None, log=None) -> dict:
     """The `label` subcommand as a function; returns a summary dict."""
     from .session import SessionStore
 
@@ -210,9 +210,13 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
                                               "metric": metric, "seed": int(seed), "frame_every": int(frame_every),
                                               "frames": frames, "renderer": renderer, "annotator": annotator,
                                               "label_noise": float(label_noise)})
+    import torch
     from ..perception.backbone import get_backbone
     from ..perception.model import TraversabilityModel
     from .loop import HilConfig, HilLearner
+    if threads:
+        # one thread by default: on 2 shared cores a frame took 3-6 s with 2 torch threads vs 0.3 s with 1
+        torch.set_num_threads(int(threads))
     if model is None:
         model = TraversabilityModel(get_backbone("auto"), seed=int(seed))
     learner = HilLearner(model, ann, hil_cfg, store=store, log=log)
@@ -256,7 +260,7 @@ def _cmd_label(args) -> int:
     s = run_label(args.source, annotator=args.annotator, selection=args.selection, alpha=args.alpha,
                   metric=args.metric, session=args.session, resume=args.resume, show_image=args.show_image,
                   ascii=args.ascii, label_noise=args.label_noise, replay_file=args.replay_file, seed=args.seed,
-                  frames=args.frames, frame_every=args.frame_every, renderer=args.renderer)
+                  frames=args.frames, frame_every=args.frame_every, renderer=args.renderer, threads=args.threads)
     how = "stopped by the annotator; " if s["quit"] else ""
     print(f"label: {how}{s['frames']} frames, asked on {s['pauses']}, {s['images_labelled']} images / "
           f"{s['labels']} labels; annotation {s['annotation_s']:.1f} s, retrain {s['retrain_s']:.1f} s; "
@@ -284,4 +288,5 @@ def register(subparsers) -> None:
     ap.add_argument("--frames", type=int, default=None, help="stop after N frames (default: the whole drive)")
     ap.add_argument("--frame-every", type=int, default=5, help="control ticks (0.1 s) between frames (default: 5)")
     ap.add_argument("--renderer", choices=("auto", "egl", "tiny"), default="auto", help="simulator renderer")
+    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1; 0 = torch's default)")
     ap.set_defaults(func=_cmd_label)

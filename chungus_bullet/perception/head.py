@@ -39,7 +39,7 @@ class HeadConfig:
     steps: int = 200             # Adam steps per (re)training
     lr: float = 1e-2
     weight_decay: float = 0.0
-    batch_pairs: int = 4096      # full batch when there are at most this many pairs
+    batch_pairs: int = 65536     # full batch when there are at most this many pairs
 
     def __post_init__(self):
         if self.in_dim <= 0 or self.hidden <= 0:
@@ -133,109 +133,149 @@ def head_loss(pa, pb, t, mse_a, mse_b, margin: float = 0.5, gamma: float = 0.1) 
 
 
 def _rizz_grad(pa, pb, t, margin):
-    """L_RIZZ and dL/dd (d = p_b - p_a) per pair."""
+    """L_RIZZ and dL/dd (d = p_b - p_a) per pair (numpy)."""
     d = pb - pa
     ineq = t != 0
     n_i = int(ineq.sum())
-    n_e = int(t.numel()) - n_i
-    hinge = torch.clamp(margin - t * d, min=0.0)
-    loss = d.new_zeros(())
-    gd = torch.zeros_like(d)
+    n_e = int(t.size) - n_i
+    hinge = np.maximum(margin - t * d, 0.0)
+    loss = 0.0
+    gd = np.zeros_like(d)
     if n_i:
-        loss = loss + (hinge[ineq] ** 2).sum() / n_i
-        gd = torch.where(ineq, -2.0 * t * hinge / n_i, gd)
+        hi = hinge[ineq]
+        loss += float(hi @ hi) / n_i
+        gd[ineq] = -2.0 * t[ineq] * hi / n_i
     if n_e:
         eq = ~ineq
-        loss = loss + (d[eq] ** 2).sum() / n_e
-        gd = torch.where(eq, 2.0 * d / n_e, gd)
+        de = d[eq]
+        loss += float(de @ de) / n_e
+        gd[eq] = 2.0 * de / n_e
     return loss, gd
 
 
+_PARAM_NAMES = ("fc1.weight", "fc1.bias", "fc2.weight", "fc2.bias", "recon.weight", "recon.bias")
+
+
 class _Problem:
-    """Loss and hand-written gradients of the head on a fixed set of pixels and pairs.
+    """Loss and hand-written gradients of the head on a fixed set of pixels and pairs (numpy,
+    float32: far less per-call overhead than autograd for the small HiL problems).
 
     Pixel weights for the reconstruction term are fixed per problem: gamma * (#times the pixel is
     an a-endpoint + #times a b-endpoint) / #pairs, so the loss is
     L_RIZZ(p[ia], p[ib], t) + sum_p c_p MSE_p, exactly head_loss. With a basis the same values are
-    computed from the d coefficients (factored form)."""
+    computed from the d coefficients (factored form). Parameters: dict of 2-D/1-D arrays
+    W1 (H, D), b1 (H,), w2 (H,), b2 (), Wr (D, H), br (D,)."""
 
     def __init__(self, X, ia, ib, t, config: HeadConfig, basis=None):
+        X = np.asarray(X, dtype=np.float32)
+        ia = np.asarray(ia, dtype=np.int64)
+        ib = np.asarray(ib, dtype=np.int64)
         self.cfg = config
         self.D = X.shape[1]
-        n = ia.numel()
-        used, inv = torch.unique(torch.cat([ia, ib]), return_inverse=True)
+        n = ia.size
+        used, inv = np.unique(np.concatenate([ia, ib]), return_inverse=True)
         self.ia, self.ib = inv[:n], inv[n:]
-        self.t = t
+        self.P = used.size
+        self.t = np.asarray(t, dtype=np.float32)
         Xu = X[used]
-        c = torch.zeros(used.numel(), dtype=torch.float32)
-        c.index_add_(0, inv, torch.full((2 * n,), config.gamma / n))
-        self.c = c
+        self.c = (np.bincount(inv, minlength=self.P) * (config.gamma / n)).astype(np.float32)
         self.fact = basis is not None
         if self.fact:
-            self.B = basis.float()
-            s2 = float((self.B[:, 0] ** 2).sum())
-            self.phi = (Xu @ self.B) / s2
-            self.xx = (Xu * Xu).sum(1)
+            B = np.asarray(basis, dtype=np.float32)
+            self.B = B
+            s2 = float(B[:, 0] @ B[:, 0])
+            self.phi = ((Xu @ B) / s2).astype(np.float32)
+            self.xx = np.einsum("ij,ij->i", Xu, Xu).astype(np.float32)
         else:
             self.X = Xu
 
-    def loss_and_grads(self, head: "TraversabilityHead"):
-        cfg, D = self.cfg, self.D
-        W1, b1 = head.W1(), head.fc1.bias
-        w2, b2 = head.W2(), head.fc2.bias
-        Wr, br = head.Wr(), head.recon.bias
-        c = self.c
+    def loss_and_grads(self, prm: dict):
+        cfg, D, c = self.cfg, self.D, self.c
+        W1, b1, w2, b2, Wr, br = (prm[k] for k in ("W1", "b1", "w2", "b2", "Wr", "br"))
         if self.fact:
             B, phi = self.B, self.phi
-            A1 = W1 @ B                                         # (H, d)
-            hpre = torch.addmm(b1, phi, A1.T)
+            hpre = phi @ (W1 @ B).T + b1
         else:
-            hpre = torch.addmm(b1, self.X, W1.T)
-        h = torch.relu(hpre)
-        z = torch.addmm(b2, h, w2.T)[:, 0]
-        p = torch.sigmoid(z)
-        lr_, gd = _rizz_grad(p[self.ia], p[self.ib], self.t, cfg.margin)
-        gp = torch.zeros_like(p)
-        gp.index_add_(0, self.ib, gd)
-        gp.index_add_(0, self.ia, -gd)
-        gz = gp * p * (1 - p)
+            hpre = self.X @ W1.T + b1
+        h = np.maximum(hpre, 0.0)
+        z = h @ w2 + b2
+        p = 1.0 / (1.0 + np.exp(-z))
+        l_rizz, gd = _rizz_grad(p[self.ia], p[self.ib], self.t, cfg.margin)
+        gp = np.bincount(self.ib, weights=gd, minlength=self.P) - np.bincount(self.ia, weights=gd, minlength=self.P)
+        gz = (gp * p * (1.0 - p)).astype(np.float32)
         if self.fact:
             G = Wr.T @ Wr
             M = Wr.T @ B                                        # (H, d)
             v = Wr.T @ br
             u = B.T @ br
             hG = h @ G
-            hM = phi @ M.T                                      # (P, H) = M phi
-            sq = (hG * h).sum(1) + 2 * (h @ v) - 2 * (hM * h).sum(1) - 2 * (phi @ u) + (br * br).sum() + self.xx
-            mse = sq / D
-            rec = (c * mse).sum()
-            ch = h * c[:, None]                                 # (P, H)
-            gh = gz[:, None] * w2 + (2.0 / D) * c[:, None] * (hG + v - hM)
-            S = h.T @ ch                                        # (H, H)
-            sc = ch.sum(0)                                      # (H,)
-            phic = phi.T @ ch                                   # (d, H)
-            gWr = (2.0 / D) * (Wr @ S + torch.outer(br, sc) - B @ phic)
-            gbr = (2.0 / D) * (Wr @ sc - B @ (phi.T @ c) + br * c.sum())
+            hM = phi @ M.T                                      # (P, H): rows M phi
+            sq = np.einsum("ij,ij->i", hG - 2.0 * hM, h) + 2.0 * (h @ v) - 2.0 * (phi @ u) + float(br @ br) + self.xx
+            rec = float(c @ np.maximum(sq, 0.0)) / D
+            ch = h * c[:, None]
+            gh = np.outer(gz, w2) + (2.0 / D) * c[:, None] * (hG + v - hM)
+            S = h.T @ ch
+            sc = ch.sum(0)
+            gWr = (2.0 / D) * (Wr @ S + np.outer(br, sc) - B @ (phi.T @ ch))
+            gbr = (2.0 / D) * (Wr @ sc - B @ (phi.T @ c) + br * float(c.sum()))
         else:
-            r = torch.addmm(br, h, Wr.T)
-            e = r - self.X
-            mse = (e * e).mean(1)
-            rec = (c * mse).sum()
+            e = h @ Wr.T + br - self.X
+            rec = float(c @ np.einsum("ij,ij->i", e, e)) / D
             dr = e * ((2.0 / D) * c)[:, None]
-            gh = torch.addmm(dr @ Wr, gz[:, None], w2)
+            gh = np.outer(gz, w2) + dr @ Wr
             gWr = dr.T @ h
             gbr = dr.sum(0)
         gpre = gh * (hpre > 0)
-        if self.fact:
-            gW1 = (gpre.T @ phi) @ B.T
-        else:
-            gW1 = gpre.T @ self.X
-        grads = {
-            "fc1.weight": gW1.reshape(head.fc1.weight.shape), "fc1.bias": gpre.sum(0),
-            "fc2.weight": (gz @ h).reshape(head.fc2.weight.shape), "fc2.bias": gz.sum().reshape(1),
-            "recon.weight": gWr.reshape(head.recon.weight.shape), "recon.bias": gbr,
-        }
-        return lr_ + rec, grads
+        gW1 = (gpre.T @ phi) @ B.T if self.fact else gpre.T @ self.X
+        grads = {"W1": gW1, "b1": gpre.sum(0), "w2": gz @ h, "b2": np.float32(gz.sum()),
+                 "Wr": gWr, "br": gbr}
+        return l_rizz + rec, grads
+
+
+def _params_from_head(head: "TraversabilityHead") -> dict:
+    return {"W1": head.W1().detach().numpy().astype(np.float32).copy(),
+            "b1": head.fc1.bias.detach().numpy().astype(np.float32).copy(),
+            "w2": head.W2().detach().numpy()[0].astype(np.float32).copy(),
+            "b2": np.float32(head.fc2.bias.detach().numpy()[0]),
+            "Wr": head.Wr().detach().numpy().astype(np.float32).copy(),
+            "br": head.recon.bias.detach().numpy().astype(np.float32).copy()}
+
+
+def _params_to_head(prm: dict, head: "TraversabilityHead") -> None:
+    with torch.no_grad():
+        head.fc1.weight.copy_(torch.from_numpy(prm["W1"]).view_as(head.fc1.weight))
+        head.fc1.bias.copy_(torch.from_numpy(prm["b1"]))
+        head.fc2.weight.copy_(torch.from_numpy(prm["w2"]).view_as(head.fc2.weight))
+        head.fc2.bias.fill_(float(prm["b2"]))
+        head.recon.weight.copy_(torch.from_numpy(prm["Wr"]).view_as(head.recon.weight))
+        head.recon.bias.copy_(torch.from_numpy(prm["br"]))
+
+
+class _Adam:
+    """torch.optim.Adam's update (L2 weight decay added to the gradient), on numpy arrays."""
+
+    def __init__(self, params: dict, lr: float, weight_decay: float = 0.0, betas=(0.9, 0.999), eps=1e-8):
+        self.lr, self.wd, (self.b1, self.b2), self.eps = lr, weight_decay, betas, eps
+        self.m = {k: np.zeros_like(v) for k, v in params.items()}
+        self.v = {k: np.zeros_like(v) for k, v in params.items()}
+        self.k = 0
+
+    def step(self, params: dict, grads: dict) -> None:
+        self.k += 1
+        c1 = 1.0 - self.b1 ** self.k
+        c2 = 1.0 - self.b2 ** self.k
+        step = self.lr / c1
+        for name, g in grads.items():
+            g = np.asarray(g, dtype=np.float32)
+            if self.wd:
+                g = g + self.wd * params[name]
+            m, v = self.m[name], self.v[name]
+            m *= self.b1
+            m += (1.0 - self.b1) * g
+            v *= self.b2
+            v += (1.0 - self.b2) * (g * g)
+            upd = step * m / (np.sqrt(v / c2) + self.eps)
+            params[name] = (params[name] - upd).astype(np.float32)
 
 
 def factorable(X: torch.Tensor, basis: torch.Tensor | None, tol: float = 1e-4) -> bool:
@@ -249,53 +289,50 @@ def factorable(X: torch.Tensor, basis: torch.Tensor | None, tol: float = 1e-4) -
 
 
 def train_head(X, ia, ib, t, config: HeadConfig = HeadConfig(), seed: int = 0,
-               basis: torch.Tensor | None = None) -> tuple[TraversabilityHead, TrainStats]:
+               basis=None) -> tuple[TraversabilityHead, TrainStats]:
     """Train a fresh head from scratch on pixel features X (P, 384) and pairs (ia, ib, t).
 
     Full-batch Adam on the exact loss (hand-written gradients, checked against autograd in the
     tests); more than `batch_pairs` pairs: seeded mini-batches of pairs. Same inputs + seed ->
     bit-identical weights."""
     t0 = time.perf_counter()
-    X = X.float() if torch.is_tensor(X) else torch.as_tensor(np.asarray(X, dtype=np.float32))
-    ia = torch.as_tensor(np.asarray(ia, dtype=np.int64)).reshape(-1)
-    ib = torch.as_tensor(np.asarray(ib, dtype=np.int64)).reshape(-1)
-    t = torch.as_tensor(np.asarray(t, dtype=np.float32)).reshape(-1)
+    X = X.detach().numpy() if torch.is_tensor(X) else X
+    X = np.asarray(X, dtype=np.float32)
+    ia = np.asarray(ia.numpy() if torch.is_tensor(ia) else ia, dtype=np.int64).reshape(-1)
+    ib = np.asarray(ib.numpy() if torch.is_tensor(ib) else ib, dtype=np.int64).reshape(-1)
+    t = np.asarray(t.numpy() if torch.is_tensor(t) else t, dtype=np.float32).reshape(-1)
     rngs = SeedTree(int(seed))
     head = TraversabilityHead(config).init_seeded(torch.Generator().manual_seed(rngs.int_seed("head/init")))
     for prm in head.parameters():
         prm.requires_grad_(False)
-    n = int(ia.numel())
+    head.eval()
+    n = int(ia.size)
     if n == 0 or config.steps == 0:
-        head.eval()
         return head, TrainStats(0, n, int(X.shape[0]), float("nan"), float("nan"), time.perf_counter() - t0)
-    if basis is not None and not factorable(X, basis):
-        basis = None
-    params = dict(head.named_parameters())
-    opt = torch.optim.Adam(list(params.values()), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
+    if basis is not None:
+        B = basis.numpy() if torch.is_tensor(basis) else np.asarray(basis)
+        basis = B.astype(np.float32) if factorable(torch.from_numpy(X), torch.from_numpy(B.astype(np.float32))) else None
+    params = _params_from_head(head)
+    opt = _Adam(params, config.lr, config.weight_decay)
     full = n <= config.batch_pairs
     problem = _Problem(X, ia, ib, t, config, basis) if full else None
-    gen = torch.Generator().manual_seed(rngs.int_seed("head/batches"))
+    rng = rngs.generator("head/batches")
     perm, pos = None, 0
     first = last = float("nan")
     for step in range(config.steps):
         if not full:
             if perm is None or pos + config.batch_pairs > n:
-                perm, pos = torch.randperm(n, generator=gen), 0
+                perm, pos = rng.permutation(n), 0
             sel = perm[pos:pos + config.batch_pairs]
             pos += config.batch_pairs
             problem = _Problem(X, ia[sel], ib[sel], t[sel], config, basis)
-        loss, grads = problem.loss_and_grads(head)
-        for name, prm in params.items():
-            prm.grad = grads[name]
-        opt.step()
-        lv = float(loss)
+        loss, grads = problem.loss_and_grads(params)
+        opt.step(params, grads)
         if step == 0:
-            first = lv
-        last = lv
-    for prm in params.values():
-        prm.grad = None
-    head.eval()
-    return head, TrainStats(config.steps, n, int(X.shape[0]), first, last, time.perf_counter() - t0)
+            first = loss
+        last = loss
+    _params_to_head(params, head)
+    return head, TrainStats(config.steps, n, int(X.shape[0]), float(first), float(last), time.perf_counter() - t0)
 
 
 def evaluate_loss(head: TraversabilityHead, X, ia, ib, t, config: HeadConfig = HeadConfig()) -> float:

@@ -3,8 +3,8 @@ import pytest
 import torch
 
 from chungus_bullet.perception.backbone import EmbeddedBackbone
-from chungus_bullet.perception.head import (HeadConfig, TraversabilityHead, _Problem, head_loss, rizz_loss,
-                                            train_head)
+from chungus_bullet.perception.head import (HeadConfig, TraversabilityHead, _params_from_head, _Problem, head_loss,
+                                            rizz_loss, train_head)
 
 
 def test_rizz_loss_by_hand():
@@ -54,8 +54,10 @@ def test_hand_written_gradients_match_autograd(factored):
     X, ia, ib, t, B = _toy(in_span=factored)
     cfg = HeadConfig()
     head = TraversabilityHead(cfg).init_seeded(torch.Generator().manual_seed(3))
-    prob = _Problem(X, ia, ib, t, cfg, B if factored else None)
-    loss, grads = prob.loss_and_grads(head)
+    prob = _Problem(X.numpy(), ia.numpy(), ib.numpy(), t.numpy(), cfg, B.numpy() if factored else None)
+    loss, grads = prob.loss_and_grads(_params_from_head(head))
+    names = {"fc1.weight": "W1", "fc1.bias": "b1", "fc2.weight": "w2", "fc2.bias": "b2",
+             "recon.weight": "Wr", "recon.bias": "br"}
     # autograd on the plain definition
     head.zero_grad()
     p, r = head.forward_pixels(X)
@@ -64,7 +66,8 @@ def test_hand_written_gradients_match_autograd(factored):
     ref.backward()
     assert float(loss) == pytest.approx(float(ref), rel=1e-4)
     for name, prm in head.named_parameters():
-        assert torch.allclose(grads[name], prm.grad, rtol=1e-3, atol=1e-5), name
+        g = torch.as_tensor(np.asarray(grads[names[name]], dtype=np.float32)).reshape(prm.shape)
+        assert torch.allclose(g, prm.grad, rtol=1e-3, atol=1e-5), name
 
 
 def test_training_is_bit_identical_and_seeded():

@@ -1,0 +1,175 @@
+"""The HiL loop against the real perception model on small real scenes."""
+import numpy as np
+import pytest
+import torch
+
+from chungus_bullet.errors import UserError
+from chungus_bullet.hil.annotators import HUMAN_COST_MANUAL_S, HUMAN_COST_S, OracleAnnotator, ReplayAnnotator
+from chungus_bullet.hil.loop import HilConfig, HilLearner
+from chungus_bullet.hil.selection import valid_mask
+from chungus_bullet.hil.session import SessionStore
+from chungus_bullet.perception.model import TraversabilityModel
+
+from .conftest import scene
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="module")
+def frames():
+    return [scene(i % 3) for i in range(6)] + [scene(i % 3, dark=True) for i in range(3)]
+
+
+class Spy:
+    """An oracle that records the requests and whether the learner was paused while asked."""
+
+    def __init__(self, learner_ref, **kw):
+        self.inner = OracleAnnotator(**kw)
+        self.cost_per_label = self.inner.cost_per_label
+        self.requests = []
+        self.paused_seen = []
+        self.ref = learner_ref
+
+    def annotate_image(self, requests, on_confirm=None, on_undo=None):
+        self.requests.append(list(requests))
+        self.paused_seen.append(self.ref[0].paused)
+        return self.inner.annotate_image(requests, on_confirm, on_undo)
+
+
+def _learner(selection="smart", store=None, alpha=1.0, **kw):
+    ref = []
+    spy = Spy(ref, **kw)
+    events = []
+    L = HilLearner(TraversabilityModel(seed=0), spy, HilConfig(alpha=alpha, selection=selection, seed=0), store=store,
+                   on_pause=lambda f: events.append(("pause", f)), on_resume=lambda f: events.append(("resume", f)))
+    ref.append(L)
+    return L, spy, events
+
+
+def _run(L, frames):
+    out = []
+    for i, (rgb, gt, sky, seg) in enumerate(frames):
+        out.append(L.observe(i, rgb, gt=gt, sky=sky, segments=seg))
+    return out
+
+
+def test_asks_first_frame_stops_asking_for_known_scenes_and_asks_again_in_the_dark(frames):
+    L, spy, events = _learner()
+    res = _run(L, frames)
+    asked = [r.asked for r in res]
+    assert asked[0] and len(res[0].labels) == 1 and res[0].labels[0].intra   # first image: intra pair only
+    assert not any(asked[3:6])                                                # the same scenes again: no
+    assert any(asked[6:])                                                     # dark: novel again
+    second = next(r for r in res[1:] if r.asked)
+    assert len(second.labels) == 2 and not second.labels[1].intra            # then intra + cross
+    assert all(spy.paused_seen)                                               # stopped while asking
+    n = sum(asked)
+    assert events == [e for r in res if r.asked for e in (("pause", r.frame_id), ("resume", r.frame_id))]
+    assert len(L.pauses) == n and L.retrain_count == n
+
+
+def test_time_accounting_charges_the_papers_human_cost(frames):
+    L, _, _ = _learner()
+    res = _run(L, frames[:3])
+    for r in res:
+        if r.asked:
+            assert r.annotation_s == pytest.approx(HUMAN_COST_S * len(r.labels))
+            assert r.retrain_s > 0 and r.pause_s == pytest.approx(r.annotation_s + r.retrain_s)
+    Lm, _, _ = _learner("manual")
+    r = _run(Lm, frames[:1])[0]
+    assert r.annotation_s == pytest.approx(HUMAN_COST_MANUAL_S)
+    p = L.pauses[0]
+    assert p.annotation_s == pytest.approx(1.5) and p.retrain_s > 0 and p.annotation_wall_s < 1.0
+
+
+def test_pixels_are_never_sky_and_smart_cross_is_new_max_vs_old_min_error(frames):
+    L, spy, _ = _learner("smart")
+    model = L.model
+    for i, (rgb, gt, sky, seg) in enumerate(frames[:4]):
+        before = model.predict(rgb) if L.known else None
+        olds = {k: model.predict(v.rgb).novelty for k, v in L.known.items()}
+        r = L.observe(i, rgb, gt=gt, sky=sky, segments=seg)
+        if not r.asked:
+            continue
+        reqs = spy.requests[-1]
+        m = valid_mask(rgb.shape[:2], sky, 16)
+        assert m[reqs[0].ya, reqs[0].xa] and m[reqs[0].yb, reqs[0].xb]
+        assert seg[reqs[0].ya, reqs[0].xa] != seg[reqs[0].yb, reqs[0].xb]       # not one region
+        if len(reqs) == 2:
+            c = reqs[1]
+            assert before.novelty[c.ya, c.xa] == before.novelty[m].max()
+            old_sky = L.known[c.image_b].valid
+            assert olds[c.image_b][c.yb, c.xb] == olds[c.image_b][old_sky].min()
+
+
+def test_resume_from_store_gives_the_same_head_bit_for_bit(frames, tmp_path):
+    frames = frames[:3] + frames[6:8]
+    with SessionStore.create(tmp_path / "s") as st:
+        L, _, _ = _learner(store=st, label_noise=0.2, seed=3)
+        _run(L, frames)
+        head = {k: v.clone() for k, v in L.model.head.state_dict().items()}
+        labels = list(L.labels)
+    with SessionStore.open(tmp_path / "s") as st:
+        R, spy, _ = _learner(store=st, label_noise=0.2, seed=3)
+        assert R.restore() == len(L.known)
+        assert R.labels == labels
+        for k, v in R.model.head.state_dict().items():
+            assert torch.equal(v, head[k])
+        assert R.threshold == L.threshold
+        res = _run(R, frames)                      # the same frames again: all known, nothing asked
+        assert not any(r.asked for r in res) and spy.requests == []
+
+
+def test_replay_reproduces_a_recorded_session(frames, tmp_path):
+    frames = frames[:2] + frames[6:8]
+    with SessionStore.create(tmp_path / "s") as st:
+        L, _, _ = _learner("random", store=st, label_noise=0.3, seed=5)
+        _run(L, frames)
+    R = HilLearner(TraversabilityModel(seed=0), ReplayAnnotator(tmp_path / "s"), HilConfig(selection="random"))
+    _run(R, frames)
+    assert R.labels == L.labels
+
+
+def test_oracle_without_ground_truth_is_a_user_error(frames):
+    L, _, _ = _learner()
+    rgb, _, sky, _ = frames[0]
+    with pytest.raises(UserError, match="ground-truth"):
+        L.observe(0, rgb, gt=None, sky=sky)
+
+
+def test_oracle_noise_is_seeded_and_roughly_the_asked_rate(frames):
+    from chungus_bullet.hil.annotators import PairRequest
+    rgb, gt, _, _ = frames[0]
+    reqs = [PairRequest(f"{i}", rgb, 30, 150, f"{i}", rgb, 200, 150, 0, 0, 1, "random", gt_a=0.85, gt_b=1.0)
+            for i in range(400)]
+    a = [OracleAnnotator(label_noise=0.1, seed=1).annotate(r).t for r in reqs]
+    b = [OracleAnnotator(label_noise=0.1, seed=1).annotate(r).t for r in reqs]
+    assert a == b
+    wrong = sum(t != 1 for t in a) / len(a)
+    assert 0.05 < wrong < 0.16
+    assert all(OracleAnnotator().annotate(r).t == 1 for r in reqs[:5])
+
+
+@pytest.mark.slow
+def test_world_drive_asks_first_then_less_then_again_when_the_lot_goes_dark():
+    """A scripted session over the lot's drive; from frame 24 on the same poses are rendered in
+    the dark lot (night lighting): the learner asks at frame 0, asks less as it learns, and asks
+    again right after the scene changes."""
+    from chungus_bullet.hil.commands import load_world_arg, world_frames
+    lot, dark = load_world_arg("lot"), load_world_arg("dark_lot")
+    L = HilLearner(TraversabilityModel(seed=0), OracleAnnotator(seed=0), HilConfig(alpha=1.0, seed=0))
+    asked = []
+    night_from = 24
+    for i, frame in world_frames(lot, frames=32, frame_every=5, night_spec=dark, night_from=night_from):
+        if L.observe_frame(i, frame).asked:
+            asked.append(i)
+    assert asked[0] == 0
+    first, second = [a for a in asked if a < 12], [a for a in asked if 12 <= a < night_from]
+    assert len(second) < len(first)                                  # asks less as it learns
+    assert any(night_from <= a <= night_from + 2 for a in asked)     # the dark is novel at once
