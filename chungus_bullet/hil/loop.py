@@ -152,17 +152,22 @@ class HilLearner:
         return d >= thr, d, thr
 
     # -- main entry ---------------------------------------------------------------------------
-    def observe_frame(self, frame_id, frame) -> ObserveResult:
+    def observe_frame(self, frame_id, frame, feats=None) -> ObserveResult:
         """Convenience for simulator CameraFrames (rgb, traversability, sky, segmentation, class_ids)."""
         return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
                             sky=getattr(frame, "sky", None),
-                            segments=segment_map(getattr(frame, "segmentation", None), getattr(frame, "class_ids", None)))
+                            segments=segment_map(getattr(frame, "segmentation", None), getattr(frame, "class_ids", None)),
+                            feats=feats)
 
     def observe(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
-                segments: np.ndarray | None = None) -> ObserveResult:
+                segments: np.ndarray | None = None, feats=None) -> ObserveResult:
+        """One camera frame. gt: ground-truth traversability (oracle only); sky: (H, W) bool, never
+        picked; segments: region ids (selection avoids two pixels of one region); feats: the
+        model's ImageFeatures of `rgb` when the caller already has them (saves a backbone pass)."""
         image = image_id_for(frame_id)
         self.frames_seen += 1
-        feats = self.model.features(rgb)
+        if feats is None:
+            feats = self.model.features(rgb)
         pred = self._predict(rgb, feats)
         novel, dist, thr = self._is_novel(pred.class_token)
         if image in self.known:

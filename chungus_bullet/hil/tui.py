@@ -28,7 +28,7 @@ from typing import Callable, Sequence
 
 import cv2
 import numpy as np
-from prompt_toolkit.application import Application, get_app
+from prompt_toolkit.application import Application
 from prompt_toolkit.key_binding import KeyBindings
 from prompt_toolkit.layout import HSplit, Layout, Window
 from prompt_toolkit.layout.controls import FormattedTextControl, UIContent, UIControl
@@ -370,9 +370,11 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
 
     # layout
     image_window = Window(content=_ImageControl(ui), wrap_lines=False)
+    out_ref: list = []           # the app's output, once the app exists (its size is the width)
+
     def _width() -> int:
         try:
-            return get_app().output.get_size().columns
+            return out_ref[0].get_size().columns
         except Exception:
             return 80
 
@@ -462,6 +464,7 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
     })
     app = Application(layout=layout, key_bindings=kb, style=style, full_screen=True, input=input, output=output,
                       color_depth=COLOR_DEPTHS[mode], refresh_interval=refresh_interval, mouse_support=False)
+    out_ref.append(app.output)
     app.label_ui = ui
     return app
 

@@ -33,6 +33,8 @@ class MapConfig:
     min_variance: float = 1e-4          # [m^2] floor on a cell's variance (keeps it updatable)
     max_depth: float = 10.0             # [m] depth points farther than this are ignored
     min_depth: float = 0.2              # [m]
+    max_height: float = 1.0             # [m] points higher than this above ground_height are not
+                                        #     heights of the ground (canopies, overhangs): ignored
     depth_stride: int = 2               # use every n-th pixel row/column for the height update
     trav_range: float = 8.0             # [m] cells farther from the camera keep their value
     trav_old_weight: float = 0.3        # new = old_weight * old + (1 - old_weight) * pixel
@@ -113,7 +115,8 @@ class ElevationMap:
         pc = np.stack([(u - cx) * d / fx, (v - cy) * d / fy, d], axis=0)      # (3, N) camera
         pw = T_world_cam[:3, :3].astype(np.float32) @ pc + T_world_cam[:3, 3:4].astype(np.float32)
         r, q = self.world_to_cell(pw[:2].T)
-        inside = (r >= 0) & (r < self.height) & (q >= 0) & (q < self.width)
+        inside = ((r >= 0) & (r < self.height) & (q >= 0) & (q < self.width)
+                  & (pw[2] <= c.ground_height + c.max_height))
         if not inside.any():
             return 0
         flat = r[inside] * self.width + q[inside]

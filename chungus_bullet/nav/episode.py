@@ -50,7 +50,7 @@ class EpisodeConfig:
     control_dt: float = 0.1             # [s] 10 Hz
     perception_every: int = 3           # camera + prediction + map fusion every n ticks
     lidar_every: int = 1
-    max_speed: float = 1.0              # [m/s]
+    max_speed: float = 0.8              # [m/s] (the paper's runs average ~0.8 m/s)
     max_yaw_rate: float = 1.5           # [rad/s]
     timeout_s: float | None = None      # [s] of driving; None: 60 + 3 * route length / max_speed
     stuck_time: float = 20.0            # [s] of driving that ends within `stuck_radius` of where it began

@@ -153,9 +153,6 @@ def _rizz_grad(pa, pb, t, margin):
     return loss, gd
 
 
-_PARAM_NAMES = ("fc1.weight", "fc1.bias", "fc2.weight", "fc2.bias", "recon.weight", "recon.bias")
-
-
 class _Problem:
     """Loss and hand-written gradients of the head on a fixed set of pixels and pairs (numpy,
     float32: far less per-call overhead than autograd for the small HiL problems).
@@ -246,36 +243,9 @@ def _params_to_head(prm: dict, head: "TraversabilityHead") -> None:
         head.fc1.weight.copy_(torch.from_numpy(prm["W1"]).view_as(head.fc1.weight))
         head.fc1.bias.copy_(torch.from_numpy(prm["b1"]))
         head.fc2.weight.copy_(torch.from_numpy(prm["w2"]).view_as(head.fc2.weight))
-        head.fc2.bias.fill_(float(prm["b2"]))
+        head.fc2.bias.fill_(float(np.asarray(prm["b2"]).reshape(-1)[0]))
         head.recon.weight.copy_(torch.from_numpy(prm["Wr"]).view_as(head.recon.weight))
         head.recon.bias.copy_(torch.from_numpy(prm["br"]))
-
-
-class _Adam:
-    """torch.optim.Adam's update (L2 weight decay added to the gradient), on numpy arrays."""
-
-    def __init__(self, params: dict, lr: float, weight_decay: float = 0.0, betas=(0.9, 0.999), eps=1e-8):
-        self.lr, self.wd, (self.b1, self.b2), self.eps = lr, weight_decay, betas, eps
-        self.m = {k: np.zeros_like(v) for k, v in params.items()}
-        self.v = {k: np.zeros_like(v) for k, v in params.items()}
-        self.k = 0
-
-    def step(self, params: dict, grads: dict) -> None:
-        self.k += 1
-        c1 = 1.0 - self.b1 ** self.k
-        c2 = 1.0 - self.b2 ** self.k
-        step = self.lr / c1
-        for name, g in grads.items():
-            g = np.asarray(g, dtype=np.float32)
-            if self.wd:
-                g = g + self.wd * params[name]
-            m, v = self.m[name], self.v[name]
-            m *= self.b1
-            m += (1.0 - self.b1) * g
-            v *= self.b2
-            v += (1.0 - self.b2) * (g * g)
-            upd = step * m / (np.sqrt(v / c2) + self.eps)
-            params[name] = (params[name] - upd).astype(np.float32)
 
 
 def factorable(X: torch.Tensor, basis: torch.Tensor | None, tol: float = 1e-4) -> bool:
@@ -313,7 +283,10 @@ def train_head(X, ia, ib, t, config: HeadConfig = HeadConfig(), seed: int = 0,
         B = basis.numpy() if torch.is_tensor(basis) else np.asarray(basis)
         basis = B.astype(np.float32) if factorable(torch.from_numpy(X), torch.from_numpy(B.astype(np.float32))) else None
     params = _params_from_head(head)
-    opt = _Adam(params, config.lr, config.weight_decay)
+    # torch's fused Adam on tensors that share memory with the numpy parameters
+    tparams = {k: torch.from_numpy(np.atleast_1d(v) if v.ndim == 0 else v) for k, v in params.items()}
+    params = {k: v.numpy() for k, v in tparams.items()}
+    opt = torch.optim.Adam(list(tparams.values()), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
     full = n <= config.batch_pairs
     problem = _Problem(X, ia, ib, t, config, basis) if full else None
     rng = rngs.generator("head/batches")
@@ -327,7 +300,9 @@ def train_head(X, ia, ib, t, config: HeadConfig = HeadConfig(), seed: int = 0,
             pos += config.batch_pairs
             problem = _Problem(X, ia[sel], ib[sel], t[sel], config, basis)
         loss, grads = problem.loss_and_grads(params)
-        opt.step(params, grads)
+        for k, tp in tparams.items():
+            tp.grad = torch.from_numpy(np.ascontiguousarray(np.reshape(grads[k], tp.shape), dtype=np.float32))
+        opt.step()
         if step == 0:
             first = loss
         last = loss

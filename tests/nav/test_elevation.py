@@ -134,3 +134,11 @@ def test_erode_and_bad_config():
         MapConfig(bounds=(0, 0, -1, 1))
     with pytest.raises(UserError):
         MapConfig(bounds=(0, 0, 1, 1), trav_prior=2.0)
+
+
+def test_points_above_max_height_are_not_ground():
+    cfg = MapConfig(bounds=(-2, -5, 12, 5), margin=0.0, depth_stride=1, max_height=1.0)
+    m = ElevationMap(cfg)
+    K, T = camera(pitch=0.0)
+    m.update_depth(render_depth(K, T, (3.0, 3.5, -1.0, 1.0, 3.0)), K, T)    # a 3 m wall
+    assert m.elevation[m.known_mask()].max() <= 1.0 + 1e-6

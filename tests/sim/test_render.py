@@ -55,6 +55,7 @@ def test_auto_falls_back_to_tiny_when_egl_is_refused(monkeypatch, caplog):
 
     monkeypatch.setattr(render, "_load_egl_plugin", refuse)
     monkeypatch.setattr(render, "_fallback_logged", False)
+    monkeypatch.setattr(render, "_egl_owner", None)
     client = p.connect(p.DIRECT)
     try:
         with caplog.at_level(logging.WARNING, logger="chungus_bullet.sim.render"):
