@@ -90,12 +90,15 @@ def build(cols, rows, mode, strategy="smart"):
 
 
 def bench_redraw(cols, rows, mode, runs):
+    from prompt_toolkit.application.current import set_app
     from prompt_toolkit.input import create_pipe_input
 
     from chungus_bullet.hil.tui import build_label_app
     reqs, sink, out = build(cols, rows, mode)
     with create_pipe_input() as inp:
         app = build_label_app(reqs, input=inp, output=out, mode=mode, refresh_interval=None)
+        ctx = set_app(app)
+        ctx.__enter__()
         ui = app.label_ui
         full, change, nbytes, full_cpu, change_cpu = [], [], [], [], []
         for k in range(runs):
@@ -111,6 +114,7 @@ def bench_redraw(cols, rows, mode, runs):
             app.renderer.render(app, app.layout)
             change.append(time.perf_counter() - t)
             change_cpu.append(time.process_time() - c)
+        ctx.__exit__(None, None, None)
     med = statistics.median
     return med(full), med(change), med(nbytes), med(full_cpu), med(change_cpu)
 

@@ -28,7 +28,9 @@ def register(subparsers) -> None:
                     "trajectory.png (and episode.mp4 with --video) to the output folder.")
     p.add_argument("--world", default=None,
                    help="preset (forest | warehouse | lot | dark_lot) or a world .json file (default: lot)")
-    p.add_argument("--task", default=None, help="task name in the world (default: its first task)")
+    p.add_argument("--task", default=None,
+                   help="task name in the world (default: its first task); without --world, the preset that has it "
+                        "(forest, warehouse, lot, dark_lot, dark_lot_star)")
     p.add_argument("--method", default="chungus", choices=METHODS, help="perception method (default: chungus)")
     p.add_argument("--annotator", default=None, choices=ANNOTATORS,
                    help="who answers label requests (default: terminal when stdin is a terminal, else oracle)")
@@ -84,7 +86,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         for key, val in (("seed", args.seed), ("alpha", args.alpha), ("selection", args.selection)):
             if key in meta and meta[key] != val:
                 raise UserError(f"--resume {args.resume}: the session used --{key} {meta[key]}, not {val}")
-    spec = resolve_world(args.world)
+    world = args.world
+    if world is None and args.task:                  # `--task dark_lot_star`: the preset that has it
+        from .episode import PRESETS
+
+        for name in PRESETS:
+            if any(t.name == args.task for t in resolve_world(name).tasks):
+                world = name
+                break
+    spec = resolve_world(world)
     task = spec.task(args.task)
     if out is None:
         out = str(Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{spec.name}-{args.method}-s{args.seed}")

@@ -134,8 +134,9 @@ class ElevationMap:
         h_old = h[cells].astype(np.float64)
         v_old = var[cells].astype(np.float64)
         known = np.isfinite(v_old)
-        h_new = np.where(known, (h_old * s2_meas + z_mean * v_old) / np.where(known, s2_meas + v_old, 1.0), z_mean)
-        v_new = np.where(known, s2_meas * v_old / np.where(known, s2_meas + v_old, 1.0), s2_meas)
+        v_k = np.where(known, v_old, 1.0)                       # placeholder where never measured
+        h_new = np.where(known, (h_old * s2_meas + z_mean * v_k) / (s2_meas + v_k), z_mean)
+        v_new = np.where(known, s2_meas * v_k / (s2_meas + v_k), s2_meas)
         h[cells] = h_new
         var[cells] = np.maximum(v_new, c.min_variance)
         return int(inside.sum())

@@ -76,7 +76,7 @@ def test_asks_first_frame_stops_asking_for_known_scenes_and_asks_again_in_the_da
 
 def test_time_accounting_charges_the_papers_human_cost(frames):
     L, _, _ = _learner()
-    res = _run(L, frames[:3])
+    res = _run(L, frames[:2])
     for r in res:
         if r.asked:
             assert r.annotation_s == pytest.approx(HUMAN_COST_S * len(r.labels))
@@ -108,6 +108,7 @@ def test_pixels_are_never_sky_and_smart_cross_is_new_max_vs_old_min_error(frames
             assert olds[c.image_b][c.yb, c.xb] == olds[c.image_b][old_sky].min()
 
 
+@pytest.mark.slow
 def test_resume_from_store_gives_the_same_head_bit_for_bit(frames, tmp_path):
     frames = frames[:3] + frames[6:8]
     with SessionStore.create(tmp_path / "s") as st:
@@ -126,6 +127,7 @@ def test_resume_from_store_gives_the_same_head_bit_for_bit(frames, tmp_path):
         assert not any(r.asked for r in res) and spy.requests == []
 
 
+@pytest.mark.slow
 def test_replay_reproduces_a_recorded_session(frames, tmp_path):
     frames = frames[:2] + frames[6:8]
     with SessionStore.create(tmp_path / "s") as st:

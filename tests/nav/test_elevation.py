@@ -36,16 +36,17 @@ def render_depth(K, T, box=None):
     ground = (s > 0) & np.isfinite(s)
     depth[ground] = np.minimum(depth[ground], s[ground])               # z-depth = scale (rays_c z = 1)
     if box is not None:
-        x0, x1, y0, y1, top = box
-        # front face x = x0 (camera looks along +x)
-        s = (x0 - t[0]) / rays_w[..., 0]
-        p = t + s[..., None] * rays_w
-        hit = (s > 0) & (p[..., 1] >= y0) & (p[..., 1] <= y1) & (p[..., 2] >= 0) & (p[..., 2] <= top)
-        depth[hit] = np.minimum(depth[hit], s[hit])
-        s = (top - t[2]) / rays_w[..., 2]
-        p = t + s[..., None] * rays_w
-        hit = (s > 0) & (p[..., 0] >= x0) & (p[..., 0] <= x1) & (p[..., 1] >= y0) & (p[..., 1] <= y1)
-        depth[hit] = np.minimum(depth[hit], s[hit])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x0, x1, y0, y1, top = box
+            # front face x = x0 (camera looks along +x)
+            s = (x0 - t[0]) / rays_w[..., 0]
+            p = t + s[..., None] * rays_w
+            hit = (s > 0) & (p[..., 1] >= y0) & (p[..., 1] <= y1) & (p[..., 2] >= 0) & (p[..., 2] <= top)
+            depth[hit] = np.minimum(depth[hit], s[hit])
+            s = (top - t[2]) / rays_w[..., 2]
+            p = t + s[..., None] * rays_w
+            hit = (s > 0) & (p[..., 0] >= x0) & (p[..., 0] <= x1) & (p[..., 1] >= y0) & (p[..., 1] <= y1)
+            depth[hit] = np.minimum(depth[hit], s[hit])
     return depth.astype(np.float32)
 
 
