@@ -20,7 +20,6 @@ paper's measured human cost (1.5 s; 3.3 s when the annotator chooses the pixels,
 """
 from __future__ import annotations
 
-import json
 import os
 import sys
 from dataclasses import dataclass
@@ -243,7 +242,3 @@ def make_annotator(name: str, *, label_noise: float = 0.0, seed: int = 0, replay
         return TerminalAnnotator(mode=mode, show_image=show_image)
     raise UserError(f"unknown annotator {name!r}; choose one of {', '.join(ANNOTATORS)}")
 
-
-def dumps_label(label: PairLabel) -> str:
-    return json.dumps({"image_a": label.image_a, "xa": label.xa, "ya": label.ya,
-                       "image_b": label.image_b, "xb": label.xb, "yb": label.yb, "t": label.t})

@@ -17,7 +17,6 @@ feature cache, the head and labels.csv (the reference pair-label format); see hi
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -29,7 +28,7 @@ import numpy as np
 
 from ..errors import UserError
 from .annotators import ANNOTATORS, make_annotator
-from .selection import STRATEGIES, segment_map
+from .selection import STRATEGIES
 
 IMAGE_SIZE = (240, 424)
 WORLD_KINDS = ("forest", "warehouse", "lot", "dark_lot")

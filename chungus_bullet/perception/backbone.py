@@ -92,6 +92,12 @@ class EmbeddedBackbone(Backbone):
     - texture: structure-tensor energies at 4 px and 16 px, chroma-gradient energy,
       difference-of-Gaussian bands (signed and energy);
     - position: the image row in [-1, 1] (a weak cue like DINOv2's position embedding).
+
+    Class token: per-channel means and stds, and per horizontal third of the image an 8x8
+    chroma histogram, a log-brightness histogram and a gradient-energy histogram (what is on the
+    horizon - cars, poles, shelves, tree trunks - separates look-alike grass views of the lot's park
+    and the forest), lifted to 384-D by a second fixed orthonormal-scaled projection (distances
+    are preserved up to one scale factor).
     """
     name = "embedded"
     grid_size = 56
@@ -123,13 +129,18 @@ class EmbeddedBackbone(Backbone):
         names += ["row"]
         return names
 
-    # global descriptor layout
-    _GRID_ROWS, _GRID_COLS = 3, 4
-    _TOKEN_CH = ("c1_1", "c2_1", "la_1", "l_s1", "gxx_f", "gyy_f")
+    # global descriptor: per-channel mean and std, and per horizontal band (top / middle / bottom
+    # third) an 8x8 chroma histogram, a 12-bin log-brightness histogram and an 8-bin gradient
+    # energy histogram (weights 2, 2, 1)
+    _BANDS = 3
+    _CHROMA_BINS = 8
+    _CHROMA_LIM = 0.6
+    _BRIGHT_BINS = 12
+    _GRAD_BINS = 8
 
     def _n_global(self) -> int:
         d = len(self._channel_names())
-        return 2 * d + self._GRID_ROWS * self._GRID_COLS * len(self._TOKEN_CH) + 16 + 8
+        return 2 * d + self._BANDS * (self._CHROMA_BINS ** 2 + self._BRIGHT_BINS + self._GRAD_BINS)
 
     def channels(self, rgb224: np.ndarray) -> np.ndarray:
         """(224, 224, 3) uint8 -> (d, 56, 56) float32 filter-bank responses."""
@@ -182,23 +193,25 @@ class EmbeddedBackbone(Backbone):
 
     def class_token_from(self, ch: np.ndarray, rgb224: np.ndarray) -> np.ndarray:
         d, h, w = ch.shape
+        names = self._channel_names()
         flat = ch.reshape(d, -1)
         parts = [flat.mean(1), flat.std(1)]
-        names = self._channel_names()
-        idx = [names.index(n) for n in self._TOKEN_CH]
-        gr = torch.nn.functional.adaptive_avg_pool2d(torch.from_numpy(np.ascontiguousarray(ch[idx])),
-                                                     (self._GRID_ROWS, self._GRID_COLS)).numpy()
-        parts.append(gr.reshape(-1))
-        # chroma histogram (4x4 over c1, c2) and absolute brightness histogram (8 bins, log2)
-        c1 = ch[names.index("c1_1")].ravel() / 2
-        c2 = ch[names.index("c2_1")].ravel() / 2
-        hist, _, _ = np.histogram2d(np.clip(c1, -0.6, 0.6), np.clip(c2, -0.6, 0.6), bins=4,
-                                    range=[[-0.6, 0.6], [-0.6, 0.6]])
-        parts.append(hist.ravel().astype(np.float32) / c1.size * 4)
+        c1 = ch[names.index("c1_0")] / 2
+        c2 = ch[names.index("c2_0")] / 2
+        ge = np.sqrt(ch[names.index("gxx_f")] ** 2 + ch[names.index("gyy_f")] ** 2)
         n, k = self.grid_size, self.cell
-        gray = rgb224.astype(np.float32).mean(2).reshape(n, k, n, k).mean(axis=(1, 3)).ravel() / 255.0
-        bh, _ = np.histogram(np.log2(gray + 1.0 / 256), bins=8, range=(-8.0, 0.0))
-        parts.append(bh.astype(np.float32) / gray.size * 4)
+        gray = rgb224.astype(np.float32).mean(2).reshape(n, k, n, k).mean(axis=(1, 3)) / 255.0
+        lim = self._CHROMA_LIM
+        edges = np.linspace(0, h, self._BANDS + 1).astype(int)
+        for i in range(self._BANDS):
+            sl = slice(edges[i], edges[i + 1])
+            a, b = c1[sl].ravel(), c2[sl].ravel()
+            hc, _, _ = np.histogram2d(np.clip(a, -lim, lim), np.clip(b, -lim, lim), bins=self._CHROMA_BINS,
+                                      range=[[-lim, lim], [-lim, lim]])
+            hb, _ = np.histogram(np.log2(gray[sl].ravel() + 1.0 / 256), bins=self._BRIGHT_BINS, range=(-8.0, 0.0))
+            hg, _ = np.histogram(ge[sl].ravel(), bins=self._GRAD_BINS, range=(0.0, 4.0))
+            m = float(a.size)
+            parts += [hc.ravel() * (8.0 / m), hb * (8.0 / m), hg * (4.0 / m)]
         g = np.concatenate(parts).astype(np.float32)
         return self.token_basis @ g
 

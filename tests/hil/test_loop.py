@@ -1,5 +1,4 @@
 """The HiL loop against the real perception model on small real scenes."""
-import numpy as np
 import pytest
 import torch
 
@@ -8,7 +7,10 @@ from chungus_bullet.hil.annotators import HUMAN_COST_MANUAL_S, HUMAN_COST_S, Ora
 from chungus_bullet.hil.loop import HilConfig, HilLearner
 from chungus_bullet.hil.selection import valid_mask
 from chungus_bullet.hil.session import SessionStore
+from chungus_bullet.perception.head import HeadConfig
 from chungus_bullet.perception.model import TraversabilityModel
+
+FAST_HEAD = HeadConfig(steps=50)     # fewer Adam steps: same code path, a quarter of the retrain time
 
 from .conftest import scene
 
@@ -46,7 +48,7 @@ def _learner(selection="smart", store=None, alpha=1.0, **kw):
     ref = []
     spy = Spy(ref, **kw)
     events = []
-    L = HilLearner(TraversabilityModel(seed=0), spy, HilConfig(alpha=alpha, selection=selection, seed=0), store=store,
+    L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy, HilConfig(alpha=alpha, selection=selection, seed=0), store=store,
                    on_pause=lambda f: events.append(("pause", f)), on_resume=lambda f: events.append(("resume", f)))
     ref.append(L)
     return L, spy, events
@@ -133,7 +135,7 @@ def test_replay_reproduces_a_recorded_session(frames, tmp_path):
     with SessionStore.create(tmp_path / "s") as st:
         L, _, _ = _learner("random", store=st, label_noise=0.3, seed=5)
         _run(L, frames)
-    R = HilLearner(TraversabilityModel(seed=0), ReplayAnnotator(tmp_path / "s"), HilConfig(selection="random"))
+    R = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), ReplayAnnotator(tmp_path / "s"), HilConfig(selection="random"))
     _run(R, frames)
     assert R.labels == L.labels
 

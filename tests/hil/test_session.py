@@ -1,5 +1,4 @@
 """Session store: fsynced journal, torn tails, undo, export; kill -9 + resume loses nothing."""
-import json
 import os
 import signal
 import subprocess

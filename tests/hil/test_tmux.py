@@ -1,5 +1,4 @@
 """The real `label` command in a real terminal (tmux): draws, redraws on resize, takes keys."""
-import os
 import shutil
 import subprocess
 import sys
@@ -8,7 +7,6 @@ import uuid
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
 
 from chungus_bullet.hil.session import read_label_records
