@@ -12,14 +12,16 @@ around zero instead of u, sample 0 = u itself), roll them out for T steps, cost 
         + w_smooth * sum_t (w_t+1 - w_t)^2                     (and its smoothness)
         + sum_t penalty(trav(x_t)) dt                       low-traversability states
 with penalty = w_lethal for trav < lethal_threshold (obstacles, leaving the map),
-w_trav * (1 - trav / trav_threshold) below trav_threshold, plus w_clearance within `clearance`
+w_trav * risk below trav_threshold (risk rises linearly from 0 at trav_threshold to 1 at
+lethal_threshold, so cells predicted ~0.3 - 0.45 - thin obstacles seen blurred - are avoided
+when there is another way), plus w_clearance within `clearance`
 of a lethal cell (the robot's dynamics lag the model; keep a margin); weights
     w_k = exp(-(S_k - min S) / lambda) / sum;   u <- u + sum_k w_k eps_k;
 send u[0], shift u by one step (warm start).
 
 Terminal cost: "distance to the waypoint" measured on the map, i.e. a Dijkstra cost-to-go from
 the waypoint over the current BEV map (cell cost grows as traversability drops, obstacles cost
-`lethal_cost` per metre), recomputed every `guide_period` solves or when the goal changes. On a
+`lethal_cost` per metre, risky cells `guide_risk_cost * risk` extra), recomputed every `guide_period` solves or when the goal changes. On a
 map with no obstacles it equals the Euclidean distance; with obstacles it keeps the controller
 out of dead ends that a straight-line terminal cost would drive it into.
 
@@ -51,8 +53,8 @@ class MPPIConfig:
     w_goal: float = 2.0                 # per metre of terminal cost-to-go
     w_effort: float = 0.05
     w_smooth: float = 0.5               # per (rad/s)^2 of yaw-rate change between steps
-    w_trav: float = 10.0                # per second below trav_threshold (scaled linearly)
-    trav_threshold: float = 0.5
+    w_trav: float = 60.0                # per second at full risk (see trav_risk)
+    trav_threshold: float = 0.45        # no penalty at or above
     lethal_threshold: float = 0.2       # below: treated as an obstacle
     w_lethal: float = 300.0             # per second in a lethal cell
     clearance: float = 0.3              # [m] band around lethal cells with a soft penalty
@@ -60,7 +62,8 @@ class MPPIConfig:
     guide: str = "dijkstra"             # terminal cost: dijkstra (on the map) | euclidean
     guide_period: int = 10              # solves between cost-to-go recomputations
     guide_downsample: int = 2           # cost-to-go grid = map grid / this (min-pooled)
-    guide_trav_weight: float = 4.0      # cell cost = 1 + weight * (1 - trav) per metre
+    guide_trav_weight: float = 4.0      # cell cost = 1 + weight * (1 - trav) + risk_cost * risk per metre
+    guide_risk_cost: float = 100.0
     lethal_cost: float = 1000.0         # per metre through a lethal cell (only if no other way)
     guide_clearance_cost: float = 8.0   # per metre through the clearance band
     seed: int = 0
@@ -138,10 +141,14 @@ def rollout(state, controls: np.ndarray, trav_map: np.ndarray, origin, resolutio
     return states, trav
 
 
+def trav_risk(trav: np.ndarray, cfg: MPPIConfig) -> np.ndarray:
+    """0 at or above trav_threshold, rising linearly to 1 at lethal_threshold."""
+    return np.clip((cfg.trav_threshold - trav) / (cfg.trav_threshold - cfg.lethal_threshold), 0.0, 1.0)
+
+
 def trav_penalty(trav: np.ndarray, cfg: MPPIConfig) -> np.ndarray:
     """Per-state penalty rate [cost/s] for low traversability (obstacles and off-map: w_lethal)."""
-    soft = cfg.w_trav * np.clip(1.0 - trav / cfg.trav_threshold, 0.0, 1.0)
-    return np.where(trav < cfg.lethal_threshold, cfg.w_lethal, soft)
+    return np.where(trav < cfg.lethal_threshold, cfg.w_lethal, cfg.w_trav * trav_risk(trav, cfg))
 
 
 def rollout_costs(states: np.ndarray, trav: np.ndarray, controls: np.ndarray,
@@ -188,7 +195,8 @@ def cost_to_go(trav_map: np.ndarray, origin, resolution: float, goal, cfg: MPPIC
     coarse = trav_map[: hc * f, : wc * f].reshape(hc, f, wc, f).min(axis=(1, 3))
     res = resolution * f
     cell = np.where(coarse < cfg.lethal_threshold, cfg.lethal_cost,
-                    1.0 + cfg.guide_trav_weight * (1.0 - coarse)).astype(np.float64)
+                    1.0 + cfg.guide_trav_weight * (1.0 - coarse)
+                    + cfg.guide_risk_cost * trav_risk(coarse, cfg)).astype(np.float64)
     if cfg.clearance > 0 and cfg.guide_clearance_cost > 0:
         # the clearance band costs extra, so the guide prefers gaps the controller fits through
         band = clearance_band(trav_map, resolution, cfg)[: hc * f, : wc * f].reshape(hc, f, wc, f).max(axis=(1, 3))

@@ -36,7 +36,7 @@ class HeadConfig:
     hidden: int = 128
     margin: float = 0.5          # L_RIZZ margin m
     gamma: float = 0.1           # weight of the reconstruction MSE
-    steps: int = 200             # Adam steps per (re)training
+    steps: int = 100             # Adam steps per (re)training (full batch)
     lr: float = 1e-2
     weight_decay: float = 0.0
     batch_pairs: int = 65536     # full batch when there are at most this many pairs
