@@ -8,8 +8,8 @@ Images: camera frames at poses along each preset task's ground-truth route (sim/
 A* on the ground truth) with random lateral offsets and heading noise, plus poses anywhere in the
 world. Labels: per image `intra_pairs` pixel pairs and `cross_pairs` pairs against a random
 earlier image, answered from the ground-truth traversability (the oracle's rule: equal within
-0.1), half of each image's pairs between pixels of different classes so obstacles and bad ground
-are well covered. The head is then trained from scratch once on every pair (HeadConfig with
+0.1); pixels are drawn class-balanced and half of each image's pairs join two classes, so thin
+obstacles (curbs, parking blocks, rocks) and bad ground are as well covered as the ground. The head is then trained from scratch once on every pair (HeadConfig with
 more steps), seeded and deterministic.
 """
 from __future__ import annotations
@@ -49,18 +49,26 @@ def _route_poses(spec, task, rng, n: int) -> list[tuple[float, float, float]]:
 
 
 def _pick_pairs(rng, gt, cls, valid, n: int):
-    """n pixel pairs (xa, ya, xb, yb) in `valid`; every other pair spans two classes."""
+    """n pixel pairs (xa, ya, xb, yb) in `valid`. Pixels are drawn class-balanced (a class present
+    in the image uniformly, then a pixel of it), so thin or small obstacles (curbs, parking blocks,
+    rocks) are labelled as often as the ground; every other pair spans two classes."""
     ys, xs = np.nonzero(valid)
     if len(xs) < 2:
         return []
+    c = cls[ys, xs]
+    classes = np.unique(c)
+    members = {int(k): np.nonzero(c == k)[0] for k in classes}
+
+    def draw(exclude=None):
+        pool = [k for k in members if k != exclude] or list(members)
+        k = pool[int(rng.integers(len(pool)))]
+        idx = members[k]
+        return int(idx[rng.integers(len(idx))])
+
     out = []
     for k in range(n):
-        i = int(rng.integers(len(xs)))
-        if k % 2 == 1:
-            other = np.nonzero(cls[ys, xs] != cls[ys[i], xs[i]])[0]
-            j = int(other[rng.integers(len(other))]) if len(other) else int(rng.integers(len(xs)))
-        else:
-            j = int(rng.integers(len(xs)))
+        i = draw()
+        j = draw(exclude=int(c[i])) if k % 2 == 1 else draw()
         out.append((int(xs[i]), int(ys[i]), int(xs[j]), int(ys[j])))
     return out
 

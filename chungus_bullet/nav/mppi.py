@@ -249,6 +249,8 @@ class MPPI:
         self._guide_goal = None
         self._solves_since_guide = 0
         self._no_scipy = False
+        self._rate = None           # per-cell running cost of the last map (the map is not copied:
+        self._rate_src = None       # pass a new array when the map changes, as the episode does)
 
     def reset(self) -> None:
         self.nominal[:] = 0.0
@@ -285,7 +287,8 @@ class MPPI:
         by the robot's radius); `traction_map` (same grid, default `trav_map`) gives the model's
         mu - the ground itself, so a robot that stands close to an obstacle can still drive away."""
         c = self.config
-        trav_map = np.asarray(trav_map, dtype=np.float32)
+        if not (isinstance(trav_map, np.ndarray) and trav_map.dtype == np.float32):
+            trav_map = np.asarray(trav_map, dtype=np.float32)
         if trav_map.ndim != 2:
             raise UserError(f"trav_map must be (H, W), got shape {trav_map.shape}")
         mu_map = trav_map if traction_map is None else np.asarray(traction_map, dtype=np.float32)
@@ -304,13 +307,18 @@ class MPPI:
         u[:, :, 0] = np.clip(u[:, :, 0], c.v_min, c.v_max)
         u[:, :, 1] = np.clip(u[:, :, 1], -c.w_max, c.w_max)
         states, _ = rollout(state, u, mu_map, map_origin, resolution, c.dt, c.mu_min, c.nu)
-        trav = lookup(trav_map, map_origin, resolution, states[:, :, 0], states[:, :, 1], 0.0)
         terminal = self._terminal(states[:, -1, :2], goal, trav_map, map_origin, resolution)
-        near = None
-        if c.clearance > 0 and c.w_clearance > 0:
-            band = clearance_band(trav_map, resolution, c)
-            near = lookup(band, map_origin, resolution, states[:, :, 0], states[:, :, 1], 1).astype(bool)
-        S = rollout_costs(states, trav, u, terminal, c, near)
+        # running cost rate per cell (low-traversability penalty + clearance band), cached per map
+        if self._rate_src is not trav_map:
+            rate = trav_penalty(trav_map, c)
+            if c.clearance > 0 and c.w_clearance > 0:
+                rate = rate + c.w_clearance * clearance_band(trav_map, resolution, c)
+            self._rate, self._rate_src = rate.astype(np.float32), trav_map
+        running = lookup(self._rate, map_origin, resolution, states[:, 1:, 0], states[:, 1:, 1],
+                         c.w_lethal + c.w_clearance).sum(axis=1)
+        effort = ((u[:, :, 0] / c.v_max) ** 2 + (u[:, :, 1] / c.w_max) ** 2).sum(axis=1)
+        smooth = (np.diff(u[:, :, 1], axis=1) ** 2).sum(axis=1)
+        S = c.w_goal * terminal + c.dt * (c.w_effort * effort + running) + c.w_smooth * smooth
         wts = mppi_weights(S, c.temperature)
         # u <- u + sum_k w_k eps_k, with eps_k the (clipped) offset of sample k from the nominal
         self.nominal = self.nominal + np.tensordot(wts, u - self.nominal[None], axes=1)

@@ -17,6 +17,10 @@ factored form - mathematically identical, ~4x fewer FLOPs:
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import glob
+import os
 import time
 from dataclasses import asdict, dataclass
 
@@ -248,6 +252,36 @@ def _params_to_head(prm: dict, head: "TraversabilityHead") -> None:
         head.recon.bias.copy_(torch.from_numpy(prm["br"]))
 
 
+@contextlib.contextmanager
+def _blas_threads(n: int):
+    """Temporarily set numpy's bundled OpenBLAS thread count (no-op where it cannot be found).
+
+    Small problems (the HiL retrain) run much faster single-threaded, and on an oversubscribed
+    machine OpenBLAS worker threads spin-wait: measured 14.6 s vs 0.16 s for the same retrain."""
+    fn_set = fn_get = None
+    try:
+        libs = glob.glob(os.path.join(os.path.dirname(np.__file__) + ".libs", "libscipy_openblas*.so*"))
+        if libs:
+            lib = ctypes.CDLL(libs[0])
+            fn_set, fn_get = lib.scipy_openblas_set_num_threads64_, lib.scipy_openblas_get_num_threads64_
+            fn_set.argtypes = [ctypes.c_int]
+            fn_get.restype = ctypes.c_int
+    except (OSError, AttributeError):
+        fn_set = fn_get = None
+    if fn_set is None:
+        yield
+        return
+    old = fn_get()
+    fn_set(int(n))
+    try:
+        yield
+    finally:
+        fn_set(old)
+
+
+SMALL_PROBLEM_PIXELS = 4096     # below this the head trains with one BLAS thread
+
+
 def factorable(X: torch.Tensor, basis: torch.Tensor | None, tol: float = 1e-4) -> bool:
     """True when every row of X lies in the span of the basis' orthogonal columns."""
     if basis is None or X.shape[0] == 0:
@@ -290,6 +324,22 @@ def train_head(X, ia, ib, t, config: HeadConfig = HeadConfig(), seed: int = 0,
     full = n <= config.batch_pairs
     problem = _Problem(X, ia, ib, t, config, basis) if full else None
     rng = rngs.generator("head/batches")
+    threads = 1 if X.shape[0] < SMALL_PROBLEM_PIXELS else max(1, torch.get_num_threads())
+    torch_threads = torch.get_num_threads()
+    try:
+        if threads != torch_threads:
+            torch.set_num_threads(threads)
+        with _blas_threads(threads):
+            first, last = _run_steps(problem, full, X, ia, ib, t, config, basis, rng, params, tparams, opt)
+    finally:
+        if torch.get_num_threads() != torch_threads:
+            torch.set_num_threads(torch_threads)
+    _params_to_head(params, head)
+    return head, TrainStats(config.steps, n, int(X.shape[0]), float(first), float(last), time.perf_counter() - t0)
+
+
+def _run_steps(problem, full, X, ia, ib, t, config, basis, rng, params, tparams, opt):
+    n = int(ia.size)
     perm, pos = None, 0
     first = last = float("nan")
     for step in range(config.steps):
@@ -306,8 +356,7 @@ def train_head(X, ia, ib, t, config: HeadConfig = HeadConfig(), seed: int = 0,
         if step == 0:
             first = loss
         last = loss
-    _params_to_head(params, head)
-    return head, TrainStats(config.steps, n, int(X.shape[0]), float(first), float(last), time.perf_counter() - t0)
+    return first, last
 
 
 def evaluate_loss(head: TraversabilityHead, X, ia, ib, t, config: HeadConfig = HeadConfig()) -> float:

@@ -30,7 +30,8 @@ def test_head_architecture():
     assert shapes == {"fc1.weight": (128, 384, 1, 1), "fc1.bias": (128,), "fc2.weight": (1, 128, 1, 1),
                       "fc2.bias": (1,), "recon.weight": (384, 128, 1, 1), "recon.bias": (384,)}
     x = torch.randn(2, 384, 5, 7)
-    p, r = h(x)
+    with torch.no_grad():
+        p, r = h(x)
     assert p.shape == (2, 1, 5, 7) and r.shape == (2, 384, 5, 7)
     assert float(p.min()) >= 0 and float(p.max()) <= 1
 
