@@ -5,7 +5,8 @@ Kinodynamic model (Gasparino et al., WayFAST), a unicycle with traction:
 mu = the map's traversability at the state (floored at `mu_min` so a rollout that starts in a
 bad cell can still leave it), nu = 1.
 
-Each tick: sample K control sequences u + eps (eps ~ N(0, diag(noise_std^2)), a few samples
+Each tick: sample K control sequences u + eps (eps ~ N(0, diag(noise_std^2)) per step,
+AR(1)-correlated along the horizon), a few samples
 around zero instead of u, sample 0 = u itself), roll them out for T steps, cost each
     S_k = w_goal * terminal_cost(x_T)                       terminal error
         + w_effort * sum_t (v^2 / v_max^2 + w^2 / w_max^2) dt   control effort
@@ -46,13 +47,14 @@ class MPPIConfig:
     v_max: float = 1.0                  # [m/s]
     w_max: float = 1.5                  # [rad/s]
     noise_std: tuple[float, float] = (0.3, 0.6)    # exploration std of (v, w)
-    zero_mean_fraction: float = 0.1     # fraction of samples drawn around zero control
-    temperature: float = 1.0            # lambda
+    noise_correlation: float = 0.8      # AR(1) coefficient of the noise between steps
+    zero_mean_fraction: float = 0.05    # fraction of samples drawn around zero control
+    temperature: float = 0.3            # lambda
     mu_min: float = 0.1                 # traction floor in the model
     nu: float = 1.0                     # yaw-rate factor
     w_goal: float = 2.0                 # per metre of terminal cost-to-go
     w_effort: float = 0.05
-    w_smooth: float = 0.5               # per (rad/s)^2 of yaw-rate change between steps
+    w_smooth: float = 0.3               # per (rad/s)^2 of yaw-rate change between steps
     w_trav: float = 60.0                # per second at full risk (see trav_risk)
     trav_threshold: float = 0.45        # no penalty at or above
     lethal_threshold: float = 0.2       # below: treated as an obstacle
@@ -297,7 +299,15 @@ class MPPI:
         self.info = MPPIInfo()
         self._solves_since_guide += 1
         K, T = c.num_samples, c.horizon
-        eps = self.rng.standard_normal((K, T, 2)) * np.asarray(c.noise_std)
+        # temporally correlated exploration (AR(1), stationary std = noise_std): a sample is a
+        # different manoeuvre, not jitter that averages out over the horizon
+        white = self.rng.standard_normal((K, T, 2))
+        eps = np.empty_like(white)
+        a = c.noise_correlation
+        eps[:, 0] = white[:, 0]
+        for t in range(1, T):
+            eps[:, t] = a * eps[:, t - 1] + math.sqrt(1.0 - a * a) * white[:, t]
+        eps *= np.asarray(c.noise_std)
         eps[0] = 0.0
         base = np.broadcast_to(self.nominal, (K, T, 2)).copy()
         n_zero = int(c.zero_mean_fraction * K)
