@@ -3,7 +3,9 @@
     .venv/bin/python tools/bench_mppi.py [--samples 1024] [--horizon 30] [--solves 200] [--threads 2]
 
 Prints one table: median / p90 solve time with the cost-to-go guide cached (9 of 10 ticks),
-the guide recomputation time (1 of 10 ticks) and the amortised per-tick time.
+its process CPU time (what the solve costs when the 2 cores are not shared: wall time on a loaded
+machine is several times larger), the guide recomputation time (1 of 10 ticks) and the amortised
+per-tick time.
 """
 from __future__ import annotations
 
@@ -45,12 +47,14 @@ def main() -> int:
     goal = (30.0, 5.0)
     trav[int((0 - origin[1]) / res) - 5 : int((0 - origin[1]) / res) + 5,
          int((-30 - origin[0]) / res) - 5 : int((-30 - origin[0]) / res) + 5] = 1.0
-    solve_ms, guide_ms = [], []
+    solve_ms, guide_ms, solve_cpu = [], [], []
     for i in range(args.solves):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         v, wz = ctrl.solve(state, goal, trav, origin, res)
         dt = (time.perf_counter() - t0) * 1e3
         (guide_ms if ctrl.info.guide_recomputed else solve_ms).append(dt)
+        if not ctrl.info.guide_recomputed:
+            solve_cpu.append((time.process_time() - c0) * 1e3)
         # advance a simple unicycle so the problem changes every tick
         state = state + np.array([v * np.cos(state[2]) * 0.1, v * np.sin(state[2]) * 0.1, wz * 0.1])
     t_guide = []
@@ -65,6 +69,8 @@ def main() -> int:
           f"{args.threads} threads")
     print(f"{'stage':<34}{'median ms':>10}{'p90 ms':>10}{'n':>6}")
     print(f"{'solve (guide cached)':<34}{np.median(s):>10.2f}{np.percentile(s, 90):>10.2f}{len(s):>6}")
+    print(f"{'solve (guide cached), CPU time':<34}{np.median(solve_cpu):>10.2f}{np.percentile(solve_cpu, 90):>10.2f}"
+          f"{len(solve_cpu):>6}")
     print(f"{'solve + guide recompute':<34}{np.median(g):>10.2f}{np.percentile(g, 90):>10.2f}{len(g):>6}")
     print(f"{'cost-to-go alone':<34}{np.median(t_guide):>10.2f}{np.percentile(t_guide, 90):>10.2f}{len(t_guide):>6}")
     print(f"{'all ticks (amortised mean)':<34}{amort:>10.2f}{'':>10}{len(s) + len(g):>6}")

@@ -94,7 +94,7 @@ class EmbeddedBackbone(Backbone):
     - position: the image row in [-1, 1] (a weak cue like DINOv2's position embedding).
 
     Class token: per-channel means and stds, and per horizontal third of the image an 8x8
-    chroma histogram, a log-brightness histogram and a gradient-energy histogram (what is on the
+    chroma histogram (weighted most), a log-brightness histogram and a gradient-energy histogram (what is on the
     horizon - cars, poles, shelves, tree trunks - separates look-alike grass views of the lot's park
     and the forest), lifted to 384-D by a second fixed orthonormal-scaled projection (distances
     are preserved up to one scale factor).
@@ -131,7 +131,12 @@ class EmbeddedBackbone(Backbone):
 
     # global descriptor: per-channel mean and std, and per horizontal band (top / middle / bottom
     # third) an 8x8 chroma histogram, a 12-bin log-brightness histogram and an 8-bin gradient
-    # energy histogram (weights 2, 2, 1)
+    # energy histogram. Block weights (applied to bin frequencies): the chroma histogram carries
+    # most of the weight - the colour distribution per band (grey asphalt and painted lines vs.
+    # bark, dirt and undergrowth) is what separates look-alike scenes; the 30 channel means, which
+    # average everything, get less relative weight and the stds half of that.
+    _W_MEAN, _W_STD = 1.0, 0.5
+    _W_CHROMA, _W_BRIGHT, _W_GRAD = 32.0, 8.0, 2.0
     _BANDS = 3
     _CHROMA_BINS = 8
     _CHROMA_LIM = 0.6
@@ -195,7 +200,7 @@ class EmbeddedBackbone(Backbone):
         d, h, w = ch.shape
         names = self._channel_names()
         flat = ch.reshape(d, -1)
-        parts = [flat.mean(1), flat.std(1)]
+        parts = [flat.mean(1) * self._W_MEAN, flat.std(1) * self._W_STD]
         c1 = ch[names.index("c1_0")] / 2
         c2 = ch[names.index("c2_0")] / 2
         ge = np.sqrt(ch[names.index("gxx_f")] ** 2 + ch[names.index("gyy_f")] ** 2)
@@ -211,7 +216,7 @@ class EmbeddedBackbone(Backbone):
             hb, _ = np.histogram(np.log2(gray[sl].ravel() + 1.0 / 256), bins=self._BRIGHT_BINS, range=(-8.0, 0.0))
             hg, _ = np.histogram(ge[sl].ravel(), bins=self._GRAD_BINS, range=(0.0, 4.0))
             m = float(a.size)
-            parts += [hc.ravel() * (8.0 / m), hb * (8.0 / m), hg * (4.0 / m)]
+            parts += [hc.ravel() * (self._W_CHROMA / m), hb * (self._W_BRIGHT / m), hg * (self._W_GRAD / m)]
         g = np.concatenate(parts).astype(np.float32)
         return self.token_basis @ g
 

@@ -190,14 +190,19 @@ class _Problem:
         else:
             self.X = Xu
 
-    def loss_and_grads(self, prm: dict):
+    def loss_and_grads(self, prm: dict, need_loss: bool = True):
+        """(loss, grads). need_loss False: the factored form skips the reconstruction loss (loss
+        nan; only the first and last step's loss are reported) - the gradients are the same, bit
+        for bit. The in-place arithmetic below keeps the operation order of the plain formulas."""
         cfg, D, c = self.cfg, self.D, self.c
         W1, b1, w2, b2, Wr, br = (prm[k] for k in ("W1", "b1", "w2", "b2", "Wr", "br"))
         if self.fact:
             B, phi = self.B, self.phi
-            hpre = phi @ (W1 @ B).T + b1
+            hpre = phi @ (W1 @ B).T
+            hpre += b1
         else:
-            hpre = self.X @ W1.T + b1
+            hpre = self.X @ W1.T
+            hpre += b1
         h = np.maximum(hpre, 0.0)
         z = h @ w2 + b2
         p = 1.0 / (1.0 + np.exp(-z))
@@ -211,10 +216,18 @@ class _Problem:
             u = B.T @ br
             hG = h @ G
             hM = phi @ M.T                                      # (P, H): rows M phi
-            sq = np.einsum("ij,ij->i", hG - 2.0 * hM, h) + 2.0 * (h @ v) - 2.0 * (phi @ u) + float(br @ br) + self.xx
-            rec = float(c @ np.maximum(sq, 0.0)) / D
+            if need_loss:
+                sq = np.einsum("ij,ij->i", hG - 2.0 * hM, h) + 2.0 * (h @ v) - 2.0 * (phi @ u) + float(br @ br) + self.xx
+                rec = float(c @ np.maximum(sq, 0.0)) / D
+            else:
+                rec = float("nan")
             ch = h * c[:, None]
-            gh = np.outer(gz, w2) + (2.0 / D) * c[:, None] * (hG + v - hM)
+            # gh = outer(gz, w2) + (2/D) c * (hG + v - hM), in place in hG
+            gh = hG
+            gh += v
+            gh -= hM
+            gh *= (2.0 / D) * c[:, None]
+            gh += np.outer(gz, w2)
             S = h.T @ ch
             sc = ch.sum(0)
             gWr = (2.0 / D) * (Wr @ S + np.outer(br, sc) - B @ (phi.T @ ch))
@@ -226,7 +239,8 @@ class _Problem:
             gh = np.outer(gz, w2) + dr @ Wr
             gWr = dr.T @ h
             gbr = dr.sum(0)
-        gpre = gh * (hpre > 0)
+        gpre = gh
+        np.multiply(gpre, hpre > 0, out=gpre)
         gW1 = (gpre.T @ phi) @ B.T if self.fact else gpre.T @ self.X
         grads = {"W1": gW1, "b1": gpre.sum(0), "w2": gz @ h, "b2": np.float32(gz.sum()),
                  "Wr": gWr, "br": gbr}
@@ -316,11 +330,7 @@ def train_head(X, ia, ib, t, config: HeadConfig = HeadConfig(), seed: int = 0,
     if basis is not None:
         B = basis.numpy() if torch.is_tensor(basis) else np.asarray(basis)
         basis = B.astype(np.float32) if factorable(torch.from_numpy(X), torch.from_numpy(B.astype(np.float32))) else None
-    params = _params_from_head(head)
-    # torch's fused Adam on tensors that share memory with the numpy parameters
-    tparams = {k: torch.from_numpy(np.atleast_1d(v) if v.ndim == 0 else v) for k, v in params.items()}
-    params = {k: v.numpy() for k, v in tparams.items()}
-    opt = torch.optim.Adam(list(tparams.values()), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
+    params, adam = _FlatAdam.from_params(_params_from_head(head), config)
     full = n <= config.batch_pairs
     problem = _Problem(X, ia, ib, t, config, basis) if full else None
     rng = rngs.generator("head/batches")
@@ -330,7 +340,7 @@ def train_head(X, ia, ib, t, config: HeadConfig = HeadConfig(), seed: int = 0,
         if threads != torch_threads:
             torch.set_num_threads(threads)
         with _blas_threads(threads):
-            first, last = _run_steps(problem, full, X, ia, ib, t, config, basis, rng, params, tparams, opt)
+            first, last = _run_steps(problem, full, X, ia, ib, t, config, basis, rng, params, adam)
     finally:
         if torch.get_num_threads() != torch_threads:
             torch.set_num_threads(torch_threads)
@@ -338,7 +348,67 @@ def train_head(X, ia, ib, t, config: HeadConfig = HeadConfig(), seed: int = 0,
     return head, TrainStats(config.steps, n, int(X.shape[0]), float(first), float(last), time.perf_counter() - t0)
 
 
-def _run_steps(problem, full, X, ia, ib, t, config, basis, rng, params, tparams, opt):
+class _FlatAdam:
+    """Adam (torch.optim.Adam's update, amsgrad off) on one flat float32 buffer that all
+    parameters are views of: a handful of vector operations per step instead of per-tensor
+    torch calls - the optimizer was half the time of a small HiL retrain."""
+
+    def __init__(self, theta: np.ndarray, views: dict, config: HeadConfig, betas=(0.9, 0.999), eps=1e-8):
+        self.theta, self.views = theta, views
+        self.lr, self.wd = float(config.lr), float(config.weight_decay)
+        self.b1, self.b2, self.eps = betas[0], betas[1], eps
+        self.m = np.zeros_like(theta)
+        self.v = np.zeros_like(theta)
+        self.g = np.zeros_like(theta)
+        self.tmp = np.zeros_like(theta)
+        self.step_count = 0
+        self.slices = {}
+        o = 0
+        for k, a in views.items():
+            self.slices[k] = slice(o, o + a.size)
+            o += a.size
+
+    @classmethod
+    def from_params(cls, params: dict, config: HeadConfig):
+        n = sum(int(np.asarray(v).size) for v in params.values())
+        theta = np.empty(n, dtype=np.float32)
+        views, o = {}, 0
+        for k, v in params.items():
+            v = np.asarray(v, dtype=np.float32)
+            view = theta[o:o + v.size].reshape(v.shape)
+            view[...] = v
+            views[k] = view
+            o += v.size
+        opt = cls(theta, views, config)
+        return views, opt
+
+    def step(self, grads: dict) -> None:
+        g = self.g
+        for k, sl in self.slices.items():
+            g[sl] = np.ravel(grads[k])
+        if self.wd:
+            g += self.wd * self.theta
+        self.step_count += 1
+        b1, b2 = self.b1, self.b2
+        m, v, tmp = self.m, self.v, self.tmp
+        np.subtract(g, m, out=tmp)                     # m.lerp_(g, 1 - b1)
+        tmp *= (1.0 - b1)
+        m += tmp
+        v *= b2                                        # v = b2 v + (1 - b2) g^2
+        np.multiply(g, g, out=tmp)
+        tmp *= (1.0 - b2)
+        v += tmp
+        bc1 = 1.0 - b1 ** self.step_count
+        bc2_sqrt = float(np.sqrt(1.0 - b2 ** self.step_count))
+        np.sqrt(v, out=tmp)                            # denom = sqrt(v) / sqrt(bc2) + eps
+        tmp *= (1.0 / bc2_sqrt)
+        tmp += self.eps
+        np.divide(m, tmp, out=tmp)
+        tmp *= (-self.lr / bc1)
+        self.theta += tmp
+
+
+def _run_steps(problem, full, X, ia, ib, t, config, basis, rng, params, adam):
     n = int(ia.size)
     perm, pos = None, 0
     first = last = float("nan")
@@ -349,10 +419,8 @@ def _run_steps(problem, full, X, ia, ib, t, config, basis, rng, params, tparams,
             sel = perm[pos:pos + config.batch_pairs]
             pos += config.batch_pairs
             problem = _Problem(X, ia[sel], ib[sel], t[sel], config, basis)
-        loss, grads = problem.loss_and_grads(params)
-        for k, tp in tparams.items():
-            tp.grad = torch.from_numpy(np.ascontiguousarray(np.reshape(grads[k], tp.shape), dtype=np.float32))
-        opt.step()
+        loss, grads = problem.loss_and_grads(params, need_loss=step in (0, config.steps - 1))
+        adam.step(grads)
         if step == 0:
             first = loss
         last = loss

@@ -3,8 +3,8 @@ import pytest
 import torch
 
 from chungus_bullet.perception.backbone import EmbeddedBackbone
-from chungus_bullet.perception.head import (HeadConfig, TraversabilityHead, _params_from_head, _Problem, head_loss,
-                                            rizz_loss, train_head)
+from chungus_bullet.perception.head import (HeadConfig, TraversabilityHead, _FlatAdam, _params_from_head, _Problem,
+                                            head_loss, rizz_loss, train_head)
 
 
 def test_rizz_loss_by_hand():
@@ -48,6 +48,38 @@ def _toy(P=40, L=30, seed=0, in_span=False):
     ib = torch.randint(0, P, (L,), generator=g)
     t = torch.randint(-1, 2, (L,), generator=g).float()
     return X, ia, ib, t, B
+
+
+@pytest.mark.parametrize("factored", [False, True])
+def test_gradients_without_loss_are_bit_identical(factored):
+    X, ia, ib, t, B = _toy(in_span=factored)
+    cfg = HeadConfig()
+    prm = _params_from_head(TraversabilityHead(cfg).init_seeded(torch.Generator().manual_seed(3)))
+    prob = _Problem(X.numpy(), ia.numpy(), ib.numpy(), t.numpy(), cfg, B.numpy() if factored else None)
+    _, g1 = prob.loss_and_grads(prm)
+    loss, g2 = prob.loss_and_grads(prm, need_loss=False)
+    assert np.isnan(loss) == factored       # only the factored form skips the loss
+    for k in g1:
+        assert np.array_equal(np.asarray(g1[k]), np.asarray(g2[k])), k
+
+
+@pytest.mark.parametrize("weight_decay", [0.0, 1e-3])
+def test_flat_adam_matches_torch_adam(weight_decay):
+    rng = np.random.default_rng(0)
+    cfg = HeadConfig(lr=1e-2, weight_decay=weight_decay)
+    init = {"W": rng.normal(size=(6, 5)).astype(np.float32), "b": rng.normal(size=6).astype(np.float32),
+            "s": np.float32(0.3)}
+    ref = {k: torch.from_numpy(np.atleast_1d(v).copy()) for k, v in init.items()}
+    opt = torch.optim.Adam(list(ref.values()), lr=cfg.lr, weight_decay=weight_decay)
+    views, adam = _FlatAdam.from_params(init, cfg)
+    for _ in range(60):
+        g = {k: (rng.normal(size=np.shape(v)) * 3).astype(np.float32) for k, v in init.items()}
+        for k, tp in ref.items():
+            tp.grad = torch.from_numpy(np.atleast_1d(g[k]).copy())
+        opt.step()
+        adam.step(g)
+    for k, tp in ref.items():
+        np.testing.assert_allclose(np.ravel(views[k]), tp.numpy().ravel(), rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("factored", [False, True])
