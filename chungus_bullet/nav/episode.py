@@ -186,6 +186,15 @@ def default_checkpoint_path() -> Path:
     return Path(os.environ.get("CHUNGUS_CACHE", Path.home() / ".cache" / "chungus-bullet")) / "big_chungus.pt"
 
 
+SHIPPED_CHECKPOINT = "big_chungus_embedded.pt"
+
+
+def shipped_checkpoint_path() -> Path:
+    """The Big CHUNGUS head shipped with the repository (embedded backbone; trained by `train` on a
+    4858-image dataset from fresh seeds, HDR_0.1 0.13 on its validation split)."""
+    return Path(__file__).resolve().parents[2] / "assets" / "big_chungus" / SHIPPED_CHECKPOINT
+
+
 def load_big_chungus(checkpoint: str | None, seed: int, log: Callable[[str], None]):
     """Load the Big CHUNGUS checkpoint; with none given, use (or train once and cache) the
     default one, trained on a dataset generated from the preset worlds, and say so."""
@@ -195,6 +204,17 @@ def load_big_chungus(checkpoint: str | None, seed: int, log: Callable[[str], Non
         if not Path(checkpoint).is_file():
             raise UserError(f"--checkpoint {checkpoint}: no such file")
         return TraversabilityModel.load(checkpoint), f"loaded checkpoint {checkpoint}"
+    shipped = shipped_checkpoint_path()
+    if shipped.is_file():
+        from ..perception.backbone import get_backbone
+
+        backbone = get_backbone("auto")
+        if backbone.name == "embedded":
+            log(f"big-chungus: no --checkpoint given; loading the shipped default {shipped} "
+                f"(trained offline on 4858 images, embedded backbone)")
+            return (TraversabilityModel.load(shipped, backbone=backbone),
+                    f"no checkpoint given; used the shipped default {shipped}")
+        log(f"big-chungus: shipped default {shipped} is for the embedded backbone, not {backbone.name!r}")
     path = default_checkpoint_path()
     if path.is_file():
         log(f"big-chungus: no --checkpoint given; using the cached default {path}")
