@@ -43,6 +43,9 @@ class MapConfig:
     occluder_radius: float = 0.3        # [m] an occluded cell takes the pixel of what hides it
                                         #     when that lies this close (the cell's own obstacle)
     ground_height: float = 0.0          # [m] height assumed for cells the depth never hit
+    trav_near_weighting: bool = True    # a view farther than the cell's closest one so far gets
+                                        #     its weight scaled by (closest / distance)^2, so far
+                                        #     glancing views don't wash out close observations
     step_check: bool = False            # geometric step check (off: the paper's comparison)
     max_step: float = 0.12              # [m] height step above which a cell is untraversable
 
@@ -75,6 +78,7 @@ class ElevationMap:
         self.variance = np.full(shape, np.inf, dtype=np.float32)
         self.traversability = np.full(shape, c.trav_prior, dtype=np.float32)
         self.trav_seen = np.zeros(shape, dtype=bool)
+        self.trav_best_range = np.full(shape, np.inf, dtype=np.float32)   # closest view so far [m]
         # cell centres, for projecting cells into the image
         self._cx = (self.origin[0] + (np.arange(self.width) + 0.5) * c.resolution).astype(np.float32)
         self._cy = (self.origin[1] + (np.arange(self.height) + 0.5) * c.resolution).astype(np.float32)
@@ -206,7 +210,13 @@ class ElevationMap:
         old = self.traversability[ii, jj]
         seen = self.trav_seen[ii, jj]
         a = c.trav_old_weight
-        self.traversability[ii, jj] = np.where(seen, a * old + (1.0 - a) * pix, pix)
+        w_new = np.full(ii.size, 1.0 - a, dtype=np.float32)
+        if c.trav_near_weighting:
+            rng = np.sqrt(dx * dx + dy * dy)[ok][visible].astype(np.float32)
+            best = self.trav_best_range[ii, jj]
+            w_new = w_new * np.minimum(1.0, (best / np.maximum(rng, 1e-3)) ** 2)
+            self.trav_best_range[ii, jj] = np.minimum(best, rng)
+        self.traversability[ii, jj] = np.where(seen, (1.0 - w_new) * old + w_new * pix, pix)
         self.trav_seen[ii, jj] = True
         return int(ii.size)
 
