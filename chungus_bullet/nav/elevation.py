@@ -43,7 +43,7 @@ class MapConfig:
     occluder_radius: float = 0.3        # [m] an occluded cell takes the pixel of what hides it
                                         #     when that lies this close (the cell's own obstacle)
     ground_height: float = 0.0          # [m] height assumed for cells the depth never hit
-    trav_near_weighting: bool = True    # a view farther than the cell's closest one so far gets
+    trav_near_weighting: bool = False   # a view farther than the cell's closest one so far gets
                                         #     its weight scaled by (closest / distance)^2, so far
                                         #     glancing views don't wash out close observations
     step_check: bool = False            # geometric step check (off: the paper's comparison)

@@ -139,3 +139,9 @@ def test_chungus_resume_continues_the_session(tmp_path):
     assert again.images_annotated >= 3
     # the first three images were not asked again: the resumed run asked for fewer new images
     assert len(again.label_events) <= again.images_annotated - 3 + 1
+
+
+def test_shipped_big_chungus_checkpoint_is_present():
+    from chungus_bullet.nav.episode import shipped_checkpoint_path
+
+    assert shipped_checkpoint_path().is_file()
