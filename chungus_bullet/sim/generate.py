@@ -394,18 +394,27 @@ def _warehouse(rng: np.random.Generator, seed: int) -> _Layout:
     _route_keepout(L, route, 1.6)
     pallet = [L.mesh(f"pallet_{i}", "pallet", {}) for i in range(2)]
     boxes = [L.mesh(f"box_{i}", "box", {"size": [_r(rng.uniform(0.5, 0.8)), _r(rng.uniform(0.4, 0.6)), _r(rng.uniform(0.35, 0.55))],
-                                        "stack": int(rng.integers(1, 4))}) for i in range(4)]
-    # hazards in the aisle on the straight line: pallets (under the LiDAR plane), a box stack, a spill
-    for tt in (0.2 + j(0.04), 0.52 + j(0.04)):
-        x, y, h = _along(S, W1, tt, j(0.25))
-        L.add("pallet", pallet[int(rng.integers(2))], x, y, h + math.pi / 2 * int(rng.integers(2)) + j(0.1), radius=0.8)
+                                        "stack": int(rng.integers(2, 4))}) for i in range(4)]   # >= 2 high: above the LiDAR plane (0.40 m)
+    # hazards in the aisle on the straight line: a loaded pallet (its boxes rise into the LiDAR
+    # plane), a spill, a box stack; an empty pallet (under the LiDAR plane) at the aisle's side, so
+    # the aisle has a low obstacle but the LiDAR baseline can get through (as in the paper, LiDAR
+    # succeeds in the warehouse and fails where low obstacles block the way)
+    x, y, h = _along(S, W1, 0.2 + j(0.04), j(0.25))
+    load = L.mesh("pallet_load", "box", {"size": [1.16, 0.78, 0.45], "stack": 2})     # a full-pallet load
+    yaw = h + math.pi / 2 * int(rng.integers(2)) + j(0.1)
+    L.add("pallet", pallet[int(rng.integers(2))], x, y, yaw, radius=0.8)
+    L.add("box", load, x, y, yaw, z=0.144)
+    side = 1.0 if rng.random() < 0.5 else -1.0
+    x, y, h = _along(S, W1, 0.52 + j(0.04), side * (1.45 + j(0.05)))
+    L.add("pallet", pallet[int(rng.integers(2))], x, y, h + j(0.1), radius=0.5)
     x, y, h = _along(S, W1, 0.36 + j(0.03), j(0.3))
     L.zone("spill", "circle", center=[_r(x), _r(y)], radius=_r(rng.uniform(0.7, 1.0)))
     x, y, h = _along(S, W1, 0.7 + j(0.03), j(0.3))
     L.add("box", boxes[int(rng.integers(4))], x, y, j(0.3), radius=0.6)
     x, y, h = _along(W1, W2, 0.45 + j(0.05), j(0.3))
-    L.add("pallet", pallet[0], x, y, h + math.pi / 2 + j(0.1), radius=0.8)
-    L.add("box", boxes[int(rng.integers(4))], x, y, h + j(0.1), z=0.144)
+    yaw = h + math.pi / 2 + j(0.1)
+    L.add("pallet", pallet[0], x, y, yaw, radius=0.8)
+    L.add("box", load, x, y, yaw, z=0.144)
     x, y, h = _along(W1, W2, 0.75 + j(0.05), j(0.3))
     L.zone("spill", "polygon", points=[[_r(x + 0.9 * math.cos(a) * rng.uniform(0.6, 1.3)), _r(y + 0.9 * math.sin(a) * rng.uniform(0.6, 1.3))]
                                         for a in np.linspace(0, 2 * math.pi, 9, endpoint=False)])
@@ -452,14 +461,14 @@ def _lot(rng: np.random.Generator, seed: int, night: bool = False) -> _Layout:
     gaps = [(8.0 + j(3), 14.0), (-12.0 + j(3), 14.0)]
     gaps = [(g0, g0 + 5.6) for g0, _ in gaps]
     bay_y = np.arange(-24.7, 24.8, LOT_BAY_W)            # bay centres
-    white, yellow = [0.93, 0.93, 0.9], [0.92, 0.78, 0.12]
+    white = [0.93, 0.93, 0.9]
     block = L.mesh("parking_block", "parking_block", {})
     car_meshes = [L.mesh(f"car_{i}", "car", {}) for i in range(6)]
     pole = L.mesh("light_pole", "pole", {"height": 6.5})
     street_lights = []
     for rx, (g0, g1) in zip(rows_x, gaps):
-        L.markings.append({"shape": "polyline", "points": [[rx, -26.0], [rx, _r(g0)]], "width": 0.12, "color": yellow})
-        L.markings.append({"shape": "polyline", "points": [[rx, _r(g1)], [rx, 26.0]], "width": 0.12, "color": yellow})
+        L.markings.append({"shape": "polyline", "points": [[rx, -26.0], [rx, _r(g0)]], "width": 0.12, "color": white})
+        L.markings.append({"shape": "polyline", "points": [[rx, _r(g1)], [rx, 26.0]], "width": 0.12, "color": white})
         for side in (-1, 1):
             xo = rx + side * LOT_BAY_D
             for k, yc in enumerate(bay_y):
@@ -485,10 +494,11 @@ def _lot(rng: np.random.Generator, seed: int, night: bool = False) -> _Layout:
             L.add("pole", pole, rx, _r(py + 1.3), yaw)      # between two bays' blocks
             street_lights.append({"position": [rx + 1.2 * math.cos(yaw), _r(py + 1.3 + 1.2 * math.sin(yaw)), 6.74],
                                   "radius": 9.0, "intensity": 1.0})
-    # lane markings: dashed yellow centre lines
+    # lane markings: dashed white centre lines (the lot's paint is white; yellow is the parking
+    # blocks' safety paint and the curb is painted red, so the low obstacles are visible as such)
     for lx in (-27.5, -11.0, 5.0):
         for y0 in np.arange(-27.0, 27.0, 3.0):
-            L.markings.append({"shape": "polyline", "points": [[lx, _r(y0)], [lx, _r(y0 + 1.5)]], "width": 0.1, "color": yellow})
+            L.markings.append({"shape": "polyline", "points": [[lx, _r(y0)], [lx, _r(y0 + 1.5)]], "width": 0.1, "color": white})
     # curb between the lot and the sidewalk, with two openings (ramps)
     opens = [(-19.0 + j(2), 2.6), (16.0 + j(2), 2.6)]
     edges = [-30.0]

@@ -667,7 +667,7 @@ def _curb(seed: int, params: dict) -> MeshAsset:
     n = max(1, int(round(L / 1.0)))
     for i in range(n):  # 1 m segments (visible joints, untiled texture per segment)
         x = -L / 2 + (i + 0.5) * L / n
-        P.add(*_box((L / n - 0.01, W, H), (x, 0, H / 2)), "curb_concrete")
+        P.add(*_box((L / n - 0.01, W, H), (x, 0, H / 2)), "curb_red" if params.get("paint", "red") == "red" else "curb_concrete")
     return P.build("curb", [CollisionPiece("box", pos=(0, 0, H / 2), half_extents=(L / 2, W / 2, H / 2))])
 
 

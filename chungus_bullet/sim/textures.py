@@ -443,6 +443,13 @@ def _curb_concrete(s, rng):
     return _concrete(s, rng) * 1.05
 
 
+def _curb_red(s, rng):
+    """A red-painted curb ("no parking" / fire lane), the paint worn through to concrete in places."""
+    img = _tint((178, 40, 34), 0.05 * _band((s, s), rng, 20), 1.0)
+    wear = np.clip(_band((s, s), rng, 8), 0.95, 3) - 0.95
+    return img * (1 - 0.7 * wear[..., None]) + wear[..., None] * 0.7 * np.array([170, 166, 158])
+
+
 def _safety_yellow(s, rng):
     img = _tint((214, 178, 30), 0.05 * _band((s, s), rng, 20), 1.0)
     wear = np.clip(_band((s, s), rng, 8), 0.9, 3) - 0.9
@@ -475,7 +482,7 @@ OBJECT: dict[str, Callable[[int, np.random.Generator], np.ndarray]] = {
     "granite": lambda s, r: _rock(s, r, (96, 96, 100)), "wood": _wood,
     "old_wood": lambda s, r: _wood(s, r, (130, 112, 88)), "log_bark": lambda s, r: _bark(s, r, (84, 66, 50)),
     "cardboard": _cardboard, "glass": _glass, "rubber": _rubber, "galvanized": _galvanized,
-    "block_wall": _block_wall, "curb_concrete": _curb_concrete, "safety_yellow": _safety_yellow,
+    "block_wall": _block_wall, "curb_concrete": _curb_concrete, "curb_red": _curb_red, "safety_yellow": _safety_yellow,
     "dry_grass": _dry_grass, "lamp": _lamp,
     "shelf_blue": lambda s, r: painted_metal((40, 70, 150), s, int(r.integers(1 << 30)), 0.1).astype(float),
     "shelf_orange": lambda s, r: painted_metal((220, 110, 30), s, int(r.integers(1 << 30)), 0.1).astype(float),
