@@ -187,62 +187,103 @@ class _Problem:
             s2 = float(B[:, 0] @ B[:, 0])
             self.phi = ((Xu @ B) / s2).astype(np.float32)
             self.xx = np.einsum("ij,ij->i", Xu, Xu).astype(np.float32)
+            # one buffer Z = [h | phi | 1 | q] (P, H + d + 2): the per-step products become four
+            # GEMMs on views of it (bias, reconstruction and rank-1 terms folded in) instead of
+            # ten skinny GEMMs and elementwise passes
+            H, d = config.hidden, B.shape[1]
+            self.Z = np.zeros((self.P, H + d + 2), dtype=np.float32)
+            self.Z[:, H:H + d] = self.phi
+            self.Z[:, H + d] = 1.0
+            self.c2 = ((2.0 / self.D) * self.c).astype(np.float32)
+            self.inv_c2 = np.where(self.c2 > 0, 1.0 / np.maximum(self.c2, 1e-30), 0.0).astype(np.float32)
+            self.phic = (self.phi.T @ self.c).astype(np.float32)
+            self.csum = float(self.c.sum())
+            self.gh = np.empty((self.P, H), dtype=np.float32)
+            self.ch = np.empty((self.P, H), dtype=np.float32)
         else:
             self.X = Xu
 
     def loss_and_grads(self, prm: dict, need_loss: bool = True):
         """(loss, grads). need_loss False: the factored form skips the reconstruction loss (loss
         nan; only the first and last step's loss are reported) - the gradients are the same, bit
-        for bit. The in-place arithmetic below keeps the operation order of the plain formulas."""
+        for bit (the loss is computed apart from them)."""
+        if self.fact:
+            return self._factored(prm, need_loss)
         cfg, D, c = self.cfg, self.D, self.c
         W1, b1, w2, b2, Wr, br = (prm[k] for k in ("W1", "b1", "w2", "b2", "Wr", "br"))
-        if self.fact:
-            B, phi = self.B, self.phi
-            hpre = phi @ (W1 @ B).T
-            hpre += b1
-        else:
-            hpre = self.X @ W1.T
-            hpre += b1
+        hpre = self.X @ W1.T
+        hpre += b1
         h = np.maximum(hpre, 0.0)
         z = h @ w2 + b2
         p = 1.0 / (1.0 + np.exp(-z))
         l_rizz, gd = _rizz_grad(p[self.ia], p[self.ib], self.t, cfg.margin)
         gp = np.bincount(self.ib, weights=gd, minlength=self.P) - np.bincount(self.ia, weights=gd, minlength=self.P)
         gz = (gp * p * (1.0 - p)).astype(np.float32)
-        if self.fact:
-            G = Wr.T @ Wr
-            M = Wr.T @ B                                        # (H, d)
-            v = Wr.T @ br
-            u = B.T @ br
-            hG = h @ G
-            hM = phi @ M.T                                      # (P, H): rows M phi
-            if need_loss:
-                sq = np.einsum("ij,ij->i", hG - 2.0 * hM, h) + 2.0 * (h @ v) - 2.0 * (phi @ u) + float(br @ br) + self.xx
-                rec = float(c @ np.maximum(sq, 0.0)) / D
-            else:
-                rec = float("nan")
-            ch = h * c[:, None]
-            # gh = outer(gz, w2) + (2/D) c * (hG + v - hM), in place in hG
-            gh = hG
-            gh += v
-            gh -= hM
-            gh *= (2.0 / D) * c[:, None]
-            gh += np.outer(gz, w2)
-            S = h.T @ ch
-            sc = ch.sum(0)
-            gWr = (2.0 / D) * (Wr @ S + np.outer(br, sc) - B @ (phi.T @ ch))
-            gbr = (2.0 / D) * (Wr @ sc - B @ (phi.T @ c) + br * float(c.sum()))
-        else:
-            e = h @ Wr.T + br - self.X
-            rec = float(c @ np.einsum("ij,ij->i", e, e)) / D
-            dr = e * ((2.0 / D) * c)[:, None]
-            gh = np.outer(gz, w2) + dr @ Wr
-            gWr = dr.T @ h
-            gbr = dr.sum(0)
+        e = h @ Wr.T + br - self.X
+        rec = float(c @ np.einsum("ij,ij->i", e, e)) / D
+        dr = e * ((2.0 / D) * c)[:, None]
+        gh = np.outer(gz, w2) + dr @ Wr
+        gWr = dr.T @ h
+        gbr = dr.sum(0)
         gpre = gh
         np.multiply(gpre, hpre > 0, out=gpre)
-        gW1 = (gpre.T @ phi) @ B.T if self.fact else gpre.T @ self.X
-        grads = {"W1": gW1, "b1": gpre.sum(0), "w2": gz @ h, "b2": np.float32(gz.sum()),
+        grads = {"W1": gpre.T @ self.X, "b1": gpre.sum(0), "w2": gz @ h, "b2": np.float32(gz.sum()),
+                 "Wr": gWr, "br": gbr}
+        return l_rizz + rec, grads
+
+    def _factored(self, prm: dict, need_loss: bool):
+        """The loss in factored form (x = B phi). With Z = [h | phi | 1 | q], q = gz / c2,
+        c2 = 2 c / D:
+            hpre      = Z[:, H:H+d+1] @ [(W1 B)' ; b1']
+            dL/dh     = c2 * (Z @ [G ; -(Wr'B)' ; (Wr'br)' ; w2'])    (G = Wr'Wr; = c2 (hG - hM + v) + gz w2')
+            Z'(c h)   = [S ; phi'(c h) ; sum(c h) ; .]                 (S = h'(c h))
+            gW1, gb1  = (dL/dhpre)' @ Z[:, H:H+d+1]"""
+        cfg, D, H = self.cfg, self.D, self.cfg.hidden
+        B, phi, Z = self.B, self.phi, self.Z
+        d = B.shape[1]
+        W1, b1, w2, b2, Wr, br = (prm[k] for k in ("W1", "b1", "w2", "b2", "Wr", "br"))
+        Zh, Zpb = Z[:, :H], Z[:, H:H + d + 1]
+        A = np.empty((d + 1, H), dtype=np.float32)
+        A[:d] = (W1 @ B).T
+        A[d] = b1
+        np.maximum(Zpb @ A, 0.0, out=Zh)                                 # h
+        h = Zh
+        z = h @ w2 + b2
+        p = 1.0 / (1.0 + np.exp(-z))
+        l_rizz, gd = _rizz_grad(p[self.ia], p[self.ib], self.t, cfg.margin)
+        gp = np.bincount(self.ib, weights=gd, minlength=self.P) - np.bincount(self.ia, weights=gd, minlength=self.P)
+        gz = (gp * p * (1.0 - p)).astype(np.float32)
+        Z[:, H + d + 1] = gz * self.inv_c2
+        G = Wr.T @ Wr
+        M = Wr.T @ B                                                     # (H, d)
+        v = Wr.T @ br
+        K = np.empty((H + d + 2, H), dtype=np.float32)
+        K[:H] = G
+        K[H:H + d] = -M.T
+        K[H + d] = v
+        K[H + d + 1] = w2
+        gh = self.gh
+        if self.csum > 0:
+            np.matmul(Z, K, out=gh)
+            gh *= self.c2[:, None]
+        else:                                                            # gamma = 0: no reconstruction term
+            np.outer(gz, w2, out=gh)
+        if need_loss:
+            hG, hM = h @ G, phi @ M.T
+            u = B.T @ br
+            sq = np.einsum("ij,ij->i", hG - 2.0 * hM, h) + 2.0 * (h @ v) - 2.0 * (phi @ u) + float(br @ br) + self.xx
+            rec = float(self.c @ np.maximum(sq, 0.0)) / D
+        else:
+            rec = float("nan")
+        ch = self.ch
+        np.multiply(h, self.c[:, None], out=ch)
+        T = Z[:, :H + d + 1].T @ ch                                       # [S ; phi'ch ; sc]
+        S, phich, sc = T[:H], T[H:H + d], T[H + d]
+        gWr = (2.0 / D) * (Wr @ S + np.outer(br, sc) - B @ phich)
+        gbr = (2.0 / D) * (Wr @ sc - B @ self.phic + br * self.csum)
+        np.multiply(gh, h > 0, out=gh)                                   # dL/dhpre
+        R = gh.T @ Zpb                                                   # [gpre' phi | gpre' 1]
+        grads = {"W1": R[:, :d] @ B.T, "b1": R[:, d].copy(), "w2": gz @ h, "b2": np.float32(gz.sum()),
                  "Wr": gWr, "br": gbr}
         return l_rizz + rec, grads
 

@@ -82,10 +82,11 @@ def test_flat_adam_matches_torch_adam(weight_decay):
         np.testing.assert_allclose(np.ravel(views[k]), tp.numpy().ravel(), rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.parametrize("gamma", [0.1, 0.0])
 @pytest.mark.parametrize("factored", [False, True])
-def test_hand_written_gradients_match_autograd(factored):
+def test_hand_written_gradients_match_autograd(factored, gamma):
     X, ia, ib, t, B = _toy(in_span=factored)
-    cfg = HeadConfig()
+    cfg = HeadConfig(gamma=gamma)
     head = TraversabilityHead(cfg).init_seeded(torch.Generator().manual_seed(3))
     prob = _Problem(X.numpy(), ia.numpy(), ib.numpy(), t.numpy(), cfg, B.numpy() if factored else None)
     loss, grads = prob.loss_and_grads(_params_from_head(head))
