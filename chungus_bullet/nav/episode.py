@@ -234,7 +234,7 @@ class ModelPredictor:
         self.model = model
 
     def __call__(self, frame, tick):
-        return np.asarray(self.model.predict(frame.rgb).traversability, np.float32), None
+        return self.model.calibrated(self.model.predict(frame.rgb).traversability), None
 
 
 class HilPredictor:
@@ -248,10 +248,10 @@ class HilPredictor:
     def __call__(self, frame, tick):
         if self.max_images is not None and len(self.learner.known) >= self.max_images:
             pred = self.learner.model.predict(frame.rgb)
-            return np.asarray(pred.traversability, np.float32), None
+            return self.learner.model.calibrated(pred.traversability), None
         res = self.learner.observe_frame(int(tick), frame)
         self.last_result = res
-        trav = np.asarray(res.prediction.traversability, np.float32)
+        trav = self.learner.model.calibrated(res.prediction.traversability)
         if not res.asked:
             return trav, None
         return trav, MethodEvent(res.frame_id, len(res.labels), res.annotation_s, res.annotation_wall_s,

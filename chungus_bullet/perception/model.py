@@ -72,6 +72,7 @@ class TraversabilityModel:
             p.requires_grad_(False)
         self.trained = False
         self.last_stats: TrainStats | None = None
+        self.calibration: tuple[float, float] | None = None     # (lo, hi): see calibrated()
 
     # ------------------------------------------------------------------ features
     def _check_rgb(self, rgb) -> np.ndarray:
@@ -172,7 +173,35 @@ class TraversabilityModel:
         self.head = head
         self.trained = stats.pairs > 0
         self.last_stats = stats
+        self.calibration = self._fit_calibration(X) if self.trained else None
         return stats
+
+    CALIBRATION_PERCENTILES = (5.0, 95.0)
+
+    def _fit_calibration(self, X) -> tuple[float, float] | None:
+        """The ranking loss fixes only the order of the head's outputs, not where on [0, 1] they
+        lie (a session may rank asphalt above curbs with asphalt at 0.55). The navigation map needs
+        an absolute scale, so the head's outputs over its own labelled pixels - which span the
+        least to the most traversable things labelled - are mapped onto [0, 1]: the 5th
+        percentile -> 0, the 95th -> 1 (a monotone map: the ranking, and every HDR, is unchanged)."""
+        X = torch.as_tensor(np.asarray(X, dtype=np.float32))
+        if X.shape[0] < 2:
+            return None
+        with torch.no_grad():
+            p, _ = self.head.forward_pixels(X)
+        lo, hi = (float(v) for v in np.percentile(p.numpy(), self.CALIBRATION_PERCENTILES))
+        if hi - lo < 0.05:                          # everything labelled alike: nothing to stretch
+            return None
+        return lo, hi
+
+    def calibrated(self, trav: np.ndarray) -> np.ndarray:
+        """Head output -> calibrated traversability in [0, 1] for the navigation map (identity
+        without a calibration)."""
+        trav = np.asarray(trav, dtype=np.float32)
+        if self.calibration is None:
+            return trav
+        lo, hi = self.calibration
+        return np.clip((trav - lo) * (1.0 / (hi - lo)), 0.0, 1.0).astype(np.float32)
 
     def add_label(self, cache: "FeatureCache", label: PairLabel, feats_a: ImageFeatures,
                   feats_b: ImageFeatures | None = None) -> None:
@@ -198,6 +227,7 @@ class TraversabilityModel:
             "trained": self.trained,
             "head_config": self.head_config.to_dict(),
             "head": {k: v.detach().clone() for k, v in self.head.state_dict().items()},
+            "calibration": None if self.calibration is None else [float(v) for v in self.calibration],
         }
 
     def load_state_dict(self, sd: dict) -> None:
@@ -211,6 +241,8 @@ class TraversabilityModel:
             p.requires_grad_(False)
         self.head, self.head_config = head, cfg
         self.trained = bool(sd.get("trained", True))
+        cal = sd.get("calibration")
+        self.calibration = None if cal is None else (float(cal[0]), float(cal[1]))
 
     def save(self, path: str | os.PathLike) -> Path:
         path = Path(path)

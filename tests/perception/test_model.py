@@ -135,3 +135,24 @@ def test_retrain_deterministic_and_cache_roundtrip(tmp_path, model):
     assert m3.backbone.name == "embedded" and m3.trained
     with pytest.raises(UserError):
         TraversabilityModel.load(tmp_path / "missing.pt")
+
+
+def test_calibration_maps_labelled_range_onto_unit_interval(tmp_path):
+    model = TraversabilityModel(EmbeddedBackbone(), seed=0)
+    assert model.calibration is None
+    p = np.linspace(0.2, 0.6, 11, dtype=np.float32)
+    assert np.array_equal(model.calibrated(p), p)              # identity before training
+    cache = _label_scenes(model, range(100, 112), 6, np.random.default_rng(0))
+    model.retrain(cache)
+    lo, hi = model.calibration
+    assert 0.0 <= lo < hi <= 1.0
+    X = cache.training_arrays()[0]
+    with torch.no_grad():
+        raw = model.head.forward_pixels(torch.as_tensor(X))[0].numpy()
+    cal = model.calibrated(raw)
+    assert cal.min() == 0.0 and cal.max() == 1.0               # the tails clip, the rest stretches
+    order = np.argsort(raw)
+    assert (np.diff(cal[order]) >= 0).all()                     # monotone: the ranking is kept
+    assert np.mean((cal > 0) & (cal < 1)) >= 0.85
+    model.save(tmp_path / "head.pt")
+    assert TraversabilityModel.load(tmp_path / "head.pt").calibration == pytest.approx((lo, hi))
