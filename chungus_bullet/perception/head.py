@@ -186,7 +186,7 @@ class _Problem:
             self.B = B
             s2 = float(B[:, 0] @ B[:, 0])
             self.phi = ((Xu @ B) / s2).astype(np.float32)
-            self.xx = np.einsum("ij,ij->i", Xu, Xu).astype(np.float32)
+            self.xx = np.einsum("ij,ij->i", Xu.astype(np.float64), Xu.astype(np.float64))
             # one buffer Z = [h | phi | 1 | q] (P, H + d + 2): the per-step products become four
             # GEMMs on views of it (bias, reconstruction and rank-1 terms folded in) instead of
             # ten skinny GEMMs and elementwise passes
@@ -268,10 +268,11 @@ class _Problem:
             gh *= self.c2[:, None]
         else:                                                            # gamma = 0: no reconstruction term
             np.outer(gz, w2, out=gh)
-        if need_loss:
-            hG, hM = h @ G, phi @ M.T
-            u = B.T @ br
-            sq = np.einsum("ij,ij->i", hG - 2.0 * hM, h) + 2.0 * (h @ v) - 2.0 * (phi @ u) + float(br @ br) + self.xx
+        if need_loss:                       # float64: |x|^2 and the cross terms nearly cancel
+            h64, phi64, G64, M64 = (a.astype(np.float64) for a in (h, phi, G, M))
+            v64, br64 = v.astype(np.float64), br.astype(np.float64)
+            sq = (np.einsum("ij,ij->i", h64 @ G64 - 2.0 * (phi64 @ M64.T), h64) + 2.0 * (h64 @ v64)
+                  - 2.0 * (phi64 @ (B.T.astype(np.float64) @ br64)) + float(br64 @ br64) + self.xx)
             rec = float(self.c @ np.maximum(sq, 0.0)) / D
         else:
             rec = float("nan")

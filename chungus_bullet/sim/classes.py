@@ -30,9 +30,12 @@ _TABLE = [
     # terrain: what the robot drives on
     ClassInfo(0, "asphalt", "terrain", 1.00, traction=1.00),
     ClassInfo(1, "concrete", "terrain", 1.00, traction=1.00),
-    ClassInfo(2, "gravel", "terrain", 0.80, traction=0.85),
+    # gravel, dirt and short grass are as good as pavement for a Jackal: within the oracle's 0.1
+    # of asphalt, so it answers "equal" (an ordinal label between two good grounds would push
+    # them the ranking margin apart and leave no room above tall grass and mud)
+    ClassInfo(2, "gravel", "terrain", 0.90, traction=0.85),
     ClassInfo(3, "dirt", "terrain", 0.90, traction=0.95),
-    ClassInfo(4, "short_grass", "terrain", 0.85, traction=0.90),
+    ClassInfo(4, "short_grass", "terrain", 0.90, traction=0.90),
     ClassInfo(5, "tall_grass", "terrain", 0.60, lidar_visible=True, traction=0.70, height=0.8),
     ClassInfo(6, "mud", "terrain", 0.35, traction=0.45),
     ClassInfo(7, "deep_mud", "terrain", 0.00, traction=0.00),
