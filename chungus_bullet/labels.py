@@ -44,8 +44,8 @@ class PairLabel:
 
 def relation_from_values(value_a: float, value_b: float, tol: float = EQUAL_TOLERANCE) -> int:
     """Ordinal label from two traversability values: +1 if b is more traversable."""
-    d = value_b - value_a
-    if abs(d) <= tol:
+    d = float(value_b) - float(value_a)
+    if abs(d) <= tol + 1e-6:        # float32 maps: 1.0 - float32(0.9) = 0.10000002 is "within 0.1"
         return 0
     return 1 if d > 0 else -1
 

@@ -10,6 +10,15 @@ def test_relation_from_values_equal_within_tolerance():
     assert relation_from_values(0.9, 0.2) == -1
 
 
+def test_relation_tolerance_is_inclusive_for_float32_maps():
+    import numpy as np
+    # ground-truth maps are float32: 1.0 - float32(0.9) = 0.10000002, still "within 0.1"
+    assert relation_from_values(np.float32(1.0), np.float32(0.9)) == 0
+    assert relation_from_values(np.float32(0.9), np.float32(1.0)) == 0
+    assert relation_from_values(np.float32(1.0), np.float32(0.89)) == -1
+    assert relation_from_values(np.float32(0.6), np.float32(0.9)) == 1
+
+
 def test_csv_roundtrip_intra_and_cross(tmp_path):
     labels = [
         PairLabel("a.png", 10, 20, "a.png", 30, 40, 1),
