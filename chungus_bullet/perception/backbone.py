@@ -96,7 +96,7 @@ class EmbeddedBackbone(Backbone):
     Class token: per-channel means and stds, and per horizontal third of the image an 8x8
     chroma histogram (weighted most), a log-brightness histogram and a gradient-energy histogram (what is on the
     horizon - cars, poles, shelves, tree trunks - separates look-alike grass views of the lot's park
-    and the forest), lifted to 384-D by a second fixed orthonormal-scaled projection (distances
+    and the forest, so the top third's histograms count twice), lifted to 384-D by a second fixed orthonormal-scaled projection (distances
     are preserved up to one scale factor).
     """
     name = "embedded"
@@ -138,6 +138,7 @@ class EmbeddedBackbone(Backbone):
     _W_MEAN, _W_STD = 1.0, 0.5
     _W_CHROMA, _W_BRIGHT, _W_GRAD = 32.0, 8.0, 2.0
     _BANDS = 3
+    _BAND_W = (2.0, 1.0, 1.0)        # top third (the horizon) counts twice: see the class docstring
     _CHROMA_BINS = 8
     _CHROMA_LIM = 0.6
     _BRIGHT_BINS = 12
@@ -215,7 +216,7 @@ class EmbeddedBackbone(Backbone):
                                       range=[[-lim, lim], [-lim, lim]])
             hb, _ = np.histogram(np.log2(gray[sl].ravel() + 1.0 / 256), bins=self._BRIGHT_BINS, range=(-8.0, 0.0))
             hg, _ = np.histogram(ge[sl].ravel(), bins=self._GRAD_BINS, range=(0.0, 4.0))
-            m = float(a.size)
+            m = float(a.size) / self._BAND_W[i]
             parts += [hc.ravel() * (self._W_CHROMA / m), hb * (self._W_BRIGHT / m), hg * (self._W_GRAD / m)]
         g = np.concatenate(parts).astype(np.float32)
         return self.token_basis @ g
