@@ -423,7 +423,8 @@ def _warehouse(rng: np.random.Generator, seed: int) -> _Layout:
         return float(rng.uniform(-19.5, 10.0)), float(aisles[int(rng.integers(len(aisles)))] + rng.uniform(-0.6, 0.6))
     def region_stage():
         return float(rng.uniform(12.0, 20.0)), float(rng.uniform(-14.0, 14.0))
-    for x, y in L.scatter(6, 0.8, region_aisle):
+    # (empty pallets stay off the task's straight line: what blocks it must be LiDAR-visible)
+    for x, y in L.scatter(6, 0.8, region_aisle, lambda x, y: _dist_to_polyline(x, y, route) > 1.6):
         L.add("pallet", pallet[int(rng.integers(2))], x, y, math.pi / 2 * int(rng.integers(2)) + j(0.1), radius=0.8)
     for x, y in L.scatter(10, 0.9, region_stage):
         yaw = math.pi / 2 * int(rng.integers(2)) + j(0.1)

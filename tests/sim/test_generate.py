@@ -101,6 +101,26 @@ def test_lidar_blind_hazards_lie_on_the_straight_lines(kind):
         assert CLASSES["tall_grass"].id in near
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_warehouse_line_is_blocked_only_by_lidar_visible_things(seed):
+    """The paper's LiDAR baseline succeeds in the warehouse: what blocks the aisle rises into the
+    LiDAR plane (box stacks, pallets carrying a load); an empty pallet lies at the aisle's side."""
+    spec, _ = gen("warehouse", seed)
+    terrain = TerrainMap(spec)
+    grid = P.plan_grid(spec, terrain=terrain)
+    task = spec.tasks[0]
+    hit = P.straight_line_hit(grid, task.route(), terrain=terrain)
+    boxes = [o.pose[:2] for o in spec.objects if o.cls == "box"]
+    assert hit.solid_objects
+    for i in hit.solid_objects:
+        o = spec.objects[i]
+        if not CLASSES[o.cls].lidar_visible:
+            assert o.cls == "pallet" and any(np.hypot(o.pose[0] - b[0], o.pose[1] - b[1]) < 0.05 for b in boxes), o
+    low = [o for o in spec.objects if o.cls == "pallet" and G._dist_to_polyline(o.pose[0], o.pose[1], task.route()) < 3.0
+           and not any(np.hypot(o.pose[0] - b[0], o.pose[1] - b[1]) < 0.05 for b in boxes)]
+    assert low, "no empty pallet near the aisle"
+
+
 def test_each_world_has_its_hazards():
     def classes(kind):
         spec, _ = gen(kind)
