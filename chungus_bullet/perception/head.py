@@ -187,19 +187,36 @@ class _Problem:
             s2 = float(B[:, 0] @ B[:, 0])
             self.phi = ((Xu @ B) / s2).astype(np.float32)
             self.xx = np.einsum("ij,ij->i", Xu.astype(np.float64), Xu.astype(np.float64))
-            # one buffer Z = [h | phi | 1 | q] (P, H + d + 2): the per-step products become four
-            # GEMMs on views of it (bias, reconstruction and rank-1 terms folded in) instead of
-            # ten skinny GEMMs and elementwise passes
-            H, d = config.hidden, B.shape[1]
-            self.Z = np.zeros((self.P, H + d + 2), dtype=np.float32)
-            self.Z[:, H:H + d] = self.phi
-            self.Z[:, H + d] = 1.0
-            self.c2 = ((2.0 / self.D) * self.c).astype(np.float32)
-            self.inv_c2 = np.where(self.c2 > 0, 1.0 / np.maximum(self.c2, 1e-30), 0.0).astype(np.float32)
-            self.phic = (self.phi.T @ self.c).astype(np.float32)
-            self.csum = float(self.c.sum())
-            self.gh = np.empty((self.P, H), dtype=np.float32)
-            self.ch = np.empty((self.P, H), dtype=np.float32)
+            self.small = self.P < SMALL_PROBLEM_PIXELS
+            if self.small:                  # HiL-sized: numpy, one buffer (torch's per-call overhead dominates)
+                # one buffer Z = [h | phi | 1 | q] (P, H + d + 2): the per-step products become four
+                # GEMMs on views of it (bias, reconstruction and rank-1 terms folded in) instead of
+                # ten skinny GEMMs and elementwise passes
+                H, d = config.hidden, B.shape[1]
+                self.Z = np.zeros((self.P, H + d + 2), dtype=np.float32)
+                self.Z[:, H:H + d] = self.phi
+                self.Z[:, H + d] = 1.0
+                self.c2 = ((2.0 / self.D) * self.c).astype(np.float32)
+                self.inv_c2 = np.where(self.c2 > 0, 1.0 / np.maximum(self.c2, 1e-30), 0.0).astype(np.float32)
+                self.phic = (self.phi.T @ self.c).astype(np.float32)
+                self.csum = float(self.c.sum())
+                self.gh = np.empty((self.P, H), dtype=np.float32)
+                self.ch = np.empty((self.P, H), dtype=np.float32)
+            else:
+                # per-step products as a few torch GEMMs (MKL: fast on these skinny shapes, threaded
+                # elementwise ops): Zr = [phi | 1 | q] carries the bias and the rank-1 terms
+                H, d = config.hidden, B.shape[1]
+                self.Zr = torch.zeros((self.P, d + 2), dtype=torch.float32)
+                self.Zr[:, :d] = torch.from_numpy(self.phi)
+                self.Zr[:, d] = 1.0
+                self.tB = torch.from_numpy(B)
+                self.tphi = torch.from_numpy(self.phi)
+                c2 = ((2.0 / self.D) * self.c).astype(np.float32)
+                self.tc = torch.from_numpy(self.c)[:, None]
+                self.tc2 = torch.from_numpy(c2)[:, None]
+                self.inv_c2 = np.where(c2 > 0, 1.0 / np.maximum(c2, 1e-30), 0.0).astype(np.float32)
+                self.tphic = torch.from_numpy((self.phi.T @ self.c).astype(np.float32))
+                self.csum = float(self.c.sum())
         else:
             self.X = Xu
 
@@ -208,7 +225,7 @@ class _Problem:
         nan; only the first and last step's loss are reported) - the gradients are the same, bit
         for bit (the loss is computed apart from them)."""
         if self.fact:
-            return self._factored(prm, need_loss)
+            return self._factored_np(prm, need_loss) if self.small else self._factored(prm, need_loss)
         cfg, D, c = self.cfg, self.D, self.c
         W1, b1, w2, b2, Wr, br = (prm[k] for k in ("W1", "b1", "w2", "b2", "Wr", "br"))
         hpre = self.X @ W1.T
@@ -232,6 +249,54 @@ class _Problem:
         return l_rizz + rec, grads
 
     def _factored(self, prm: dict, need_loss: bool):
+        """The loss in factored form (x = B phi), with Zr = [phi | 1 | q], q = gz / c2, c2 = 2 c / D:
+            hpre      = phi (W1 B)' + b1
+            dL/dh     = c2 * (h G + Zr [-(Wr'B)' ; (Wr'br)' ; w2'])     (G = Wr'Wr; = c2 (hG - hM + v) + gz w2')
+            S = h'(c h),  [phi'(c h) ; sum(c h)] = Zr[:, :d+1]'(c h)
+            gW1, gb1  = (dL/dhpre)' Zr[:, :d+1]"""
+        cfg, D = self.cfg, self.D
+        B, phi, Zr = self.tB, self.tphi, self.Zr
+        d = B.shape[1]
+        W1, b1, w2, Wr, br = (torch.from_numpy(np.ascontiguousarray(prm[k])) for k in ("W1", "b1", "w2", "Wr", "br"))
+        b2 = float(np.asarray(prm["b2"]).reshape(-1)[0])
+        h = torch.addmm(b1, phi, (W1 @ B).T).clamp_min_(0.0)
+        z = torch.mv(h, w2).numpy() + b2
+        p = 1.0 / (1.0 + np.exp(-z))
+        l_rizz, gd = _rizz_grad(p[self.ia], p[self.ib], self.t, cfg.margin)
+        gp = np.bincount(self.ib, weights=gd, minlength=self.P) - np.bincount(self.ia, weights=gd, minlength=self.P)
+        gz = (gp * p * (1.0 - p)).astype(np.float32)
+        tgz = torch.from_numpy(gz)
+        G = Wr.T @ Wr
+        M = Wr.T @ B                                                     # (H, d)
+        v = Wr.T @ br
+        if self.csum > 0:
+            Zr[:, d + 1] = torch.from_numpy(gz * self.inv_c2)
+            K2 = torch.cat([-M.T, v[None], w2[None]])
+            gh = torch.addmm(Zr @ K2, h, G).mul_(self.tc2)
+        else:                                                            # gamma = 0: no reconstruction term
+            gh = torch.outer(tgz, w2)
+        if need_loss:                       # float64: |x|^2 and the cross terms nearly cancel
+            h64, phi64, G64, M64 = (a.numpy().astype(np.float64) for a in (h, phi, G, M))
+            v64, br64 = v.numpy().astype(np.float64), br.numpy().astype(np.float64)
+            sq = (np.einsum("ij,ij->i", h64 @ G64 - 2.0 * (phi64 @ M64.T), h64) + 2.0 * (h64 @ v64)
+                  - 2.0 * (phi64 @ (self.B.T.astype(np.float64) @ br64)) + float(br64 @ br64) + self.xx)
+            rec = float(self.c @ np.maximum(sq, 0.0)) / D
+        else:
+            rec = float("nan")
+        ch = h * self.tc
+        S = h.T @ ch
+        U = Zr[:, :d + 1].T @ ch                                         # [phi'ch ; sc]
+        phich, sc = U[:d], U[d]
+        gWr = (2.0 / D) * (Wr @ S + torch.outer(br, sc) - B @ phich)
+        gbr = (2.0 / D) * (Wr @ sc - B @ self.tphic + br * self.csum)
+        gpre = torch.ops.aten.threshold_backward(gh, h, 0.0)             # dL/dhpre: gh where h > 0
+        R = gpre.T @ Zr[:, :d + 1]                                       # [gpre' phi | gpre' 1]
+        grads = {"W1": (R[:, :d] @ B.T).numpy(), "b1": R[:, d].contiguous().numpy(), "w2": torch.mv(h.T, tgz).numpy(),
+                 "b2": np.float32(gz.sum()), "Wr": gWr.numpy(), "br": gbr.numpy()}
+        return l_rizz + rec, grads
+
+
+    def _factored_np(self, prm: dict, need_loss: bool):
         """The loss in factored form (x = B phi). With Z = [h | phi | 1 | q], q = gz / c2,
         c2 = 2 c / D:
             hpre      = Z[:, H:H+d+1] @ [(W1 B)' ; b1']
@@ -268,11 +333,10 @@ class _Problem:
             gh *= self.c2[:, None]
         else:                                                            # gamma = 0: no reconstruction term
             np.outer(gz, w2, out=gh)
-        if need_loss:                       # float64: |x|^2 and the cross terms nearly cancel
-            h64, phi64, G64, M64 = (a.astype(np.float64) for a in (h, phi, G, M))
-            v64, br64 = v.astype(np.float64), br.astype(np.float64)
-            sq = (np.einsum("ij,ij->i", h64 @ G64 - 2.0 * (phi64 @ M64.T), h64) + 2.0 * (h64 @ v64)
-                  - 2.0 * (phi64 @ (B.T.astype(np.float64) @ br64)) + float(br64 @ br64) + self.xx)
+        if need_loss:
+            hG, hM = h @ G, phi @ M.T
+            u = B.T @ br
+            sq = np.einsum("ij,ij->i", hG - 2.0 * hM, h) + 2.0 * (h @ v) - 2.0 * (phi @ u) + float(br @ br) + self.xx
             rec = float(self.c @ np.maximum(sq, 0.0)) / D
         else:
             rec = float("nan")

@@ -50,8 +50,17 @@ def _toy(P=40, L=30, seed=0, in_span=False):
     return X, ia, ib, t, B
 
 
+@pytest.fixture(params=["numpy-path", "torch-path"])
+def step_path(request, monkeypatch):
+    """The factored step runs in numpy below SMALL_PROBLEM_PIXELS and in torch above: test both."""
+    import chungus_bullet.perception.head as head_mod
+    if request.param == "torch-path":
+        monkeypatch.setattr(head_mod, "SMALL_PROBLEM_PIXELS", 0)
+    return request.param
+
+
 @pytest.mark.parametrize("factored", [False, True])
-def test_gradients_without_loss_are_bit_identical(factored):
+def test_gradients_without_loss_are_bit_identical(factored, step_path):
     X, ia, ib, t, B = _toy(in_span=factored)
     cfg = HeadConfig()
     prm = _params_from_head(TraversabilityHead(cfg).init_seeded(torch.Generator().manual_seed(3)))
@@ -84,7 +93,7 @@ def test_flat_adam_matches_torch_adam(weight_decay):
 
 @pytest.mark.parametrize("gamma", [0.1, 0.0])
 @pytest.mark.parametrize("factored", [False, True])
-def test_hand_written_gradients_match_autograd(factored, gamma):
+def test_hand_written_gradients_match_autograd(factored, gamma, step_path):
     X, ia, ib, t, B = _toy(in_span=factored)
     cfg = HeadConfig(gamma=gamma)
     head = TraversabilityHead(cfg).init_seeded(torch.Generator().manual_seed(3))
