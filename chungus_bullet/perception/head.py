@@ -204,11 +204,10 @@ class _Problem:
                 self.ch = np.empty((self.P, H), dtype=np.float32)
             else:
                 # per-step products as a few torch GEMMs (MKL: fast on these skinny shapes, threaded
-                # elementwise ops): Zr = [phi | 1 | q] carries the bias and the rank-1 terms
+                # elementwise ops): Zpb = [phi | 1] carries the bias terms
                 H, d = config.hidden, B.shape[1]
-                self.Zr = torch.zeros((self.P, d + 2), dtype=torch.float32)
-                self.Zr[:, :d] = torch.from_numpy(self.phi)
-                self.Zr[:, d] = 1.0
+                self.Zpb = torch.ones((self.P, d + 1), dtype=torch.float32)       # [phi | 1], contiguous
+                self.Zpb[:, :d] = torch.from_numpy(self.phi)
                 self.tB = torch.from_numpy(B)
                 self.tphi = torch.from_numpy(self.phi)
                 c2 = ((2.0 / self.D) * self.c).astype(np.float32)
@@ -249,13 +248,13 @@ class _Problem:
         return l_rizz + rec, grads
 
     def _factored(self, prm: dict, need_loss: bool):
-        """The loss in factored form (x = B phi), with Zr = [phi | 1 | q], q = gz / c2, c2 = 2 c / D:
+        """The loss in factored form (x = B phi), with Zpb = [phi | 1], c2 = 2 c / D:
             hpre      = phi (W1 B)' + b1
-            dL/dh     = c2 * (h G + Zr [-(Wr'B)' ; (Wr'br)' ; w2'])     (G = Wr'Wr; = c2 (hG - hM + v) + gz w2')
-            S = h'(c h),  [phi'(c h) ; sum(c h)] = Zr[:, :d+1]'(c h)
-            gW1, gb1  = (dL/dhpre)' Zr[:, :d+1]"""
+            dL/dh     = c2 * (h G + Zpb [-(Wr'B)' ; (Wr'br)']) + gz w2'   (G = Wr'Wr; = c2 (hG - hM + v) + gz w2')
+            S = h'(c h),  [phi'(c h) ; sum(c h)] = Zpb'(c h)
+            gW1, gb1  = (dL/dhpre)' Zpb"""
         cfg, D = self.cfg, self.D
-        B, phi, Zr = self.tB, self.tphi, self.Zr
+        B, phi, Zpb = self.tB, self.tphi, self.Zpb
         d = B.shape[1]
         W1, b1, w2, Wr, br = (torch.from_numpy(np.ascontiguousarray(prm[k])) for k in ("W1", "b1", "w2", "Wr", "br"))
         b2 = float(np.asarray(prm["b2"]).reshape(-1)[0])
@@ -270,9 +269,8 @@ class _Problem:
         M = Wr.T @ B                                                     # (H, d)
         v = Wr.T @ br
         if self.csum > 0:
-            Zr[:, d + 1] = torch.from_numpy(gz * self.inv_c2)
-            K2 = torch.cat([-M.T, v[None], w2[None]])
-            gh = torch.addmm(Zr @ K2, h, G).mul_(self.tc2)
+            K2 = torch.cat([-M.T, v[None]])
+            gh = torch.addmm(Zpb @ K2, h, G).mul_(self.tc2).addr_(tgz, w2)
         else:                                                            # gamma = 0: no reconstruction term
             gh = torch.outer(tgz, w2)
         if need_loss:                       # float64: |x|^2 and the cross terms nearly cancel
@@ -285,12 +283,12 @@ class _Problem:
             rec = float("nan")
         ch = h * self.tc
         S = h.T @ ch
-        U = Zr[:, :d + 1].T @ ch                                         # [phi'ch ; sc]
+        U = Zpb.T @ ch                                                   # [phi'ch ; sc]
         phich, sc = U[:d], U[d]
         gWr = (2.0 / D) * (Wr @ S + torch.outer(br, sc) - B @ phich)
         gbr = (2.0 / D) * (Wr @ sc - B @ self.tphic + br * self.csum)
         gpre = torch.ops.aten.threshold_backward(gh, h, 0.0)             # dL/dhpre: gh where h > 0
-        R = gpre.T @ Zr[:, :d + 1]                                       # [gpre' phi | gpre' 1]
+        R = gpre.T @ Zpb                                                 # [gpre' phi | gpre' 1]
         grads = {"W1": (R[:, :d] @ B.T).numpy(), "b1": R[:, d].contiguous().numpy(), "w2": torch.mv(h.T, tgz).numpy(),
                  "b2": np.float32(gz.sum()), "Wr": gWr.numpy(), "br": gbr.numpy()}
         return l_rizz + rec, grads
