@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Perception benchmark: medians of several runs, printed as a table.
 
-    .venv/bin/python tools/bench_perception.py [--repeats 20] [--threads N] [--dataset DIR] [--no-dinov2]
+    .venv/bin/python tools/bench_perception.py [--repeats 20] [--threads N] [--dataset DIR] [--no-dinov2] [--train-repeats 7]
 
 Rows: full predict at 240x424 (embedded backbone; DINOv2 ViT-S/14 with random weights), their
 parts, features_at, HiL retrain (30 images x 2 pairs), training on the 4000-image train split
@@ -45,6 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     ap.add_argument("--dataset", default=None, help="dataset folder with cache_train_embedded.npz")
     ap.add_argument("--no-dinov2", action="store_true")
+    ap.add_argument("--train-repeats", type=int, default=7, help="runs of the 4000-image training (median)")
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -111,7 +112,7 @@ def main(argv=None) -> int:
         t = rng.integers(-1, 2, 32000)
         what = "synthetic, 16000 px / 32000 pairs"
     basis = emb.backbone.basis
-    rows.append((f"train on 4000-image split ({what})", med(lambda: train_head(X, ia, ib, t, HeadConfig(), 0, basis), 3, 1),
+    rows.append((f"train on 4000-image split ({what})", med(lambda: train_head(X, ia, ib, t, HeadConfig(), 0, basis), args.train_repeats, 1),
                  "2 s floor"))
 
     idx = NoveltyIndex()
