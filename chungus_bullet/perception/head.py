@@ -331,10 +331,11 @@ class _Problem:
             gh *= self.c2[:, None]
         else:                                                            # gamma = 0: no reconstruction term
             np.outer(gz, w2, out=gh)
-        if need_loss:
-            hG, hM = h @ G, phi @ M.T
-            u = B.T @ br
-            sq = np.einsum("ij,ij->i", hG - 2.0 * hM, h) + 2.0 * (h @ v) - 2.0 * (phi @ u) + float(br @ br) + self.xx
+        if need_loss:                       # float64: |x|^2 and the cross terms nearly cancel
+            h64, phi64, G64, M64 = (a.astype(np.float64) for a in (h, phi, G, M))
+            v64, br64 = v.astype(np.float64), br.astype(np.float64)
+            sq = (np.einsum("ij,ij->i", h64 @ G64 - 2.0 * (phi64 @ M64.T), h64) + 2.0 * (h64 @ v64)
+                  - 2.0 * (phi64 @ (B.T.astype(np.float64) @ br64)) + float(br64 @ br64) + self.xx)
             rec = float(self.c @ np.maximum(sq, 0.0)) / D
         else:
             rec = float("nan")
@@ -342,7 +343,10 @@ class _Problem:
         np.multiply(h, self.c[:, None], out=ch)
         T = Z[:, :H + d + 1].T @ ch                                       # [S ; phi'ch ; sc]
         S, phich, sc = T[:H], T[H:H + d], T[H + d]
-        gWr = (2.0 / D) * (Wr @ S + np.outer(br, sc) - B @ phich)
+        gWr = Wr @ S
+        gWr += np.outer(br, sc)
+        gWr -= B @ phich
+        gWr *= 2.0 / D
         gbr = (2.0 / D) * (Wr @ sc - B @ self.phic + br * self.csum)
         np.multiply(gh, h > 0, out=gh)                                   # dL/dhpre
         R = gh.T @ Zpb                                                   # [gpre' phi | gpre' 1]
