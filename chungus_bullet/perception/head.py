@@ -187,37 +187,48 @@ class _Problem:
             s2 = float(B[:, 0] @ B[:, 0])
             self.phi = ((Xu @ B) / s2).astype(np.float32)
             self.xx = np.einsum("ij,ij->i", Xu.astype(np.float64), Xu.astype(np.float64))
+            H, d = config.hidden, B.shape[1]
+            self.c2 = ((2.0 / self.D) * self.c).astype(np.float32)
+            self.phic = (self.phi.T @ self.c).astype(np.float32)
+            self.csum = float(self.c.sum())
             self.small = self.P < SMALL_PROBLEM_PIXELS
             if self.small:                  # HiL-sized: numpy, one buffer (torch's per-call overhead dominates)
                 # one buffer Z = [h | phi | 1 | q] (P, H + d + 2): the per-step products become four
                 # GEMMs on views of it (bias, reconstruction and rank-1 terms folded in) instead of
                 # ten skinny GEMMs and elementwise passes
-                H, d = config.hidden, B.shape[1]
                 self.Z = np.zeros((self.P, H + d + 2), dtype=np.float32)
                 self.Z[:, H:H + d] = self.phi
                 self.Z[:, H + d] = 1.0
-                self.c2 = ((2.0 / self.D) * self.c).astype(np.float32)
                 self.inv_c2 = np.where(self.c2 > 0, 1.0 / np.maximum(self.c2, 1e-30), 0.0).astype(np.float32)
-                self.phic = (self.phi.T @ self.c).astype(np.float32)
-                self.csum = float(self.c.sum())
                 self.gh = np.empty((self.P, H), dtype=np.float32)
                 self.ch = np.empty((self.P, H), dtype=np.float32)
             else:
                 # per-step products as a few torch GEMMs (MKL: fast on these skinny shapes, threaded
                 # elementwise ops): Zpb = [phi | 1] carries the bias terms
-                H, d = config.hidden, B.shape[1]
                 self.Zpb = torch.ones((self.P, d + 1), dtype=torch.float32)       # [phi | 1], contiguous
                 self.Zpb[:, :d] = torch.from_numpy(self.phi)
                 self.tB = torch.from_numpy(B)
                 self.tphi = torch.from_numpy(self.phi)
-                c2 = ((2.0 / self.D) * self.c).astype(np.float32)
                 self.tc = torch.from_numpy(self.c)[:, None]
-                self.tc2 = torch.from_numpy(c2)[:, None]
-                self.inv_c2 = np.where(c2 > 0, 1.0 / np.maximum(c2, 1e-30), 0.0).astype(np.float32)
-                self.tphic = torch.from_numpy((self.phi.T @ self.c).astype(np.float32))
-                self.csum = float(self.c.sum())
+                self.tc2 = torch.from_numpy(self.c2)[:, None]
+                self.tphic = torch.from_numpy(self.phic)
         else:
             self.X = Xu
+
+    def _rizz_and_gz(self, p: np.ndarray):
+        """L_RIZZ and its gradient w.r.t. the head's pre-sigmoid output z per pixel (float32)."""
+        l_rizz, gd = _rizz_grad(p[self.ia], p[self.ib], self.t, self.cfg.margin)
+        gp = np.bincount(self.ib, weights=gd, minlength=self.P) - np.bincount(self.ia, weights=gd, minlength=self.P)
+        return l_rizz, (gp * p * (1.0 - p)).astype(np.float32)
+
+    def _factored_rec(self, h, G, M, v, br) -> float:
+        """The weighted reconstruction loss in factored form, in float64 (|x|^2 and the cross terms
+        nearly cancel): |Wr h + br - B phi|^2 = h'Gh - 2h'M phi + 2h'v - 2br'B phi + |br|^2 + |x|^2."""
+        h64, phi64, G64, M64 = (np.asarray(a, dtype=np.float64) for a in (h, self.phi, G, M))
+        v64, br64 = np.asarray(v, dtype=np.float64), np.asarray(br, dtype=np.float64)
+        sq = (np.einsum("ij,ij->i", h64 @ G64 - 2.0 * (phi64 @ M64.T), h64) + 2.0 * (h64 @ v64)
+              - 2.0 * (phi64 @ (self.B.T.astype(np.float64) @ br64)) + float(br64 @ br64) + self.xx)
+        return float(self.c @ np.maximum(sq, 0.0)) / self.D
 
     def loss_and_grads(self, prm: dict, need_loss: bool = True):
         """(loss, grads). need_loss False: the factored form skips the reconstruction loss (loss
@@ -225,16 +236,14 @@ class _Problem:
         for bit (the loss is computed apart from them)."""
         if self.fact:
             return self._factored_np(prm, need_loss) if self.small else self._factored(prm, need_loss)
-        cfg, D, c = self.cfg, self.D, self.c
+        D, c = self.D, self.c
         W1, b1, w2, b2, Wr, br = (prm[k] for k in ("W1", "b1", "w2", "b2", "Wr", "br"))
         hpre = self.X @ W1.T
         hpre += b1
         h = np.maximum(hpre, 0.0)
         z = h @ w2 + b2
         p = 1.0 / (1.0 + np.exp(-z))
-        l_rizz, gd = _rizz_grad(p[self.ia], p[self.ib], self.t, cfg.margin)
-        gp = np.bincount(self.ib, weights=gd, minlength=self.P) - np.bincount(self.ia, weights=gd, minlength=self.P)
-        gz = (gp * p * (1.0 - p)).astype(np.float32)
+        l_rizz, gz = self._rizz_and_gz(p)
         e = h @ Wr.T + br - self.X
         rec = float(c @ np.einsum("ij,ij->i", e, e)) / D
         dr = e * ((2.0 / D) * c)[:, None]
@@ -253,7 +262,7 @@ class _Problem:
             dL/dh     = c2 * (h G + Zpb [-(Wr'B)' ; (Wr'br)']) + gz w2'   (G = Wr'Wr; = c2 (hG - hM + v) + gz w2')
             S = h'(c h),  [phi'(c h) ; sum(c h)] = Zpb'(c h)
             gW1, gb1  = (dL/dhpre)' Zpb"""
-        cfg, D = self.cfg, self.D
+        D = self.D
         B, phi, Zpb = self.tB, self.tphi, self.Zpb
         d = B.shape[1]
         W1, b1, w2, Wr, br = (torch.from_numpy(np.ascontiguousarray(prm[k])) for k in ("W1", "b1", "w2", "Wr", "br"))
@@ -261,9 +270,7 @@ class _Problem:
         h = torch.addmm(b1, phi, (W1 @ B).T).clamp_min_(0.0)
         z = torch.mv(h, w2).numpy() + b2
         p = 1.0 / (1.0 + np.exp(-z))
-        l_rizz, gd = _rizz_grad(p[self.ia], p[self.ib], self.t, cfg.margin)
-        gp = np.bincount(self.ib, weights=gd, minlength=self.P) - np.bincount(self.ia, weights=gd, minlength=self.P)
-        gz = (gp * p * (1.0 - p)).astype(np.float32)
+        l_rizz, gz = self._rizz_and_gz(p)
         tgz = torch.from_numpy(gz)
         G = Wr.T @ Wr
         M = Wr.T @ B                                                     # (H, d)
@@ -273,14 +280,7 @@ class _Problem:
             gh = torch.addmm(Zpb @ K2, h, G).mul_(self.tc2).addr_(tgz, w2)
         else:                                                            # gamma = 0: no reconstruction term
             gh = torch.outer(tgz, w2)
-        if need_loss:                       # float64: |x|^2 and the cross terms nearly cancel
-            h64, phi64, G64, M64 = (a.numpy().astype(np.float64) for a in (h, phi, G, M))
-            v64, br64 = v.numpy().astype(np.float64), br.numpy().astype(np.float64)
-            sq = (np.einsum("ij,ij->i", h64 @ G64 - 2.0 * (phi64 @ M64.T), h64) + 2.0 * (h64 @ v64)
-                  - 2.0 * (phi64 @ (self.B.T.astype(np.float64) @ br64)) + float(br64 @ br64) + self.xx)
-            rec = float(self.c @ np.maximum(sq, 0.0)) / D
-        else:
-            rec = float("nan")
+        rec = self._factored_rec(h.numpy(), G.numpy(), M.numpy(), v.numpy(), br.numpy()) if need_loss else float("nan")
         ch = h * self.tc
         S = h.T @ ch
         U = Zpb.T @ ch                                                   # [phi'ch ; sc]
@@ -293,7 +293,6 @@ class _Problem:
                  "b2": np.float32(gz.sum()), "Wr": gWr.numpy(), "br": gbr.numpy()}
         return l_rizz + rec, grads
 
-
     def _factored_np(self, prm: dict, need_loss: bool):
         """The loss in factored form (x = B phi). With Z = [h | phi | 1 | q], q = gz / c2,
         c2 = 2 c / D:
@@ -301,8 +300,8 @@ class _Problem:
             dL/dh     = c2 * (Z @ [G ; -(Wr'B)' ; (Wr'br)' ; w2'])    (G = Wr'Wr; = c2 (hG - hM + v) + gz w2')
             Z'(c h)   = [S ; phi'(c h) ; sum(c h) ; .]                 (S = h'(c h))
             gW1, gb1  = (dL/dhpre)' @ Z[:, H:H+d+1]"""
-        cfg, D, H = self.cfg, self.D, self.cfg.hidden
-        B, phi, Z = self.B, self.phi, self.Z
+        D, H = self.D, self.cfg.hidden
+        B, Z = self.B, self.Z
         d = B.shape[1]
         W1, b1, w2, b2, Wr, br = (prm[k] for k in ("W1", "b1", "w2", "b2", "Wr", "br"))
         Zh, Zpb = Z[:, :H], Z[:, H:H + d + 1]
@@ -313,9 +312,7 @@ class _Problem:
         h = Zh
         z = h @ w2 + b2
         p = 1.0 / (1.0 + np.exp(-z))
-        l_rizz, gd = _rizz_grad(p[self.ia], p[self.ib], self.t, cfg.margin)
-        gp = np.bincount(self.ib, weights=gd, minlength=self.P) - np.bincount(self.ia, weights=gd, minlength=self.P)
-        gz = (gp * p * (1.0 - p)).astype(np.float32)
+        l_rizz, gz = self._rizz_and_gz(p)
         Z[:, H + d + 1] = gz * self.inv_c2
         G = Wr.T @ Wr
         M = Wr.T @ B                                                     # (H, d)
@@ -331,14 +328,7 @@ class _Problem:
             gh *= self.c2[:, None]
         else:                                                            # gamma = 0: no reconstruction term
             np.outer(gz, w2, out=gh)
-        if need_loss:                       # float64: |x|^2 and the cross terms nearly cancel
-            h64, phi64, G64, M64 = (a.astype(np.float64) for a in (h, phi, G, M))
-            v64, br64 = v.astype(np.float64), br.astype(np.float64)
-            sq = (np.einsum("ij,ij->i", h64 @ G64 - 2.0 * (phi64 @ M64.T), h64) + 2.0 * (h64 @ v64)
-                  - 2.0 * (phi64 @ (B.T.astype(np.float64) @ br64)) + float(br64 @ br64) + self.xx)
-            rec = float(self.c @ np.maximum(sq, 0.0)) / D
-        else:
-            rec = float("nan")
+        rec = self._factored_rec(h, G, M, v, br) if need_loss else float("nan")
         ch = self.ch
         np.multiply(h, self.c[:, None], out=ch)
         T = Z[:, :H + d + 1].T @ ch                                       # [S ; phi'ch ; sc]
