@@ -51,7 +51,7 @@ def main(argv=None) -> int:
         torch.set_num_threads(args.threads)
     from chungus_bullet.perception.backbone import EmbeddedBackbone
     from chungus_bullet.perception.dinov2 import DinoV2Backbone
-    from chungus_bullet.perception.head import HeadConfig, train_head
+    from chungus_bullet.perception.head import HIL_HEAD_CONFIG, HeadConfig, train_head
     from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
     from chungus_bullet.perception.novelty import NoveltyIndex
 
@@ -90,9 +90,11 @@ def main(argv=None) -> int:
             q = rng.integers([0, 100], [424, 240], size=(2, 2))
             emb.add_label(cache, PairLabel(f"i{i}", *map(int, q[0]), f"i{j}", *map(int, q[1]), int(rng.integers(-1, 2))),
                           fi, feats[j])
-    model = TraversabilityModel(EmbeddedBackbone(), seed=0)
-    rows.append((f"HiL retrain, 30 images / {len(cache)} pairs ({HeadConfig().steps} steps)",
+    model = TraversabilityModel(EmbeddedBackbone(), HIL_HEAD_CONFIG, seed=0)
+    rows.append((f"HiL retrain, 30 images / {len(cache)} pairs ({HIL_HEAD_CONFIG.steps} steps, as in HiL)",
                  med(lambda: model.retrain(cache), max(5, R // 2)), "0.1 s floor"))
+    rows.append((f"  the same with {HeadConfig().steps} steps (offline training's count)",
+                 med(lambda: model.retrain(cache, HeadConfig()), max(5, R // 2)), ""))
 
     # training on the 4000-image split
     big = None

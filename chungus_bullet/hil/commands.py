@@ -211,13 +211,14 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
                                               "label_noise": float(label_noise)})
     import torch
     from ..perception.backbone import get_backbone
+    from ..perception.head import HIL_HEAD_CONFIG
     from ..perception.model import TraversabilityModel
     from .loop import HilConfig, HilLearner
     if threads:
         # one thread by default: on 2 shared cores a frame took 3-6 s with 2 torch threads vs 0.3 s with 1
         torch.set_num_threads(int(threads))
     if model is None:
-        model = TraversabilityModel(get_backbone("auto"), seed=int(seed))
+        model = TraversabilityModel(get_backbone("auto"), HIL_HEAD_CONFIG, seed=int(seed))
     learner = HilLearner(model, ann, hil_cfg, store=store, log=log)
     t_wall = time.monotonic()
     asked_frames: list[int] = []

@@ -177,9 +177,10 @@ def preset_tasks() -> list[tuple[str, str]]:
 def _build_model(seed: int):
     """A fresh model (no labels) with the default backbone (DINOv2 if weights are cached, else embedded)."""
     from ..perception.backbone import get_backbone
+    from ..perception.head import HIL_HEAD_CONFIG
     from ..perception.model import TraversabilityModel
 
-    return TraversabilityModel(get_backbone("auto"), seed=seed)
+    return TraversabilityModel(get_backbone("auto"), HIL_HEAD_CONFIG, seed=seed)
 
 
 def default_checkpoint_path() -> Path:

@@ -57,6 +57,15 @@ class HeadConfig:
         return asdict(self)
 
 
+# The human-in-the-loop retrains (tens of images, ~100 pixels) take 60 Adam steps instead of 100:
+# heads trained on 30-image x 2-pair subsets of the seed-1 dataset (4 environments x 6 subsets,
+# scored on each environment's validation pairs) reach the same HDR_0.1 / 0.25 / 0.5 with 60 steps
+# (0.172 / 0.126 / 0.144) as with 100 (0.167 / 0.127 / 0.142), at 60% of the cost. Offline
+# training (thousands of images) keeps 100 (80 steps already cost HDR there).
+HIL_STEPS = 60
+HIL_HEAD_CONFIG = HeadConfig(steps=HIL_STEPS)
+
+
 @dataclass
 class TrainStats:
     steps: int
@@ -157,6 +166,15 @@ def _rizz_grad(pa, pb, t, margin):
     return loss, gd
 
 
+def _mm(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """a @ b for float32 numpy arrays through torch's GEMM (zero-copy; MKL is 1.2-2x faster
+    than numpy's OpenBLAS on the head's skinny single-threaded shapes)."""
+    if out is None:
+        return torch.mm(torch.from_numpy(a), torch.from_numpy(b)).numpy()
+    torch.mm(torch.from_numpy(a), torch.from_numpy(b), out=torch.from_numpy(out))
+    return out
+
+
 class _Problem:
     """Loss and hand-written gradients of the head on a fixed set of pixels and pairs (numpy,
     float32: far less per-call overhead than autograd for the small HiL problems).
@@ -202,6 +220,8 @@ class _Problem:
                 self.inv_c2 = np.where(self.c2 > 0, 1.0 / np.maximum(self.c2, 1e-30), 0.0).astype(np.float32)
                 self.gh = np.empty((self.P, H), dtype=np.float32)
                 self.ch = np.empty((self.P, H), dtype=np.float32)
+                self.Wcat = np.empty((self.D, H + d + 1), dtype=np.float32)
+                self.Wcat[:, H:H + d] = -B
             else:
                 # per-step products as a few torch GEMMs (MKL: fast on these skinny shapes, threaded
                 # elementwise ops): Zpb = [phi | 1] carries the bias terms
@@ -306,16 +326,16 @@ class _Problem:
         W1, b1, w2, b2, Wr, br = (prm[k] for k in ("W1", "b1", "w2", "b2", "Wr", "br"))
         Zh, Zpb = Z[:, :H], Z[:, H:H + d + 1]
         A = np.empty((d + 1, H), dtype=np.float32)
-        A[:d] = (W1 @ B).T
+        _mm(B.T, W1.T, out=A[:d])                                        # (W1 B)
         A[d] = b1
-        np.maximum(Zpb @ A, 0.0, out=Zh)                                 # h
+        np.maximum(_mm(Zpb, A), 0.0, out=Zh)                                 # h
         h = Zh
         z = h @ w2 + b2
         p = 1.0 / (1.0 + np.exp(-z))
         l_rizz, gz = self._rizz_and_gz(p)
         Z[:, H + d + 1] = gz * self.inv_c2
-        G = Wr.T @ Wr
-        M = Wr.T @ B                                                     # (H, d)
+        G = _mm(Wr.T, Wr)
+        M = _mm(Wr.T, B)                                                   # (H, d)
         v = Wr.T @ br
         K = np.empty((H + d + 2, H), dtype=np.float32)
         K[:H] = G
@@ -324,23 +344,23 @@ class _Problem:
         K[H + d + 1] = w2
         gh = self.gh
         if self.csum > 0:
-            np.matmul(Z, K, out=gh)
+            _mm(Z, K, out=gh)
             gh *= self.c2[:, None]
         else:                                                            # gamma = 0: no reconstruction term
             np.outer(gz, w2, out=gh)
         rec = self._factored_rec(h, G, M, v, br) if need_loss else float("nan")
         ch = self.ch
-        np.multiply(h, self.c[:, None], out=ch)
-        T = Z[:, :H + d + 1].T @ ch                                       # [S ; phi'ch ; sc]
-        S, phich, sc = T[:H], T[H:H + d], T[H + d]
-        gWr = Wr @ S
-        gWr += np.outer(br, sc)
-        gWr -= B @ phich
-        gWr *= 2.0 / D
-        gbr = (2.0 / D) * (Wr @ sc - B @ self.phic + br * self.csum)
+        np.multiply(h, self.c2[:, None], out=ch)                         # (2/D) c h
+        T = _mm(Z[:, :H + d + 1].T, ch)                                   # (2/D) [S ; phi'ch ; sc]
+        sc = T[H + d]
+        Wcat = self.Wcat                                                  # [Wr | -B | br]
+        Wcat[:, :H] = Wr
+        Wcat[:, H + d] = br
+        gWr = _mm(Wcat, T)                                                # (2/D) (Wr S - B phi'ch + br sc')
+        gbr = Wr @ sc + (2.0 / D) * (br * self.csum - B @ self.phic)
         np.multiply(gh, h > 0, out=gh)                                   # dL/dhpre
-        R = gh.T @ Zpb                                                   # [gpre' phi | gpre' 1]
-        grads = {"W1": R[:, :d] @ B.T, "b1": R[:, d].copy(), "w2": gz @ h, "b2": np.float32(gz.sum()),
+        R = _mm(gh.T, Zpb)                                                 # [gpre' phi | gpre' 1]
+        grads = {"W1": _mm(R[:, :d], B.T), "b1": R[:, d].copy(), "w2": gz @ h, "b2": np.float32(gz.sum()),
                  "Wr": gWr, "br": gbr}
         return l_rizz + rec, grads
 
@@ -460,6 +480,10 @@ class _FlatAdam:
         self.g = np.zeros_like(theta)
         self.tmp = np.zeros_like(theta)
         self.step_count = 0
+        self._fused = _fused_adam_available()
+        if self._fused:                 # torch tensors sharing the numpy buffers (zero-copy)
+            self._t = [torch.from_numpy(a) for a in (self.theta, self.g, self.m, self.v)]
+            self._t_step = torch.zeros((), dtype=torch.float32)
         self.slices = {}
         o = 0
         for k, a in views.items():
@@ -484,9 +508,12 @@ class _FlatAdam:
         g = self.g
         for k, sl in self.slices.items():
             g[sl] = np.ravel(grads[k])
+        self.step_count += 1
+        if self._fused:
+            self._fused_step()
+            return
         if self.wd:
             g += self.wd * self.theta
-        self.step_count += 1
         b1, b2 = self.b1, self.b2
         m, v, tmp = self.m, self.v, self.tmp
         np.subtract(g, m, out=tmp)                     # m.lerp_(g, 1 - b1)
@@ -504,6 +531,36 @@ class _FlatAdam:
         np.divide(m, tmp, out=tmp)
         tmp *= (-self.lr / bc1)
         self.theta += tmp
+
+    def _fused_step(self) -> None:
+        """torch's fused CPU Adam kernel: one pass over the buffers instead of ~10 numpy passes
+        (~0.08 vs ~0.3 ms per step on the 99k parameters of a HiL retrain)."""
+        p, g, m, v = self._t
+        self._t_step.fill_(float(self.step_count))
+        torch._fused_adam_([p], [g], [m], [v], [], [self._t_step], lr=self.lr, beta1=self.b1, beta2=self.b2,
+                           weight_decay=self.wd, eps=self.eps, amsgrad=False, maximize=False)
+
+
+_FUSED_ADAM: bool | None = None
+
+
+def _fused_adam_available() -> bool:
+    """torch >= 2.4 has a fused Adam kernel for CPU tensors; older ones (the pin allows 2.2) fall
+    back to the numpy update. Checked once, on a tiny problem, against the numpy update."""
+    global _FUSED_ADAM
+    if _FUSED_ADAM is None:
+        ok = hasattr(torch, "_fused_adam_") and os.environ.get("CHUNGUS_NO_FUSED_ADAM", "") == ""
+        if ok:
+            try:
+                p, g = torch.ones(4), torch.tensor([1.0, -2.0, 0.5, 0.0])
+                m, v, st = torch.zeros(4), torch.zeros(4), torch.ones(())
+                torch._fused_adam_([p], [g], [m], [v], [], [st], lr=0.1, beta1=0.9, beta2=0.999,
+                                   weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
+                ok = bool(torch.allclose(p, torch.tensor([0.9, 1.1, 0.9, 1.0]), atol=1e-5))
+            except (RuntimeError, TypeError, NotImplementedError):
+                ok = False
+        _FUSED_ADAM = ok
+    return _FUSED_ADAM
 
 
 def _run_steps(problem, full, X, ia, ib, t, config, basis, rng, params, adam):

@@ -72,8 +72,13 @@ def test_gradients_without_loss_are_bit_identical(factored, step_path):
         assert np.array_equal(np.asarray(g1[k]), np.asarray(g2[k])), k
 
 
+@pytest.mark.parametrize("fused", [False, True])
 @pytest.mark.parametrize("weight_decay", [0.0, 1e-3])
-def test_flat_adam_matches_torch_adam(weight_decay):
+def test_flat_adam_matches_torch_adam(weight_decay, fused, monkeypatch):
+    from chungus_bullet.perception import head as head_mod
+    if fused and not head_mod._fused_adam_available():
+        pytest.skip("this torch has no fused CPU Adam")
+    monkeypatch.setattr(head_mod, "_FUSED_ADAM", fused)
     rng = np.random.default_rng(0)
     cfg = HeadConfig(lr=1e-2, weight_decay=weight_decay)
     init = {"W": rng.normal(size=(6, 5)).astype(np.float32), "b": rng.normal(size=6).astype(np.float32),
@@ -81,6 +86,7 @@ def test_flat_adam_matches_torch_adam(weight_decay):
     ref = {k: torch.from_numpy(np.atleast_1d(v).copy()) for k, v in init.items()}
     opt = torch.optim.Adam(list(ref.values()), lr=cfg.lr, weight_decay=weight_decay)
     views, adam = _FlatAdam.from_params(init, cfg)
+    assert adam._fused == fused
     for _ in range(60):
         g = {k: (rng.normal(size=np.shape(v)) * 3).astype(np.float32) for k, v in init.items()}
         for k, tp in ref.items():
