@@ -39,6 +39,9 @@ from .annotators import PairRequest
 from .selection import SelectionConfig, segment_map, select_cross, select_intra, valid_mask
 
 
+MIN_NEAR_PIXELS = 2000           # fewer near pixels than this: the far ones stay pickable
+
+
 @dataclass(frozen=True)
 class HilConfig:
     alpha: float = 1.0            # novelty threshold tau = mu + alpha * sigma (paper: 1, 2, 3)
@@ -46,6 +49,9 @@ class HilConfig:
     metric: str = "l2"            # novelty index metric: l2 | cosine
     margin: int = 16              # [px] never pick pixels closer to the border
     min_distance: float = 40.0    # [px] minimum distance of an intra pair's pixels
+    max_label_depth: float | None = 6.0   # [m] simulator frames: pixels farther than this (beyond
+                                  # the map's traversability range) are not picked - a label on
+                                  # the far background never reaches the map; None: any depth
     seed: int = 0
 
     def __post_init__(self):
@@ -53,6 +59,8 @@ class HilConfig:
             raise UserError(f"--alpha must be a finite number >= 0, got {self.alpha!r}")
         if self.metric not in ("l2", "cosine"):
             raise UserError(f"novelty metric must be l2 or cosine, got {self.metric!r}")
+        if self.max_label_depth is not None and not self.max_label_depth > 0:
+            raise UserError(f"max label depth must be positive, got {self.max_label_depth!r}")
         SelectionConfig(self.selection, self.margin, self.min_distance)   # validates
 
 
@@ -153,9 +161,19 @@ class HilLearner:
 
     # -- main entry ---------------------------------------------------------------------------
     def observe_frame(self, frame_id, frame, feats=None) -> ObserveResult:
-        """Convenience for simulator CameraFrames (rgb, traversability, sky, segmentation, class_ids)."""
+        """Convenience for simulator CameraFrames (rgb, traversability, sky, depth, segmentation,
+        class_ids). Pixels beyond `max_label_depth` join the sky as never picked (they are stored
+        with it, so a resumed session picks the same pixels), unless that leaves fewer than
+        MIN_NEAR_PIXELS to choose from (facing open space)."""
+        sky = getattr(frame, "sky", None)
+        depth = getattr(frame, "depth", None)
+        md = self.config.max_label_depth
+        if sky is not None and depth is not None and md is not None:
+            unlabelable = np.asarray(sky, bool) | ~(np.asarray(depth) <= md)
+            if valid_mask(unlabelable.shape, unlabelable, self.config.margin).sum() >= MIN_NEAR_PIXELS:
+                sky = unlabelable
         return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
-                            sky=getattr(frame, "sky", None),
+                            sky=sky,
                             segments=segment_map(getattr(frame, "segmentation", None), getattr(frame, "class_ids", None)),
                             feats=feats)
 

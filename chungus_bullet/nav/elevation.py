@@ -36,7 +36,9 @@ class MapConfig:
     max_height: float = 1.0             # [m] points higher than this above ground_height are not
                                         #     heights of the ground (canopies, overhangs): ignored
     depth_stride: int = 2               # use every n-th pixel row/column for the height update
-    trav_range: float = 8.0             # [m] cells farther from the camera keep their value
+    trav_range: float = 6.0             # [m] cells farther from the camera keep their value (far
+                                        #     predictions blur ground into the background: 8 m
+                                        #     marked 12-42% of free cells as obstacles, 6 m 8-36%)
     trav_old_weight: float = 0.3        # new = old_weight * old + (1 - old_weight) * pixel
     trav_prior: float = 0.5             # traversability of a cell never seen
     occlusion_tolerance: float = 0.15   # [m] + 0.03 * depth: cell depth vs depth image

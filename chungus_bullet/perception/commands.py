@@ -36,6 +36,8 @@ def register(subparsers) -> None:
     mk.add_argument("--val-images", type=int, default=None, help="validation frames (default: 858 of 4858, scaled)")
     mk.add_argument("--seed", type=int, default=0, help="dataset seed (world seeds are derived from it)")
     mk.add_argument("--worlds-per-env", type=int, default=3, help="fresh worlds per environment (default 3)")
+    mk.add_argument("--approach-fraction", type=float, default=0.5,
+                    help="share of trajectories that drive up to a hazard (default 0.5)")
     mk.add_argument("--renderer", default="auto", choices=("auto", "egl", "tiny"))
     mk.set_defaults(func=_cmd_dataset_make)
     ds.set_defaults(func=lambda a: (ds.print_help(), 2)[1])
@@ -172,7 +174,8 @@ def write_strips(ds, model, out_dir: Path, per_env: int = 3, split: str = "val")
 def _cmd_dataset_make(args) -> int:
     from .dataset import DatasetConfig, make_dataset
     cfg = DatasetConfig(images=args.images, val_images=args.val_images, seed=args.seed,
-                        worlds_per_env=args.worlds_per_env, renderer=args.renderer)
+                        worlds_per_env=args.worlds_per_env, approach_fraction=args.approach_fraction,
+                        renderer=args.renderer)
     meta = make_dataset(cfg, args.output)
     c = meta["counts"]
     print(f"wrote {args.output}: {c['train']['images']} train + {c['val']['images']} val images, "

@@ -55,6 +55,9 @@ class DatasetConfig:
     cross_pairs: int = 2
     dup_distance: float = 2.0            # [m] validation frames closer than this ...
     dup_angle: float = 0.8               # [rad] ... and facing within this of a training frame are dropped
+    approach_fraction: float = 0.5       # share of trajectories that drive up to a hazard (water, mud,
+                                         # an obstacle; 4-5 frames each, ~1/6 of the frames) instead
+                                         # of wandering on free ground
     renderer: str = "auto"
 
     def __post_init__(self):
@@ -66,6 +69,8 @@ class DatasetConfig:
             raise UserError(f"--seed must be a non-negative integer, got {self.seed}")
         if self.worlds_per_env < 1 or self.frames_per_trajectory < 1 or self.spacing <= 0:
             raise UserError("worlds per environment, frames per trajectory and spacing must be positive")
+        if not 0.0 <= self.approach_fraction <= 1.0:
+            raise UserError("the approach fraction must be in [0, 1]")
         if self.pixels_per_image < 2 or self.cross_pairs < 0:
             raise UserError("pixels per image must be >= 2 and cross pairs >= 0")
 
@@ -135,6 +140,49 @@ class ScriptedDriver:
         return poses
 
 
+    APPROACH_DISTANCES = (3.0, 2.0, 1.3, 0.7)   # [m] camera to the hazard's edge, one frame each
+    INSIDE = -0.4                               # [m] a last frame this far into water / mud
+
+    def approach(self, n: int) -> list[tuple[float, float, float]]:
+        """Frames driving straight at a hazard: a terrain cell below 0.5 (water, mud, deep mud)
+        or a solid object's footprint, from 3 m to 0.7 m off its edge (and, for terrain, into it).
+        The wandering trajectories keep 1.5 m off every hazard, so without these a model never
+        sees water or a curb up close - which is exactly what a robot sees before it drives in."""
+        g, rng = self.grid, self.rng
+        terrain = (g.traversability < 0.5) & ~g.solid
+        kinds = [k for k in (terrain, g.solid) if k.any()]
+        if not kinds or n < 1:
+            return []
+        for _ in range(30):
+            hazard = kinds[int(rng.integers(0, len(kinds)))]
+            cells = np.argwhere(hazard)
+            target = g.to_world(cells[int(rng.integers(0, len(cells)))])
+            ang = float(rng.uniform(-math.pi, math.pi))
+            u = np.array([math.cos(ang), math.sin(ang)])
+            # walk out from the target until free ground: that is the hazard's edge along u
+            edge = None
+            for r in np.arange(0.0, 6.0, g.resolution / 2):
+                if not hazard[tuple(g.to_cell(target + r * u))]:
+                    edge = target + r * u
+                    break
+            if edge is None:
+                continue
+            dists = list(self.APPROACH_DISTANCES) + ([self.INSIDE] if hazard is terrain else [])
+            dists = dists[max(0, len(dists) - n):]  # the closest ones when fewer are wanted
+            path = [edge + d * u for d in dists]
+            xmin, ymin, xmax, ymax = self.bounds
+            start = path[0]
+            if not (xmin < start[0] < xmax and ymin < start[1] < ymax):
+                continue
+            # nothing solid between the first frame and the edge (and the frames are on free cells)
+            line = [edge + d * u for d in np.arange(0.3, dists[0] + 1e-9, g.resolution / 2)]
+            if any(g.solid[tuple(g.to_cell(q))] for q in line):
+                continue
+            heading = ang + math.pi                 # facing the target
+            return [(float(q[0]), float(q[1]), float(heading + rng.normal(0.0, 0.25))) for q in path]
+        return []
+
+
 def _drop_near_duplicates(val_poses, train_poses, dist: float, angle: float):
     if not train_poses or not val_poses:
         return list(val_poses)
@@ -155,9 +203,16 @@ def _plan_world(cfg: DatasetConfig, env: str, w: int, grid, n_train: int, n_val:
     train, val = [], []
     tries = 0
     n_train_have = 0
+    def next_traj(n):
+        if cfg.approach_fraction > 0 and rng.random() < cfg.approach_fraction:
+            traj = driver.approach(n)
+            if traj:
+                return traj
+        return driver.trajectory(n)
+
     while n_train_have < n_train and tries < 500:
         tries += 1
-        traj = driver.trajectory(min(cfg.frames_per_trajectory, n_train - n_train_have))
+        traj = next_traj(min(cfg.frames_per_trajectory, n_train - n_train_have))
         if len(traj) >= min(2, n_train - n_train_have):
             train.append(traj)
             n_train_have += len(traj)
@@ -166,7 +221,7 @@ def _plan_world(cfg: DatasetConfig, env: str, w: int, grid, n_train: int, n_val:
     n_val_have = 0
     while n_val_have < n_val and tries < 500:
         tries += 1
-        traj = driver.trajectory(cfg.frames_per_trajectory)
+        traj = next_traj(cfg.frames_per_trajectory)
         traj = _drop_near_duplicates(traj, flat_train, cfg.dup_distance, cfg.dup_angle)
         traj = traj[: n_val - n_val_have]
         if len(traj) >= 1:

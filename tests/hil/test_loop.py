@@ -1,4 +1,5 @@
 """The HiL loop against the real perception model on small real scenes."""
+import numpy as np
 import pytest
 import torch
 
@@ -177,3 +178,30 @@ def test_world_drive_asks_first_then_less_then_again_when_the_lot_goes_dark():
     first, second = [a for a in asked if a < 12], [a for a in asked if 12 <= a < night_from]
     assert len(second) < len(first)                                  # asks less as it learns
     assert any(night_from <= a <= night_from + 2 for a in asked)     # the dark is novel at once
+
+
+def test_simulator_frames_never_get_labels_beyond_the_map_range(frames):
+    """Pixels farther than max_label_depth are not picked (they never reach the map), unless too
+    few near pixels are left."""
+    from types import SimpleNamespace
+    L, spy, _ = _learner("random")
+    rgb, gt, sky, seg = frames[0]
+    depth = np.full(gt.shape, 20.0, np.float32)
+    depth[170:] = 3.0                                     # only the bottom band is near
+    for i in range(3):
+        frame = SimpleNamespace(rgb=frames[i][0], traversability=frames[i][1], sky=frames[i][2],
+                                depth=depth, segmentation=None, class_ids=None)
+        r = L.observe_frame(i, frame)
+        for req in r.labels if r.asked else []:
+            for img, x, y in ((req.image_a, req.xa, req.ya), (req.image_b, req.xb, req.yb)):
+                assert y >= 170, (img, x, y)
+    assert any(spy.requests)
+    # nearly everything far: the far pixels stay pickable rather than nothing being asked
+    L2, spy2, _ = _learner("random")
+    far = np.full(gt.shape, 20.0, np.float32)
+    far[235:] = 3.0
+    r = L2.observe_frame(0, SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=far,
+                                            segmentation=None, class_ids=None))
+    assert r.asked and any(req.ya < 235 or req.yb < 235 for req in r.labels)
+    with pytest.raises(UserError):
+        HilConfig(max_label_depth=0.0)

@@ -63,3 +63,28 @@ def test_make_train_eval(tmp_path, capsys):
 def test_bad_dataset_dir(tmp_path):
     with pytest.raises(UserError):
         Dataset.load(tmp_path)
+
+
+def test_approach_trajectories_drive_up_to_a_hazard():
+    """The dataset's approach trajectories end next to (or, for water and mud, inside) a hazard
+    and face it, so the model sees what a robot sees just before it drives into one."""
+    import math
+    from chungus_bullet.perception.dataset import ScriptedDriver
+    from chungus_bullet.sim.generate import generate_world
+    from chungus_bullet.sim.planner import plan_grid
+    grid = plan_grid(generate_world("lot", 1001))
+    driver = ScriptedDriver(grid, np.random.default_rng(0), 1.0)
+    hazard = (grid.traversability < 0.5) | grid.solid
+    n_ok = 0
+    for _ in range(10):
+        traj = driver.approach(5)
+        assert 1 <= len(traj) <= 5
+        x, y, yaw = traj[-1]
+        # the hazard lies ahead of the last frame within ~1 m
+        ahead = [(x + d * math.cos(yaw), y + d * math.sin(yaw)) for d in np.arange(0.0, 1.6, 0.05)]
+        n_ok += any(hazard[tuple(grid.to_cell(np.array(q)))] for q in ahead)
+        # frames get closer to the last one, each facing roughly the same way
+        d = [math.hypot(p[0] - x, p[1] - y) for p in traj]
+        assert d == sorted(d, reverse=True)
+    assert n_ok >= 8          # yaw jitter (0.25 rad) can make the ray miss a small footprint
+    assert driver.approach(0) == []
