@@ -164,18 +164,19 @@ class HilLearner:
         """Convenience for simulator CameraFrames (rgb, traversability, sky, depth, segmentation,
         class_ids). Pixels beyond `max_label_depth` join the sky as never picked (they are stored
         with it, so a resumed session picks the same pixels), unless that leaves fewer than
-        MIN_NEAR_PIXELS to choose from (facing open space)."""
+        MIN_NEAR_PIXELS to choose from (facing open space) or only one region (at night on an
+        empty lot: an intra pair of two asphalt pixels says nothing about what to avoid)."""
         sky = getattr(frame, "sky", None)
         depth = getattr(frame, "depth", None)
+        segments = segment_map(getattr(frame, "segmentation", None), getattr(frame, "class_ids", None))
         md = self.config.max_label_depth
         if sky is not None and depth is not None and md is not None:
             unlabelable = np.asarray(sky, bool) | ~(np.asarray(depth) <= md)
-            if valid_mask(unlabelable.shape, unlabelable, self.config.margin).sum() >= MIN_NEAR_PIXELS:
+            near = valid_mask(unlabelable.shape, unlabelable, self.config.margin)
+            if near.sum() >= MIN_NEAR_PIXELS and (segments is None or np.unique(segments[near]).size >= 2):
                 sky = unlabelable
         return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
-                            sky=sky,
-                            segments=segment_map(getattr(frame, "segmentation", None), getattr(frame, "class_ids", None)),
-                            feats=feats)
+                            sky=sky, segments=segments, feats=feats)
 
     def observe(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
                 segments: np.ndarray | None = None, feats=None) -> ObserveResult:

@@ -59,6 +59,8 @@ class ImageFeatures:
         return self.coarse.class_token
 
 
+NEUTRAL_TRAVERSABILITY = 0.5     # calibrated value when the labels carry no scale (all "equal")
+
 class TraversabilityModel:
     def __init__(self, backbone: Backbone | None = None, head_config: HeadConfig = HeadConfig(), seed: int = 0,
                  upsampler: str | Upsampler = "jbu"):
@@ -174,9 +176,11 @@ class TraversabilityModel:
         self.trained = stats.pairs > 0
         self.last_stats = stats
         self.calibration = self._fit_calibration(X) if self.trained else None
+        self.labels_alike = self.trained and self.calibration is None
         return stats
 
     CALIBRATION_PERCENTILES = (5.0, 95.0)
+    labels_alike = False          # trained, but every labelled pixel scored alike (no calibration)
 
     def _fit_calibration(self, X) -> tuple[float, float] | None:
         """The ranking loss fixes only the order of the head's outputs, not where on [0, 1] they
@@ -199,6 +203,11 @@ class TraversabilityModel:
         without a calibration)."""
         trav = np.asarray(trav, dtype=np.float32)
         if self.calibration is None:
+            if getattr(self, "labels_alike", False):
+                # every label so far says "equal" (two asphalt pixels at night): the ranking has
+                # no scale, and the raw outputs are wherever training left them (a whole map at
+                # 0.1 froze the robot, which then saw nothing new to ask about) - no information
+                return np.full(trav.shape, NEUTRAL_TRAVERSABILITY, dtype=np.float32)
             return trav
         lo, hi = self.calibration
         return np.clip((trav - lo) * (1.0 / (hi - lo)), 0.0, 1.0).astype(np.float32)

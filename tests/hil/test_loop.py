@@ -205,3 +205,15 @@ def test_simulator_frames_never_get_labels_beyond_the_map_range(frames):
     assert r.asked and any(req.ya < 235 or req.yb < 235 for req in r.labels)
     with pytest.raises(UserError):
         HilConfig(max_label_depth=0.0)
+
+
+def test_far_pixels_stay_pickable_when_the_near_ones_are_one_region(frames):
+    from types import SimpleNamespace
+    rgb, gt, sky, seg = frames[0]
+    depth = np.full(gt.shape, 20.0, np.float32)
+    depth[200:] = 3.0
+    one = np.where(np.arange(gt.shape[0])[:, None] >= 200, 2, seg)        # near band: one region
+    L, spy, _ = _learner("random")
+    r = L.observe_frame(0, SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth,
+                                           segmentation=one, class_ids=np.zeros_like(one)))
+    assert r.asked and any(req.ya < 200 or req.yb < 200 for req in r.labels)

@@ -156,3 +156,26 @@ def test_calibration_maps_labelled_range_onto_unit_interval(tmp_path):
     assert np.mean((cal > 0) & (cal < 1)) >= 0.85
     model.save(tmp_path / "head.pt")
     assert TraversabilityModel.load(tmp_path / "head.pt").calibration == pytest.approx((lo, hi))
+
+
+def test_labels_that_are_all_equal_give_a_neutral_map_not_the_raw_outputs():
+    """Only "equal" answers (two asphalt pixels at night) fix no scale: the navigation value is
+    neutral (0.5) instead of wherever training left the raw outputs."""
+    model = TraversabilityModel(EmbeddedBackbone(), seed=0)
+    rgb, gt, sky = scene(100)
+    f = model.features(rgb)
+    cache = FeatureCache()
+    ys, xs = np.nonzero(~sky)
+    for k in range(3):
+        a, b = 10 * k, 10 * k + 5
+        model.add_label(cache, PairLabel("i", int(xs[a]), int(ys[a]), "i", int(xs[b]), int(ys[b]), 0), f)
+    model.retrain(cache)
+    assert model.calibration is None and model.labels_alike
+    raw = model.predict(rgb).traversability
+    assert np.all(model.calibrated(raw) == 0.5)
+    # one unequal pair later: calibrated as usual
+    ya, xa = np.argwhere(gt < 0.1)[0]
+    yb, xb = np.argwhere(gt > 0.9)[0]
+    model.add_label(cache, PairLabel("i", int(xa), int(ya), "i", int(xb), int(yb), 1), f)
+    model.retrain(cache)
+    assert not model.labels_alike and model.calibration is not None
