@@ -60,6 +60,8 @@ class EpisodeConfig:
     map_resolution: float = 0.1         # [m]
     trav_prior: float = 0.5             # traversability of cells the camera never saw
     step_check: bool = False            # optional geometric step check (off: the paper's setup)
+    familiarity_gate: bool = True       # vision methods: pixels the head's reconstruction marks as
+                                        #     unfamiliar cannot vouch for more than risky ground
     checkpoint: str | None = None       # big-chungus head checkpoint (None: train one, says so)
     label_noise: float = 0.0            # oracle label noise
     replay_file: str | None = None      # replay annotator input
@@ -231,28 +233,30 @@ def load_big_chungus(checkpoint: str | None, seed: int, log: Callable[[str], Non
 class ModelPredictor:
     """Big CHUNGUS: a fixed head, no labels asked."""
 
-    def __init__(self, model):
+    def __init__(self, model, familiarity_gate: bool = True):
         self.model = model
+        self.gate = familiarity_gate
 
     def __call__(self, frame, tick):
-        return self.model.calibrated(self.model.predict(frame.rgb).traversability), None
+        return self.model.navigation_traversability(self.model.predict(frame.rgb), self.gate), None
 
 
 class HilPredictor:
     """CHUNGUS: the HiL learner decides per frame whether to stop and ask."""
 
-    def __init__(self, learner, max_images: int | None = None):
+    def __init__(self, learner, max_images: int | None = None, familiarity_gate: bool = True):
         self.learner = learner
         self.max_images = max_images
+        self.gate = familiarity_gate
         self.last_result = None
 
     def __call__(self, frame, tick):
         if self.max_images is not None and len(self.learner.known) >= self.max_images:
             pred = self.learner.model.predict(frame.rgb)
-            return self.learner.model.calibrated(pred.traversability), None
+            return self.learner.model.navigation_traversability(pred, self.gate), None
         res = self.learner.observe_frame(int(tick), frame)
         self.last_result = res
-        trav = self.learner.model.calibrated(res.prediction.traversability)
+        trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
         if not res.asked:
             return trav, None
         return trav, MethodEvent(res.frame_id, len(res.labels), res.annotation_s, res.annotation_wall_s,
@@ -320,7 +324,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
     if cfg.method == "big-chungus":
         model, note = load_big_chungus(cfg.checkpoint, cfg.seed, log)
         notes.append(note)
-        m = VisionMethod("big-chungus", ModelPredictor(model), bounds, cfg.map_resolution, cfg.robot_radius,
+        m = VisionMethod("big-chungus", ModelPredictor(model, cfg.familiarity_gate), bounds, cfg.map_resolution, cfg.robot_radius,
                          cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check)
         return m, notes, None
     # chungus: HiL from no labels
@@ -347,7 +351,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         n = learner.restore()
         notes.append(f"resumed session {resume} with {n} labelled images")
         log(f"resumed {resume}: {n} labelled images, {len(learner.labels)} labels")
-    m = VisionMethod("chungus", HilPredictor(learner, cfg.max_labels_images), bounds, cfg.map_resolution,
+    m = VisionMethod("chungus", HilPredictor(learner, cfg.max_labels_images, cfg.familiarity_gate), bounds, cfg.map_resolution,
                      cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check)
     return m, notes, learner
 

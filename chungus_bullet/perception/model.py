@@ -177,7 +177,47 @@ class TraversabilityModel:
         self.last_stats = stats
         self.calibration = self._fit_calibration(X) if self.trained else None
         self.labels_alike = self.trained and self.calibration is None
+        self.familiar_error = self._fit_familiarity(X) if self.trained else None
         return stats
+
+    # Familiarity (navigation): the head ranks only what resembles its labelled pixels; on a thing
+    # it has never been asked about (a parking block in the first minute at night) its output is
+    # an extrapolation. The reconstruction error says which pixels those are: below
+    # FAMILIAR_LO x the 95th percentile of the labelled pixels' error a pixel is familiar, above
+    # FAMILIAR_HI x it unfamiliar, linear between; an unfamiliar pixel may still say "obstacle",
+    # but it cannot vouch for more than UNFAMILIAR_CAP (risky ground the controller avoids when it
+    # can; the smart selection labels the highest-error pixels next).
+    FAMILIAR_PERCENTILE = 95.0
+    FAMILIAR_LO, FAMILIAR_HI = 1.5, 3.0
+    UNFAMILIAR_CAP = 0.4
+    familiar_error: float | None = None
+
+    def _fit_familiarity(self, X) -> float | None:
+        X = torch.as_tensor(np.asarray(X, dtype=np.float32))
+        if X.shape[0] < 2:
+            return None
+        with torch.no_grad():
+            e = self.head.pixel_mse(X).numpy()
+        return max(float(np.percentile(e, self.FAMILIAR_PERCENTILE)), 1e-12)
+
+    def familiarity(self, novelty: np.ndarray) -> np.ndarray | None:
+        """Per-pixel familiarity in [0, 1] from a novelty (reconstruction error) map; None
+        without a reference (untrained)."""
+        if self.familiar_error is None:
+            return None
+        ref = self.familiar_error
+        lo, hi = self.FAMILIAR_LO * ref, self.FAMILIAR_HI * ref
+        return np.clip((hi - np.asarray(novelty, np.float32)) * (1.0 / (hi - lo)), 0.0, 1.0).astype(np.float32)
+
+    def navigation_traversability(self, pred: Prediction, familiarity_gate: bool = True) -> np.ndarray:
+        """What the map fuses: the calibrated traversability, with unfamiliar pixels capped."""
+        trav = self.calibrated(pred.traversability)
+        conf = self.familiarity(pred.novelty) if familiarity_gate else None
+        if conf is None:
+            return trav
+        cap = np.float32(self.UNFAMILIAR_CAP)
+        gated = cap + (trav - cap) * conf
+        return np.where(trav > cap, gated, trav).astype(np.float32)
 
     CALIBRATION_PERCENTILES = (5.0, 95.0)
     labels_alike = False          # trained, but every labelled pixel scored alike (no calibration)
@@ -237,6 +277,7 @@ class TraversabilityModel:
             "head_config": self.head_config.to_dict(),
             "head": {k: v.detach().clone() for k, v in self.head.state_dict().items()},
             "calibration": None if self.calibration is None else [float(v) for v in self.calibration],
+            "familiar_error": self.familiar_error,
         }
 
     def load_state_dict(self, sd: dict) -> None:
@@ -252,6 +293,8 @@ class TraversabilityModel:
         self.trained = bool(sd.get("trained", True))
         cal = sd.get("calibration")
         self.calibration = None if cal is None else (float(cal[0]), float(cal[1]))
+        fe = sd.get("familiar_error")
+        self.familiar_error = None if fe is None else float(fe)
 
     def save(self, path: str | os.PathLike) -> Path:
         path = Path(path)
