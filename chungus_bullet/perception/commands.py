@@ -36,8 +36,8 @@ def register(subparsers) -> None:
     mk.add_argument("--val-images", type=int, default=None, help="validation frames (default: 858 of 4858, scaled)")
     mk.add_argument("--seed", type=int, default=0, help="dataset seed (world seeds are derived from it)")
     mk.add_argument("--worlds-per-env", type=int, default=3, help="fresh worlds per environment (default 3)")
-    mk.add_argument("--approach-fraction", type=float, default=0.5,
-                    help="share of trajectories that drive up to a hazard (default 0.5)")
+    mk.add_argument("--approach-fraction", type=float, default=0.2,
+                    help="share of trajectories that drive up to a hazard (default 0.2)")
     mk.add_argument("--renderer", default="auto", choices=("auto", "egl", "tiny"))
     mk.set_defaults(func=_cmd_dataset_make)
     ds.set_defaults(func=lambda a: (ds.print_help(), 2)[1])

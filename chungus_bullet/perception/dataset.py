@@ -55,8 +55,8 @@ class DatasetConfig:
     cross_pairs: int = 2
     dup_distance: float = 2.0            # [m] validation frames closer than this ...
     dup_angle: float = 0.8               # [rad] ... and facing within this of a training frame are dropped
-    approach_fraction: float = 0.5       # share of trajectories that drive up to a hazard (water, mud,
-                                         # an obstacle; 4-5 frames each, ~1/6 of the frames) instead
+    approach_fraction: float = 0.2       # share of trajectories that drive up to a hazard (water, mud,
+                                         # an obstacle; 4-5 frames each, ~1/10 of the frames) instead
                                          # of wandering on free ground
     renderer: str = "auto"
 
