@@ -11,6 +11,7 @@ Features of the labelled pixels and the class tokens are cached in the dataset f
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 from pathlib import Path
 
@@ -82,8 +83,27 @@ def _progress(i: int, n: int, t0: float, what: str) -> None:
         print(f"  {what}: {i}/{n} [{time.perf_counter() - t0:.0f} s]", flush=True)
 
 
+@contextlib.contextmanager
+def _one_torch_thread():
+    """Per-image feature extraction runs single-threaded: the work per call is small, and with
+    two OpenMP threads on two shared cores a busy neighbour made it 13x slower (500 images in
+    464 s vs 35 s)."""
+    import torch
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(n)
+
+
 def build_cache(ds, split: str, model, path: Path | None = None, use_cache: bool = True):
     """FeatureCache of a split's labelled pixels (features via model.features_at)."""
+    with _one_torch_thread():
+        return _build_cache(ds, split, model, path, use_cache)
+
+
+def _build_cache(ds, split: str, model, path: Path | None = None, use_cache: bool = True):
     from .model import FeatureCache
     if path is not None and use_cache and path.is_file():
         cache = FeatureCache.load(path)
@@ -126,9 +146,10 @@ def class_tokens(ds, backbone, path: Path | None = None, use_cache: bool = True)
             return cached
     out = {}
     t0 = time.perf_counter()
-    for i, n in enumerate(names, 1):
-        out[n] = backbone(backbone.prepare(ds.rgb(n))).class_token
-        _progress(i, len(names), t0, "class tokens")
+    with _one_torch_thread():
+        for i, n in enumerate(names, 1):
+            out[n] = backbone(backbone.prepare(ds.rgb(n))).class_token
+            _progress(i, len(names), t0, "class tokens")
     if path is not None:
         np.savez(path, names=np.array(names, dtype=np.str_), tokens=np.stack([out[n] for n in names]))
     return out
@@ -216,11 +237,12 @@ def evaluate_hdr(ds, model, split: str = "val") -> dict:
         need.setdefault(lab.image_b, set()).add((lab.xb, lab.yb))
     val: dict[tuple[str, int, int], float] = {}
     t0 = time.perf_counter()
-    for i, (name, pts) in enumerate(need.items(), 1):
-        trav = model.predict(ds.rgb(name)).traversability
-        for x, y in pts:
-            val[(name, x, y)] = float(trav[y, x])
-        _progress(i, len(need), t0, "predictions")
+    with _one_torch_thread():
+        for i, (name, pts) in enumerate(need.items(), 1):
+            trav = model.predict(ds.rgb(name)).traversability
+            for x, y in pts:
+                val[(name, x, y)] = float(trav[y, x])
+            _progress(i, len(need), t0, "predictions")
     pa = np.array([val[(l.image_a, l.xa, l.ya)] for l in labels])
     pb = np.array([val[(l.image_b, l.xb, l.yb)] for l in labels])
     t = np.array([l.t for l in labels])
