@@ -188,7 +188,7 @@ class TraversabilityModel:
     # but it cannot vouch for more than UNFAMILIAR_CAP (risky ground the controller avoids when it
     # can; the smart selection labels the highest-error pixels next).
     FAMILIAR_PERCENTILE = 95.0
-    FAMILIAR_LO, FAMILIAR_HI = 1.5, 3.0
+    FAMILIAR_LO, FAMILIAR_HI = 2.5, 5.0
     UNFAMILIAR_CAP = 0.4
     familiar_error: float | None = None
 
