@@ -51,6 +51,8 @@ def main() -> int:
     ap.add_argument("--perception-every", type=int, default=3)
     ap.add_argument("--out", default="runs/bench_nav")
     ap.add_argument("--fresh", action="store_true", help="rerun episodes already in --out")
+    ap.add_argument("--max-label-depth", type=float, default=6.0, help="HiL label pixels within this depth [m]; 0: any")
+    ap.add_argument("--no-familiarity-gate", action="store_true", help="ablation: fuse calibrated values uncapped")
     args = ap.parse_args()
 
     from chungus_bullet.nav.episode import EpisodeConfig, preset_tasks, resolve_world, run_episode
@@ -75,7 +77,9 @@ def main() -> int:
                         shutil.rmtree(d / "session")
                     cfg = EpisodeConfig(method=method, annotator="oracle", alpha=args.alpha, selection=args.selection,
                                         seed=seed, checkpoint=args.checkpoint, status=False,
-                                        perception_every=args.perception_every)
+                                        perception_every=args.perception_every,
+                                        max_label_depth=args.max_label_depth or None,
+                                        familiarity_gate=not args.no_familiarity_gate)
                     t0 = time.perf_counter()
                     res = run_episode(specs[world], cfg, task=task, out=d)
                     print(f"[{time.perf_counter() - t0:6.0f} s] {res.summary()}", flush=True)

@@ -60,6 +60,7 @@ class EpisodeConfig:
     map_resolution: float = 0.1         # [m]
     trav_prior: float = 0.5             # traversability of cells the camera never saw
     step_check: bool = False            # optional geometric step check (off: the paper's setup)
+    max_label_depth: float | None = 6.0  # chungus: HiL pixels only this close (None: any depth)
     familiarity_gate: bool = True       # vision methods: pixels the head's reconstruction marks as
                                         #     unfamiliar cannot vouch for more than risky ground
     checkpoint: str | None = None       # big-chungus head checkpoint (None: train one, says so)
@@ -345,6 +346,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
             "source": "run", "world": spec.name, "method": cfg.method, "seed": cfg.seed, "alpha": cfg.alpha,
             "selection": cfg.selection, "annotator": cfg.annotator})
     learner = HilLearner(model, annotator, HilConfig(alpha=cfg.alpha, selection=cfg.selection,
+                                                     max_label_depth=cfg.max_label_depth,
                                                      seed=seeds.int_seed("hil")),
                          store=store, on_pause=on_pause, log=None)   # the runner logs each pause
     if resume:
