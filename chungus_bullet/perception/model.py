@@ -175,7 +175,7 @@ class TraversabilityModel:
         self.head = head
         self.trained = stats.pairs > 0
         self.last_stats = stats
-        self.calibration = self._fit_calibration(X) if self.trained else None
+        self.calibration = self._fit_calibration(X, ia, ib, t) if self.trained else None
         self.labels_alike = self.trained and self.calibration is None
         self.familiar_error = self._fit_familiarity(X) if self.trained else None
         return stats
@@ -222,19 +222,33 @@ class TraversabilityModel:
     CALIBRATION_PERCENTILES = (5.0, 95.0)
     labels_alike = False          # trained, but every labelled pixel scored alike (no calibration)
 
-    def _fit_calibration(self, X) -> tuple[float, float] | None:
+    def _fit_calibration(self, X, ia=None, ib=None, t=None) -> tuple[float, float] | None:
         """The ranking loss fixes only the order of the head's outputs, not where on [0, 1] they
         lie (a session may rank asphalt above curbs with asphalt at 0.55). The navigation map needs
-        an absolute scale, so the head's outputs over its own labelled pixels - which span the
-        least to the most traversable things labelled - are mapped onto [0, 1]: the 5th
-        percentile -> 0, the 95th -> 1 (a monotone map: the ranking, and every HDR, is unchanged)."""
+        an absolute scale, taken from the labels themselves: the median output over the pixels
+        that were the more traversable side of an unequal pair -> 1, over the less traversable
+        sides -> 0 (a monotone map: the ranking, and every HDR, is unchanged). Percentiles of
+        all labelled outputs (5th -> 0, 95th -> 1) were fragile: at night after 7 images, mostly
+        asphalt = asphalt, the asphalt cluster sat near the 5th percentile and the whole map
+        fused ~0. No unequal pair: None (the labels fix no scale)."""
         X = torch.as_tensor(np.asarray(X, dtype=np.float32))
         if X.shape[0] < 2:
             return None
         with torch.no_grad():
-            p, _ = self.head.forward_pixels(X)
-        lo, hi = (float(v) for v in np.percentile(p.numpy(), self.CALIBRATION_PERCENTILES))
-        if hi - lo < 0.05:                          # everything labelled alike: nothing to stretch
+            p = self.head.forward_pixels(X)[0].numpy()
+        if ia is None:
+            lo, hi = (float(v) for v in np.percentile(p, self.CALIBRATION_PERCENTILES))
+        else:
+            ia, ib, t = (np.asarray(a).reshape(-1) for a in (ia, ib, t))
+            up, dn = t > 0, t < 0
+            if not (up.any() or dn.any()):
+                return None                         # only "equal" answers
+            better = np.concatenate([ib[up], ia[dn]])
+            worse = np.concatenate([ia[up], ib[dn]])
+            lo, hi = float(np.median(p[worse])), float(np.median(p[better]))
+            if hi - lo < 0.05:                      # the head does not (yet) separate them
+                lo, hi = (float(v) for v in np.percentile(p, self.CALIBRATION_PERCENTILES))
+        if hi - lo < 0.05:                          # everything scored alike: nothing to stretch
             return None
         return lo, hi
 

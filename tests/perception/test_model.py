@@ -153,7 +153,13 @@ def test_calibration_maps_labelled_range_onto_unit_interval(tmp_path):
     assert cal.min() == 0.0 and cal.max() == 1.0               # the tails clip, the rest stretches
     order = np.argsort(raw)
     assert (np.diff(cal[order]) >= 0).all()                     # monotone: the ranking is kept
-    assert np.mean((cal > 0) & (cal < 1)) >= 0.85
+    # the scale comes from the labels: the more traversable sides' median -> 1, the less -> 0
+    _, ia, ib, t = cache.training_arrays()
+    better = np.concatenate([ib[t > 0], ia[t < 0]])
+    worse = np.concatenate([ia[t > 0], ib[t < 0]])
+    assert np.median(raw[better]) == pytest.approx(hi, abs=1e-6)
+    assert np.median(raw[worse]) == pytest.approx(lo, abs=1e-6)
+    assert np.mean(cal[better] >= 0.9) >= 0.5 and np.mean(cal[worse] <= 0.1) >= 0.5
     model.save(tmp_path / "head.pt")
     assert TraversabilityModel.load(tmp_path / "head.pt").calibration == pytest.approx((lo, hi))
 
