@@ -317,13 +317,9 @@ class HilLearner:
         """Retrain the head from scratch on the whole cache, on one thread: the problem is tiny
         (a few hundred 384-D rows), and on a busy machine OpenMP's worker threads made the same
         retrain 10-30x slower (0.6 s vs 6-22 s measured on 2 shared cores)."""
-        import torch
-        n = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
+        from ..perception.head import torch_threads
+        with torch_threads(1):
             self.model.retrain(self.cache)
-        finally:
-            torch.set_num_threads(n)
         self.retrain_count += 1
 
     # -- resume -------------------------------------------------------------------------------

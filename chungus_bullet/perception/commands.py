@@ -11,7 +11,6 @@ Features of the labelled pixels and the class tokens are cached in the dataset f
 from __future__ import annotations
 
 import argparse
-import contextlib
 import time
 from pathlib import Path
 
@@ -83,18 +82,12 @@ def _progress(i: int, n: int, t0: float, what: str) -> None:
         print(f"  {what}: {i}/{n} [{time.perf_counter() - t0:.0f} s]", flush=True)
 
 
-@contextlib.contextmanager
 def _one_torch_thread():
     """Per-image feature extraction runs single-threaded: the work per call is small, and with
     two OpenMP threads on two shared cores a busy neighbour made it 13x slower (500 images in
     464 s vs 35 s)."""
-    import torch
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(n)
+    from .head import torch_threads
+    return torch_threads(1)
 
 
 def build_cache(ds, split: str, model, path: Path | None = None, use_cache: bool = True):

@@ -174,7 +174,7 @@ class ScriptedDriver:
             start = path[0]
             if not (xmin < start[0] < xmax and ymin < start[1] < ymax):
                 continue
-            # nothing solid between the first frame and the edge (and the frames are on free cells)
+            # nothing solid between the first frame and the edge
             line = [edge + d * u for d in np.arange(0.3, dists[0] + 1e-9, g.resolution / 2)]
             if any(g.solid[tuple(g.to_cell(q))] for q in line):
                 continue

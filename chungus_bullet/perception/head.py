@@ -411,6 +411,21 @@ def _blas_threads(n: int):
         fn_set(old)
 
 
+@contextlib.contextmanager
+def torch_threads(n: int):
+    """Temporarily run torch's intra-op work on `n` threads (restored afterwards). Small per-call
+    work (a HiL retrain, one image's features) is far faster single-threaded on a busy machine:
+    OpenMP worker threads spin-wait (10-30x slower measured on 2 shared cores)."""
+    before = torch.get_num_threads()
+    if n != before:
+        torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        if torch.get_num_threads() != before:
+            torch.set_num_threads(before)
+
+
 SMALL_PROBLEM_PIXELS = 4096     # below this the head trains with one BLAS thread
 
 
@@ -453,15 +468,8 @@ def train_head(X, ia, ib, t, config: HeadConfig = HeadConfig(), seed: int = 0,
     problem = _Problem(X, ia, ib, t, config, basis) if full else None
     rng = rngs.generator("head/batches")
     threads = 1 if X.shape[0] < SMALL_PROBLEM_PIXELS else max(1, torch.get_num_threads())
-    torch_threads = torch.get_num_threads()
-    try:
-        if threads != torch_threads:
-            torch.set_num_threads(threads)
-        with _blas_threads(threads):
-            first, last = _run_steps(problem, full, X, ia, ib, t, config, basis, rng, params, adam)
-    finally:
-        if torch.get_num_threads() != torch_threads:
-            torch.set_num_threads(torch_threads)
+    with torch_threads(threads), _blas_threads(threads):
+        first, last = _run_steps(problem, full, X, ia, ib, t, config, basis, rng, params, adam)
     _params_to_head(params, head)
     return head, TrainStats(config.steps, n, int(X.shape[0]), float(first), float(last), time.perf_counter() - t0)
 
@@ -549,7 +557,7 @@ def _fused_adam_available() -> bool:
     back to the numpy update. Checked once, on a tiny problem, against the numpy update."""
     global _FUSED_ADAM
     if _FUSED_ADAM is None:
-        ok = hasattr(torch, "_fused_adam_") and os.environ.get("CHUNGUS_NO_FUSED_ADAM", "") == ""
+        ok = hasattr(torch, "_fused_adam_")
         if ok:
             try:
                 p, g = torch.ones(4), torch.tensor([1.0, -2.0, 0.5, 0.0])

@@ -75,6 +75,8 @@ class TraversabilityModel:
         self.trained = False
         self.last_stats: TrainStats | None = None
         self.calibration: tuple[float, float] | None = None     # (lo, hi): see calibrated()
+        self.labels_alike = False       # trained, but the labels fix no scale (no calibration)
+        self.familiar_error: float | None = None                # see familiarity()
 
     # ------------------------------------------------------------------ features
     def _check_rgb(self, rgb) -> np.ndarray:
@@ -190,7 +192,6 @@ class TraversabilityModel:
     FAMILIAR_PERCENTILE = 95.0
     FAMILIAR_LO, FAMILIAR_HI = 2.5, 5.0
     UNFAMILIAR_CAP = 0.4
-    familiar_error: float | None = None
 
     def _fit_familiarity(self, X) -> float | None:
         X = torch.as_tensor(np.asarray(X, dtype=np.float32))
@@ -216,13 +217,12 @@ class TraversabilityModel:
         if conf is None:
             return trav
         cap = np.float32(self.UNFAMILIAR_CAP)
-        gated = cap + (trav - cap) * conf
-        return np.where(trav > cap, gated, trav).astype(np.float32)
+        # above the cap the value is pulled toward it; below, cap + (trav - cap) conf >= trav
+        return np.minimum(trav, cap + (trav - cap) * conf).astype(np.float32)
 
-    CALIBRATION_PERCENTILES = (5.0, 95.0)
-    labels_alike = False          # trained, but every labelled pixel scored alike (no calibration)
+    CALIBRATION_PERCENTILES = (5.0, 95.0)   # fallback while the head does not separate the sides
 
-    def _fit_calibration(self, X, ia=None, ib=None, t=None) -> tuple[float, float] | None:
+    def _fit_calibration(self, X, ia, ib, t) -> tuple[float, float] | None:
         """The ranking loss fixes only the order of the head's outputs, not where on [0, 1] they
         lie (a session may rank asphalt above curbs with asphalt at 0.55). The navigation map needs
         an absolute scale, taken from the labels themselves: the median output over the pixels
@@ -236,18 +236,15 @@ class TraversabilityModel:
             return None
         with torch.no_grad():
             p = self.head.forward_pixels(X)[0].numpy()
-        if ia is None:
+        ia, ib, t = (np.asarray(a).reshape(-1) for a in (ia, ib, t))
+        up, dn = t > 0, t < 0
+        if not (up.any() or dn.any()):
+            return None                             # only "equal" answers
+        better = np.concatenate([ib[up], ia[dn]])
+        worse = np.concatenate([ia[up], ib[dn]])
+        lo, hi = float(np.median(p[worse])), float(np.median(p[better]))
+        if hi - lo < 0.05:                          # the head does not (yet) separate them
             lo, hi = (float(v) for v in np.percentile(p, self.CALIBRATION_PERCENTILES))
-        else:
-            ia, ib, t = (np.asarray(a).reshape(-1) for a in (ia, ib, t))
-            up, dn = t > 0, t < 0
-            if not (up.any() or dn.any()):
-                return None                         # only "equal" answers
-            better = np.concatenate([ib[up], ia[dn]])
-            worse = np.concatenate([ia[up], ib[dn]])
-            lo, hi = float(np.median(p[worse])), float(np.median(p[better]))
-            if hi - lo < 0.05:                      # the head does not (yet) separate them
-                lo, hi = (float(v) for v in np.percentile(p, self.CALIBRATION_PERCENTILES))
         if hi - lo < 0.05:                          # everything scored alike: nothing to stretch
             return None
         return lo, hi
@@ -257,7 +254,7 @@ class TraversabilityModel:
         without a calibration)."""
         trav = np.asarray(trav, dtype=np.float32)
         if self.calibration is None:
-            if getattr(self, "labels_alike", False):
+            if self.labels_alike:
                 # every label so far says "equal" (two asphalt pixels at night): the ranking has
                 # no scale, and the raw outputs are wherever training left them (a whole map at
                 # 0.1 froze the robot, which then saw nothing new to ask about) - no information
