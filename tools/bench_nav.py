@@ -53,6 +53,10 @@ def main() -> int:
     ap.add_argument("--fresh", action="store_true", help="rerun episodes already in --out")
     ap.add_argument("--max-label-depth", type=float, default=6.0, help="HiL label pixels within this depth [m]; 0: any")
     ap.add_argument("--no-familiarity-gate", action="store_true", help="ablation: fuse calibrated values uncapped")
+    ap.add_argument("--no-ask-when-blocked", action="store_true",
+                    help="ablation: chungus asks on novelty only (the paper's trigger)")
+    ap.add_argument("--no-refresh", action="store_true",
+                    help="ablation: after a retrain, blend new predictions with the old head's map")
     args = ap.parse_args()
 
     from chungus_bullet.nav.episode import EpisodeConfig, preset_tasks, resolve_world, run_episode
@@ -79,7 +83,9 @@ def main() -> int:
                                         seed=seed, checkpoint=args.checkpoint, status=False,
                                         perception_every=args.perception_every,
                                         max_label_depth=args.max_label_depth or None,
-                                        familiarity_gate=not args.no_familiarity_gate)
+                                        familiarity_gate=not args.no_familiarity_gate,
+                                        ask_when_blocked=not args.no_ask_when_blocked,
+                                        refresh_on_retrain=not args.no_refresh)
                     t0 = time.perf_counter()
                     res = run_episode(specs[world], cfg, task=task, out=d)
                     print(f"[{time.perf_counter() - t0:6.0f} s] {res.summary()}", flush=True)
@@ -87,7 +93,7 @@ def main() -> int:
                 r.pop("trajectory", None)
                 rows.append(r)
 
-    lines = ["| task | method | success | median time s (succ.) | median labelling s | median images | "
+    lines = ["| task | method | success | median time s (succ.) | median labelling s | median images (of them blocked asks) | "
              "median RTF | failures |", "|---|---|---|---|---|---|---|---|"]
     for world, task in tasks:
         for method in args.methods:
@@ -103,7 +109,8 @@ def main() -> int:
             name = f"{method} a={args.alpha:g}" if method == "chungus" else method
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "
-                + (f"{median([r['labelling_time_s'] for r in ok]):.1f} | {median([r['images_annotated'] for r in rs]):.0f} | "
+                + (f"{median([r['labelling_time_s'] for r in ok]):.1f} | {median([r['images_annotated'] for r in rs]):.0f}"
+                   f" ({median([r.get('blocked_asks', 0) for r in rs]):.0f} blocked) | "
                    if method == "chungus" else "- | - | ")
                 + f"{median([r['real_time_factor'] for r in rs]):.2f} | "
                 + ("; ".join(f"{k} x{v}" for k, v in sorted(fails.items(), key=lambda kv: -kv[1])) or "-") + " |")

@@ -36,7 +36,7 @@ from ..errors import UserError
 from ..labels import EQUAL_TOLERANCE, PairLabel, relation_from_values
 from ..seeding import SeedTree
 from .annotators import PairRequest
-from .selection import SelectionConfig, segment_map, select_cross, select_intra, valid_mask
+from .selection import SelectionConfig, segment_map, select_blocked, select_cross, select_intra, valid_mask
 
 
 MIN_NEAR_PIXELS = 2000           # fewer near pixels than this: the far ones stay pickable
@@ -88,6 +88,7 @@ class ObserveResult:
     retrain_s: float = 0.0
     prediction: object = None            # perception Prediction for this frame (after retraining)
     quit: bool = False                   # the annotator quit (labels so far are saved)
+    reason: str | None = None            # why it asked: "novel" | "blocked" (None: not asked)
 
     @property
     def pause_s(self) -> float:
@@ -160,12 +161,13 @@ class HilLearner:
         return d >= thr, d, thr
 
     # -- main entry ---------------------------------------------------------------------------
-    def observe_frame(self, frame_id, frame, feats=None) -> ObserveResult:
+    def observe_frame(self, frame_id, frame, feats=None, force: str | None = None) -> ObserveResult:
         """Convenience for simulator CameraFrames (rgb, traversability, sky, depth, segmentation,
         class_ids). Pixels beyond `max_label_depth` join the sky as never picked (they are stored
         with it, so a resumed session picks the same pixels), unless that leaves fewer than
         MIN_NEAR_PIXELS to choose from (facing open space) or only one region (at night on an
-        empty lot: an intra pair of two asphalt pixels says nothing about what to avoid)."""
+        empty lot: an intra pair of two asphalt pixels says nothing about what to avoid).
+        `force="blocked"`: ask even if the frame is not novel (see `observe`)."""
         sky = getattr(frame, "sky", None)
         depth = getattr(frame, "depth", None)
         segments = segment_map(getattr(frame, "segmentation", None), getattr(frame, "class_ids", None))
@@ -176,13 +178,21 @@ class HilLearner:
             if near.sum() >= MIN_NEAR_PIXELS and (segments is None or np.unique(segments[near]).size >= 2):
                 sky = unlabelable
         return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
-                            sky=sky, segments=segments, feats=feats)
+                            sky=sky, segments=segments, feats=feats, depth=depth, force=force)
 
     def observe(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
-                segments: np.ndarray | None = None, feats=None) -> ObserveResult:
+                segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,
+                force: str | None = None) -> ObserveResult:
         """One camera frame. gt: ground-truth traversability (oracle only); sky: (H, W) bool, never
         picked; segments: region ids (selection avoids two pixels of one region); feats: the
-        model's ImageFeatures of `rgb` when the caller already has them (saves a backbone pass)."""
+        model's ImageFeatures of `rgb` when the caller already has them (saves a backbone pass);
+        depth: metres per pixel (blocked asks prefer near pixels).
+
+        force="blocked": the navigation found no plan that avoids the map's obstacles; ask about
+        this frame even if it is not novel (an image already labelled is not asked again), with
+        the intra pair on a near blocker vs a near free pixel (`selection.select_blocked`)."""
+        if force not in (None, "blocked"):
+            raise ValueError(f"unknown ask reason {force!r}")
         image = image_id_for(frame_id)
         self.frames_seen += 1
         if feats is None:
@@ -190,15 +200,18 @@ class HilLearner:
         pred = self._predict(rgb, feats)
         novel, dist, thr = self._is_novel(pred.class_token)
         if image in self.known:
-            novel = False   # a frame id seen again (resume): already labelled
-        if not novel:
+            novel = force = False   # a frame id seen again (resume): already labelled
+        if not (novel or force):
             return ObserveResult(image, False, False, dist, thr, prediction=pred)
+        reason = "novel" if novel else force
 
         self.paused = True
         if self.on_pause:
             self.on_pause(image)
         try:
-            return self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr)
+            res = self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason)
+            res.novel = novel
+            return res
         finally:
             self.paused = False
             if self.on_resume:
@@ -210,13 +223,19 @@ class HilLearner:
             return fn(feats)
         return self.model.predict(rgb)
 
-    def _requests(self, image, rgb, pred, gt, valid, segments) -> list[PairRequest]:
+    def _requests(self, image, rgb, pred, gt, valid, segments, depth=None, reason="novel") -> list[PairRequest]:
         cfg = self.config
         rng = self.rngs.generator(f"hil/select/{image}")
         novelty = np.asarray(pred.novelty)
         trav = np.asarray(pred.traversability)
-        xa, ya, xb, yb = select_intra(cfg.selection, rng, valid, novelty=novelty, segments=segments,
-                                      min_distance=cfg.min_distance)
+        pair = None
+        if reason == "blocked":
+            nav = getattr(self.model, "navigation_traversability", None)
+            pair = select_blocked(rng, valid, nav(pred) if nav is not None else trav, depth, cfg.min_distance)
+        if pair is None:
+            pair = select_intra(cfg.selection, rng, valid, novelty=novelty, segments=segments,
+                                min_distance=cfg.min_distance)
+        xa, ya, xb, yb = pair
         total = 2 if self.known else 1
         g = (lambda m, x, y: None if m is None else float(m[y, x]))
         reqs = [PairRequest(image, rgb, xa, ya, image, rgb, xb, yb,
@@ -240,7 +259,7 @@ class HilLearner:
                                     valid_b=k.valid, gt_map_a=gt, gt_map_b=k.gt, frame_id=image))
         return reqs
 
-    def _ask(self, image, rgb, feats, pred, gt, sky, segments, dist, thr) -> ObserveResult:
+    def _ask(self, image, rgb, feats, pred, gt, sky, segments, dist, thr, depth=None, reason="novel") -> ObserveResult:
         cfg = self.config
         valid = valid_mask(rgb.shape[:2], sky, cfg.margin)
         if not valid.any():
@@ -248,7 +267,7 @@ class HilLearner:
             return ObserveResult(image, False, True, dist, thr, prediction=pred)
         if self.store is not None:
             self.store.save_image(image, rgb, sky=sky, gt=gt)
-        reqs = self._requests(image, rgb, pred, gt, valid, segments)
+        reqs = self._requests(image, rgb, pred, gt, valid, segments, depth, reason)
 
         # pairs of this image already confirmed (a resumed session) are not asked again
         have: dict[int, PairLabel] = {}
@@ -278,7 +297,7 @@ class HilLearner:
         if answers is None:
             self.pauses.append(PauseRecord(image, 0, annotation_s, wall, 0.0, dist, thr))
             return ObserveResult(image, True, True, dist, thr, annotation_s=annotation_s, annotation_wall_s=wall,
-                                 prediction=pred, quit=True)
+                                 prediction=pred, quit=True, reason=reason)
         for req, lab in zip(pending, answers):
             have[req.index] = lab
         labels = [have[i] for i in sorted(have)]
@@ -299,7 +318,8 @@ class HilLearner:
                  f"threshold {new_thr:.4g}")
         self.pauses.append(PauseRecord(image, len(labels), annotation_s, wall, retrain_s, dist, thr))
         pred_after = self._predict(rgb, feats)
-        return ObserveResult(image, True, True, dist, thr, labels, annotation_s, wall, retrain_s, pred_after)
+        return ObserveResult(image, True, True, dist, thr, labels, annotation_s, wall, retrain_s, pred_after,
+                             reason=reason)
 
     def _add_labelled(self, image, rgb, valid, gt, feats, token, labels: list[PairLabel]) -> None:
         self.cache.add_image(image, np.asarray(token, dtype=np.float32))

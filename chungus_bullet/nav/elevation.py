@@ -80,6 +80,7 @@ class ElevationMap:
         self.variance = np.full(shape, np.inf, dtype=np.float32)
         self.traversability = np.full(shape, c.trav_prior, dtype=np.float32)
         self.trav_seen = np.zeros(shape, dtype=bool)
+        self.trav_stale = np.zeros(shape, dtype=bool)     # fused by a model that has changed since
         self.trav_best_range = np.full(shape, np.inf, dtype=np.float32)   # closest view so far [m]
         # cell centres, for projecting cells into the image
         self._cx = (self.origin[0] + (np.arange(self.width) + 0.5) * c.resolution).astype(np.float32)
@@ -210,7 +211,7 @@ class ElevationMap:
         ii, jj = ii[visible] + r0, jj[visible] + q0
         pix = np.clip(trav[vv[visible], uu[visible]], 0.0, 1.0)
         old = self.traversability[ii, jj]
-        seen = self.trav_seen[ii, jj]
+        seen = self.trav_seen[ii, jj] & ~self.trav_stale[ii, jj]
         a = c.trav_old_weight
         w_new = np.full(ii.size, 1.0 - a, dtype=np.float32)
         if c.trav_near_weighting:
@@ -220,7 +221,14 @@ class ElevationMap:
             self.trav_best_range[ii, jj] = np.minimum(best, rng)
         self.traversability[ii, jj] = np.where(seen, (1.0 - w_new) * old + w_new * pix, pix)
         self.trav_seen[ii, jj] = True
+        self.trav_stale[ii, jj] = False
         return int(ii.size)
+
+    def mark_stale(self) -> None:
+        """The predictor changed (a HiL retrain): every cell fused so far keeps its value until it
+        is seen again, and then takes the new prediction outright instead of averaging it with
+        what the old head said."""
+        self.trav_stale |= self.trav_seen
 
     # ------------------------------------------------------------------ outputs
     def traversability_map(self) -> np.ndarray:

@@ -63,6 +63,12 @@ class EpisodeConfig:
     max_label_depth: float | None = 6.0  # chungus: HiL pixels only this close (None: any depth)
     familiarity_gate: bool = True       # vision methods: pixels the head's reconstruction marks as
                                         #     unfamiliar cannot vouch for more than risky ground
+    ask_when_blocked: bool = True       # chungus: when the controller's best plan runs into the
+                                        #     map's obstacles, stop and ask about the current view
+                                        #     (not a paper trigger; off = novelty only, as the paper)
+    blocked_interval_s: float = 3.0     # [s] of driving between two blocked asks
+    refresh_on_retrain: bool = True     # vision: after a HiL retrain, cells seen again take the new
+                                        #     head's prediction outright (no blend with the old head)
     checkpoint: str | None = None       # big-chungus head checkpoint (None: train one, says so)
     label_noise: float = 0.0            # oracle label noise
     replay_file: str | None = None      # replay annotator input
@@ -111,10 +117,11 @@ class EpisodeResult:
     ticks: int
     stage_ms_per_tick: dict              # render, perception, mapping, control, physics
     stage_ms_per_call: dict
-    label_events: list                   # [{t, x, y, frame, labels, annotation_s, retrain_s}]
+    label_events: list                   # [{t, x, y, frame, labels, annotation_s, retrain_s, reason}]
     failure_pose: list | None
     trajectory: list                     # [[t, x, y, yaw, v_cmd, w_cmd, v, w], ...]
     alpha: float | None = None
+    blocked_asks: int = 0                # chungus: asks triggered by a blocked plan (not novelty)
     selection: str | None = None
     annotator: str | None = None
     notes: list = field(default_factory=list)
@@ -250,18 +257,20 @@ class HilPredictor:
         self.max_images = max_images
         self.gate = familiarity_gate
         self.last_result = None
+        self.pending: str | None = None     # "blocked": ask about the next frame whatever its novelty
 
     def __call__(self, frame, tick):
+        force, self.pending = self.pending, None
         if self.max_images is not None and len(self.learner.known) >= self.max_images:
             pred = self.learner.model.predict(frame.rgb)
             return self.learner.model.navigation_traversability(pred, self.gate), None
-        res = self.learner.observe_frame(int(tick), frame)
+        res = self.learner.observe_frame(int(tick), frame, force=force)
         self.last_result = res
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
         if not res.asked:
             return trav, None
         return trav, MethodEvent(res.frame_id, len(res.labels), res.annotation_s, res.annotation_wall_s,
-                                 res.retrain_s, quit=res.quit)
+                                 res.retrain_s, quit=res.quit, reason=res.reason or "novel")
 
 
 # ----------------------------------------------------------------------------- the runner
@@ -354,7 +363,8 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         notes.append(f"resumed session {resume} with {n} labelled images")
         log(f"resumed {resume}: {n} labelled images, {len(learner.labels)} labels")
     m = VisionMethod("chungus", HilPredictor(learner, cfg.max_labels_images, cfg.familiarity_gate), bounds, cfg.map_resolution,
-                     cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check)
+                     cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check,
+                     refresh_on_retrain=cfg.refresh_on_retrain)
     return m, notes, learner
 
 
@@ -402,6 +412,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
         n_labels = 0
         brake_ticks = [0]
         crash_info: dict = {}
+        last_blocked = -math.inf
 
         def record(st, cmd):
             p = st.pose
@@ -458,11 +469,14 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 n_labels += event.n_labels
                 label_events.append({"t": float(state.t), "x": float(state.pose[0]), "y": float(state.pose[1]),
                                      "frame": event.frame_id, "labels": event.n_labels,
-                                     "annotation_s": event.annotation_s, "retrain_s": event.retrain_s})
+                                     "annotation_s": event.annotation_s, "retrain_s": event.retrain_s,
+                                     "reason": event.reason})
                 thr = getattr(getattr(method.predictor, "last_result", None), "threshold", float("nan"))
+                why = ("blocked: every plan ran into the map's obstacles" if event.reason == "blocked"
+                       else f"novel, threshold was {thr:.3g}")
                 log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
                     f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
-                    f"{event.retrain_s:.2f} s, novelty threshold was {thr:.3g}")
+                    f"{event.retrain_s:.2f} s ({why})")
                 if event.quit:
                     outcome, reason = "quit", "the annotator quit"
                     break
@@ -473,6 +487,12 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             t0 = time.perf_counter()
             v, w = ctrl.solve(state.pose, follower.current, trav, origin, res, method.traction())
             timings.add("control", time.perf_counter() - t0)
+            if (learner is not None and cfg.ask_when_blocked and ctrl.info.blocked
+                    and float(state.t) - t_start - last_blocked >= cfg.blocked_interval_s):
+                # the best plan runs into an obstacle: stop, and ask about the next frame
+                method.predictor.pending = "blocked"
+                last_blocked = float(state.t) - t_start
+                v, w = 0.0, 0.0
             if video is not None and method.last_frame is not None and tick % cfg.perception_every == 0:
                 video.add(method, state, follower, ctrl)
             state = physics(v, w)
@@ -535,6 +555,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             real_time_factor=round(drive_t / driving_wall, 3) if driving_wall > 0 else 0.0,
             ticks=tick, stage_ms_per_tick=per_tick, stage_ms_per_call=per_call,
             label_events=label_events,
+            blocked_asks=sum(1 for e in label_events if e.get("reason") == "blocked" and e["labels"]),
             failure_pose=None if outcome == "success" else [float(v) for v in state.pose],
             trajectory=traj,
             alpha=cfg.alpha if cfg.method == "chungus" else None,

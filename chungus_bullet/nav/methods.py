@@ -37,6 +37,7 @@ class MethodEvent:
     annotation_wall_s: float
     retrain_s: float
     quit: bool = False
+    reason: str = "novel"      # novel | blocked
 
 
 @dataclass
@@ -125,26 +126,30 @@ class VisionMethod:
     returns (traversability (H, W), MethodEvent | None)."""
 
     def __init__(self, name: str, predictor, bounds, resolution: float = 0.1, robot_radius: float = 0.3,
-                 every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False):
+                 every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False,
+                 refresh_on_retrain: bool = True):
         self.name = name
         self.predictor = predictor
         self.map = ElevationMap(MapConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
                                           trav_prior=trav_prior, step_check=step_check))
         self.every = max(1, int(every))
         self.robot_radius = robot_radius
+        self.refresh_on_retrain = refresh_on_retrain
         self._raw = self.map.traversability_map()
         self._trav = erode_traversability(self._raw, robot_radius, resolution)
         self.last_frame = None
         self.last_prediction = None
 
     def update(self, sim, state, tick, timings: Timings):
-        if tick % self.every:
-            return None
+        if tick % self.every and not getattr(self.predictor, "pending", None):
+            return None             # (an ask requested by the episode runs on the next tick)
         t0 = time.perf_counter()
         frame = sim.camera()
         t1 = time.perf_counter()
         trav, event = self.predictor(frame, tick)
         t2 = time.perf_counter()
+        if event is not None and event.n_labels and self.refresh_on_retrain:
+            self.map.mark_stale()   # the head was retrained: what the old one said is replaced
         self.map.update_depth(frame.depth, frame.K, frame.T_world_cam)
         self.map.fuse_traversability(trav, frame.depth, frame.K, frame.T_world_cam)
         self._raw = self.map.traversability_map()

@@ -11,6 +11,8 @@ around zero instead of u, sample 0 = u itself), roll them out for T steps, cost 
     S_k = w_goal * terminal_cost(x_T)                       terminal error
         + w_effort * sum_t (v^2 / v_max^2 + w^2 / w_max^2) dt   control effort
         + w_smooth * sum_t (w_t+1 - w_t)^2                     (and its smoothness)
+        + w_reverse * sum_t max(-v, 0) / |v_min| dt              reversing (allowed, not preferred:
+                                                                the camera looks forward)
         + sum_t penalty(trav(x_t)) dt                       low-traversability states
 with penalty = w_lethal for trav < lethal_threshold (obstacles, leaving the map),
 w_trav * risk below trav_threshold (risk rises linearly from 0 at trav_threshold to 1 at
@@ -43,7 +45,8 @@ class MPPIConfig:
     num_samples: int = 1024             # K
     horizon: int = 30                   # T steps (3 s at 0.1 s)
     dt: float = 0.1                     # [s] rollout step = control period (10 Hz)
-    v_min: float = 0.0                  # [m/s]
+    v_min: float = -0.3                 # [m/s] < 0: the robot may back out of a tight spot
+                                        #     (along cells the map already holds)
     v_max: float = 1.0                  # [m/s]
     w_max: float = 1.5                  # [rad/s]
     noise_std: tuple[float, float] = (0.3, 0.6)    # exploration std of (v, w)
@@ -55,6 +58,9 @@ class MPPIConfig:
     w_goal: float = 2.0                 # per metre of terminal cost-to-go
     w_effort: float = 0.05
     w_smooth: float = 0.3               # per (rad/s)^2 of yaw-rate change between steps
+    w_reverse: float = 2.0              # per second at full reverse speed
+    block_steps: int = 10               # the plan is "blocked" when its first block_steps states
+    block_lethal: int = 3               #     include at least block_lethal lethal ones
     w_trav: float = 60.0                # per second at full risk (see trav_risk)
     trav_threshold: float = 0.45        # no penalty at or above
     lethal_threshold: float = 0.2       # below: treated as an obstacle
@@ -75,8 +81,8 @@ class MPPIConfig:
             raise UserError("MPPI needs num_samples >= 2 and horizon >= 1")
         if not self.dt > 0 or not self.temperature > 0:
             raise UserError("MPPI dt and temperature must be positive")
-        if not self.v_max > self.v_min:
-            raise UserError("MPPI v_max must exceed v_min")
+        if not self.v_max > self.v_min or not self.v_max > 0:
+            raise UserError("MPPI v_max must be positive and exceed v_min")
         if self.guide not in ("dijkstra", "euclidean"):
             raise UserError(f"unknown MPPI guide {self.guide!r} (dijkstra | euclidean)")
         if not 0.0 <= self.zero_mean_fraction < 1.0:
@@ -153,16 +159,24 @@ def trav_penalty(trav: np.ndarray, cfg: MPPIConfig) -> np.ndarray:
     return np.where(trav < cfg.lethal_threshold, cfg.w_lethal, cfg.w_trav * trav_risk(trav, cfg))
 
 
+def control_costs(controls: np.ndarray, cfg: MPPIConfig) -> np.ndarray:
+    """Per-rollout (K,) control cost: effort and reversing (x dt) plus yaw-rate smoothness."""
+    v, w = controls[:, :, 0], controls[:, :, 1]
+    effort = ((v / cfg.v_max) ** 2 + (w / cfg.w_max) ** 2).sum(axis=1)
+    cost = cfg.dt * cfg.w_effort * effort + cfg.w_smooth * (np.diff(w, axis=1) ** 2).sum(axis=1)
+    if cfg.v_min < 0 and cfg.w_reverse > 0:
+        cost = cost + cfg.dt * cfg.w_reverse * (np.maximum(-v, 0.0) / -cfg.v_min).sum(axis=1)
+    return cost
+
+
 def rollout_costs(states: np.ndarray, trav: np.ndarray, controls: np.ndarray,
                   terminal: np.ndarray, cfg: MPPIConfig, near: np.ndarray | None = None) -> np.ndarray:
     """S_k (K,) from rollouts; `terminal` (K,) = terminal error of each rollout [m];
     `near` (K, T + 1) bool = state within `clearance` of a lethal cell (optional)."""
-    effort = ((controls[:, :, 0] / cfg.v_max) ** 2 + (controls[:, :, 1] / cfg.w_max) ** 2).sum(axis=1)
     running = trav_penalty(trav[:, 1:], cfg).sum(axis=1)
     if near is not None:
         running = running + cfg.w_clearance * near[:, 1:].sum(axis=1)
-    smooth = (np.diff(controls[:, :, 1], axis=1) ** 2).sum(axis=1)
-    return cfg.w_goal * terminal + cfg.dt * (cfg.w_effort * effort + running) + cfg.w_smooth * smooth
+    return cfg.w_goal * terminal + cfg.dt * running + control_costs(controls, cfg)
 
 
 def clearance_band(trav_map: np.ndarray, resolution: float, cfg: MPPIConfig) -> np.ndarray:
@@ -236,6 +250,9 @@ class MPPIInfo:
     cost_mean: float = 0.0
     guide_recomputed: bool = False
     best_states: np.ndarray | None = None     # (T + 1, 3) rollout of the updated nominal sequence
+    lethal_ahead: int = 0                     # lethal states among its first block_steps
+    blocked: bool = False                     # lethal_ahead >= block_lethal: the best plan the
+                                              #     controller found runs into an obstacle
 
 
 class MPPI:
@@ -245,7 +262,7 @@ class MPPI:
         self.config = config
         self.rng = np.random.default_rng(config.seed)
         self.nominal = np.zeros((config.horizon, 2))
-        self.nominal[:, 0] = 0.5 * (config.v_min + config.v_max)   # start from half speed, straight
+        self.nominal[:, 0] = 0.5 * config.v_max     # start from half speed, straight
         self.info = MPPIInfo()
         self._guide = None
         self._guide_goal = None
@@ -256,7 +273,7 @@ class MPPI:
 
     def reset(self) -> None:
         self.nominal[:] = 0.0
-        self.nominal[:, 0] = 0.5 * (self.config.v_min + self.config.v_max)
+        self.nominal[:, 0] = 0.5 * self.config.v_max
         self._guide = None
         self._guide_goal = None
 
@@ -326,9 +343,7 @@ class MPPI:
             self._rate, self._rate_src = rate.astype(np.float32), trav_map
         running = lookup(self._rate, map_origin, resolution, states[:, 1:, 0], states[:, 1:, 1],
                          c.w_lethal + c.w_clearance).sum(axis=1)
-        effort = ((u[:, :, 0] / c.v_max) ** 2 + (u[:, :, 1] / c.w_max) ** 2).sum(axis=1)
-        smooth = (np.diff(u[:, :, 1], axis=1) ** 2).sum(axis=1)
-        S = c.w_goal * terminal + c.dt * (c.w_effort * effort + running) + c.w_smooth * smooth
+        S = c.w_goal * terminal + c.dt * running + control_costs(u, c)
         wts = mppi_weights(S, c.temperature)
         # u <- u + sum_k w_k eps_k, with eps_k the (clipped) offset of sample k from the nominal
         self.nominal = self.nominal + np.tensordot(wts, u - self.nominal[None], axes=1)
@@ -339,6 +354,10 @@ class MPPI:
         self.info.cost_mean = float(S.mean())
         best, _ = rollout(state, self.nominal[None], mu_map, map_origin, resolution, c.dt, c.mu_min, c.nu)
         self.info.best_states = best[0]
+        ahead = best[0, 1 : c.block_steps + 1]
+        tr = lookup(trav_map, map_origin, resolution, ahead[:, 0], ahead[:, 1], 0.0)
+        self.info.lethal_ahead = int((tr < c.lethal_threshold).sum())
+        self.info.blocked = self.info.lethal_ahead >= c.block_lethal
         # warm start: shift by one step, repeat the last control
         self.nominal = np.concatenate([self.nominal[1:], self.nominal[-1:]], axis=0)
         return v, w

@@ -217,3 +217,31 @@ def test_far_pixels_stay_pickable_when_the_near_ones_are_one_region(frames):
     r = L.observe_frame(0, SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth,
                                            segmentation=one, class_ids=np.zeros_like(one)))
     assert r.asked and any(req.ya < 200 or req.yb < 200 for req in r.labels)
+
+
+def test_blocked_ask_asks_a_familiar_frame_about_its_blocker(frames):
+    """force="blocked" asks even when the frame is not novel, with the intra pair on a near pixel
+    the head calls untraversable vs one it calls traversable; an image is never asked twice."""
+    from types import SimpleNamespace
+    from chungus_bullet.hil.selection import BLOCKER_BELOW, FREE_ABOVE
+    L, spy, _ = _learner("smart")
+    _run(L, frames[:6])
+    rgb, gt, sky, seg = frames[0]
+    depth = np.full(gt.shape, 3.0, np.float32)
+    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
+    r = L.observe_frame(100, frame)
+    assert not r.asked                                         # a scene it knows: not novel
+    # what the map would fuse: free on the left, a blocker on the right (set here: this tiny
+    # synthetic session's head has no reliable scale of its own)
+    before = np.full(gt.shape, 0.9, np.float32)
+    before[:, 250:] = 0.05
+    L.model.navigation_traversability = lambda pred, gate=True: before
+    r = L.observe_frame(101, frame, force="blocked")
+    assert r.asked and r.reason == "blocked" and not r.novel and len(r.labels) == 2
+    intra = spy.requests[-1][0]
+    assert intra.image_a == intra.image_b == "000101"
+    assert before[intra.ya, intra.xa] < BLOCKER_BELOW and before[intra.yb, intra.xb] > FREE_ABOVE
+    n = len(spy.requests)
+    assert not L.observe_frame(101, frame, force="blocked").asked and len(spy.requests) == n
+    with pytest.raises(ValueError):
+        L.observe_frame(103, frame, force="bored")

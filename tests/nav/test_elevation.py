@@ -143,3 +143,18 @@ def test_points_above_max_height_are_not_ground():
     K, T = camera(pitch=0.0)
     m.update_depth(render_depth(K, T, (3.0, 3.5, -1.0, 1.0, 3.0)), K, T)    # a 3 m wall
     assert m.elevation[m.known_mask()].max() <= 1.0 + 1e-6
+
+
+def test_stale_cells_take_the_new_prediction_outright():
+    """After a retrain (mark_stale) a cell seen again takes the new head's value, not a blend."""
+    m = ElevationMap(MapConfig(bounds=(-5, -5, 10, 5), margin=0.0))
+    K, T = camera()
+    depth = render_depth(K, T)
+    m.fuse_traversability(np.full((H, W), 0.1, np.float32), depth, K, T)
+    seen = m.trav_seen.copy()
+    m.mark_stale()
+    assert np.allclose(m.traversability[seen], 0.1)            # kept until seen again
+    m.fuse_traversability(np.full((H, W), 0.9, np.float32), depth, K, T)
+    assert np.allclose(m.traversability[seen], 0.9)
+    m.fuse_traversability(np.full((H, W), 0.0, np.float32), depth, K, T)
+    assert np.allclose(m.traversability[seen], 0.3 * 0.9)      # blending again afterwards

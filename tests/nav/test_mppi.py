@@ -115,3 +115,33 @@ def test_waypoint_follower_and_config_checks():
         MPPIConfig(guide="astar")
     with pytest.raises(UserError):
         WaypointFollower(np.zeros((0, 2)))
+
+
+def test_reversing_costs_more_than_driving_forward():
+    from chungus_bullet.nav.mppi import control_costs
+    cfg = MPPIConfig()
+    u = np.zeros((2, 10, 2))
+    u[0, :, 0] = 0.3
+    u[1, :, 0] = -0.3
+    fwd, back = control_costs(u, cfg)
+    assert back > fwd > 0
+    assert control_costs(u, MPPIConfig(v_min=0.0))[1] == pytest.approx(fwd)   # no reverse: effort only
+    with pytest.raises(UserError):
+        MPPIConfig(v_min=0.5, v_max=0.4)
+
+
+def test_mppi_backs_out_of_a_dead_end_and_flags_a_blocked_plan():
+    """Facing a wall 0.15 m ahead with the goal behind a gap on the robot's far side: the plan
+    reverses instead of driving on; on an all-lethal map the best plan is flagged blocked."""
+    m = open_map()
+    r, c = cell(0.0, 0.0)
+    m[:, c + 2 :] = 0.0                                        # wall from x = 0.2 on, everywhere
+    ctrl = MPPI(MPPIConfig(seed=4))
+    vs = [ctrl.solve((0.0, 0.0, 0.0), (-3.0, 0.0), m, ORIGIN, RES)[0] for _ in range(5)]
+    assert min(vs) < 0.0                                       # backs away from the wall
+    assert not ctrl.info.blocked
+    ctrl = MPPI(MPPIConfig(seed=4))
+    ctrl.solve((0.0, 0.0, 0.0), (3.0, 0.0), open_map(0.05), ORIGIN, RES)
+    assert ctrl.info.blocked and ctrl.info.lethal_ahead >= ctrl.config.block_lethal
+    ctrl.solve((0.0, 0.0, 0.0), (3.0, 0.0), open_map(), ORIGIN, RES)
+    assert not ctrl.info.blocked and ctrl.info.lethal_ahead == 0
