@@ -45,8 +45,10 @@ class MPPIConfig:
     num_samples: int = 1024             # K
     horizon: int = 30                   # T steps (3 s at 0.1 s)
     dt: float = 0.1                     # [s] rollout step = control period (10 Hz)
-    v_min: float = -0.3                 # [m/s] < 0: the robot may back out of a tight spot
-                                        #     (along cells the map already holds)
+    v_min: float = -0.3                 # [m/s] < 0: the robot may back out of a tight spot -
+                                        #     only when it stands in a lethal cell of the map
+                                        #     (inside an obstacle's footprint margin); elsewhere
+                                        #     the camera cannot see where it would reverse to
     v_max: float = 1.0                  # [m/s]
     w_max: float = 1.5                  # [rad/s]
     noise_std: tuple[float, float] = (0.3, 0.6)    # exploration std of (v, w)
@@ -331,7 +333,9 @@ class MPPI:
         if n_zero:
             base[K - n_zero :] = 0.0
         u = base + eps
-        u[:, :, 0] = np.clip(u[:, :, 0], c.v_min, c.v_max)
+        here = lookup(trav_map, map_origin, resolution, np.array([float(state[0])]), np.array([float(state[1])]), 0.0)[0]
+        v_lo = c.v_min if here < c.lethal_threshold else max(c.v_min, 0.0)
+        u[:, :, 0] = np.clip(u[:, :, 0], v_lo, c.v_max)
         u[:, :, 1] = np.clip(u[:, :, 1], -c.w_max, c.w_max)
         states, _ = rollout(state, u, mu_map, map_origin, resolution, c.dt, c.mu_min, c.nu)
         terminal = self._terminal(states[:, -1, :2], goal, trav_map, map_origin, resolution)
@@ -347,7 +351,7 @@ class MPPI:
         wts = mppi_weights(S, c.temperature)
         # u <- u + sum_k w_k eps_k, with eps_k the (clipped) offset of sample k from the nominal
         self.nominal = self.nominal + np.tensordot(wts, u - self.nominal[None], axes=1)
-        self.nominal[:, 0] = np.clip(self.nominal[:, 0], c.v_min, c.v_max)
+        self.nominal[:, 0] = np.clip(self.nominal[:, 0], v_lo, c.v_max)
         self.nominal[:, 1] = np.clip(self.nominal[:, 1], -c.w_max, c.w_max)
         v, w = float(self.nominal[0, 0]), float(self.nominal[0, 1])
         self.info.cost_min = float(S.min())

@@ -131,14 +131,18 @@ def test_reversing_costs_more_than_driving_forward():
 
 
 def test_mppi_backs_out_of_a_dead_end_and_flags_a_blocked_plan():
-    """Facing a wall 0.15 m ahead with the goal behind a gap on the robot's far side: the plan
-    reverses instead of driving on; on an all-lethal map the best plan is flagged blocked."""
+    """Inside a wall's footprint margin (a lethal cell of the eroded map) with the goal behind:
+    the plan reverses out; on free ground it never reverses (it cannot see behind); on an
+    all-lethal map the best plan is flagged blocked."""
     m = open_map()
     r, c = cell(0.0, 0.0)
-    m[:, c + 2 :] = 0.0                                        # wall from x = 0.2 on, everywhere
+    m[:, c:] = 0.0                                             # margin of a wall ahead covers the robot
     ctrl = MPPI(MPPIConfig(seed=4))
-    vs = [ctrl.solve((0.0, 0.0, 0.0), (-3.0, 0.0), m, ORIGIN, RES)[0] for _ in range(5)]
-    assert min(vs) < 0.0                                       # backs away from the wall
+    vs = [ctrl.solve((0.05, 0.0, 0.0), (-3.0, 0.0), m, ORIGIN, RES)[0] for _ in range(5)]
+    assert min(vs) < 0.0                                       # backs out of the margin
+    ctrl = MPPI(MPPIConfig(seed=4))
+    vs = [ctrl.solve((0.0, 0.0, 0.0), (-3.0, 0.0), open_map(), ORIGIN, RES)[0] for _ in range(10)]
+    assert min(vs) >= 0.0                                      # turns instead of reversing blind
     assert not ctrl.info.blocked
     ctrl = MPPI(MPPIConfig(seed=4))
     ctrl.solve((0.0, 0.0, 0.0), (3.0, 0.0), open_map(0.05), ORIGIN, RES)
