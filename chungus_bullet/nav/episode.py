@@ -202,7 +202,7 @@ SHIPPED_CHECKPOINT = "big_chungus_embedded.pt"
 
 def shipped_checkpoint_path() -> Path:
     """The Big CHUNGUS head shipped with the repository (embedded backbone; trained by `train` on a
-    4858-image dataset from fresh seeds, HDR_0.1 0.13 on its validation split)."""
+    4858-image dataset from fresh seeds with 2000 Adam steps, HDR_0.1 0.083 on its validation split)."""
     return Path(__file__).resolve().parents[2] / "assets" / "big_chungus" / SHIPPED_CHECKPOINT
 
 

@@ -47,7 +47,8 @@ def register(subparsers) -> None:
     tr.add_argument("-o", "--output", required=True, metavar="CKPT", help="checkpoint file to write")
     _add_backbone_args(tr)
     tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--steps", type=int, default=None, help="Adam steps (default: the head config's)")
+    tr.add_argument("--steps", type=int, default=None, help="Adam steps (default: the head config's, 100)")
+    tr.add_argument("--lr", type=float, default=None, help="Adam learning rate (default: the head config's, 0.01)")
     tr.add_argument("--no-cache", action="store_true", help="recompute the pixel features")
     tr.set_defaults(func=_cmd_train)
 
@@ -205,7 +206,15 @@ def _cmd_train(args) -> int:
     from .head import HeadConfig
     from .model import TraversabilityModel
     ds = Dataset.load(args.dataset)
-    cfg = HeadConfig() if args.steps is None else replace(HeadConfig(), steps=args.steps)
+    cfg = HeadConfig()
+    if args.steps is not None:
+        if args.steps < 1:
+            raise UserError(f"--steps must be >= 1, got {args.steps}")
+        cfg = replace(cfg, steps=args.steps)
+    if args.lr is not None:
+        if not args.lr > 0:
+            raise UserError(f"--lr must be positive, got {args.lr}")
+        cfg = replace(cfg, lr=args.lr)
     model = TraversabilityModel(_backbone(args), cfg, seed=args.seed)
     t0 = time.perf_counter()
     cache = build_cache(ds, "train", model, ds.root / f"cache_train_{model.backbone.name}.npz", not args.no_cache)

@@ -51,7 +51,10 @@ def test_make_train_eval(tmp_path, capsys):
         traj_split.setdefault((r["world_seed"], r["trajectory"]), set()).add(r["split"])
     assert all(len(s) == 1 for s in traj_split.values())
     ck = tmp_path / "big.pt"
-    assert main(["train", str(out), "-o", str(ck), "--backbone", "embedded", "--steps", "20"]) == 0
+    assert main(["train", str(out), "-o", str(ck), "--backbone", "embedded", "--steps", "20", "--lr", "0.005"]) == 0
+    for bad in (["--steps", "0"], ["--lr", "0"]):
+        assert main(["train", str(out), "-o", str(tmp_path / "bad.pt"), "--backbone", "embedded"] + bad) == 2
+        assert "error: --" in capsys.readouterr().err and not (tmp_path / "bad.pt").exists()
     assert main(["eval", "hdr", "--dataset", str(out), "--checkpoint", str(ck), "--strips", str(tmp_path / "s")]) == 0
     text = capsys.readouterr().out
     assert "HDR_0.1" in text and (tmp_path / "s" / "strip_dark_lot.png").is_file()
