@@ -55,6 +55,8 @@ def main() -> int:
     ap.add_argument("--no-familiarity-gate", action="store_true", help="ablation: fuse calibrated values uncapped")
     ap.add_argument("--no-ask-when-blocked", action="store_true",
                     help="ablation: chungus asks on novelty only (the paper's trigger)")
+    ap.add_argument("--robot-radius", type=float, default=None,
+                    help="footprint radius for the map's erosion / LiDAR inflation [m] (default: EpisodeConfig's)")
     ap.add_argument("--no-refresh", action="store_true",
                     help="ablation: after a retrain, blend new predictions with the old head's map")
     args = ap.parse_args()
@@ -85,7 +87,8 @@ def main() -> int:
                                         max_label_depth=args.max_label_depth or None,
                                         familiarity_gate=not args.no_familiarity_gate,
                                         ask_when_blocked=not args.no_ask_when_blocked,
-                                        refresh_on_retrain=not args.no_refresh)
+                                        refresh_on_retrain=not args.no_refresh,
+                                        **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))
                     t0 = time.perf_counter()
                     res = run_episode(specs[world], cfg, task=task, out=d)
                     print(f"[{time.perf_counter() - t0:6.0f} s] {res.summary()}", flush=True)

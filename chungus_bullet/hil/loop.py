@@ -232,6 +232,7 @@ class HilLearner:
         if reason == "blocked":
             nav = getattr(self.model, "navigation_traversability", None)
             pair = select_blocked(rng, valid, nav(pred) if nav is not None else trav, depth, cfg.min_distance)
+        shown = "blocked" if pair is not None else "novel"     # what the UI says about the intra pair
         if pair is None:
             pair = select_intra(cfg.selection, rng, valid, novelty=novelty, segments=segments,
                                 min_distance=cfg.min_distance)
@@ -242,7 +243,7 @@ class HilLearner:
                             predicted_t=relation_from_values(float(trav[ya, xa]), float(trav[yb, xb]), EQUAL_TOLERANCE),
                             index=0, total=total, strategy=cfg.selection, gt_a=g(gt, xa, ya), gt_b=g(gt, xb, yb),
                             pred_a=trav, pred_b=trav, valid_a=valid, valid_b=valid, gt_map_a=gt, gt_map_b=gt,
-                            frame_id=image)]
+                            frame_id=image, reason=shown)]
         if self.known:
             names = list(self.known)
             old = names[int(rng.integers(len(names)))]

@@ -239,7 +239,8 @@ def test_blocked_ask_asks_a_familiar_frame_about_its_blocker(frames):
     r = L.observe_frame(101, frame, force="blocked")
     assert r.asked and r.reason == "blocked" and not r.novel and len(r.labels) == 2
     intra = spy.requests[-1][0]
-    assert intra.image_a == intra.image_b == "000101"
+    assert intra.image_a == intra.image_b == "000101" and intra.reason == "blocked"
+    assert spy.requests[-1][1].reason == "novel"               # the cross pair is the strategy's
     assert before[intra.ya, intra.xa] < BLOCKER_BELOW and before[intra.yb, intra.xb] > FREE_ABOVE
     n = len(spy.requests)
     assert not L.observe_frame(101, frame, force="blocked").asked and len(spy.requests) == n

@@ -183,3 +183,13 @@ def test_not_a_terminal_names_saved_image_mode_and_scripted_annotators(tmp_path)
         check_terminal(f, f)
     msg = str(e.value)
     assert "--show-image" in msg and "oracle" in msg and "replay" in msg and "\n" not in msg
+
+
+def test_status_line_says_when_the_robot_asks_because_it_is_blocked():
+    import dataclasses
+    reqs = _requests()
+    reqs[0] = dataclasses.replace(reqs[0], reason="blocked")
+    _, _, _, ui = _run("q", requests=reqs)
+    assert "blocked: is this an obstacle?" in ui.status_text(200)
+    _, _, _, ui = _run("q")
+    assert "blocked" not in ui.status_text(200)
