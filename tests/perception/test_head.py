@@ -113,7 +113,7 @@ def test_hand_written_gradients_match_autograd(factored, gamma, step_path):
     mse = ((r - X) ** 2).mean(1)
     ref = head_loss(p[ia], p[ib], t, mse[ia], mse[ib], cfg.margin, cfg.gamma)
     ref.backward()
-    assert float(loss) == pytest.approx(float(ref), rel=1e-4)
+    assert float(loss) == pytest.approx(float(ref.detach()), rel=1e-4)
     for name, prm in head.named_parameters():
         g = torch.as_tensor(np.asarray(grads[names[name]], dtype=np.float32)).reshape(prm.shape)
         assert torch.allclose(g, prm.grad, rtol=1e-3, atol=1e-5), name
