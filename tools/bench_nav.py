@@ -53,8 +53,8 @@ def main() -> int:
     ap.add_argument("--fresh", action="store_true", help="rerun episodes already in --out")
     ap.add_argument("--max-label-depth", type=float, default=6.0, help="HiL label pixels within this depth [m]; 0: any")
     ap.add_argument("--no-familiarity-gate", action="store_true", help="ablation: fuse calibrated values uncapped")
-    ap.add_argument("--no-ask-when-blocked", action="store_true",
-                    help="ablation: chungus asks on novelty only (the paper's trigger)")
+    ap.add_argument("--ask-when-blocked", action="store_true",
+                    help="chungus also asks when every plan runs into the map's obstacles (default: novelty only, the paper's trigger)")
     ap.add_argument("--robot-radius", type=float, default=None,
                     help="footprint radius for the map's erosion / LiDAR inflation [m] (default: EpisodeConfig's)")
     ap.add_argument("--no-refresh", action="store_true",
@@ -86,7 +86,7 @@ def main() -> int:
                                         perception_every=args.perception_every,
                                         max_label_depth=args.max_label_depth or None,
                                         familiarity_gate=not args.no_familiarity_gate,
-                                        ask_when_blocked=not args.no_ask_when_blocked,
+                                        ask_when_blocked=args.ask_when_blocked,
                                         refresh_on_retrain=not args.no_refresh,
                                         **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))
                     t0 = time.perf_counter()

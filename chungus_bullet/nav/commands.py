@@ -36,6 +36,8 @@ def register(subparsers) -> None:
                    help="who answers label requests (default: terminal when stdin is a terminal, else oracle)")
     p.add_argument("--alpha", type=float, default=1.0, help="novelty threshold mu + alpha*sigma (default: 1)")
     p.add_argument("--selection", default="smart", choices=SELECTIONS, help="pixel selection (default: smart)")
+    p.add_argument("--ask-when-blocked", action="store_true",
+                   help="chungus: also ask when every plan runs into the map's obstacles (default: novelty only)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (default: 0)")
     p.add_argument("--renderer", default="auto", choices=("auto", "egl", "tiny"), help="camera renderer")
     p.add_argument("--video", action="store_true", help="also write episode.mp4 (camera | prediction | map)")
@@ -104,7 +106,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     cfg = EpisodeConfig(method=args.method, annotator=annotator, alpha=args.alpha, selection=args.selection,
                         seed=args.seed, renderer=args.renderer, video=args.video, checkpoint=args.checkpoint,
                         replay_file=args.replay_file, label_noise=args.label_noise, timeout_s=args.timeout,
-                        perception_every=args.perception_every, status=not args.quiet)
+                        perception_every=args.perception_every, status=not args.quiet,
+                        ask_when_blocked=args.ask_when_blocked)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)

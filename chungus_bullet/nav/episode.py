@@ -63,9 +63,10 @@ class EpisodeConfig:
     max_label_depth: float | None = 6.0  # chungus: HiL pixels only this close (None: any depth)
     familiarity_gate: bool = True       # vision methods: pixels the head's reconstruction marks as
                                         #     unfamiliar cannot vouch for more than risky ground
-    ask_when_blocked: bool = True       # chungus: when the controller's best plan runs into the
-                                        #     map's obstacles, stop and ask about the current view
-                                        #     (not a paper trigger; off = novelty only, as the paper)
+    ask_when_blocked: bool = False      # chungus: also stop and ask about the current view when the
+                                        #     controller's best plan runs into the map's obstacles
+                                        #     (not a paper trigger; off by default: on the preset
+                                        #     tasks it did not help, see docs/RESULTS_NAV.md)
     blocked_interval_s: float = 3.0     # [s] of driving between two blocked asks
     refresh_on_retrain: bool = True     # vision: after a HiL retrain, cells seen again take the new
                                         #     head's prediction outright (no blend with the old head)
