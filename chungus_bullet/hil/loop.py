@@ -209,9 +209,7 @@ class HilLearner:
         if self.on_pause:
             self.on_pause(image)
         try:
-            res = self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason)
-            res.novel = novel
-            return res
+            return self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel)
         finally:
             self.paused = False
             if self.on_resume:
@@ -260,12 +258,13 @@ class HilLearner:
                                     valid_b=k.valid, gt_map_a=gt, gt_map_b=k.gt, frame_id=image))
         return reqs
 
-    def _ask(self, image, rgb, feats, pred, gt, sky, segments, dist, thr, depth=None, reason="novel") -> ObserveResult:
+    def _ask(self, image, rgb, feats, pred, gt, sky, segments, dist, thr, depth=None, reason="novel",
+             novel=True) -> ObserveResult:
         cfg = self.config
         valid = valid_mask(rgb.shape[:2], sky, cfg.margin)
         if not valid.any():
             self.log(f"frame {image}: nothing to label (all sky or border); not asked")
-            return ObserveResult(image, False, True, dist, thr, prediction=pred)
+            return ObserveResult(image, False, novel, dist, thr, prediction=pred)
         if self.store is not None:
             self.store.save_image(image, rgb, sky=sky, gt=gt)
         reqs = self._requests(image, rgb, pred, gt, valid, segments, depth, reason)
@@ -297,7 +296,7 @@ class HilLearner:
         annotation_s = wall if cost is None else charged
         if answers is None:
             self.pauses.append(PauseRecord(image, 0, annotation_s, wall, 0.0, dist, thr))
-            return ObserveResult(image, True, True, dist, thr, annotation_s=annotation_s, annotation_wall_s=wall,
+            return ObserveResult(image, True, novel, dist, thr, annotation_s=annotation_s, annotation_wall_s=wall,
                                  prediction=pred, quit=True, reason=reason)
         for req, lab in zip(pending, answers):
             have[req.index] = lab
@@ -319,7 +318,7 @@ class HilLearner:
                  f"threshold {new_thr:.4g}")
         self.pauses.append(PauseRecord(image, len(labels), annotation_s, wall, retrain_s, dist, thr))
         pred_after = self._predict(rgb, feats)
-        return ObserveResult(image, True, True, dist, thr, labels, annotation_s, wall, retrain_s, pred_after,
+        return ObserveResult(image, True, novel, dist, thr, labels, annotation_s, wall, retrain_s, pred_after,
                              reason=reason)
 
     def _add_labelled(self, image, rgb, valid, gt, feats, token, labels: list[PairLabel]) -> None:

@@ -271,7 +271,7 @@ class HilPredictor:
         if not res.asked:
             return trav, None
         return trav, MethodEvent(res.frame_id, len(res.labels), res.annotation_s, res.annotation_wall_s,
-                                 res.retrain_s, quit=res.quit, reason=res.reason or "novel")
+                                 res.retrain_s, quit=res.quit, reason=res.reason)
 
 
 # ----------------------------------------------------------------------------- the runner
@@ -556,7 +556,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             real_time_factor=round(drive_t / driving_wall, 3) if driving_wall > 0 else 0.0,
             ticks=tick, stage_ms_per_tick=per_tick, stage_ms_per_call=per_call,
             label_events=label_events,
-            blocked_asks=sum(1 for e in label_events if e.get("reason") == "blocked" and e["labels"]),
+            blocked_asks=sum(1 for e in label_events if e["reason"] == "blocked" and e["labels"]),
             failure_pose=None if outcome == "success" else [float(v) for v in state.pose],
             trajectory=traj,
             alpha=cfg.alpha if cfg.method == "chungus" else None,
