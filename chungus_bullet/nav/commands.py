@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
+from ..perception.backbone import BACKBONES
 from .methods import METHODS
 
 SELECTIONS = ("random", "smart", "smart-both", "manual")
@@ -39,6 +40,8 @@ def register(subparsers) -> None:
     p.add_argument("--ask-when-blocked", action="store_true",
                    help="chungus: also ask when every plan runs into the map's obstacles (default: novelty only)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (default: 0)")
+    p.add_argument("--backbone", default="auto", choices=("auto",) + BACKBONES,
+                   help="chungus feature backbone (auto: DINOv2 if its weights are present, else embedded)")
     p.add_argument("--renderer", default="auto", choices=("auto", "egl", "tiny"), help="camera renderer")
     p.add_argument("--video", action="store_true", help="also write episode.mp4 (camera | prediction | map)")
     p.add_argument("--resume", default=None, metavar="DIR",
@@ -107,7 +110,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         seed=args.seed, renderer=args.renderer, video=args.video, checkpoint=args.checkpoint,
                         replay_file=args.replay_file, label_noise=args.label_noise, timeout_s=args.timeout,
                         perception_every=args.perception_every, status=not args.quiet,
-                        ask_when_blocked=args.ask_when_blocked)
+                        ask_when_blocked=args.ask_when_blocked, backbone=args.backbone)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)

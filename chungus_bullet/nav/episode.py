@@ -71,6 +71,8 @@ class EpisodeConfig:
     refresh_on_retrain: bool = True     # vision: after a HiL retrain, cells seen again take the new
                                         #     head's prediction outright (no blend with the old head)
     checkpoint: str | None = None       # big-chungus head checkpoint (None: train one, says so)
+    backbone: str = "auto"              # chungus: feature backbone (auto: DINOv2 if its weights are
+                                        #     present, else embedded; embedded-geo: see geometry.py)
     label_noise: float = 0.0            # oracle label noise
     replay_file: str | None = None      # replay annotator input
     video: bool = False
@@ -125,6 +127,7 @@ class EpisodeResult:
     blocked_asks: int = 0                # chungus: asks triggered by a blocked plan (not novelty)
     selection: str | None = None
     annotator: str | None = None
+    backbone: str | None = None          # vision methods: the feature backbone's name
     notes: list = field(default_factory=list)
     out_dir: str | None = None
 
@@ -185,13 +188,13 @@ def preset_tasks() -> list[tuple[str, str]]:
 
 # ----------------------------------------------------------------------------- perception
 
-def _build_model(seed: int):
-    """A fresh model (no labels) with the default backbone (DINOv2 if weights are cached, else embedded)."""
+def _build_model(seed: int, backbone: str = "auto"):
+    """A fresh model (no labels); backbone "auto": DINOv2 if weights are cached, else embedded."""
     from ..perception.backbone import get_backbone
     from ..perception.head import HIL_HEAD_CONFIG
     from ..perception.model import TraversabilityModel
 
-    return TraversabilityModel(get_backbone("auto"), HIL_HEAD_CONFIG, seed=seed)
+    return TraversabilityModel(get_backbone(backbone), HIL_HEAD_CONFIG, seed=seed)
 
 
 def default_checkpoint_path() -> Path:
@@ -237,6 +240,12 @@ def load_big_chungus(checkpoint: str | None, seed: int, log: Callable[[str], Non
 
     train_big_chungus(path, seed=0, log=log)
     return TraversabilityModel.load(path), f"no checkpoint given; trained a default on a generated dataset ({path})"
+
+
+def _backbone_name(method) -> str | None:
+    pred = getattr(method, "predictor", None)
+    model = getattr(pred, "model", None) or getattr(getattr(pred, "learner", None), "model", None)
+    return getattr(getattr(model, "backbone", None), "name", None)
 
 
 class ModelPredictor:
@@ -344,7 +353,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
     from ..hil.session import SessionStore
 
     seeds = SeedTree(cfg.seed)
-    model = _build_model(seeds.int_seed("perception/head"))
+    model = _build_model(seeds.int_seed("perception/head"), cfg.backbone)
     if annotator is None:
         annotator = make_annotator(cfg.annotator, label_noise=cfg.label_noise, seed=seeds.int_seed("annotator"),
                                    replay_file=cfg.replay_file)
@@ -354,7 +363,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
     elif out_dir is not None:
         store = SessionStore.create(out_dir / "session", {
             "source": "run", "world": spec.name, "method": cfg.method, "seed": cfg.seed, "alpha": cfg.alpha,
-            "selection": cfg.selection, "annotator": cfg.annotator})
+            "selection": cfg.selection, "annotator": cfg.annotator, "backbone": model.backbone.name})
     learner = HilLearner(model, annotator, HilConfig(alpha=cfg.alpha, selection=cfg.selection,
                                                      max_label_depth=cfg.max_label_depth,
                                                      seed=seeds.int_seed("hil")),
@@ -562,6 +571,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             alpha=cfg.alpha if cfg.method == "chungus" else None,
             selection=cfg.selection if cfg.method == "chungus" else None,
             annotator=cfg.annotator if cfg.method == "chungus" else None,
+            backbone=_backbone_name(method),
             notes=notes, out_dir=str(out_dir) if out_dir is not None else None)
         if video is not None:
             video.close()

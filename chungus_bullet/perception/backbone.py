@@ -25,7 +25,7 @@ from ..seeding import SeedTree
 
 FEATURE_DIM = 384
 INPUT_SIZE = 224
-BACKBONES = ("embedded", "dinov2-vits14")
+BACKBONES = ("embedded", "embedded-geo", "dinov2-vits14")
 
 
 @dataclass
@@ -228,6 +228,41 @@ class EmbeddedBackbone(Backbone):
         return CoarseFeatures(torch.from_numpy(np.ascontiguousarray(ch)), token.astype(np.float32), self.basis)
 
 
+class EmbeddedGeoBackbone(EmbeddedBackbone):
+    """The embedded filter bank plus 17 surface-orientation channels from a small net trained
+    offline, self-supervised from rendered depth (geometry.py: what it predicts, how it was
+    trained). Per-pixel features only: the class token is the embedded backbone's (computed from
+    the same 30 filter-bank channels), so novelty detection is unchanged. RGB in, as every
+    backbone; the depth camera is used only to make the shipped weights."""
+    name = "embedded-geo"
+
+    def __init__(self, weights: str | None = None):
+        from .geometry import N_CHANNELS, load_geometry
+
+        self._n_base = len(EmbeddedBackbone._channel_names())
+        self._n_geo = N_CHANNELS
+        super().__init__()
+        self.geometry = load_geometry(weights, n_in=9 * self._n_base)
+
+    def _channel_names(self) -> list[str]:
+        return EmbeddedBackbone._channel_names() + ["ground"] + [f"geo{i}" for i in range(self._n_geo - 1)]
+
+    def _n_global(self) -> int:
+        d = self._n_base
+        return 2 * d + self._BANDS * (self._CHROMA_BINS ** 2 + self._BRIGHT_BINS + self._GRAD_BINS)
+
+    def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
+        rgb224 = self.prepare(rgb224)
+        base = EmbeddedBackbone.channels(self, rgb224)
+        token = self.class_token_from(base, rgb224)
+        ch = np.concatenate([base, self.geometry.channels(base)])
+        return CoarseFeatures(torch.from_numpy(np.ascontiguousarray(ch)), token.astype(np.float32), self.basis)
+
+    def channels(self, rgb224: np.ndarray) -> np.ndarray:
+        base = EmbeddedBackbone.channels(self, rgb224)
+        return np.concatenate([base, self.geometry.channels(base)])
+
+
 # --------------------------------------------------------------------------------------------
 # registry
 # --------------------------------------------------------------------------------------------
@@ -243,6 +278,8 @@ def get_backbone(name: str = "auto", weights: str | None = None, allow_download:
         return EmbeddedBackbone()
     if name == "embedded":
         return EmbeddedBackbone()
+    if name == "embedded-geo":
+        return EmbeddedGeoBackbone(weights=weights)
     if name in ("dinov2-vits14", "dinov2"):
         return dinov2.DinoV2Backbone(weights=weights, allow_download=allow_download)
     raise UserError(f"unknown backbone {name!r} (known: auto, {', '.join(BACKBONES)})")

@@ -1,0 +1,148 @@
+"""Monocular surface-orientation channels for the embedded backbone (backbone "embedded-geo").
+
+The embedded filter bank sees colour and texture only: a sandy rock looks like the dirt path
+beside it, a grey warehouse wall like the grey floor. DINOv2 separates such things because it
+was pretrained on millions of images; nothing here can be downloaded. This module is the
+pretraining we *can* do offline: a small network that predicts, from the filter bank alone
+(RGB only at run time), how much a pixel's surface faces up - trained self-supervised on the
+robot's own RGB-D frames rendered in fresh procedural worlds, with no human labels and no
+ground-truth traversability or class ids.
+
+    target  "groundness" g = |n_z|, the vertical component of the world-frame surface normal
+            from the depth image (1: floor, asphalt, a shelf's top; 0: a wall, a rock's flank, a
+            trunk), averaged over each 4x4 cell of the 56x56 grid; sky is ignored
+    input   the 30 filter-bank channels at the cell and its 8 neighbours 2 cells away (270 values,
+            standardised with the training set's statistics)
+    net     270 -> 64 -> ReLU -> 16 -> ReLU -> 1 -> sigmoid
+    output  17 extra channels on the 56x56 grid: GROUND_SCALE * g and the 16 hidden units,
+            standardised by their training-set mean and std (HIDDEN_SCALE each)
+
+The weights ship as `assets/embedded_geo/geometry.pt` (~80 KB), made by
+`tools/train_geometry.py` (deterministic: one seed). Measured on the few-shot proxy
+(tools/diag_fewshot.py's protocol, 15 images x 2 pairs per environment): see that tool's note in
+docs/RESULTS_NAV.md.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from ..errors import UserError
+
+DILATION = 2                 # neighbour offset [cells]
+HIDDEN = (64, 16)
+GROUND_SCALE = 4.0           # weight of the groundness channel among the filter bank's channels
+HIDDEN_SCALE = 1.0           # std of each standardised hidden channel
+N_CHANNELS = 1 + HIDDEN[-1]  # channels this module adds
+
+
+def default_weights_path() -> Path:
+    return Path(__file__).resolve().parents[2] / "assets" / "embedded_geo" / "geometry.pt"
+
+
+def neighbourhood(ch: np.ndarray, dilation: int = DILATION) -> np.ndarray:
+    """(d, n, n) -> (9 d, n, n): each cell's channels and those of its 8 neighbours `dilation`
+    cells away (edge-replicated at the border), in row-major offset order."""
+    k = dilation
+    c = np.pad(ch, ((0, 0), (k, k), (k, k)), mode="edge")
+    h, w = ch.shape[1:]
+    return np.concatenate([c[:, k + dy: k + dy + h, k + dx: k + dx + w]
+                           for dy in (-k, 0, k) for dx in (-k, 0, k)])
+
+
+def groundness_target(points_world: np.ndarray, invalid: np.ndarray, blur_sigma: float = 1.5) -> np.ndarray:
+    """|n_z| of the surface normal per pixel from (H, W, 3) world points; NaN where `invalid`
+    (sky, no depth) or where the normal is undefined."""
+    import cv2
+
+    P = np.asarray(points_world, np.float32)
+    P = np.where(np.isfinite(P), P, 0.0).astype(np.float32)
+    P = cv2.GaussianBlur(P, (0, 0), blur_sigma)
+    n = np.cross(np.gradient(P, axis=1), np.gradient(P, axis=0))
+    norm = np.linalg.norm(n, axis=2)
+    g = np.abs(n[..., 2]) / np.maximum(norm, 1e-9)
+    g[np.asarray(invalid, bool) | (norm < 1e-9)] = np.nan
+    return g.astype(np.float32)
+
+
+class GeometryNet(nn.Module):
+    def __init__(self, n_in: int):
+        super().__init__()
+        self.fc1 = nn.Linear(n_in, HIDDEN[0])
+        self.fc2 = nn.Linear(HIDDEN[0], HIDDEN[1])
+        self.out = nn.Linear(HIDDEN[1], 1)
+        self.register_buffer("x_mean", torch.zeros(n_in))
+        self.register_buffer("x_std", torch.ones(n_in))
+        self.register_buffer("h_mean", torch.zeros(HIDDEN[1]))
+        self.register_buffer("h_std", torch.ones(HIDDEN[1]))
+
+    def hidden(self, x: torch.Tensor) -> torch.Tensor:
+        x = (x - self.x_mean) / self.x_std
+        return torch.relu(self.fc2(torch.relu(self.fc1(x))))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(N, n_in) -> (N,) groundness in [0, 1]."""
+        return torch.sigmoid(self.out(self.hidden(x)))[:, 0]
+
+    @torch.no_grad()
+    def channels(self, ch: np.ndarray) -> np.ndarray:
+        """(d, n, n) filter bank -> (N_CHANNELS, n, n) float32 extra channels."""
+        d, h, w = ch.shape
+        x = torch.from_numpy(np.ascontiguousarray(neighbourhood(ch).reshape(9 * d, h * w).T))
+        hid = self.hidden(x)
+        g = torch.sigmoid(self.out(hid))[:, 0]
+        hs = (hid - self.h_mean) / self.h_std * HIDDEN_SCALE
+        out = torch.cat([g[:, None] * GROUND_SCALE, hs], dim=1)
+        return out.T.reshape(N_CHANNELS, h, w).numpy().astype(np.float32)
+
+
+def load_geometry(path: str | Path | None = None, n_in: int | None = None) -> GeometryNet:
+    path = Path(path) if path is not None else default_weights_path()
+    if not path.is_file():
+        raise UserError(f"{path}: geometry weights missing (make them with tools/train_geometry.py)")
+    try:
+        sd = torch.load(path, map_location="cpu", weights_only=True)
+        net = GeometryNet(int(sd["fc1.weight"].shape[1]))
+        net.load_state_dict(sd)
+    except Exception as exc:      # a file that is not ours: one line, not a traceback
+        raise UserError(f"{path}: not a geometry weights file ({type(exc).__name__})") from None
+    if n_in is not None and net.fc1.in_features != n_in:
+        raise UserError(f"{path}: geometry weights take {net.fc1.in_features} inputs, the filter bank gives {n_in}")
+    net.eval()
+    return net
+
+
+def train_geometry(X: np.ndarray, y: np.ndarray, steps: int = 3000, batch: int = 4096, lr: float = 3e-3,
+                   seed: int = 0, log=None) -> tuple[GeometryNet, dict]:
+    """Fit the net on (N, 9 d) inputs and (N,) groundness targets (MSE, Adam); 10% held out.
+    Returns the net (with its input and hidden statistics set) and {train_mse, val_mse, val_var}."""
+    g = torch.Generator().manual_seed(seed)
+    X = torch.from_numpy(np.ascontiguousarray(X, dtype=np.float32))
+    y = torch.from_numpy(np.ascontiguousarray(y, dtype=np.float32))
+    n = X.shape[0]
+    perm = torch.randperm(n, generator=g)
+    va, tr = perm[: n // 10], perm[n // 10:]
+    torch.manual_seed(seed)
+    net = GeometryNet(X.shape[1])
+    net.x_mean.copy_(X[tr].mean(0))
+    net.x_std.copy_(X[tr].std(0) + 1e-6)
+    opt = torch.optim.Adam(net.parameters(), lr)
+    loss = torch.zeros(())
+    for step in range(steps):
+        b = tr[torch.randint(len(tr), (batch,), generator=g)]
+        loss = ((net(X[b]) - y[b]) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if log is not None and (step % 500 == 0 or step == steps - 1):
+            log(f"step {step}: train mse {loss.item():.5f}")
+    with torch.no_grad():
+        val_mse = float(((net(X[va]) - y[va]) ** 2).mean())
+        H = torch.cat([net.hidden(X[tr[i:i + 65536]]) for i in range(0, len(tr), 65536)])
+        net.h_mean.copy_(H.mean(0))
+        net.h_std.copy_(H.std(0) + 1e-3)
+    net.eval()
+    return net, {"train_mse": float(loss.item()), "val_mse": val_mse, "val_var": float(y[va].var())}
