@@ -57,7 +57,7 @@ def main() -> int:
                     help="chungus also asks when every plan runs into the map's obstacles (default: novelty only, the paper's trigger)")
     ap.add_argument("--robot-radius", type=float, default=None,
                     help="footprint radius for the map's erosion / LiDAR inflation [m] (default: EpisodeConfig's)")
-    ap.add_argument("--backbone", default="auto", help="chungus feature backbone (auto | embedded | embedded-geo | dinov2-vits14)")
+    ap.add_argument("--backbone", default="auto", help="chungus / big-chungus feature backbone (auto | embedded | embedded-geo | dinov2-vits14)")
     ap.add_argument("--no-refresh", action="store_true",
                     help="ablation: after a retrain, blend new predictions with the old head's map")
     args = ap.parse_args()
@@ -74,8 +74,8 @@ def main() -> int:
         specs.setdefault(world, resolve_world(world))
         for method in args.methods:
             for seed in seeds:
-                tag = (f"a{args.alpha:g}" + ("" if args.backbone == "auto" else f"-{args.backbone}")
-                       if method == "chungus" else "")
+                tag = ((f"a{args.alpha:g}" if method == "chungus" else "")
+                       + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}"))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
                     r = json.loads((d / "result.json").read_text())
@@ -111,8 +111,8 @@ def main() -> int:
                 if not r["success"]:
                     key = r["failure_reason"] or r["outcome"]
                     fails[key] = fails.get(key, 0) + 1
-            name = (f"{method} a={args.alpha:g}" + ("" if args.backbone == "auto" else f" {args.backbone}")
-                    if method == "chungus" else method)
+            name = ((f"{method} a={args.alpha:g}" if method == "chungus" else method)
+                    + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f" {args.backbone}"))
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "
                 + (f"{median([r['labelling_time_s'] for r in ok]):.1f} | {median([r['images_annotated'] for r in rs]):.0f}"

@@ -3,7 +3,7 @@
 
     .venv/bin/python tools/bench_perception.py [--repeats 20] [--threads N] [--dataset DIR] [--no-dinov2] [--train-repeats 7]
 
-Rows: full predict at 240x424 (embedded backbone; DINOv2 ViT-S/14 with random weights), their
+Rows: full predict at 240x424 (embedded and embedded-geo backbones; DINOv2 ViT-S/14 with random weights), their
 parts, features_at, HiL retrain (30 images x 2 pairs), training on the 4000-image train split
 (the dataset's cached pixel features with --dataset, else a synthetic cache of the same size:
 16000 pixels, 32000 pairs) and a novelty query against a 4000-entry index.
@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
-    from chungus_bullet.perception.backbone import EmbeddedBackbone
+    from chungus_bullet.perception.backbone import EmbeddedBackbone, EmbeddedGeoBackbone
     from chungus_bullet.perception.dinov2 import DinoV2Backbone
     from chungus_bullet.perception.head import HIL_HEAD_CONFIG, HeadConfig, train_head
     from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
@@ -69,6 +69,10 @@ def main(argv=None) -> int:
     rows.append(("  head + upsampling + novelty, given features", med(lambda: emb.predict_features(f), R), ""))
     xy = np.array([[10, 120], [200, 200], [300, 150], [400, 230]])
     rows.append(("features_at, 4 pixels", med(lambda: emb.features_at(f, xy), R), ""))
+    geo = TraversabilityModel(EmbeddedGeoBackbone(), seed=0)
+    rows.append(("predict 240x424, embedded-geo + JBU (full)", med(lambda: geo.predict(rgb), R), "10 Hz floor"))
+    rows.append(("  embedded-geo backbone (filter bank + geometry net + token)",
+                 med(lambda: geo.backbone(geo.backbone.prepare(rgb)), R), ""))
     if not args.no_dinov2:
         dino = TraversabilityModel(DinoV2Backbone.random(0), seed=0)
         rows.append(("predict 240x424, DINOv2 ViT-S/14 (random weights) + JBU", med(lambda: dino.predict(rgb), max(5, R // 4)), ""))

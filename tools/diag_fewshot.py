@@ -8,6 +8,7 @@ map needs). Prints a table per environment and the mean.
 
     .venv/bin/python tools/diag_fewshot.py /work/data/ds6 --images 15
     .venv/bin/python tools/diag_fewshot.py /work/data/ds6 --images 15 --head '{"steps": 200}'
+    .venv/bin/python tools/diag_fewshot.py /work/data/ds6 --images 15 --backbone embedded-geo
 
 Reads the feature caches `train` / `eval` write (cache_train_<backbone>.npz, and builds
 cache_val_<backbone>.npz once if it is missing: ~1 min for 858 images here).
@@ -47,22 +48,25 @@ def main() -> int:
     ap.add_argument("--subsets", type=int, default=6, help="random subsets per environment")
     ap.add_argument("--head", default="{}", help="HeadConfig overrides as JSON (default: HIL_HEAD_CONFIG)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--backbone", default="embedded", choices=("embedded", "embedded-geo"),
+                    help="whose feature caches to read (`train --backbone B` writes cache_train_B.npz)")
     args = ap.parse_args()
 
     from chungus_bullet.errors import UserError
-    from chungus_bullet.perception.backbone import EmbeddedBackbone
+    from chungus_bullet.perception.backbone import get_backbone
     from chungus_bullet.perception.head import HIL_HEAD_CONFIG, torch_threads, train_head
     from chungus_bullet.perception.metrics import hdr_table
 
     root = Path(args.dataset)
-    tr_path, va_path = root / "cache_train_embedded.npz", root / "cache_val_embedded.npz"
+    tr_path, va_path = root / f"cache_train_{args.backbone}.npz", root / f"cache_val_{args.backbone}.npz"
     try:
         cfg = dataclasses.replace(HIL_HEAD_CONFIG, **json.loads(args.head))
     except (ValueError, TypeError) as exc:
         print(f"error: --head {args.head!r}: {exc}", file=sys.stderr)
         return 2
     if not tr_path.is_file():
-        print(f"error: {tr_path} missing: run `chungus-bullet train {root} -o CKPT` first", file=sys.stderr)
+        print(f"error: {tr_path} missing: run `chungus-bullet train {root} -o CKPT --backbone {args.backbone}` first",
+              file=sys.stderr)
         return 2
     if not va_path.is_file():
         from chungus_bullet.perception.commands import build_cache
@@ -74,8 +78,8 @@ def main() -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         with torch_threads(1):
-            build_cache(ds, "val", TraversabilityModel(EmbeddedBackbone(), seed=0), va_path)
-    basis = EmbeddedBackbone().basis
+            build_cache(ds, "val", TraversabilityModel(get_backbone(args.backbone), seed=0), va_path)
+    basis = get_backbone(args.backbone).basis
     Xt, Pt, Tt, It, idt = load_cache(tr_path)
     Xv, Pv, Tv, Iv, idv = load_cache(va_path)
     et = np.array([env_of(s) for s in idt])
@@ -103,7 +107,7 @@ def main() -> int:
                 h = hdr_table(p[Pv[vs, 0]], p[Pv[vs, 1]], Tv[vs])
                 res.append([h[d]["all"] for d in DELTAS] + [h[d]["unequal"] for d in DELTAS])
             rows[env] = np.mean(res, axis=0)
-    print(f"{args.images} images x {args.pairs} pairs, {args.subsets} subsets per environment, head {json.dumps(dataclasses.asdict(cfg))}")
+    print(f"backbone {args.backbone}: {args.images} images x {args.pairs} pairs, {args.subsets} subsets per environment, head {json.dumps(dataclasses.asdict(cfg))}")
     print(f"{'environment':12s} " + " ".join(f"all@{d:<5g}" for d in DELTAS) + " " + " ".join(f"uneq@{d:<5g}" for d in DELTAS))
     for env, r in list(rows.items()) + [("mean", np.mean(list(rows.values()), axis=0))]:
         print(f"{env:12s} " + " ".join(f"{v:9.3f}" for v in r))

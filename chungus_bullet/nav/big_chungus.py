@@ -75,7 +75,8 @@ def _pick_pairs(rng, gt, cls, valid, n: int):
 
 def train_big_chungus(path, worlds=("forest", "warehouse", "lot", "dark_lot"), images_per_task: int = 40,
                       images_anywhere: int = 10, intra_pairs: int = 24, cross_pairs: int = 8, seed: int = 0,
-                      renderer: str = "auto", steps: int = 1500, log: Callable[[str], None] = print) -> Path:
+                      renderer: str = "auto", steps: int = 1500, log: Callable[[str], None] = print,
+                      backbone: str = "auto") -> Path:
     """Generate the dataset, train the head, save the checkpoint at `path`; returns the path."""
     from ..perception.backbone import get_backbone
     from ..perception.head import HeadConfig
@@ -85,7 +86,7 @@ def train_big_chungus(path, worlds=("forest", "warehouse", "lot", "dark_lot"), i
 
     t0 = time.perf_counter()
     seeds = SeedTree(seed)
-    model = TraversabilityModel(get_backbone("auto"), HeadConfig(steps=steps), seed=seeds.int_seed("big/head"))
+    model = TraversabilityModel(get_backbone(backbone), HeadConfig(steps=steps), seed=seeds.int_seed("big/head"))
     cache = FeatureCache()
     known: list[tuple[str, object, np.ndarray, np.ndarray]] = []     # id, feats, gt, valid
     n_images = n_labels = 0

@@ -71,8 +71,8 @@ class EpisodeConfig:
     refresh_on_retrain: bool = True     # vision: after a HiL retrain, cells seen again take the new
                                         #     head's prediction outright (no blend with the old head)
     checkpoint: str | None = None       # big-chungus head checkpoint (None: train one, says so)
-    backbone: str = "auto"              # chungus: feature backbone (auto: DINOv2 if its weights are
-                                        #     present, else embedded; embedded-geo: see geometry.py)
+    backbone: str = "auto"              # chungus, big-chungus: feature backbone (auto: DINOv2 if its weights are
+                                        #     present, else embedded-geo, see perception/geometry.py)
     label_noise: float = 0.0            # oracle label noise
     replay_file: str | None = None      # replay annotator input
     video: bool = False
@@ -189,7 +189,7 @@ def preset_tasks() -> list[tuple[str, str]]:
 # ----------------------------------------------------------------------------- perception
 
 def _build_model(seed: int, backbone: str = "auto"):
-    """A fresh model (no labels); backbone "auto": DINOv2 if weights are cached, else embedded."""
+    """A fresh model (no labels); backbone "auto": DINOv2 if weights are cached, else embedded-geo."""
     from ..perception.backbone import get_backbone
     from ..perception.head import HIL_HEAD_CONFIG
     from ..perception.model import TraversabilityModel
@@ -197,40 +197,39 @@ def _build_model(seed: int, backbone: str = "auto"):
     return TraversabilityModel(get_backbone(backbone), HIL_HEAD_CONFIG, seed=seed)
 
 
-def default_checkpoint_path() -> Path:
-    return Path(os.environ.get("CHUNGUS_CACHE", Path.home() / ".cache" / "chungus-bullet")) / "big_chungus.pt"
+def default_checkpoint_path(backbone: str = "embedded") -> Path:
+    name = "big_chungus.pt" if backbone == "embedded" else f"big_chungus_{backbone}.pt"
+    return Path(os.environ.get("CHUNGUS_CACHE", Path.home() / ".cache" / "chungus-bullet")) / name
 
 
-SHIPPED_CHECKPOINT = "big_chungus_embedded.pt"
+def shipped_checkpoint_path(backbone: str = "embedded") -> Path:
+    """The Big CHUNGUS head shipped with the repository for a backbone (embedded and embedded-geo:
+    trained by `train --steps 2000 --lr 0.005` on a 4858-image dataset from fresh seeds; the
+    validation HDR is in the README)."""
+    return Path(__file__).resolve().parents[2] / "assets" / "big_chungus" / f"big_chungus_{backbone}.pt"
 
 
-def shipped_checkpoint_path() -> Path:
-    """The Big CHUNGUS head shipped with the repository (embedded backbone; trained by `train` on a
-    4858-image dataset from fresh seeds with 2000 Adam steps, HDR_0.1 0.083 on its validation split)."""
-    return Path(__file__).resolve().parents[2] / "assets" / "big_chungus" / SHIPPED_CHECKPOINT
-
-
-def load_big_chungus(checkpoint: str | None, seed: int, log: Callable[[str], None]):
-    """Load the Big CHUNGUS checkpoint; with none given, use (or train once and cache) the
-    default one, trained on a dataset generated from the preset worlds, and say so."""
+def load_big_chungus(checkpoint: str | None, seed: int, log: Callable[[str], None], backbone: str = "auto"):
+    """Load the Big CHUNGUS checkpoint; with none given, the one shipped for the backbone, else
+    (or train once and cache) a default trained on a dataset generated from the preset worlds,
+    and say so."""
     from ..perception.model import TraversabilityModel
 
     if checkpoint:
         if not Path(checkpoint).is_file():
             raise UserError(f"--checkpoint {checkpoint}: no such file")
         return TraversabilityModel.load(checkpoint), f"loaded checkpoint {checkpoint}"
-    shipped = shipped_checkpoint_path()
-    if shipped.is_file():
-        from ..perception.backbone import get_backbone
+    from ..perception.backbone import get_backbone
 
-        backbone = get_backbone("auto")
-        if backbone.name == "embedded":
-            log(f"big-chungus: no --checkpoint given; loading the shipped default {shipped} "
-                f"(trained offline on 4858 images, embedded backbone)")
-            return (TraversabilityModel.load(shipped, backbone=backbone),
-                    f"no checkpoint given; used the shipped default {shipped}")
-        log(f"big-chungus: shipped default {shipped} is for the embedded backbone, not {backbone.name!r}")
-    path = default_checkpoint_path()
+    bb = get_backbone(backbone)
+    shipped = shipped_checkpoint_path(bb.name)
+    if shipped.is_file():
+        log(f"big-chungus: no --checkpoint given; loading the shipped default {shipped} "
+            f"(trained offline on 4858 images, {bb.name} backbone)")
+        return (TraversabilityModel.load(shipped, backbone=bb),
+                f"no checkpoint given; used the shipped default {shipped}")
+    log(f"big-chungus: no shipped checkpoint for the {bb.name!r} backbone")
+    path = default_checkpoint_path(bb.name)
     if path.is_file():
         log(f"big-chungus: no --checkpoint given; using the cached default {path}")
         return TraversabilityModel.load(path), f"no checkpoint given; used cached default {path}"
@@ -238,7 +237,7 @@ def load_big_chungus(checkpoint: str | None, seed: int, log: Callable[[str], Non
         f"training one (cached at {path})")
     from .big_chungus import train_big_chungus
 
-    train_big_chungus(path, seed=0, log=log)
+    train_big_chungus(path, seed=0, log=log, backbone=bb.name)
     return TraversabilityModel.load(path), f"no checkpoint given; trained a default on a generated dataset ({path})"
 
 
@@ -342,7 +341,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
                          cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check)
         return m, ["gt-vision: ground-truth pixels instead of a prediction (diagnostic upper bound)"], None
     if cfg.method == "big-chungus":
-        model, note = load_big_chungus(cfg.checkpoint, cfg.seed, log)
+        model, note = load_big_chungus(cfg.checkpoint, cfg.seed, log, cfg.backbone)
         notes.append(note)
         m = VisionMethod("big-chungus", ModelPredictor(model, cfg.familiarity_gate), bounds, cfg.map_resolution, cfg.robot_radius,
                          cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check)

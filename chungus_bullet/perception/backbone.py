@@ -9,8 +9,9 @@ A grid may come in factored form: `basis` (384, d) and `grid` (d, h, w), the 384
 of a d-dimensional filter bank), which lets the model upsample d channels instead of 128 - the
 result is identical because the upsampler is linear.
 
-Registry: `get_backbone("auto" | "embedded" | "dinov2-vits14", weights=None)`. "auto" is DINOv2
-when its weights are present locally (an explicit file or the torch hub cache), else embedded.
+Registry: `get_backbone("auto" | "embedded" | "embedded-geo" | "dinov2-vits14", weights=None)`.
+"auto" is DINOv2 when its weights are present locally (an explicit file or the torch hub cache),
+else embedded-geo (the embedded filter bank plus surface-orientation channels, geometry.py).
 """
 from __future__ import annotations
 
@@ -269,13 +270,14 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
 
 def get_backbone(name: str = "auto", weights: str | None = None, allow_download: bool = False) -> Backbone:
     """Backbone by name. "auto": DINOv2 ViT-S/14 if weights are given or in the torch hub cache,
-    else the embedded backbone."""
+    else embedded-geo (the filter bank with the shipped surface-orientation net). `weights`: the
+    DINOv2 file, or for embedded-geo another geometry weights file."""
     from . import dinov2
 
     if name == "auto":
         if weights is not None or dinov2.cached_weights_path() is not None:
             return dinov2.DinoV2Backbone(weights=weights)
-        return EmbeddedBackbone()
+        return EmbeddedGeoBackbone()
     if name == "embedded":
         return EmbeddedBackbone()
     if name == "embedded-geo":

@@ -1,7 +1,7 @@
 """CLI: `dataset make`, `train`, `eval hdr`, `eval novelty` (DESIGN.md sections 2, 3, 7).
 
     chungus-bullet dataset make -o data/big [--images 4858] [--seed 0]
-    chungus-bullet train data/big -o big_chungus.pt [--backbone auto|embedded|dinov2-vits14]
+    chungus-bullet train data/big -o big_chungus.pt [--backbone auto|embedded|embedded-geo|dinov2-vits14]
     chungus-bullet eval hdr --dataset data/big --checkpoint big_chungus.pt [--strips DIR]
     chungus-bullet eval novelty --dataset data/big [--alpha 2]
 
@@ -22,7 +22,7 @@ from ..errors import UserError
 
 def _add_backbone_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backbone", default="auto", choices=("auto", "embedded", "embedded-geo", "dinov2-vits14"),
-                   help="feature backbone (auto: DINOv2 if its weights are present, else embedded)")
+                   help="feature backbone (auto: DINOv2 if its weights are present, else embedded-geo)")
     p.add_argument("--backbone-weights", default=None, metavar="PATH",
                    help="dinov2_vits14_pretrain.pth (default: the torch hub cache)")
 

@@ -147,7 +147,12 @@ def test_chungus_resume_continues_the_session(tmp_path):
     assert len(again.label_events) <= again.images_annotated - 3 + 1
 
 
-def test_shipped_big_chungus_checkpoint_is_present():
-    from chungus_bullet.nav.episode import shipped_checkpoint_path
+@pytest.mark.parametrize("backbone", ["embedded", "embedded-geo"])
+def test_shipped_big_chungus_checkpoint_is_present_and_loads(backbone):
+    from chungus_bullet.nav.episode import load_big_chungus, shipped_checkpoint_path
 
-    assert shipped_checkpoint_path().is_file()
+    assert shipped_checkpoint_path(backbone).is_file()
+    said = []
+    model, note = load_big_chungus(None, 0, said.append, backbone)
+    assert model.backbone.name == backbone and model.trained
+    assert "shipped default" in note and backbone in said[0]
