@@ -51,6 +51,8 @@ def main() -> int:
     ap.add_argument("--perception-every", type=int, default=3)
     ap.add_argument("--out", default="runs/bench_nav")
     ap.add_argument("--fresh", action="store_true", help="rerun episodes already in --out")
+    ap.add_argument("--report", action="store_true",
+                    help="only tabulate the episodes already in --out (run nothing; missing ones are left out)")
     ap.add_argument("--max-label-depth", type=float, default=6.0, help="HiL label pixels within this depth [m]; 0: any")
     ap.add_argument("--no-familiarity-gate", action="store_true", help="ablation: fuse calibrated values uncapped")
     ap.add_argument("--ask-when-blocked", action="store_true",
@@ -79,6 +81,8 @@ def main() -> int:
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
                     r = json.loads((d / "result.json").read_text())
+                elif args.report:
+                    continue
                 else:
                     if (d / "session").exists():
                         import shutil

@@ -11,7 +11,8 @@ result is identical because the upsampler is linear.
 
 Registry: `get_backbone("auto" | "embedded" | "embedded-geo" | "dinov2-vits14", weights=None)`.
 "auto" is DINOv2 when its weights are present locally (an explicit file or the torch hub cache),
-else embedded-geo (the embedded filter bank plus surface-orientation channels, geometry.py).
+else embedded. "embedded-geo" (the embedded filter bank plus surface-orientation channels,
+geometry.py) is chosen by name.
 """
 from __future__ import annotations
 
@@ -270,14 +271,14 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
 
 def get_backbone(name: str = "auto", weights: str | None = None, allow_download: bool = False) -> Backbone:
     """Backbone by name. "auto": DINOv2 ViT-S/14 if weights are given or in the torch hub cache,
-    else embedded-geo (the filter bank with the shipped surface-orientation net). `weights`: the
+    else embedded (embedded-geo only by name: see geometry.py for why it is not the default). `weights`: the
     DINOv2 file, or for embedded-geo another geometry weights file."""
     from . import dinov2
 
     if name == "auto":
         if weights is not None or dinov2.cached_weights_path() is not None:
             return dinov2.DinoV2Backbone(weights=weights)
-        return EmbeddedGeoBackbone()
+        return EmbeddedBackbone()
     if name == "embedded":
         return EmbeddedBackbone()
     if name == "embedded-geo":

@@ -18,9 +18,15 @@ ground-truth traversability or class ids.
             standardised by their training-set mean and std (HIDDEN_SCALE each)
 
 The weights ship as `assets/embedded_geo/geometry.pt` (~80 KB), made by
-`tools/train_geometry.py` (deterministic: one seed). Measured on the few-shot proxy
-(tools/diag_fewshot.py's protocol, 15 images x 2 pairs per environment): see that tool's note in
-docs/RESULTS_NAV.md.
+`tools/train_geometry.py` (deterministic: one seed).
+
+Measured (docs/RESULTS_NAV.md): heads trained on HiL-sized label sets (tools/diag_fewshot.py, 15
+images x 2 pairs per environment) disagree with the oracle about half as often (HDR_0.1 0.131 vs
+0.252; unequal pairs' HDR_0.5 0.282 vs 0.586), and Big CHUNGUS's validation HDR_0.1 drops from
+0.083 to 0.064. In navigation it has not yet paid off beyond the run-to-run spread (CHUNGUS on the
+preset tasks: 20/25 vs 14/25 on seeds 0-4, fewer successes than embedded on the seeds 5-9 run so
+far), and prediction costs ~1.6x (17 more channels through the upsampler) - so it is chosen by
+name (`--backbone embedded-geo`), not by "auto".
 """
 from __future__ import annotations
 
