@@ -25,8 +25,9 @@ images x 2 pairs per environment) disagree with the oracle about half as often (
 0.252; unequal pairs' HDR_0.5 0.282 vs 0.586), and Big CHUNGUS's validation HDR_0.1 drops from
 0.083 to 0.064. In navigation it has not yet paid off beyond the run-to-run spread (CHUNGUS on the
 preset tasks: 20/25 vs 14/25 on seeds 0-4, fewer successes than embedded on the seeds 5-9 run so
-far), and prediction costs ~1.6x (17 more channels through the upsampler) - so it is chosen by
-name (`--backbone embedded-geo`), not by "auto".
+far), and a prediction costs more (110 vs 98 ms quiet, tools/bench_perception.py; 17 more
+channels through the upsampler) - so it is chosen by name (`--backbone embedded-geo`), not by
+"auto".
 """
 from __future__ import annotations
 
