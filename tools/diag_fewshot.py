@@ -68,6 +68,7 @@ def main() -> int:
         print(f"error: {tr_path} missing: run `chungus-bullet train {root} -o CKPT --backbone {args.backbone}` first",
               file=sys.stderr)
         return 2
+    backbone = get_backbone(args.backbone)
     if not va_path.is_file():
         from chungus_bullet.perception.commands import build_cache
         from chungus_bullet.perception.dataset import Dataset
@@ -78,8 +79,8 @@ def main() -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         with torch_threads(1):
-            build_cache(ds, "val", TraversabilityModel(get_backbone(args.backbone), seed=0), va_path)
-    basis = get_backbone(args.backbone).basis
+            build_cache(ds, "val", TraversabilityModel(backbone, seed=0), va_path)
+    basis = backbone.basis
     Xt, Pt, Tt, It, idt = load_cache(tr_path)
     Xv, Pv, Tv, Iv, idv = load_cache(va_path)
     et = np.array([env_of(s) for s in idt])

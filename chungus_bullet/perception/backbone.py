@@ -147,7 +147,7 @@ class EmbeddedBackbone(Backbone):
     _GRAD_BINS = 8
 
     def _n_global(self) -> int:
-        d = len(self._channel_names())
+        d = len(EmbeddedBackbone._channel_names())      # the token is made from the filter bank alone
         return 2 * d + self._BANDS * (self._CHROMA_BINS ** 2 + self._BRIGHT_BINS + self._GRAD_BINS)
 
     def channels(self, rgb224: np.ndarray) -> np.ndarray:
@@ -241,27 +241,23 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
     def __init__(self, weights: str | None = None):
         from .geometry import N_CHANNELS, load_geometry
 
-        self._n_base = len(EmbeddedBackbone._channel_names())
         self._n_geo = N_CHANNELS
         super().__init__()
-        self.geometry = load_geometry(weights, n_in=9 * self._n_base)
+        self.geometry = load_geometry(weights, n_in=9 * len(EmbeddedBackbone._channel_names()))
 
     def _channel_names(self) -> list[str]:
         return EmbeddedBackbone._channel_names() + ["ground"] + [f"geo{i}" for i in range(self._n_geo - 1)]
-
-    def _n_global(self) -> int:
-        d = self._n_base
-        return 2 * d + self._BANDS * (self._CHROMA_BINS ** 2 + self._BRIGHT_BINS + self._GRAD_BINS)
 
     def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
         rgb224 = self.prepare(rgb224)
         base = EmbeddedBackbone.channels(self, rgb224)
         token = self.class_token_from(base, rgb224)
-        ch = np.concatenate([base, self.geometry.channels(base)])
-        return CoarseFeatures(torch.from_numpy(np.ascontiguousarray(ch)), token.astype(np.float32), self.basis)
+        return CoarseFeatures(torch.from_numpy(self._with_geometry(base)), token.astype(np.float32), self.basis)
 
     def channels(self, rgb224: np.ndarray) -> np.ndarray:
-        base = EmbeddedBackbone.channels(self, rgb224)
+        return self._with_geometry(EmbeddedBackbone.channels(self, rgb224))
+
+    def _with_geometry(self, base: np.ndarray) -> np.ndarray:
         return np.concatenate([base, self.geometry.channels(base)])
 
 

@@ -103,7 +103,7 @@ class GeometryNet(nn.Module):
         g = torch.sigmoid(self.out(hid))[:, 0]
         hs = (hid - self.h_mean) / self.h_std * HIDDEN_SCALE
         out = torch.cat([g[:, None] * GROUND_SCALE, hs], dim=1)
-        return out.T.reshape(N_CHANNELS, h, w).numpy().astype(np.float32)
+        return out.T.reshape(N_CHANNELS, h, w).numpy()
 
 
 def load_geometry(path: str | Path | None = None, n_in: int | None = None) -> GeometryNet:
