@@ -60,6 +60,8 @@ def main() -> int:
     ap.add_argument("--robot-radius", type=float, default=None,
                     help="footprint radius for the map's erosion / LiDAR inflation [m] (default: EpisodeConfig's)")
     ap.add_argument("--backbone", default="auto", help="chungus / big-chungus feature backbone (auto | embedded | embedded-geo | dinov2-vits14)")
+    ap.add_argument("--project-at-mean", action="store_true",
+                    help="ablation: project map cells into the image at their mean height, not their top")
     ap.add_argument("--no-refresh", action="store_true",
                     help="ablation: after a retrain, blend new predictions with the old head's map")
     args = ap.parse_args()
@@ -94,6 +96,7 @@ def main() -> int:
                                         familiarity_gate=not args.no_familiarity_gate,
                                         ask_when_blocked=args.ask_when_blocked,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
+                                        project_at_top=not args.project_at_mean,
                                         **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))
                     t0 = time.perf_counter()
                     res = run_episode(specs[world], cfg, task=task, out=d)

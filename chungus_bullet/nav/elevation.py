@@ -48,6 +48,13 @@ class MapConfig:
     trav_near_weighting: bool = False   # a view farther than the cell's closest one so far gets
                                         #     its weight scaled by (closest / distance)^2, so far
                                         #     glancing views don't wash out close observations
+    project_at_top: bool = True         # a cell is projected into the image at the highest point
+                                        #     measured in it (<= max_height), not at its mean
+                                        #     height: a wall's or rock's mean height lands near the
+                                        #     camera's horizon at the obstacle's foot, where the
+                                        #     upsampled prediction bleeds from the ground in front
+                                        #     (grey warehouse walls fused as floor); its top is
+                                        #     the obstacle itself
     step_check: bool = False            # geometric step check (off: the paper's comparison)
     max_step: float = 0.12              # [m] height step above which a cell is untraversable
 
@@ -78,6 +85,7 @@ class ElevationMap:
         shape = (self.height, self.width)
         self.elevation = np.full(shape, c.ground_height, dtype=np.float32)
         self.variance = np.full(shape, np.inf, dtype=np.float32)
+        self.top = np.full(shape, -np.inf, dtype=np.float32)     # highest point measured [m]
         self.traversability = np.full(shape, c.trav_prior, dtype=np.float32)
         self.trav_seen = np.zeros(shape, dtype=bool)
         self.trav_stale = np.zeros(shape, dtype=bool)     # fused by a model that has changed since
@@ -146,6 +154,10 @@ class ElevationMap:
         v_new = np.where(known, s2_meas * v_k / (s2_meas + v_k), s2_meas)
         h[cells] = h_new
         var[cells] = np.maximum(v_new, c.min_variance)
+        z_max = np.full(cells.size, -np.inf)
+        np.maximum.at(z_max, inv, z)
+        top = self.top.reshape(-1)
+        top[cells] = np.maximum(top[cells], z_max.astype(np.float32))
         return int(inside.sum())
 
     # ------------------------------------------------------------------ traversability layer
@@ -154,7 +166,8 @@ class ElevationMap:
         """Fuse a per-pixel traversability image into the layer; returns the cells updated.
 
         Every cell within `trav_range` of the camera is projected into the image at its height
-        (the measured elevation, or `ground_height` if none); a cell is updated only when it
+        (the highest point measured in it with `project_at_top`, else the fused elevation;
+        `ground_height` if none); a cell is updated only when it
         lands in the image in front of the camera and is not occluded (its camera depth is at
         most the depth image's value there plus a tolerance).
         """
@@ -176,7 +189,10 @@ class ElevationMap:
         xs = self._cx[q0:q1]
         ys = self._cy[r0:r1]
         known = np.isfinite(self.variance[r0:r1, q0:q1])
-        zs = np.where(known, self.elevation[r0:r1, q0:q1], np.float32(c.ground_height))
+        zs = self.elevation[r0:r1, q0:q1]
+        if c.project_at_top:
+            zs = np.maximum(zs, self.top[r0:r1, q0:q1])
+        zs = np.where(known, zs, np.float32(c.ground_height))
         X = np.broadcast_to(xs[None, :], zs.shape)
         Y = np.broadcast_to(ys[:, None], zs.shape)
         R = T_world_cam[:3, :3].astype(np.float32)

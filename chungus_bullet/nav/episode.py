@@ -60,6 +60,8 @@ class EpisodeConfig:
     map_resolution: float = 0.1         # [m]
     trav_prior: float = 0.5             # traversability of cells the camera never saw
     step_check: bool = False            # optional geometric step check (off: the paper's setup)
+    project_at_top: bool = True         # vision: cells are projected into the image at the top of
+                                        #     what the depth measured in them (nav/elevation.py)
     max_label_depth: float | None = 6.0  # chungus: HiL pixels only this close (None: any depth)
     familiarity_gate: bool = True       # vision methods: pixels the head's reconstruction marks as
                                         #     unfamiliar cannot vouch for more than risky ground
@@ -338,13 +340,13 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         return LidarMethod(bounds, cfg.map_resolution, cfg.robot_radius, cfg.lidar_every), notes, None
     if cfg.method == "gt-vision":
         m = VisionMethod("gt-vision", lambda frame, tick: (frame.traversability, None), bounds, cfg.map_resolution,
-                         cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check)
+                         cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top)
         return m, ["gt-vision: ground-truth pixels instead of a prediction (diagnostic upper bound)"], None
     if cfg.method == "big-chungus":
         model, note = load_big_chungus(cfg.checkpoint, cfg.seed, log, cfg.backbone)
         notes.append(note)
         m = VisionMethod("big-chungus", ModelPredictor(model, cfg.familiarity_gate), bounds, cfg.map_resolution, cfg.robot_radius,
-                         cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check)
+                         cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top)
         return m, notes, None
     # chungus: HiL from no labels
     from ..hil.annotators import make_annotator
@@ -372,7 +374,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         notes.append(f"resumed session {resume} with {n} labelled images")
         log(f"resumed {resume}: {n} labelled images, {len(learner.labels)} labels")
     m = VisionMethod("chungus", HilPredictor(learner, cfg.max_labels_images, cfg.familiarity_gate), bounds, cfg.map_resolution,
-                     cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check,
+                     cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
                      refresh_on_retrain=cfg.refresh_on_retrain)
     return m, notes, learner
 

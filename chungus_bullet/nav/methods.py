@@ -127,11 +127,12 @@ class VisionMethod:
 
     def __init__(self, name: str, predictor, bounds, resolution: float = 0.1, robot_radius: float = 0.3,
                  every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False,
-                 refresh_on_retrain: bool = True):
+                 refresh_on_retrain: bool = True, project_at_top: bool = True):
         self.name = name
         self.predictor = predictor
         self.map = ElevationMap(MapConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
-                                          trav_prior=trav_prior, step_check=step_check))
+                                          trav_prior=trav_prior, step_check=step_check,
+                                          project_at_top=project_at_top))
         self.every = max(1, int(every))
         self.robot_radius = robot_radius
         self.refresh_on_retrain = refresh_on_retrain

@@ -158,3 +158,24 @@ def test_stale_cells_take_the_new_prediction_outright():
     assert np.allclose(m.traversability[seen], 0.9)
     m.fuse_traversability(np.full((H, W), 0.0, np.float32), depth, K, T)
     assert np.allclose(m.traversability[seen], 0.3 * 0.9)      # blending again afterwards
+
+
+def test_obstacle_cells_are_projected_at_their_top():
+    """A wall's mean measured height is the camera's height, so at its mean it projects onto the
+    horizon row - where an upsampled prediction bleeds from the floor in front. Projected at the
+    top of what was measured (project_at_top, the default) its cells read the wall's own pixels."""
+    K, T = camera(pitch=0.0)                                     # camera at 0.5 m, level
+    depth = render_depth(K, T, (2.0, 2.5, -1.0, 1.0, 3.0))       # a wall 2 m ahead
+    v = np.arange(H)[:, None]
+    pred = np.where(v >= H / 2 - 8, 1.0, 0.0) * np.ones((1, W))   # "floor" bleeds 8 px up the wall
+    pred = pred.astype(np.float32)
+    out = {}
+    for top in (True, False):
+        m = ElevationMap(MapConfig(bounds=(-2, -5, 12, 5), margin=0.0, depth_stride=1, project_at_top=top))
+        m.update_depth(depth, K, T)
+        m.fuse_traversability(pred, depth, K, T)
+        r, c = m.world_to_cell(np.array([[2.05, 0.0], [1.0, 0.0]]))
+        out[top] = (float(m.traversability[r[0], c[0]]), float(m.traversability[r[1], c[1]]))
+        assert m.top[r[0], c[0]] == pytest.approx(1.0, abs=0.05)      # max_height caps the wall's top
+    assert out[True][0] < 0.1 and out[False][0] > 0.9            # the wall cell: its top vs the bleed
+    assert out[True][1] == out[False][1] == 1.0                  # the floor in front: unchanged
