@@ -79,7 +79,8 @@ def main() -> int:
         for method in args.methods:
             for seed in seeds:
                 tag = ((f"a{args.alpha:g}" if method == "chungus" else "")
-                       + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}"))
+                       + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}")
+                       + ("-mean" if args.project_at_mean and method not in ("blind", "lidar") else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
                     r = json.loads((d / "result.json").read_text())
@@ -119,7 +120,8 @@ def main() -> int:
                     key = r["failure_reason"] or r["outcome"]
                     fails[key] = fails.get(key, 0) + 1
             name = ((f"{method} a={args.alpha:g}" if method == "chungus" else method)
-                    + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f" {args.backbone}"))
+                    + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f" {args.backbone}")
+                    + (" at-mean" if args.project_at_mean and method not in ("blind", "lidar") else ""))
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "
                 + (f"{median([r['labelling_time_s'] for r in ok]):.1f} | {median([r['images_annotated'] for r in rs]):.0f}"
