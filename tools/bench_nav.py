@@ -60,6 +60,8 @@ def main() -> int:
     ap.add_argument("--robot-radius", type=float, default=None,
                     help="footprint radius for the map's erosion / LiDAR inflation [m] (default: EpisodeConfig's)")
     ap.add_argument("--backbone", default="auto", help="chungus / big-chungus feature backbone (auto | embedded | embedded-geo | dinov2-vits14)")
+    ap.add_argument("--ask-unfamiliar", action="store_true",
+                    help="chungus also asks when a near blob unlike every labelled pixel is in view (not a paper trigger)")
     ap.add_argument("--project-at-mean", action="store_true",
                     help="ablation: project map cells into the image at their mean height, not their top")
     ap.add_argument("--no-refresh", action="store_true",
@@ -80,7 +82,8 @@ def main() -> int:
             for seed in seeds:
                 tag = ((f"a{args.alpha:g}" if method == "chungus" else "")
                        + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}")
-                       + ("-mean" if args.project_at_mean and method not in ("blind", "lidar") else ""))
+                       + ("-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
+                       + ("-unf" if args.ask_unfamiliar and method == "chungus" else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
                     r = json.loads((d / "result.json").read_text())
@@ -95,7 +98,7 @@ def main() -> int:
                                         perception_every=args.perception_every,
                                         max_label_depth=args.max_label_depth or None,
                                         familiarity_gate=not args.no_familiarity_gate,
-                                        ask_when_blocked=args.ask_when_blocked,
+                                        ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                         project_at_top=not args.project_at_mean,
                                         **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))
@@ -121,7 +124,8 @@ def main() -> int:
                     fails[key] = fails.get(key, 0) + 1
             name = ((f"{method} a={args.alpha:g}" if method == "chungus" else method)
                     + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f" {args.backbone}")
-                    + (" at-mean" if args.project_at_mean and method not in ("blind", "lidar") else ""))
+                    + (" at-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
+                    + (" +unfamiliar" if args.ask_unfamiliar and method == "chungus" else ""))
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "
                 + (f"{median([r['labelling_time_s'] for r in ok]):.1f} | {median([r['images_annotated'] for r in rs]):.0f}"

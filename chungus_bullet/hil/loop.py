@@ -36,7 +36,8 @@ from ..errors import UserError
 from ..labels import EQUAL_TOLERANCE, PairLabel, relation_from_values
 from ..seeding import SeedTree
 from .annotators import PairRequest
-from .selection import SelectionConfig, segment_map, select_blocked, select_cross, select_intra, valid_mask
+from .selection import (SelectionConfig, segment_map, select_blocked, select_cross, select_intra, select_unfamiliar,
+                        unfamiliar_blob, valid_mask)
 
 
 MIN_NEAR_PIXELS = 2000           # fewer near pixels than this: the far ones stay pickable
@@ -52,6 +53,10 @@ class HilConfig:
     max_label_depth: float | None = 6.0   # [m] simulator frames: pixels farther than this (beyond
                                   # the map's traversability range) are not picked - a label on
                                   # the far background never reaches the map; None: any depth
+    ask_unfamiliar: bool = False  # also ask when a near blob the head has not been taught about
+                                  # (selection.unfamiliar_blob) is in view, however familiar the
+                                  # image as a whole (not a paper trigger; opt-in)
+    unfamiliar_interval: int = 10  # frames between two unfamiliar asks
     seed: int = 0
 
     def __post_init__(self):
@@ -136,6 +141,7 @@ class HilLearner:
         self.paused = False
         self.frames_seen = 0
         self.retrain_count = 0
+        self._last_unfamiliar = -10 ** 9            # frames_seen at the last unfamiliar ask
 
     # -- state --------------------------------------------------------------------------------
     @property
@@ -191,7 +197,7 @@ class HilLearner:
         force="blocked": the navigation found no plan that avoids the map's obstacles; ask about
         this frame even if it is not novel (an image already labelled is not asked again), with
         the intra pair on a near blocker vs a near free pixel (`selection.select_blocked`)."""
-        if force not in (None, "blocked"):
+        if force not in (None, "blocked", "unfamiliar"):
             raise ValueError(f"unknown ask reason {force!r}")
         image = image_id_for(frame_id)
         self.frames_seen += 1
@@ -199,6 +205,13 @@ class HilLearner:
             feats = self.model.features(rgb)
         pred = self._predict(rgb, feats)
         novel, dist, thr = self._is_novel(pred.class_token)
+        blob = None
+        if (not novel and force is None and self.config.ask_unfamiliar and self.known
+                and self.frames_seen - self._last_unfamiliar >= self.config.unfamiliar_interval):
+            blob = self._unfamiliar(rgb, pred, sky, depth)
+            if blob is not None:
+                force = "unfamiliar"
+                self._last_unfamiliar = self.frames_seen
         if image in self.known:
             novel = force = False   # a frame id seen again (resume): already labelled
         if not (novel or force):
@@ -209,11 +222,21 @@ class HilLearner:
         if self.on_pause:
             self.on_pause(image)
         try:
-            return self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel)
+            return self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel, blob)
         finally:
             self.paused = False
             if self.on_resume:
                 self.on_resume(image)
+
+    def _unfamiliar(self, rgb, pred, sky, depth):
+        fam_fn = getattr(self.model, "familiarity", None)
+        if fam_fn is None:
+            return None
+        fam = fam_fn(np.asarray(pred.novelty))
+        cal = getattr(self.model, "calibrated", None)
+        trav = cal(pred.traversability) if cal is not None else np.asarray(pred.traversability)
+        valid = valid_mask(rgb.shape[:2], sky, self.config.margin)
+        return unfamiliar_blob(fam, trav, valid, depth)
 
     def _predict(self, rgb, feats):
         fn = getattr(self.model, "predict_features", None)
@@ -221,7 +244,8 @@ class HilLearner:
             return fn(feats)
         return self.model.predict(rgb)
 
-    def _requests(self, image, rgb, pred, gt, valid, segments, depth=None, reason="novel") -> list[PairRequest]:
+    def _requests(self, image, rgb, pred, gt, valid, segments, depth=None, reason="novel",
+                  blob=None) -> list[PairRequest]:
         cfg = self.config
         rng = self.rngs.generator(f"hil/select/{image}")
         novelty = np.asarray(pred.novelty)
@@ -230,7 +254,10 @@ class HilLearner:
         if reason == "blocked":
             nav = getattr(self.model, "navigation_traversability", None)
             pair = select_blocked(rng, valid, nav(pred) if nav is not None else trav, depth, cfg.min_distance)
-        shown = "blocked" if pair is not None else "novel"     # what the UI says about the intra pair
+        elif reason == "unfamiliar" and blob is not None:
+            pair = select_unfamiliar(rng, valid, blob & valid, self.model.familiarity(novelty), depth,
+                                     cfg.min_distance)
+        shown = reason if pair is not None else "novel"     # what the UI says about the intra pair
         if pair is None:
             pair = select_intra(cfg.selection, rng, valid, novelty=novelty, segments=segments,
                                 min_distance=cfg.min_distance)
@@ -259,7 +286,7 @@ class HilLearner:
         return reqs
 
     def _ask(self, image, rgb, feats, pred, gt, sky, segments, dist, thr, depth=None, reason="novel",
-             novel=True) -> ObserveResult:
+             novel=True, blob=None) -> ObserveResult:
         cfg = self.config
         valid = valid_mask(rgb.shape[:2], sky, cfg.margin)
         if not valid.any():
@@ -267,7 +294,7 @@ class HilLearner:
             return ObserveResult(image, False, novel, dist, thr, prediction=pred)
         if self.store is not None:
             self.store.save_image(image, rgb, sky=sky, gt=gt)
-        reqs = self._requests(image, rgb, pred, gt, valid, segments, depth, reason)
+        reqs = self._requests(image, rgb, pred, gt, valid, segments, depth, reason, blob)
 
         # pairs of this image already confirmed (a resumed session) are not asked again
         have: dict[int, PairLabel] = {}

@@ -179,6 +179,62 @@ def select_blocked(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray,
     return xa, ya, xb, yb
 
 
+UNFAMILIAR_BELOW = 0.5      # familiarity of a pixel the head cannot vouch for
+UNFAMILIAR_NEAR = 3.0       # [m] only what the robot is about to reach
+UNFAMILIAR_MIN_PIXELS = 1500   # ... in one connected blob at least this big (~1.5% of 240x424)
+UNFAMILIAR_VOUCHED = 0.3    # the head's calibrated value there is above this (it would call it ground)
+
+
+def unfamiliar_blob(familiarity: np.ndarray | None, trav: np.ndarray, mask: np.ndarray,
+                    depth: np.ndarray | None = None, near: float = UNFAMILIAR_NEAR,
+                    min_pixels: int = UNFAMILIAR_MIN_PIXELS) -> np.ndarray | None:
+    """The largest connected blob of near valid pixels that are unfamiliar to the head
+    (familiarity below UNFAMILIAR_BELOW) and that it calls traversable (calibrated value above
+    UNFAMILIAR_VOUCHED): (H, W) bool, or None when there is none of `min_pixels`. This is the
+    "something I have not been taught about is right ahead" trigger (not a paper trigger)."""
+    import cv2
+
+    if familiarity is None:
+        return None
+    cand = mask & (np.asarray(familiarity) < UNFAMILIAR_BELOW) & (np.asarray(trav) > UNFAMILIAR_VOUCHED)
+    if depth is not None:
+        cand &= np.asarray(depth) <= near
+    if cand.sum() < min_pixels:
+        return None
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(cand.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[k, cv2.CC_STAT_AREA] < min_pixels:
+        return None
+    return lab == k
+
+
+def select_unfamiliar(rng: np.random.Generator, mask: np.ndarray, blob: np.ndarray,
+                      familiarity: np.ndarray, depth: np.ndarray | None = None,
+                      min_distance: float = 40.0) -> tuple[int, int, int, int] | None:
+    """Intra pair for an unfamiliar ask: the blob's innermost pixel (farthest from its edge, so
+    the crosshair is on the thing, not on the ground at its border) against a random familiar
+    near pixel at least `min_distance` away. None without such a pixel."""
+    import cv2
+
+    dist = cv2.distanceTransform(blob.astype(np.uint8), cv2.DIST_L2, 5)
+    ys, xs = np.nonzero(dist >= 0.9 * dist.max())           # the innermost ridge; of it, the pixel
+    cy, cx = np.nonzero(blob)                               # nearest the blob's centroid
+    k = int(np.argmin((ys - cy.mean()) ** 2 + (xs - cx.mean()) ** 2))
+    ya, xa = int(ys[k]), int(xs[k])
+    fam = mask & (np.asarray(familiarity) >= 0.9) & ~blob
+    if depth is not None:
+        close = fam & (np.asarray(depth) <= BLOCKED_NEAR)
+        if close.any():
+            fam = close
+    far = _far_mask(fam, int(xa), int(ya), min_distance)
+    if not far.any():
+        return None
+    xb, yb = _random_pixel(rng, far)
+    return int(xa), int(ya), xb, yb
+
+
 def segment_map(segmentation: np.ndarray | None, class_ids: np.ndarray | None) -> np.ndarray | None:
     """One id per region: body uid x class id (the ground is one body with many terrain classes)."""
     if segmentation is None and class_ids is None:

@@ -39,6 +39,8 @@ def register(subparsers) -> None:
     p.add_argument("--selection", default="smart", choices=SELECTIONS, help="pixel selection (default: smart)")
     p.add_argument("--ask-when-blocked", action="store_true",
                    help="chungus: also ask when every plan runs into the map's obstacles (default: novelty only)")
+    p.add_argument("--ask-unfamiliar", action="store_true",
+                   help="chungus: also ask when a near blob unlike every labelled pixel is in view (default: novelty only)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (default: 0)")
     p.add_argument("--backbone", default="auto", choices=("auto",) + BACKBONES,
                    help="chungus / big-chungus feature backbone (auto: DINOv2 if its weights are present, else embedded)")
@@ -110,7 +112,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                         seed=args.seed, renderer=args.renderer, video=args.video, checkpoint=args.checkpoint,
                         replay_file=args.replay_file, label_noise=args.label_noise, timeout_s=args.timeout,
                         perception_every=args.perception_every, status=not args.quiet,
-                        ask_when_blocked=args.ask_when_blocked, backbone=args.backbone)
+                        ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
+                        backbone=args.backbone)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)

@@ -48,13 +48,12 @@ class MapConfig:
     trav_near_weighting: bool = False   # a view farther than the cell's closest one so far gets
                                         #     its weight scaled by (closest / distance)^2, so far
                                         #     glancing views don't wash out close observations
-    project_at_top: bool = True         # a cell is projected into the image at the highest point
-                                        #     measured in it (<= max_height), not at its mean
-                                        #     height: a wall's or rock's mean height lands near the
-                                        #     camera's horizon at the obstacle's foot, where the
-                                        #     upsampled prediction bleeds from the ground in front
-                                        #     (grey warehouse walls fused as floor); its top is
-                                        #     the obstacle itself
+    project_at_top: bool = True         # a cell is also read at the highest point measured in it
+                                        #     (<= max_height) and the lower reading is fused: a
+                                        #     wall's mean height lands on the camera's horizon at
+                                        #     the wall's foot, where the upsampled prediction bleeds
+                                        #     from the floor in front (grey warehouse walls fused
+                                        #     as floor); its top is the obstacle itself
     step_check: bool = False            # geometric step check (off: the paper's comparison)
     max_step: float = 0.12              # [m] height step above which a cell is untraversable
 
@@ -70,6 +69,9 @@ class MapConfig:
             raise UserError(f"trav_old_weight must be in [0, 1), got {self.trav_old_weight}")
         if self.depth_stride < 1:
             raise UserError(f"depth_stride must be >= 1, got {self.depth_stride}")
+
+
+TOP_ABOVE_MEAN = 0.05   # [m] a cell whose highest point is this far above its mean height is read twice
 
 
 class ElevationMap:
@@ -166,10 +168,10 @@ class ElevationMap:
         """Fuse a per-pixel traversability image into the layer; returns the cells updated.
 
         Every cell within `trav_range` of the camera is projected into the image at its height
-        (the highest point measured in it with `project_at_top`, else the fused elevation;
-        `ground_height` if none); a cell is updated only when it
-        lands in the image in front of the camera and is not occluded (its camera depth is at
-        most the depth image's value there plus a tolerance).
+        (the fused elevation; `ground_height` if none) and, with `project_at_top`, also at the
+        highest point measured in it when that is higher; the lower of the two readings is fused.
+        A reading counts only when the cell lands in the image in front of the camera and is not
+        occluded (its camera depth is at most the depth image's value there plus a tolerance).
         """
         c = self.config
         trav = np.asarray(trav, dtype=np.float32)
@@ -177,7 +179,6 @@ class ElevationMap:
         self._check_frame(depth, K, T_world_cam)
         if trav.shape != depth.shape:
             raise UserError(f"traversability image {trav.shape} and depth {depth.shape} differ in shape")
-        H, W = depth.shape
         cam = T_world_cam[:3, 3]
         # window of cells around the camera
         r0, q0 = self.world_to_cell(cam[:2] - c.trav_range)
@@ -189,26 +190,59 @@ class ElevationMap:
         xs = self._cx[q0:q1]
         ys = self._cy[r0:r1]
         known = np.isfinite(self.variance[r0:r1, q0:q1])
-        zs = self.elevation[r0:r1, q0:q1]
-        if c.project_at_top:
-            zs = np.maximum(zs, self.top[r0:r1, q0:q1])
-        zs = np.where(known, zs, np.float32(c.ground_height))
-        X = np.broadcast_to(xs[None, :], zs.shape)
-        Y = np.broadcast_to(ys[:, None], zs.shape)
+        mean = np.where(known, self.elevation[r0:r1, q0:q1], np.float32(c.ground_height))
+        X = np.broadcast_to(xs[None, :], mean.shape)
+        Y = np.broadcast_to(ys[:, None], mean.shape)
         R = T_world_cam[:3, :3].astype(np.float32)
         t = T_world_cam[:3, 3].astype(np.float32)
+        dx, dy = X - t[0], Y - t[1]
+        in_range = dx * dx + dy * dy <= c.trav_range ** 2
+        pix = self._read(trav, depth, K, R, t, X, Y, mean, in_range)
+        if c.project_at_top:
+            top = self.top[r0:r1, q0:q1]
+            raised = in_range & known & (top > mean + TOP_ABOVE_MEAN)
+            if raised.any():
+                # read again at the top; the lower (more cautious) reading wins
+                pix = np.fmin(pix, self._read(trav, depth, K, R, t, X, Y, np.maximum(top, mean), raised))
+        fused = ~np.isnan(pix)
+        if not fused.any():
+            return 0
+        ii, jj = np.nonzero(fused)
+        pix = pix[fused]
+        rng_cells = np.sqrt(dx * dx + dy * dy)[fused].astype(np.float32)
+        ii, jj = ii + r0, jj + q0
+        old = self.traversability[ii, jj]
+        seen = self.trav_seen[ii, jj] & ~self.trav_stale[ii, jj]
+        a = c.trav_old_weight
+        w_new = np.full(ii.size, 1.0 - a, dtype=np.float32)
+        if c.trav_near_weighting:
+            rng = rng_cells
+            best = self.trav_best_range[ii, jj]
+            w_new = w_new * np.minimum(1.0, (best / np.maximum(rng, 1e-3)) ** 2)
+            self.trav_best_range[ii, jj] = np.minimum(best, rng)
+        self.traversability[ii, jj] = np.where(seen, (1.0 - w_new) * old + w_new * pix, pix)
+        self.trav_seen[ii, jj] = True
+        self.trav_stale[ii, jj] = False
+        return int(ii.size)
+
+    def _read(self, trav, depth, K, R, t, X, Y, zs, where) -> np.ndarray:
+        """The prediction at each window cell projected at height zs (NaN: not in the image, behind
+        the camera, occluded, or not in `where`)."""
+        c = self.config
+        H, W = depth.shape
         dx, dy, dz = X - t[0], Y - t[1], zs - t[2]
         # camera-frame coordinates: p_cam = R^T (p_world - t)
         xc = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
         yc = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
         zc = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
-        in_range = (dx * dx + dy * dy <= c.trav_range ** 2) & (zc > c.min_depth)
-        zc_safe = np.where(in_range, zc, 1.0)
+        out = np.full(zs.shape, np.nan, dtype=np.float32)
+        front = where & (zc > c.min_depth)
+        zc_safe = np.where(front, zc, 1.0)
         u = np.rint(K[0, 0] * xc / zc_safe + K[0, 2]).astype(np.int64)
         v = np.rint(K[1, 1] * yc / zc_safe + K[1, 2]).astype(np.int64)
-        ok = in_range & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        ok = front & (u >= 0) & (u < W) & (v >= 0) & (v < H)
         if not ok.any():
-            return 0
+            return out
         ii, jj = np.nonzero(ok)
         uu, vv = u[ok], v[ok]
         z_img = depth[vv, uu]
@@ -224,21 +258,8 @@ class ElevationMap:
             pw = R[:2].astype(np.float64) @ ray + t[:2, None]
             near = np.hypot(pw[0] - X[ok][hidden], pw[1] - Y[ok][hidden]) <= c.occluder_radius
             visible[hidden[near]] = True
-        ii, jj = ii[visible] + r0, jj[visible] + q0
-        pix = np.clip(trav[vv[visible], uu[visible]], 0.0, 1.0)
-        old = self.traversability[ii, jj]
-        seen = self.trav_seen[ii, jj] & ~self.trav_stale[ii, jj]
-        a = c.trav_old_weight
-        w_new = np.full(ii.size, 1.0 - a, dtype=np.float32)
-        if c.trav_near_weighting:
-            rng = np.sqrt(dx * dx + dy * dy)[ok][visible].astype(np.float32)
-            best = self.trav_best_range[ii, jj]
-            w_new = w_new * np.minimum(1.0, (best / np.maximum(rng, 1e-3)) ** 2)
-            self.trav_best_range[ii, jj] = np.minimum(best, rng)
-        self.traversability[ii, jj] = np.where(seen, (1.0 - w_new) * old + w_new * pix, pix)
-        self.trav_seen[ii, jj] = True
-        self.trav_stale[ii, jj] = False
-        return int(ii.size)
+        out[ii[visible], jj[visible]] = np.clip(trav[vv[visible], uu[visible]], 0.0, 1.0)
+        return out
 
     def mark_stale(self) -> None:
         """The predictor changed (a HiL retrain): every cell fused so far keeps its value until it

@@ -70,6 +70,9 @@ class EpisodeConfig:
                                         #     (not a paper trigger; off by default: on the preset
                                         #     tasks it did not help, see docs/RESULTS_NAV.md)
     blocked_interval_s: float = 3.0     # [s] of driving between two blocked asks
+    ask_unfamiliar: bool = False        # chungus: also stop and ask when a near blob the head was never
+                                        #     taught about is in view (hil/selection.unfamiliar_blob;
+                                        #     not a paper trigger; opt-in)
     refresh_on_retrain: bool = True     # vision: after a HiL retrain, cells seen again take the new
                                         #     head's prediction outright (no blend with the old head)
     checkpoint: str | None = None       # big-chungus head checkpoint (None: train one, says so)
@@ -127,6 +130,7 @@ class EpisodeResult:
     trajectory: list                     # [[t, x, y, yaw, v_cmd, w_cmd, v, w], ...]
     alpha: float | None = None
     blocked_asks: int = 0                # chungus: asks triggered by a blocked plan (not novelty)
+    unfamiliar_asks: int = 0             # chungus: asks triggered by a near unfamiliar blob
     selection: str | None = None
     annotator: str | None = None
     backbone: str | None = None          # vision methods: the feature backbone's name
@@ -367,6 +371,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
             "selection": cfg.selection, "annotator": cfg.annotator, "backbone": model.backbone.name})
     learner = HilLearner(model, annotator, HilConfig(alpha=cfg.alpha, selection=cfg.selection,
                                                      max_label_depth=cfg.max_label_depth,
+                                                     ask_unfamiliar=cfg.ask_unfamiliar,
                                                      seed=seeds.int_seed("hil")),
                          store=store, on_pause=on_pause, log=None)   # the runner logs each pause
     if resume:
@@ -483,8 +488,9 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                                      "annotation_s": event.annotation_s, "retrain_s": event.retrain_s,
                                      "reason": event.reason})
                 thr = getattr(getattr(method.predictor, "last_result", None), "threshold", float("nan"))
-                why = ("blocked: every plan ran into the map's obstacles" if event.reason == "blocked"
-                       else f"novel, threshold was {thr:.3g}")
+                why = {"blocked": "blocked: every plan ran into the map's obstacles",
+                       "unfamiliar": "unfamiliar: something the head was not taught about is near"
+                       }.get(event.reason, f"novel, threshold was {thr:.3g}")
                 log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
                     f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
                     f"{event.retrain_s:.2f} s ({why})")
@@ -567,6 +573,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             ticks=tick, stage_ms_per_tick=per_tick, stage_ms_per_call=per_call,
             label_events=label_events,
             blocked_asks=sum(1 for e in label_events if e["reason"] == "blocked" and e["labels"]),
+            unfamiliar_asks=sum(1 for e in label_events if e["reason"] == "unfamiliar" and e["labels"]),
             failure_pose=None if outcome == "success" else [float(v) for v in state.pose],
             trajectory=traj,
             alpha=cfg.alpha if cfg.method == "chungus" else None,

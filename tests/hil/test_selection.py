@@ -106,3 +106,28 @@ def test_blocked_pair_is_a_near_blocker_against_a_near_free_pixel():
         assert (xa - xb) ** 2 + (ya - yb) ** 2 >= 40.0 ** 2
     assert select_blocked(rng, mask, np.full((h, w), 0.9, np.float32), depth) is None   # nothing blocks
     assert select_blocked(rng, mask, np.full((h, w), 0.1, np.float32), depth) is None   # nothing free
+
+
+def test_unfamiliar_blob_and_pair():
+    """A near blob the head cannot vouch for but calls ground triggers the ask; the pair is its
+    innermost pixel against a familiar near pixel. Far, small or already-obstacle blobs do not."""
+    from chungus_bullet.hil.selection import UNFAMILIAR_MIN_PIXELS, select_unfamiliar, unfamiliar_blob
+
+    h, w = 240, 424
+    mask = valid_mask((h, w), None, 16)
+    fam = np.ones((h, w), np.float32)
+    fam[150:200, 100:200] = 0.0                       # 50 x 100 px: a block nobody labelled
+    trav = np.full((h, w), 0.9, np.float32)           # ... that the head calls ground
+    depth = np.full((h, w), 2.0, np.float32)
+    blob = unfamiliar_blob(fam, trav, mask, depth)
+    assert blob is not None and blob.sum() == 50 * 100
+    xa, ya, xb, yb = select_unfamiliar(np.random.default_rng(0), mask, blob, fam, depth)
+    assert 170 <= ya <= 180 and 140 <= xa <= 160      # its centre, not its border
+    assert fam[yb, xb] == 1.0 and (xa - xb) ** 2 + (ya - yb) ** 2 >= 40 ** 2
+    assert unfamiliar_blob(fam, trav, mask, np.full((h, w), 5.0, np.float32)) is None   # far away
+    assert unfamiliar_blob(fam, np.full((h, w), 0.1, np.float32), mask, depth) is None  # already an obstacle
+    small = np.ones((h, w), np.float32)
+    small[150:160, 100:110] = 0.0
+    assert unfamiliar_blob(small, trav, mask, depth) is None                           # too small
+    assert UNFAMILIAR_MIN_PIXELS > 100
+    assert unfamiliar_blob(None, trav, mask, depth) is None                            # untrained head

@@ -162,8 +162,9 @@ def test_stale_cells_take_the_new_prediction_outright():
 
 def test_obstacle_cells_are_projected_at_their_top():
     """A wall's mean measured height is the camera's height, so at its mean it projects onto the
-    horizon row - where an upsampled prediction bleeds from the floor in front. Projected at the
-    top of what was measured (project_at_top, the default) its cells read the wall's own pixels."""
+    horizon row - where an upsampled prediction bleeds from the floor in front. Read also at the
+    top of what was measured (project_at_top, the default; the lower reading wins) its cells
+    take the wall's own pixels."""
     K, T = camera(pitch=0.0)                                     # camera at 0.5 m, level
     depth = render_depth(K, T, (2.0, 2.5, -1.0, 1.0, 3.0))       # a wall 2 m ahead
     v = np.arange(H)[:, None]
