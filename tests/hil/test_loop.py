@@ -246,3 +246,36 @@ def test_blocked_ask_asks_a_familiar_frame_about_its_blocker(frames):
     assert not L.observe_frame(101, frame, force="blocked").asked and len(spy.requests) == n
     with pytest.raises(ValueError):
         L.observe_frame(103, frame, force="bored")
+
+
+def test_unfamiliar_ask_asks_a_familiar_frame_about_the_thing_ahead(frames):
+    """ask_unfamiliar: a frame that is not novel as a whole, with a near blob the head cannot
+    vouch for but calls ground, is asked about - intra pair on the blob's inside vs a familiar
+    pixel; then not again for `unfamiliar_interval` frames. Off (the paper's trigger): not asked."""
+    from types import SimpleNamespace
+    rgb, gt, sky, seg = frames[0]
+    depth = np.full(gt.shape, 2.0, np.float32)
+    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
+    fam = np.ones(gt.shape, np.float32)
+    fam[150:200, 100:200] = 0.0                                # something never labelled, 2 m ahead
+    for on in (False, True):
+        ref = []
+        spy = Spy(ref)
+        L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy,
+                       HilConfig(selection="smart", seed=0, ask_unfamiliar=on, unfamiliar_interval=3))
+        ref.append(L)
+        _run(L, frames[:6])
+        L.model.familiarity = lambda novelty: fam
+        L.model.calibrated = lambda trav: np.full(gt.shape, 0.9, np.float32)
+        L._last_unfamiliar = -10 ** 9          # (the warm-up frames may have used the interval)
+        r = L.observe_frame(100, frame)
+        assert r.asked == on and not r.novel
+        if not on:
+            continue
+        assert r.reason == "unfamiliar" and len(r.labels) == 2
+        intra = spy.requests[-1][0]
+        assert intra.reason == "unfamiliar" and 150 <= intra.ya < 200 and 100 <= intra.xa < 200
+        assert fam[intra.yb, intra.xb] == 1.0
+        assert not L.observe_frame(101, frame).asked              # within the interval
+        assert not L.observe_frame(102, frame).asked
+        assert L.observe_frame(103, frame).reason == "unfamiliar"
