@@ -205,11 +205,11 @@ class HilLearner:
             feats = self.model.features(rgb)
         pred = self._predict(rgb, feats)
         novel, dist, thr = self._is_novel(pred.class_token)
-        blob = None
+        unfamiliar = None               # (blob mask, familiarity map) when the unfamiliar trigger fires
         if (not novel and force is None and self.config.ask_unfamiliar and self.known
                 and self.frames_seen - self._last_unfamiliar >= self.config.unfamiliar_interval):
-            blob = self._unfamiliar(rgb, pred, sky, depth)
-            if blob is not None:
+            unfamiliar = self._unfamiliar(rgb, pred, sky, depth)
+            if unfamiliar is not None:
                 force = "unfamiliar"
                 self._last_unfamiliar = self.frames_seen
         if image in self.known:
@@ -222,13 +222,14 @@ class HilLearner:
         if self.on_pause:
             self.on_pause(image)
         try:
-            return self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel, blob)
+            return self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel, unfamiliar)
         finally:
             self.paused = False
             if self.on_resume:
                 self.on_resume(image)
 
     def _unfamiliar(self, rgb, pred, sky, depth):
+        """(blob, familiarity map) of the near unfamiliar blob (selection.unfamiliar_blob), or None."""
         fam_fn = getattr(self.model, "familiarity", None)
         if fam_fn is None:
             return None
@@ -236,7 +237,8 @@ class HilLearner:
         cal = getattr(self.model, "calibrated", None)
         trav = cal(pred.traversability) if cal is not None else np.asarray(pred.traversability)
         valid = valid_mask(rgb.shape[:2], sky, self.config.margin)
-        return unfamiliar_blob(fam, trav, valid, depth)
+        blob = unfamiliar_blob(fam, trav, valid, depth)
+        return None if blob is None else (blob, fam)
 
     def _predict(self, rgb, feats):
         fn = getattr(self.model, "predict_features", None)
@@ -245,7 +247,7 @@ class HilLearner:
         return self.model.predict(rgb)
 
     def _requests(self, image, rgb, pred, gt, valid, segments, depth=None, reason="novel",
-                  blob=None) -> list[PairRequest]:
+                  unfamiliar=None) -> list[PairRequest]:
         cfg = self.config
         rng = self.rngs.generator(f"hil/select/{image}")
         novelty = np.asarray(pred.novelty)
@@ -254,9 +256,8 @@ class HilLearner:
         if reason == "blocked":
             nav = getattr(self.model, "navigation_traversability", None)
             pair = select_blocked(rng, valid, nav(pred) if nav is not None else trav, depth, cfg.min_distance)
-        elif reason == "unfamiliar" and blob is not None:
-            pair = select_unfamiliar(rng, valid, blob & valid, self.model.familiarity(novelty), depth,
-                                     cfg.min_distance)
+        elif reason == "unfamiliar" and unfamiliar is not None:
+            pair = select_unfamiliar(rng, valid, *unfamiliar, depth, cfg.min_distance)
         shown = reason if pair is not None else "novel"     # what the UI says about the intra pair
         if pair is None:
             pair = select_intra(cfg.selection, rng, valid, novelty=novelty, segments=segments,
@@ -286,7 +287,7 @@ class HilLearner:
         return reqs
 
     def _ask(self, image, rgb, feats, pred, gt, sky, segments, dist, thr, depth=None, reason="novel",
-             novel=True, blob=None) -> ObserveResult:
+             novel=True, unfamiliar=None) -> ObserveResult:
         cfg = self.config
         valid = valid_mask(rgb.shape[:2], sky, cfg.margin)
         if not valid.any():
@@ -294,7 +295,7 @@ class HilLearner:
             return ObserveResult(image, False, novel, dist, thr, prediction=pred)
         if self.store is not None:
             self.store.save_image(image, rgb, sky=sky, gt=gt)
-        reqs = self._requests(image, rgb, pred, gt, valid, segments, depth, reason, blob)
+        reqs = self._requests(image, rgb, pred, gt, valid, segments, depth, reason, unfamiliar)
 
         # pairs of this image already confirmed (a resumed session) are not asked again
         have: dict[int, PairLabel] = {}

@@ -201,9 +201,7 @@ def unfamiliar_blob(familiarity: np.ndarray | None, trav: np.ndarray, mask: np.n
         cand &= np.asarray(depth) <= near
     if cand.sum() < min_pixels:
         return None
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(cand.astype(np.uint8), connectivity=8)
-    if n <= 1:
-        return None
+    _, lab, stats, _ = cv2.connectedComponentsWithStats(cand.astype(np.uint8), connectivity=8)
     k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     if stats[k, cv2.CC_STAT_AREA] < min_pixels:
         return None
@@ -228,11 +226,11 @@ def select_unfamiliar(rng: np.random.Generator, mask: np.ndarray, blob: np.ndarr
         close = fam & (np.asarray(depth) <= BLOCKED_NEAR)
         if close.any():
             fam = close
-    far = _far_mask(fam, int(xa), int(ya), min_distance)
+    far = _far_mask(fam, xa, ya, min_distance)
     if not far.any():
         return None
     xb, yb = _random_pixel(rng, far)
-    return int(xa), int(ya), xb, yb
+    return xa, ya, xb, yb
 
 
 def segment_map(segmentation: np.ndarray | None, class_ids: np.ndarray | None) -> np.ndarray | None:

@@ -203,20 +203,19 @@ class ElevationMap:
             raised = in_range & known & (top > mean + TOP_ABOVE_MEAN)
             if raised.any():
                 # read again at the top; the lower (more cautious) reading wins
-                pix = np.fmin(pix, self._read(trav, depth, K, R, t, X, Y, np.maximum(top, mean), raised))
+                pix = np.fmin(pix, self._read(trav, depth, K, R, t, X, Y, np.where(raised, top, mean), raised))
         fused = ~np.isnan(pix)
         if not fused.any():
             return 0
         ii, jj = np.nonzero(fused)
         pix = pix[fused]
-        rng_cells = np.sqrt(dx * dx + dy * dy)[fused].astype(np.float32)
         ii, jj = ii + r0, jj + q0
         old = self.traversability[ii, jj]
         seen = self.trav_seen[ii, jj] & ~self.trav_stale[ii, jj]
         a = c.trav_old_weight
         w_new = np.full(ii.size, 1.0 - a, dtype=np.float32)
         if c.trav_near_weighting:
-            rng = rng_cells
+            rng = np.sqrt(dx * dx + dy * dy)[fused].astype(np.float32)
             best = self.trav_best_range[ii, jj]
             w_new = w_new * np.minimum(1.0, (best / np.maximum(rng, 1e-3)) ** 2)
             self.trav_best_range[ii, jj] = np.minimum(best, rng)
