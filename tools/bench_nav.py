@@ -64,6 +64,8 @@ def main() -> int:
                     help="chungus also asks when a near blob unlike every labelled pixel is in view (not a paper trigger)")
     ap.add_argument("--project-at-mean", action="store_true",
                     help="ablation: project map cells into the image at their mean height, not their top")
+    ap.add_argument("--use-dark-pixels", action="store_true",
+                    help="ablation: fuse and label pixels too dark to show anything (perception/visibility.py)")
     ap.add_argument("--no-refresh", action="store_true",
                     help="ablation: after a retrain, blend new predictions with the old head's map")
     args = ap.parse_args()
@@ -83,7 +85,8 @@ def main() -> int:
                 tag = ((f"a{args.alpha:g}" if method == "chungus" else "")
                        + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}")
                        + ("-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
-                       + ("-unf" if args.ask_unfamiliar and method == "chungus" else ""))
+                       + ("-unf" if args.ask_unfamiliar and method == "chungus" else "")
+                       + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
                     r = json.loads((d / "result.json").read_text())
@@ -101,6 +104,7 @@ def main() -> int:
                                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                         project_at_top=not args.project_at_mean,
+                                        **({"min_snr": 0.0} if args.use_dark_pixels else {}),
                                         **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))
                     t0 = time.perf_counter()
                     res = run_episode(specs[world], cfg, task=task, out=d)
@@ -125,7 +129,8 @@ def main() -> int:
             name = ((f"{method} a={args.alpha:g}" if method == "chungus" else method)
                     + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f" {args.backbone}")
                     + (" at-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
-                    + (" +unfamiliar" if args.ask_unfamiliar and method == "chungus" else ""))
+                    + (" +unfamiliar" if args.ask_unfamiliar and method == "chungus" else "")
+                    + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "
                 + (f"{median([r['labelling_time_s'] for r in ok]):.1f} | {median([r['images_annotated'] for r in rs]):.0f}"

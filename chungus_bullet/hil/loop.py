@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..labels import EQUAL_TOLERANCE, PairLabel, relation_from_values
-from ..perception.visibility import visible_mask
+from ..perception.visibility import frame_visible
 from ..seeding import SeedTree
 from .annotators import PairRequest
 from .selection import (SelectionConfig, segment_map, select_blocked, select_cross, select_intra, select_unfamiliar,
@@ -54,9 +54,9 @@ class HilConfig:
     max_label_depth: float | None = 6.0   # [m] simulator frames: pixels farther than this (beyond
                                   # the map's traversability range) are not picked - a label on
                                   # the far background never reaches the map; None: any depth
-    min_brightness: float = 0.0   # simulator frames: pixels darker than this (blurred luminance in
-                                  # [0, 1], perception/visibility.py) are not picked - nobody can
-                                  # say what a black pixel is; 0: any pixel
+    min_snr: float = 0.0          # simulator frames: pixels whose brightness is under this many of
+                                  # the camera's noise std (perception/visibility.py) are not picked
+                                  # - nobody can say what a black pixel is; 0: any pixel
     ask_unfamiliar: bool = False  # also ask when a near blob the head has not been taught about
                                   # (selection.unfamiliar_blob) is in view, however familiar the
                                   # image as a whole (not a paper trigger; opt-in)
@@ -68,8 +68,8 @@ class HilConfig:
             raise UserError(f"--alpha must be a finite number >= 0, got {self.alpha!r}")
         if self.metric not in ("l2", "cosine"):
             raise UserError(f"novelty metric must be l2 or cosine, got {self.metric!r}")
-        if not 0.0 <= self.min_brightness < 1.0:
-            raise UserError(f"min brightness must be in [0, 1), got {self.min_brightness!r}")
+        if not self.min_snr >= 0:
+            raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
         if self.max_label_depth is not None and not self.max_label_depth > 0:
             raise UserError(f"max label depth must be positive, got {self.max_label_depth!r}")
         SelectionConfig(self.selection, self.margin, self.min_distance)   # validates
@@ -179,7 +179,7 @@ class HilLearner:
         with it, so a resumed session picks the same pixels), unless that leaves fewer than
         MIN_NEAR_PIXELS to choose from (facing open space) or only one region (at night on an
         empty lot: an intra pair of two asphalt pixels says nothing about what to avoid). With
-        `min_brightness`, pixels too dark to show anything (perception/visibility.py) join them;
+        `min_snr`, pixels too dark to show anything (perception/visibility.py) join them;
         the first of sky + far + dark, sky + far, sky that leaves enough to pick from is used.
         `force="blocked"`: ask even if the frame is not novel (see `observe`)."""
         sky = getattr(frame, "sky", None)
@@ -190,8 +190,8 @@ class HilLearner:
             # never picked, most restrictive first: sky + far + too dark, sky + far, sky
             far = ~(np.asarray(depth) <= md) if depth is not None and md is not None else None
             dark = None
-            if self.config.min_brightness > 0:
-                dark = ~visible_mask(frame.rgb, self.config.min_brightness)
+            if self.config.min_snr > 0:
+                dark = ~frame_visible(frame, self.config.min_snr)
                 dark = dark if dark.any() else None
             sky = np.asarray(sky, bool)
             options = []

@@ -30,7 +30,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import UserError
-from ..perception.visibility import MIN_BRIGHTNESS
+from ..perception.visibility import MIN_SNR
 from ..seeding import SeedTree
 from .methods import METHODS, BlindMethod, LidarMethod, MethodEvent, Timings, VisionMethod
 from .mppi import MPPI, MPPIConfig, WaypointFollower
@@ -64,10 +64,10 @@ class EpisodeConfig:
     project_at_top: bool = True         # vision: cells are projected into the image at the top of
                                         #     what the depth measured in them (nav/elevation.py)
     max_label_depth: float | None = 6.0  # chungus: HiL pixels only this close (None: any depth)
-    min_brightness: float = MIN_BRIGHTNESS  # vision methods: pixels darker than this (blurred
-                                        #     luminance in [0, 1]) are neither fused into the map nor
-                                        #     asked about - they show nothing (perception/visibility.py;
-                                        #     only the dark lot has any); 0: use every pixel
+    min_snr: float = MIN_SNR            # vision methods: pixels whose brightness is under this many
+                                        #     of the camera's noise std are neither fused into the map
+                                        #     nor asked about - they show nothing (perception/
+                                        #     visibility.py; only the dark lot has any); 0: every pixel
     familiarity_gate: bool = True       # vision methods: pixels the head's reconstruction marks as
                                         #     unfamiliar cannot vouch for more than risky ground
     ask_when_blocked: bool = False      # chungus: also stop and ask about the current view when the
@@ -103,8 +103,8 @@ class EpisodeConfig:
             raise UserError(f"--seed must be a non-negative integer, got {self.seed!r}")
         if not self.max_speed > 0:
             raise UserError("max_speed must be positive")
-        if not 0.0 <= self.min_brightness < 1.0:
-            raise UserError(f"min_brightness must be in [0, 1), got {self.min_brightness!r}")
+        if not self.min_snr >= 0:
+            raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
 
 
 @dataclass
@@ -352,14 +352,14 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
     if cfg.method == "gt-vision":
         m = VisionMethod("gt-vision", lambda frame, tick: (frame.traversability, None), bounds, cfg.map_resolution,
                          cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                         min_brightness=cfg.min_brightness)
+                         min_snr=cfg.min_snr)
         return m, ["gt-vision: ground-truth pixels instead of a prediction (diagnostic upper bound)"], None
     if cfg.method == "big-chungus":
         model, note = load_big_chungus(cfg.checkpoint, cfg.seed, log, cfg.backbone)
         notes.append(note)
         m = VisionMethod("big-chungus", ModelPredictor(model, cfg.familiarity_gate), bounds, cfg.map_resolution, cfg.robot_radius,
                          cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                         min_brightness=cfg.min_brightness)
+                         min_snr=cfg.min_snr)
         return m, notes, None
     # chungus: HiL from no labels
     from ..hil.annotators import make_annotator
@@ -380,7 +380,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
             "selection": cfg.selection, "annotator": cfg.annotator, "backbone": model.backbone.name})
     learner = HilLearner(model, annotator, HilConfig(alpha=cfg.alpha, selection=cfg.selection,
                                                      max_label_depth=cfg.max_label_depth,
-                                                     min_brightness=cfg.min_brightness,
+                                                     min_snr=cfg.min_snr,
                                                      ask_unfamiliar=cfg.ask_unfamiliar,
                                                      seed=seeds.int_seed("hil")),
                          store=store, on_pause=on_pause, log=None)   # the runner logs each pause
@@ -390,7 +390,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         log(f"resumed {resume}: {n} labelled images, {len(learner.labels)} labels")
     m = VisionMethod("chungus", HilPredictor(learner, cfg.max_labels_images, cfg.familiarity_gate), bounds, cfg.map_resolution,
                      cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                     refresh_on_retrain=cfg.refresh_on_retrain, min_brightness=cfg.min_brightness)
+                     refresh_on_retrain=cfg.refresh_on_retrain, min_snr=cfg.min_snr)
     return m, notes, learner
 
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..perception.visibility import visible_mask
+from ..perception.visibility import frame_visible
 from .elevation import ElevationMap, MapConfig, erode_traversability
 from .occupancy import OccupancyConfig, OccupancyGrid
 
@@ -128,9 +128,9 @@ class VisionMethod:
 
     def __init__(self, name: str, predictor, bounds, resolution: float = 0.1, robot_radius: float = 0.3,
                  every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False,
-                 refresh_on_retrain: bool = True, project_at_top: bool = True, min_brightness: float = 0.0):
+                 refresh_on_retrain: bool = True, project_at_top: bool = True, min_snr: float = 0.0):
         self.name = name
-        self.min_brightness = float(min_brightness)   # pixels darker than this are not fused
+        self.min_snr = float(min_snr)     # pixels the camera cannot resolve from its noise: not fused
         self.predictor = predictor
         self.map = ElevationMap(MapConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
                                           trav_prior=trav_prior, step_check=step_check,
@@ -155,10 +155,10 @@ class VisionMethod:
             self.map.mark_stale()   # the head was retrained: what the old one said is replaced
         self.map.update_depth(frame.depth, frame.K, frame.T_world_cam)
         fuse = trav
-        if self.min_brightness > 0:
+        if self.min_snr > 0:
             # a pixel that shows nothing (night, outside every light) says nothing about the
             # ground: its cells keep what they had (perception/visibility.py)
-            seen = visible_mask(frame.rgb, self.min_brightness)
+            seen = frame_visible(frame, self.min_snr)
             if not seen.all():
                 fuse = np.where(seen, np.asarray(trav, np.float32), np.float32(np.nan))
         self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam)

@@ -1,44 +1,72 @@
 """Which pixels of a colour image show anything: the camera's own limit, not the head's.
 
 At night (the dark lot) most of the image outside the flashlight cone and the street lights'
-pools is sensor noise around black. A head trained on a few labels scores such pixels as
-whatever the darkest labelled thing was (usually a car or a trunk: an obstacle), and fusing that
-into the map turns everything unlit around the robot into a wall, so the cheapest way through is
-over whatever *is* lit - a parking block included. A pixel darker than a human could make out in
-the annotation view carries no appearance; it should say nothing about the ground.
+pools is sensor noise around black, and the dim fringe of the cone is barely better. A head
+trained on a few labels scores such pixels as whatever the darkest labelled thing was (a car, a
+trunk: an obstacle). Measured on the dark lot (seed 9, the first 8 s): 88-96% of the free ground
+within 6 m at a blurred luminance of 0.05-0.15 was fused as an obstacle, 7% above 0.3; fusing it
+turned everything unlit around the robot into a wall, so the cheapest way on was over whatever
+*was* lit - a parking block included. A pixel the camera cannot resolve from its own noise says
+nothing about the ground.
 
-    visible = blur(luminance, window) >= min_brightness          luminance = mean(R, G, B) / 255
+The camera's noise model (CameraFrame.noise: per-pixel variance = shot * L + read_std^2 for a
+signal L in [0, 1], what a camera's gain calibration gives) sets the threshold:
 
-The box blur (15 px) averages the sensor noise out (the dark lot's read noise is ~8/255 per
-pixel) and keeps a small dark detail inside a lit region visible. min_brightness = 0.05 (~13/255):
-measured on 40 frames of each preset world, no daylight pixel falls below it (the darkest are
-~0.08: tyres, shadows under cars), while in the dark lot the unlit surroundings lie at ~0.02-0.04
-and the lit ground at 0.1-0.5 (tools/diag_visibility.py prints the table).
+    visible = blur(L, window) >= max(floor, L*),    L* / sqrt(shot L* + read_std^2) = min_snr
+    L = mean(R, G, B) / 255
 
-Used by the navigation map (dark pixels are not fused: their cells keep what they had, the prior
-if nothing) and by the HiL selection (dark pixels are not asked about, as with the sky).
+i.e. a pixel is visible where its expected brightness is at least `min_snr` (2) noise standard
+deviations. The box blur (15 px) estimates the expected brightness through the noise. For the
+dark lot's sensor (shot 0.04, read 0.03) L* = 0.18; for the day worlds' (0.004, 0.004) L* = 0.02
+and no pixel of 40 frames per preset day world falls below it (the darkest are ~0.08: tyres,
+shadows under cars), so daylight runs are unchanged. `floor` (0.02) applies to a frame without a
+noise model. tools/diag_visibility.py prints the table.
+
+Used by the navigation map (a pixel that is not visible is not fused: its cells keep what they
+had, the prior if nothing) and by the HiL selection (not visible: not asked about, like the sky).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-MIN_BRIGHTNESS = 0.05    # blurred luminance in [0, 1] below which a pixel shows nothing
+MIN_SNR = 2.0            # expected brightness / noise std below which a pixel shows nothing
+FLOOR = 0.02             # threshold without a noise model (blurred luminance in [0, 1])
 WINDOW = 15              # [px] box blur before the threshold
 
 
-def visible_mask(rgb: np.ndarray, min_brightness: float = MIN_BRIGHTNESS, window: int = WINDOW) -> np.ndarray:
-    """(H, W) bool: pixels bright enough to show something (see the module docstring).
-    `min_brightness` <= 0: every pixel."""
+def brightness_threshold(noise=(0.0, 0.0), min_snr: float = MIN_SNR, floor: float = FLOOR) -> float:
+    """The luminance L* at which L / sqrt(shot L + read_std^2) = min_snr (at least `floor`);
+    `noise` = (shot, read_std). min_snr <= 0: 0 (every pixel is visible)."""
+    if min_snr <= 0:
+        return 0.0
+    shot, read = (max(float(v), 0.0) for v in noise)
+    k2 = float(min_snr) ** 2
+    l_star = 0.5 * (k2 * shot + math.sqrt((k2 * shot) ** 2 + 4.0 * k2 * read * read))
+    return max(float(floor), l_star)
+
+
+def visible_mask(rgb: np.ndarray, noise=(0.0, 0.0), min_snr: float = MIN_SNR, floor: float = FLOOR,
+                 window: int = WINDOW) -> np.ndarray:
+    """(H, W) bool: pixels bright enough to show something through the camera's noise (see the
+    module docstring). min_snr <= 0: every pixel."""
     import cv2
 
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ValueError(f"visible_mask expects an (H, W, 3) image, got shape {rgb.shape}")
-    if min_brightness <= 0:
+    thr = brightness_threshold(noise, min_snr, floor)
+    if thr <= 0:
         return np.ones(rgb.shape[:2], bool)
     lum = rgb.astype(np.float32).mean(axis=2)
     if rgb.dtype == np.uint8:
         lum *= np.float32(1.0 / 255.0)
     if window > 1:
         lum = cv2.blur(lum, (int(window), int(window)), borderType=cv2.BORDER_REPLICATE)
-    return lum >= np.float32(min_brightness)
+    return lum >= np.float32(thr)
+
+
+def frame_visible(frame, min_snr: float = MIN_SNR) -> np.ndarray:
+    """visible_mask of a camera frame with its own noise model (`frame.noise`, if it has one)."""
+    return visible_mask(frame.rgb, getattr(frame, "noise", (0.0, 0.0)), min_snr)

@@ -75,6 +75,8 @@ class CameraFrame:
     K: np.ndarray              # (3, 3)
     T_world_cam: np.ndarray    # (4, 4) OpenCV camera frame -> world
     t: float                   # sim time [s]
+    noise: tuple = (0.0, 0.0)  # the camera's noise model (shot, read_std): per-pixel variance
+                               # shot * L + read_std^2 of a signal L in [0, 1] (its gain calibration)
 
 
 @dataclass
@@ -274,7 +276,8 @@ class Simulator:
             rgb = noisy_day_image(rgb, self.lighting, self._noise)
         return CameraFrame(rgb=rgb, depth=depth, segmentation=seg, class_ids=cls.astype(np.uint8),
                            traversability=trav.astype(np.float32), sky=sky, K=cam.K.copy(),
-                           T_world_cam=T_world_cam, t=self.t)
+                           T_world_cam=T_world_cam, t=self.t,
+                           noise=(self.lighting.shot, self.lighting.read_std) if self._noise is not None else (0.0, 0.0))
 
     def lidar(self) -> LidarScan:
         return self.lidar_model.scan(self.client, self.robot.link_pose("lidar_link"),

@@ -180,3 +180,18 @@ def test_obstacle_cells_are_projected_at_their_top():
         assert m.top[r[0], c[0]] == pytest.approx(1.0, abs=0.05)      # max_height caps the wall's top
     assert out[True][0] < 0.1 and out[False][0] > 0.9            # the wall cell: its top vs the bleed
     assert out[True][1] == out[False][1] == 1.0                  # the floor in front: unchanged
+
+
+def test_nan_pixels_are_not_fused():
+    """A pixel without a reading (NaN: too dark to show anything) leaves its cells as they were."""
+    m = ElevationMap(MapConfig(bounds=(-5, -5, 10, 5), margin=0.0, trav_prior=0.5))
+    K, T = camera()
+    depth = render_depth(K, T)
+    trav = np.full((H, W), 0.9, np.float32)
+    trav[:, : W // 2] = np.nan                         # the image's left half (the world's +y side)
+    m.fuse_traversability(trav, depth, K, T)
+    seen = m.trav_seen
+    assert seen.any() and np.allclose(m.traversability[seen], 0.9)
+    iy = m.world_to_cell(np.array([2.0, 1.0]))[0]
+    assert not seen[iy:].any()                          # nothing on the dark side was touched
+    assert np.allclose(m.traversability[~seen], 0.5)

@@ -156,3 +156,29 @@ def test_shipped_big_chungus_checkpoint_is_present_and_loads(backbone):
     model, note = load_big_chungus(None, 0, said.append, backbone)
     assert model.backbone.name == backbone and model.trained
     assert "shipped default" in note and backbone in said[0]
+
+
+def test_vision_map_does_not_fuse_pixels_too_dark_to_see():
+    """The vision methods' map skips pixels that show nothing (perception/visibility.py): a head
+    that calls the unlit half of a night view an obstacle leaves those cells unknown."""
+    from types import SimpleNamespace
+
+    from chungus_bullet.nav.methods import Timings, VisionMethod
+    from .test_elevation import H, W, camera, render_depth
+
+    K, T = camera()
+    depth = render_depth(K, T)
+    rgb = np.full((H, W, 3), 110, np.uint8)
+    rgb[:, : W // 2] = 3                                   # the left half is unlit
+    frame = SimpleNamespace(rgb=rgb, depth=depth, K=K, T_world_cam=T, noise=(0.04, 0.03))   # the dark lot's sensor
+    sim = SimpleNamespace(camera=lambda: frame)
+    pred = np.where(np.arange(W)[None, :] < W // 2, 0.0, 1.0).astype(np.float32) * np.ones((H, 1), np.float32)
+    seen, lethal = {}, {}
+    for mb in (0.0, 2.0):
+        m = VisionMethod("chungus", lambda fr, tick: (pred, None), (-5, -5, 10, 5), robot_radius=0.0,
+                         trav_prior=0.5, min_snr=mb)
+        m.update(sim, None, 0, Timings())
+        seen[mb], lethal[mb] = m.map.trav_seen.copy(), m.traction() < 0.2
+    assert seen[2.0].sum() < 0.7 * seen[0.0].sum()
+    # what is left of the dark side is the few pixels at the light's edge that the blur lifts
+    assert lethal[0.0].sum() > 200 and lethal[2.0].sum() < 0.1 * lethal[0.0].sum()
