@@ -172,6 +172,7 @@ class ElevationMap:
         highest point measured in it when that is higher; the lower of the two readings is fused.
         A reading counts only when the cell lands in the image in front of the camera and is not
         occluded (its camera depth is at most the depth image's value there plus a tolerance).
+        A NaN pixel is no reading (a pixel too dark to show anything, perception/visibility.py).
         """
         c = self.config
         trav = np.asarray(trav, dtype=np.float32)

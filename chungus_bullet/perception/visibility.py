@@ -1,13 +1,12 @@
 """Which pixels of a colour image show anything: the camera's own limit, not the head's.
 
 At night (the dark lot) most of the image outside the flashlight cone and the street lights'
-pools is sensor noise around black, and the dim fringe of the cone is barely better. A head
-trained on a few labels scores such pixels as whatever the darkest labelled thing was (a car, a
-trunk: an obstacle). Measured on the dark lot (seed 9, the first 8 s): 88-96% of the free ground
-within 6 m at a blurred luminance of 0.05-0.15 was fused as an obstacle, 7% above 0.3; fusing it
-turned everything unlit around the robot into a wall, so the cheapest way on was over whatever
-*was* lit - a parking block included. A pixel the camera cannot resolve from its own noise says
-nothing about the ground.
+pools is sensor noise around black. A head trained on a few labels scores such pixels as whatever
+the darkest labelled thing was (a car, a trunk: an obstacle), and fusing that into the map turned
+everything unlit around the robot into a wall (dark lot seed 9: a red disc of radius 6 m around
+the start after the robot's first turn), so the cheapest way on was over whatever *was* lit - a
+parking block included. A pixel the camera cannot resolve from its own noise says nothing about
+the ground.
 
 The camera's noise model (CameraFrame.noise: per-pixel variance = shot * L + read_std^2 for a
 signal L in [0, 1], what a camera's gain calibration gives) sets the threshold:
@@ -15,12 +14,15 @@ signal L in [0, 1], what a camera's gain calibration gives) sets the threshold:
     visible = blur(L, window) >= max(floor, L*),    L* / sqrt(shot L* + read_std^2) = min_snr
     L = mean(R, G, B) / 255
 
-i.e. a pixel is visible where its expected brightness is at least `min_snr` (2) noise standard
-deviations. The box blur (15 px) estimates the expected brightness through the noise. For the
-dark lot's sensor (shot 0.04, read 0.03) L* = 0.18; for the day worlds' (0.004, 0.004) L* = 0.02
-and no pixel of 40 frames per preset day world falls below it (the darkest are ~0.08: tyres,
-shadows under cars), so daylight runs are unchanged. `floor` (0.02) applies to a frame without a
-noise model. tools/diag_visibility.py prints the table.
+i.e. a pixel is visible where its expected brightness (the 15 px box blur averages the noise out)
+is at least `min_snr` noise standard deviations. min_snr = 1: L* = 0.056 for the dark lot's
+sensor (shot 0.04, read 0.03), and the floor 0.02 for the day worlds' (0.004, 0.004), where no
+pixel of 40 frames per preset world falls below it (the darkest are ~0.08: tyres, shadows under
+cars), so daylight runs are unchanged. A stricter min_snr = 2 (L* = 0.18 at night) also drops the
+dim fringe of the flashlight cone, where the young head is worst (88-96% of free ground at 0.05 -
+0.15 fused as an obstacle in the first 8 s) - but with it the dim flanks of parked cars and most
+of a curb are dropped too, and the robot drove into cars (docs/RESULTS_NAV.md).
+tools/diag_visibility.py prints the per-world and per-class table.
 
 Used by the navigation map (a pixel that is not visible is not fused: its cells keep what they
 had, the prior if nothing) and by the HiL selection (not visible: not asked about, like the sky).
@@ -31,7 +33,7 @@ import math
 
 import numpy as np
 
-MIN_SNR = 2.0            # expected brightness / noise std below which a pixel shows nothing
+MIN_SNR = 1.0            # expected brightness / noise std below which a pixel shows nothing
 FLOOR = 0.02             # threshold without a noise model (blurred luminance in [0, 1])
 WINDOW = 15              # [px] box blur before the threshold
 

@@ -13,7 +13,7 @@ from chungus_bullet.perception.model import TraversabilityModel
 
 FAST_HEAD = HeadConfig(steps=50)     # fewer Adam steps: same code path, a quarter of the retrain time
 
-from .conftest import scene
+from .conftest import W as W_IMG, scene
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -279,3 +279,31 @@ def test_unfamiliar_ask_asks_a_familiar_frame_about_the_thing_ahead(frames):
         assert not L.observe_frame(101, frame).asked              # within the interval
         assert not L.observe_frame(102, frame).asked
         assert L.observe_frame(103, frame).reason == "unfamiliar"
+
+
+def test_pixels_too_dark_to_see_are_never_asked_about(frames):
+    """With min_snr, pixels the camera cannot resolve from its noise join the sky as never picked
+    (perception/visibility.py); without it, they may be."""
+    from types import SimpleNamespace
+    rgb, gt, sky, seg = frames[0]
+    rgb = rgb.copy()
+    rgb[:, : 2 * W_IMG // 3] = 2                          # unlit: the left two thirds
+    depth = np.full(gt.shape, 3.0, np.float32)
+    picked = {}
+    for snr in (0.0, 2.0):
+        ref = []
+        spy = Spy(ref)
+        L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy,
+                       HilConfig(selection="random", min_snr=snr, seed=0))
+        ref.append(L)
+        xs = []
+        for i in range(4):                                 # every frame id is new: all novel at first
+            frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=seg,
+                                    class_ids=np.zeros_like(seg), noise=(0.04, 0.03))
+            r = L.observe_frame(i, frame)
+            xs += [x for req in (r.labels if r.asked else []) for x in (req.xa, req.xb)]
+        picked[snr] = xs
+    assert picked[2.0] and min(picked[2.0]) >= 2 * W_IMG // 3 - 8      # the blur lifts a few px at the edge
+    assert min(picked[0.0]) < 2 * W_IMG // 3 - 8
+    with pytest.raises(UserError):
+        HilConfig(min_snr=-1.0)

@@ -21,8 +21,10 @@ def test_threshold_is_min_snr_noise_stds():
     for noise in (NIGHT, DAY):
         L = brightness_threshold(noise, 2.0)
         assert L / np.sqrt(noise[0] * L + noise[1] ** 2) == pytest.approx(2.0, rel=1e-6) or L == FLOOR
-    assert brightness_threshold(NIGHT) == pytest.approx(0.18, abs=0.005)
-    assert brightness_threshold(DAY) == FLOOR                 # 0.019 < the floor
+    assert brightness_threshold(NIGHT) == pytest.approx(0.056, abs=0.001)
+    assert brightness_threshold(NIGHT, 2.0) == pytest.approx(0.18, abs=0.005)
+    assert brightness_threshold(DAY) == FLOOR                 # 0.010 < the floor
+    assert brightness_threshold(DAY, 2.0) == FLOOR            # 0.019
     assert brightness_threshold((0.0, 0.0)) == FLOOR
     assert brightness_threshold(NIGHT, 0.0) == 0.0
 
@@ -34,9 +36,10 @@ def test_unlit_noise_and_the_dim_fringe_are_not_visible_lit_ground_is():
     inner[60:100, 85:115] = True                               # well inside the lit disc
     assert vis[inner].all()
     assert not vis[:15, :40].any()                             # the unlit corner, noise and all
-    dim, _ = _night(lit_level=30.0)                            # a dim pool: 0.12 < 0.18
-    assert not visible_mask(dim, NIGHT).any()
-    assert visible_mask(dim, DAY)[inner].all()                 # a cleaner sensor resolves it
+    dim, _ = _night(lit_level=30.0)                            # a dim pool: 0.12
+    assert visible_mask(dim, NIGHT)[inner].all()
+    assert not visible_mask(dim, NIGHT, min_snr=2.0).any()     # < 0.18: not at 2 noise std
+    assert visible_mask(dim, DAY, min_snr=2.0)[inner].all()    # a cleaner sensor resolves it
 
 
 def test_daylight_and_small_dark_details_stay_visible():
