@@ -53,7 +53,9 @@ class EpisodeConfig:
     lidar_every: int = 1
     max_speed: float = 0.8              # [m/s] (the paper's runs average ~0.8 m/s)
     max_yaw_rate: float = 1.5           # [rad/s]
-    timeout_s: float | None = None      # [s] of driving; None: 60 + 3 * route length / max_speed
+    timeout_s: float | None = None      # [s] of driving; None: 60 + 3 * shortest feasible path / max_speed
+                                        #     (the ground-truth planner's shortest route, cost-blind; the
+                                        #     straight-line route length if the planner finds none)
     stuck_time: float = 20.0            # [s] of driving that ends within `stuck_radius` of where it began
     stuck_radius: float = 1.0           # [m]
     robot_radius: float = 0.35          # [m] footprint used by the map (erosion / inflation);
@@ -125,7 +127,7 @@ class EpisodeResult:
     images_annotated: int
     labels: int
     path_length_m: float
-    route_length_m: float
+    route_length_m: float                # straight-line length through the waypoints
     wall_time_s: float
     pause_wall_s: float                  # wall time spent in labelling pauses
     real_time_factor: float              # drive time / (wall time - pauses)
@@ -143,6 +145,8 @@ class EpisodeResult:
     backbone: str | None = None          # vision methods: the feature backbone's name
     notes: list = field(default_factory=list)
     out_dir: str | None = None
+    shortest_path_m: float | None = None  # shortest feasible route on the ground truth (sets the timeout)
+    timeout_s: float | None = None       # [s] of driving this episode was allowed
 
     def summary(self) -> str:
         s = (f"{self.world}/{self.task} {self.method} seed {self.seed}: {self.outcome}"
@@ -394,6 +398,16 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
     return m, notes, learner
 
 
+def shortest_feasible_length(spec, task) -> float | None:
+    """Length [m] of the shortest route through the task's waypoints on the ground truth (the
+    planner's grid: solid objects inflated by its robot radius, impassable ground blocked; cost-blind,
+    so the length, not the preferred ground, counts); None if there is none."""
+    from ..sim import planner
+
+    path = planner.plan_route(planner.plan_grid(spec), task.route(), cost_weight=0.0)
+    return None if path is None else planner.path_length(path)
+
+
 def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None = None,
                 out: str | os.PathLike | None = None, resume: str | None = None,
                 annotator=None, sim_factory=None) -> EpisodeResult:
@@ -475,7 +489,9 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
 
         route = tsk.route()
         route_len = tsk.length()
-        timeout = cfg.timeout_s if cfg.timeout_s is not None else 60.0 + 3.0 * route_len / cfg.max_speed
+        shortest = shortest_feasible_length(spec, tsk)
+        timeout = (cfg.timeout_s if cfg.timeout_s is not None
+                   else 60.0 + 3.0 * (shortest if shortest is not None else route_len) / cfg.max_speed)
         t_start = float(state.t)
         stuck_since = None
         outcome, reason = None, None
@@ -578,6 +594,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             drive_time_s=round(drive_t, 3), labelling_time_s=round(labelling, 3), retrain_time_s=round(retrain, 3),
             elapsed_s=round(drive_t + labelling + retrain, 3), images_annotated=n_images, labels=n_labels,
             path_length_m=round(path_len, 3), route_length_m=round(route_len, 3),
+            shortest_path_m=None if shortest is None else round(shortest, 3), timeout_s=round(timeout, 3),
             wall_time_s=round(wall_total, 3), pause_wall_s=round(pause_wall, 3),
             real_time_factor=round(drive_t / driving_wall, 3) if driving_wall > 0 else 0.0,
             ticks=tick, stage_ms_per_tick=per_tick, stage_ms_per_call=per_call,

@@ -81,6 +81,11 @@ def test_stuck_and_timeout_and_success_with_fake_sim():
                      sim_factory=lambda s, c: FakeSim(s, c, mud=False))
     assert ok.success and ok.waypoints_reached == 1
     assert abs(ok.trajectory[-1][1] - 10.0) <= 0.8 + 0.15
+    # the default timeout is 60 s + 3x the shortest feasible route at top speed: around the block
+    assert ok.route_length_m == pytest.approx(10.0)
+    assert 10.3 < ok.shortest_path_m < 12.0
+    assert ok.timeout_s == pytest.approx(60.0 + 3.0 * ok.shortest_path_m / EpisodeConfig().max_speed, abs=0.01)
+    assert timeout.timeout_s == 5.0
 
 
 def test_bad_method_is_a_user_error():
