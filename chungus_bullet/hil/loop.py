@@ -173,14 +173,16 @@ class HilLearner:
         return d >= thr, d, thr
 
     # -- main entry ---------------------------------------------------------------------------
-    def observe_frame(self, frame_id, frame, feats=None, force: str | None = None) -> ObserveResult:
+    def observe_frame(self, frame_id, frame, feats=None, force: str | None = None,
+                      visible: np.ndarray | None = None) -> ObserveResult:
         """Convenience for simulator CameraFrames (rgb, traversability, sky, depth, segmentation,
         class_ids). Pixels beyond `max_label_depth` join the sky as never picked (they are stored
         with it, so a resumed session picks the same pixels), unless that leaves fewer than
         MIN_NEAR_PIXELS to choose from (facing open space) or only one region (at night on an
         empty lot: an intra pair of two asphalt pixels says nothing about what to avoid). With
         `min_snr`, pixels too dark to show anything (perception/visibility.py) join them;
-        the first of sky + far + dark, sky + far, sky that leaves enough to pick from is used.
+        the first of sky + far + dark, sky + far, sky that leaves enough to pick from is used
+        (`visible`: the caller's visibility mask of this frame, saves computing it again).
         `force="blocked"`: ask even if the frame is not novel (see `observe`)."""
         sky = getattr(frame, "sky", None)
         depth = getattr(frame, "depth", None)
@@ -191,7 +193,7 @@ class HilLearner:
             far = ~(np.asarray(depth) <= md) if depth is not None and md is not None else None
             dark = None
             if self.config.min_snr > 0:
-                dark = ~frame_visible(frame, self.config.min_snr)
+                dark = ~(visible if visible is not None else frame_visible(frame, self.config.min_snr))
                 dark = dark if dark.any() else None
             sky = np.asarray(sky, bool)
             options = []

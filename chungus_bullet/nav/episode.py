@@ -271,7 +271,7 @@ class ModelPredictor:
         self.model = model
         self.gate = familiarity_gate
 
-    def __call__(self, frame, tick):
+    def __call__(self, frame, tick, visible=None):
         return self.model.navigation_traversability(self.model.predict(frame.rgb), self.gate), None
 
 
@@ -285,12 +285,12 @@ class HilPredictor:
         self.last_result = None
         self.pending: str | None = None     # "blocked": ask about the next frame whatever its novelty
 
-    def __call__(self, frame, tick):
+    def __call__(self, frame, tick, visible=None):
         force, self.pending = self.pending, None
         if self.max_images is not None and len(self.learner.known) >= self.max_images:
             pred = self.learner.model.predict(frame.rgb)
             return self.learner.model.navigation_traversability(pred, self.gate), None
-        res = self.learner.observe_frame(int(tick), frame, force=force)
+        res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible)
         self.last_result = res
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
         if not res.asked:
@@ -354,7 +354,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
     if cfg.method == "lidar":
         return LidarMethod(bounds, cfg.map_resolution, cfg.robot_radius, cfg.lidar_every), notes, None
     if cfg.method == "gt-vision":
-        m = VisionMethod("gt-vision", lambda frame, tick: (frame.traversability, None), bounds, cfg.map_resolution,
+        m = VisionMethod("gt-vision", lambda frame, tick, visible=None: (frame.traversability, None), bounds, cfg.map_resolution,
                          cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
                          min_snr=cfg.min_snr)
         return m, ["gt-vision: ground-truth pixels instead of a prediction (diagnostic upper bound)"], None

@@ -123,8 +123,9 @@ class LidarMethod:
 
 
 class VisionMethod:
-    """Camera -> per-pixel traversability -> elevation map layer. `predictor(frame, frame_id)`
-    returns (traversability (H, W), MethodEvent | None)."""
+    """Camera -> per-pixel traversability -> elevation map layer. `predictor(frame, frame_id,
+    visible)` returns (traversability (H, W), MethodEvent | None); `visible` is the frame's
+    visibility mask (perception/visibility.py) or None when every pixel counts."""
 
     def __init__(self, name: str, predictor, bounds, resolution: float = 0.1, robot_radius: float = 0.3,
                  every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False,
@@ -149,18 +150,17 @@ class VisionMethod:
         t0 = time.perf_counter()
         frame = sim.camera()
         t1 = time.perf_counter()
-        trav, event = self.predictor(frame, tick)
+        # pixels that show nothing (night, outside every light) say nothing about the ground:
+        # not fused (their cells keep what they had) and not asked about (perception/visibility.py)
+        seen = frame_visible(frame, self.min_snr) if self.min_snr > 0 else None
+        trav, event = self.predictor(frame, tick, seen)
         t2 = time.perf_counter()
         if event is not None and event.n_labels and self.refresh_on_retrain:
             self.map.mark_stale()   # the head was retrained: what the old one said is replaced
         self.map.update_depth(frame.depth, frame.K, frame.T_world_cam)
         fuse = trav
-        if self.min_snr > 0:
-            # a pixel that shows nothing (night, outside every light) says nothing about the
-            # ground: its cells keep what they had (perception/visibility.py)
-            seen = frame_visible(frame, self.min_snr)
-            if not seen.all():
-                fuse = np.where(seen, np.asarray(trav, np.float32), np.float32(np.nan))
+        if seen is not None and not seen.all():
+            fuse = np.where(seen, np.asarray(trav, np.float32), np.float32(np.nan))
         self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam)
         self._raw = self.map.traversability_map()
         self._trav = erode_traversability(self._raw, self.robot_radius, self.map.resolution)

@@ -180,7 +180,7 @@ def test_vision_map_does_not_fuse_pixels_too_dark_to_see():
     pred = np.where(np.arange(W)[None, :] < W // 2, 0.0, 1.0).astype(np.float32) * np.ones((H, 1), np.float32)
     seen, lethal = {}, {}
     for mb in (0.0, 1.0):
-        m = VisionMethod("chungus", lambda fr, tick: (pred, None), (-5, -5, 10, 5), robot_radius=0.0,
+        m = VisionMethod("chungus", lambda fr, tick, visible=None: (pred, None), (-5, -5, 10, 5), robot_radius=0.0,
                          trav_prior=0.5, min_snr=mb)
         m.update(sim, None, 0, Timings())
         seen[mb], lethal[mb] = m.map.trav_seen.copy(), m.traction() < 0.2
