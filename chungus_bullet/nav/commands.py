@@ -43,7 +43,7 @@ def register(subparsers) -> None:
                    help="chungus: also ask when a near blob unlike every labelled pixel is in view (default: novelty only)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (default: 0)")
     p.add_argument("--backbone", default="auto", choices=("auto",) + BACKBONES,
-                   help="chungus / big-chungus feature backbone (auto: DINOv2 if its weights are present, else embedded)")
+                   help="chungus / big-chungus feature backbone (auto: DINOv2 if its weights are present, else embedded-geo)")
     p.add_argument("--renderer", default="auto", choices=("auto", "egl", "tiny"), help="camera renderer")
     p.add_argument("--video", action="store_true", help="also write episode.mp4 (camera | prediction | map)")
     p.add_argument("--resume", default=None, metavar="DIR",

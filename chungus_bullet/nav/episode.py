@@ -84,7 +84,7 @@ class EpisodeConfig:
                                         #     head's prediction outright (no blend with the old head)
     checkpoint: str | None = None       # big-chungus head checkpoint (None: train one, says so)
     backbone: str = "auto"              # chungus, big-chungus: feature backbone (auto: DINOv2 if its weights are
-                                        #     present, else embedded; embedded-geo: perception/geometry.py)
+                                        #     present, else embedded-geo: perception/geometry.py)
     label_noise: float = 0.0            # oracle label noise
     replay_file: str | None = None      # replay annotator input
     video: bool = False
@@ -206,7 +206,7 @@ def preset_tasks() -> list[tuple[str, str]]:
 # ----------------------------------------------------------------------------- perception
 
 def _build_model(seed: int, backbone: str = "auto"):
-    """A fresh model (no labels); backbone "auto": DINOv2 if weights are cached, else embedded."""
+    """A fresh model (no labels); backbone "auto": DINOv2 if weights are cached, else embedded-geo."""
     from ..perception.backbone import get_backbone
     from ..perception.head import HIL_HEAD_CONFIG
     from ..perception.model import TraversabilityModel

@@ -23,11 +23,10 @@ The weights ship as `assets/embedded_geo/geometry.pt` (~80 KB), made by
 Measured (docs/RESULTS_NAV.md): heads trained on HiL-sized label sets (tools/diag_fewshot.py, 15
 images x 2 pairs per environment) disagree with the oracle about half as often (HDR_0.1 0.131 vs
 0.252; unequal pairs' HDR_0.5 0.282 vs 0.586), and Big CHUNGUS's validation HDR_0.1 drops from
-0.083 to 0.064. In navigation it has not yet paid off beyond the run-to-run spread (CHUNGUS on the
-preset tasks: 20/25 vs 14/25 on seeds 0-4, fewer successes than embedded on the seeds 5-9 run so
-far), and a prediction costs more (110 vs 98 ms quiet, tools/bench_perception.py; 17 more
-channels through the upsampler) - so it is chosen by name (`--backbone embedded-geo`), not by
-"auto".
+0.083 to 0.064. In navigation CHUNGUS reaches the goal in 40 of the 50 preset episodes with it and
+29 of the same 50 without it, so it is what "auto" takes when no DINOv2 weights are present. A
+prediction costs ~12 ms more (110 vs 98 ms quiet, tools/bench_perception.py; 17 more channels
+through the upsampler).
 """
 from __future__ import annotations
 
