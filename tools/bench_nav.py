@@ -127,7 +127,9 @@ def main() -> int:
                     key = r["failure_reason"] or r["outcome"]
                     fails[key] = fails.get(key, 0) + 1
             name = ((f"{method} a={args.alpha:g}" if method == "chungus" else method)
-                    + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f" {args.backbone}")
+                    + ("" if method not in ("chungus", "big-chungus") else
+                       f" {args.backbone}" if args.backbone != "auto" else
+                       " (auto: " + ", ".join(sorted({str(r.get("backbone")) for r in rs})) + ")")
                     + (" at-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
                     + (" +unfamiliar" if args.ask_unfamiliar and method == "chungus" else "")
                     + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
