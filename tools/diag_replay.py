@@ -9,7 +9,7 @@ of `--at` each map calls an obstacle (< 0.3). Optionally also the camera at give
 raw head value | with the familiarity gate | ground truth.
 
     .venv/bin/python tools/diag_replay.py runs/lot4 --from 200 --to 225 --at 9.0 15.2 -o gap.png
-    .venv/bin/python tools/diag_replay.py runs/lot4 --views 7.0,15.2,0 7.5,12.5,1.0 -o views.png
+    .venv/bin/python tools/diag_replay.py runs/lot4 --view 7.0,15.2,0 --view 7.5,12.5,1.0 -o views.png
 
 What it found (docs/RESULTS_NAV.md): in lot seed 4 the map from the ground-truth images shows
 the curb's gap open; the head's map closes it with an arc where the dirt footpath meets the
@@ -42,7 +42,8 @@ def main(argv=None) -> int:
     ap.add_argument("--to", dest="t1", type=float, default=None, help="[s] ... to")
     ap.add_argument("--at", type=float, nargs=2, default=None, metavar=("X", "Y"), help="map crop centre [m]")
     ap.add_argument("--size", type=float, default=8.0, help="[m] map crop side")
-    ap.add_argument("--views", type=_pose, nargs="*", default=[], help="camera poses x,y,yaw to render")
+    ap.add_argument("--view", dest="views", type=_pose, action="append", default=[],
+                    help="a camera pose x,y,yaw to render (repeatable; --view=-21,-5,0.5 when x < 0)")
     ap.add_argument("-o", "--out", default="replay.png")
     args = ap.parse_args(argv)
 
@@ -123,7 +124,7 @@ def main(argv=None) -> int:
             row = np.concatenate([cv2.resize(t, (w_, h_)) for t in tiles], 1)
             rows.append(cv2.resize(row, (960, int(960 * h_ / row.shape[1]))))
     if not rows:
-        print("error: nothing to show: give --from/--to and/or --views", file=sys.stderr)
+        print("error: nothing to show: give --from/--to and/or --view", file=sys.stderr)
         return 2
     width = max(r.shape[1] for r in rows)
     rows = [np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0))) for r in rows]
