@@ -62,6 +62,9 @@ def main() -> int:
     ap.add_argument("--backbone", default="auto", help="chungus / big-chungus feature backbone (auto | embedded | embedded-geo | dinov2-vits14)")
     ap.add_argument("--ask-unfamiliar", action="store_true",
                     help="chungus also asks when a near blob unlike every labelled pixel is in view (not a paper trigger)")
+    ap.add_argument("--ask-on-reroute", action="store_true",
+                    help="chungus also asks when a new view made the route much longer, about what closed "
+                         "the way (nav/reroute.py; not a paper trigger)")
     ap.add_argument("--project-at-mean", action="store_true",
                     help="ablation: project map cells into the image at their mean height, not their top")
     ap.add_argument("--use-dark-pixels", action="store_true",
@@ -86,6 +89,7 @@ def main() -> int:
                        + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}")
                        + ("-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
                        + ("-unf" if args.ask_unfamiliar and method == "chungus" else "")
+                       + ("-rr" if args.ask_on_reroute and method == "chungus" else "")
                        + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
@@ -102,6 +106,7 @@ def main() -> int:
                                         max_label_depth=args.max_label_depth or None,
                                         familiarity_gate=not args.no_familiarity_gate,
                                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
+                                        ask_on_reroute=args.ask_on_reroute,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                         project_at_top=not args.project_at_mean,
                                         **({"min_snr": 0.0} if args.use_dark_pixels else {}),
@@ -130,6 +135,7 @@ def main() -> int:
                     + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f" {args.backbone}")
                     + (" at-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
                     + (" +unfamiliar" if args.ask_unfamiliar and method == "chungus" else "")
+                    + (" +reroute" if args.ask_on_reroute and method == "chungus" else "")
                     + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "

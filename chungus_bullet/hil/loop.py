@@ -37,7 +37,8 @@ from ..labels import EQUAL_TOLERANCE, PairLabel, relation_from_values
 from ..perception.visibility import frame_visible
 from ..seeding import SeedTree
 from .annotators import PairRequest
-from .selection import (SelectionConfig, segment_map, select_blocked, select_cross, select_intra, select_unfamiliar,
+from .selection import (SelectionConfig, segment_map, select_blocked, select_cross, select_intra, select_target,
+                        select_unfamiliar,
                         unfamiliar_blob, valid_mask)
 
 
@@ -174,7 +175,7 @@ class HilLearner:
 
     # -- main entry ---------------------------------------------------------------------------
     def observe_frame(self, frame_id, frame, feats=None, force: str | None = None,
-                      visible: np.ndarray | None = None) -> ObserveResult:
+                      visible: np.ndarray | None = None, target=None) -> ObserveResult:
         """Convenience for simulator CameraFrames (rgb, traversability, sky, depth, segmentation,
         class_ids). Pixels beyond `max_label_depth` join the sky as never picked (they are stored
         with it, so a resumed session picks the same pixels), unless that leaves fewer than
@@ -183,7 +184,7 @@ class HilLearner:
         `min_snr`, pixels too dark to show anything (perception/visibility.py) join them;
         the first of sky + far + dark, sky + far, sky that leaves enough to pick from is used
         (`visible`: the caller's visibility mask of this frame, saves computing it again).
-        `force="blocked"`: ask even if the frame is not novel (see `observe`)."""
+        `force="blocked"` / `"reroute"`: ask even if the frame is not novel (see `observe`)."""
         sky = getattr(frame, "sky", None)
         depth = getattr(frame, "depth", None)
         segments = segment_map(getattr(frame, "segmentation", None), getattr(frame, "class_ids", None))
@@ -207,11 +208,11 @@ class HilLearner:
                     sky = unlabelable
                     break
         return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
-                            sky=sky, segments=segments, feats=feats, depth=depth, force=force)
+                            sky=sky, segments=segments, feats=feats, depth=depth, force=force, target=target)
 
     def observe(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
                 segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,
-                force: str | None = None) -> ObserveResult:
+                force: str | None = None, target=None) -> ObserveResult:
         """One camera frame. gt: ground-truth traversability (oracle only); sky: (H, W) bool, never
         picked; segments: region ids (selection avoids two pixels of one region); feats: the
         model's ImageFeatures of `rgb` when the caller already has them (saves a backbone pass);
@@ -219,8 +220,10 @@ class HilLearner:
 
         force="blocked": the navigation found no plan that avoids the map's obstacles; ask about
         this frame even if it is not novel (an image already labelled is not asked again), with
-        the intra pair on a near blocker vs a near free pixel (`selection.select_blocked`)."""
-        if force not in (None, "blocked", "unfamiliar"):
+        the intra pair on a near blocker vs a near free pixel (`selection.select_blocked`).
+        force="reroute" with `target` (x, y): the pixel of what just closed the robot's way
+        (nav/reroute.py) is one end of the intra pair (`selection.select_target`)."""
+        if force not in (None, "blocked", "unfamiliar", "reroute"):
             raise ValueError(f"unknown ask reason {force!r}")
         image = image_id_for(frame_id)
         self.frames_seen += 1
@@ -245,7 +248,8 @@ class HilLearner:
         if self.on_pause:
             self.on_pause(image)
         try:
-            return self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel, unfamiliar)
+            return self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel, unfamiliar,
+                             target)
         finally:
             self.paused = False
             if self.on_resume:
@@ -270,7 +274,7 @@ class HilLearner:
         return self.model.predict(rgb)
 
     def _requests(self, image, rgb, pred, gt, valid, segments, depth=None, reason="novel",
-                  unfamiliar=None) -> list[PairRequest]:
+                  unfamiliar=None, target=None) -> list[PairRequest]:
         cfg = self.config
         rng = self.rngs.generator(f"hil/select/{image}")
         novelty = np.asarray(pred.novelty)
@@ -281,6 +285,9 @@ class HilLearner:
             pair = select_blocked(rng, valid, nav(pred) if nav is not None else trav, depth, cfg.min_distance)
         elif reason == "unfamiliar" and unfamiliar is not None:
             pair = select_unfamiliar(rng, valid, *unfamiliar, depth, cfg.min_distance)
+        elif reason == "reroute" and target is not None:
+            nav = getattr(self.model, "navigation_traversability", None)
+            pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target, depth, cfg.min_distance)
         shown = reason if pair is not None else "novel"     # what the UI says about the intra pair
         if pair is None:
             pair = select_intra(cfg.selection, rng, valid, novelty=novelty, segments=segments,
@@ -310,7 +317,7 @@ class HilLearner:
         return reqs
 
     def _ask(self, image, rgb, feats, pred, gt, sky, segments, dist, thr, depth=None, reason="novel",
-             novel=True, unfamiliar=None) -> ObserveResult:
+             novel=True, unfamiliar=None, target=None) -> ObserveResult:
         cfg = self.config
         valid = valid_mask(rgb.shape[:2], sky, cfg.margin)
         if not valid.any():
@@ -318,7 +325,7 @@ class HilLearner:
             return ObserveResult(image, False, novel, dist, thr, prediction=pred)
         if self.store is not None:
             self.store.save_image(image, rgb, sky=sky, gt=gt)
-        reqs = self._requests(image, rgb, pred, gt, valid, segments, depth, reason, unfamiliar)
+        reqs = self._requests(image, rgb, pred, gt, valid, segments, depth, reason, unfamiliar, target)
 
         # pairs of this image already confirmed (a resumed session) are not asked again
         have: dict[int, PairLabel] = {}

@@ -28,6 +28,7 @@ phantom (a stain, paint) the annotator says "equal" and the retrained head stops
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -175,6 +176,41 @@ def select_blocked(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray,
     high = _far_mask(near & (trav > FREE_ABOVE), xa, ya, min_distance)
     if not high.any():
         return None
+    xb, yb = _random_pixel(rng, high)
+    return xa, ya, xb, yb
+
+
+def select_target(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray, target,
+                  depth: np.ndarray | None = None, min_distance: float = 40.0, snap: float = 8.0
+                  ) -> tuple[int, int, int, int] | None:
+    """Intra pair for a re-route ask (nav/reroute.py): the target pixel (x, y) - where the cell
+    that closed the robot's way lands in this image - snapped to the nearest valid pixel within
+    `snap` px, and a random near pixel predicted above FREE_ABOVE at least `min_distance` away
+    (any valid pixel that far if none is). None when the target is not on a valid pixel."""
+    h, w = mask.shape
+    tx, ty = int(round(float(target[0]))), int(round(float(target[1])))
+    n = int(math.ceil(snap))
+    y0, y1, x0, x1 = max(ty - n, 0), min(ty + n + 1, h), max(tx - n, 0), min(tx + n + 1, w)
+    if y0 >= y1 or x0 >= x1:
+        return None
+    ys, xs = np.nonzero(mask[y0:y1, x0:x1])
+    if xs.size == 0:
+        return None
+    d2 = (xs + x0 - tx) ** 2 + (ys + y0 - ty) ** 2
+    k = int(np.argmin(d2))
+    if d2[k] > snap ** 2:
+        return None
+    xa, ya = int(xs[k] + x0), int(ys[k] + y0)
+    near = mask
+    if depth is not None:
+        close = mask & (np.asarray(depth) <= BLOCKED_NEAR)
+        if close.any():
+            near = close
+    high = _far_mask(near & (trav > FREE_ABOVE), xa, ya, min_distance)
+    if not high.any():
+        high = _far_mask(mask, xa, ya, min_distance)
+        if not high.any():
+            return None
     xb, yb = _random_pixel(rng, high)
     return xa, ya, xb, yb
 

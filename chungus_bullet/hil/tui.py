@@ -319,7 +319,8 @@ class LabelUI:
         kind = "intra" if r.intra else (f"cross: {self.arrangement[0]} new {r.image_a}, "
                                         f"{self.arrangement[1]} labelled {r.image_b}")
         why = {"blocked": " | blocked: is this an obstacle?",
-               "unfamiliar": " | unfamiliar: what is this?"}.get(r.reason, "") if r.intra else ""
+               "unfamiliar": " | unfamiliar: what is this?",
+               "reroute": " | re-routed: is this really an obstacle?"}.get(r.reason, "") if r.intra else ""
         parts = [f" pair {r.index + 1}/{r.total} {kind} | {r.strategy}{why} | {now - self.shown_at:4.1f} s "
                  f"(session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
                  f" {r.index + 1}/{r.total} {'intra' if r.intra else 'cross'} {r.strategy} "

@@ -41,9 +41,12 @@ def register(subparsers) -> None:
                    help="chungus: also ask when every plan runs into the map's obstacles (default: novelty only)")
     p.add_argument("--ask-unfamiliar", action="store_true",
                    help="chungus: also ask when a near blob unlike every labelled pixel is in view (default: novelty only)")
+    p.add_argument("--ask-on-reroute", action="store_true",
+                   help="chungus: also ask when a new view made the route much longer, about what closed the way "
+                        "(default: novelty only)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (default: 0)")
     p.add_argument("--backbone", default="auto", choices=("auto",) + BACKBONES,
-                   help="chungus / big-chungus feature backbone (auto: DINOv2 if its weights are present, else embedded)")
+                   help="chungus / big-chungus feature backbone (auto: DINOv2 if its weights are present, else embedded-geo)")
     p.add_argument("--renderer", default="auto", choices=("auto", "egl", "tiny"), help="camera renderer")
     p.add_argument("--video", action="store_true", help="also write episode.mp4 (camera | prediction | map)")
     p.add_argument("--resume", default=None, metavar="DIR",
@@ -113,7 +116,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         replay_file=args.replay_file, label_noise=args.label_noise, timeout_s=args.timeout,
                         perception_every=args.perception_every, status=not args.quiet,
                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
-                        backbone=args.backbone)
+                        ask_on_reroute=args.ask_on_reroute, backbone=args.backbone)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)

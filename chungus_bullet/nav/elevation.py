@@ -261,6 +261,15 @@ class ElevationMap:
         out[ii[visible], jj[visible]] = np.clip(trav[vv[visible], uu[visible]], 0.0, 1.0)
         return out
 
+    def height_at(self, xy) -> float:
+        """Fused height [m] of the cell holding world point `xy` (`ground_height` if never measured
+        or off the map)."""
+        r, q = self.world_to_cell(np.asarray(xy, float)[:2])
+        r, q = int(r), int(q)
+        if 0 <= r < self.height and 0 <= q < self.width and np.isfinite(self.variance[r, q]):
+            return float(self.elevation[r, q])
+        return float(self.config.ground_height)
+
     def mark_stale(self) -> None:
         """The predictor changed (a HiL retrain): every cell fused so far keeps its value until it
         is seen again, and then takes the new prediction outright instead of averaging it with

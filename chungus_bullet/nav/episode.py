@@ -34,6 +34,7 @@ from ..perception.visibility import MIN_SNR
 from ..seeding import SeedTree
 from .methods import METHODS, BlindMethod, LidarMethod, MethodEvent, Timings, VisionMethod
 from .mppi import MPPI, MPPIConfig, WaypointFollower
+from .reroute import RerouteDetector
 
 PRESETS = ("forest", "warehouse", "lot", "dark_lot")
 DEFAULT_WORLD = "lot"
@@ -80,11 +81,15 @@ class EpisodeConfig:
     ask_unfamiliar: bool = False        # chungus: also stop and ask when a near blob the head was never
                                         #     taught about is in view (hil/selection.unfamiliar_blob;
                                         #     not a paper trigger; opt-in)
+    ask_on_reroute: bool = False        # chungus: also stop and ask when a new view made the guide's
+                                        #     route much longer, about the cell that closed the way
+                                        #     (nav/reroute.py; not a paper trigger; opt-in)
+    reroute_interval_s: float = 10.0    # [s] of driving between two re-route asks
     refresh_on_retrain: bool = True     # vision: after a HiL retrain, cells seen again take the new
                                         #     head's prediction outright (no blend with the old head)
     checkpoint: str | None = None       # big-chungus head checkpoint (None: train one, says so)
     backbone: str = "auto"              # chungus, big-chungus: feature backbone (auto: DINOv2 if its weights are
-                                        #     present, else embedded; embedded-geo: perception/geometry.py)
+                                        #     present, else embedded-geo: perception/geometry.py)
     label_noise: float = 0.0            # oracle label noise
     replay_file: str | None = None      # replay annotator input
     video: bool = False
@@ -140,6 +145,7 @@ class EpisodeResult:
     alpha: float | None = None
     blocked_asks: int = 0                # chungus: asks triggered by a blocked plan (not novelty)
     unfamiliar_asks: int = 0             # chungus: asks triggered by a near unfamiliar blob
+    reroute_asks: int = 0                # chungus: asks about what closed the robot's way
     selection: str | None = None
     annotator: str | None = None
     backbone: str | None = None          # vision methods: the feature backbone's name
@@ -206,7 +212,7 @@ def preset_tasks() -> list[tuple[str, str]]:
 # ----------------------------------------------------------------------------- perception
 
 def _build_model(seed: int, backbone: str = "auto"):
-    """A fresh model (no labels); backbone "auto": DINOv2 if weights are cached, else embedded."""
+    """A fresh model (no labels); backbone "auto": DINOv2 if weights are cached, else embedded-geo."""
     from ..perception.backbone import get_backbone
     from ..perception.head import HIL_HEAD_CONFIG
     from ..perception.model import TraversabilityModel
@@ -275,6 +281,24 @@ class ModelPredictor:
         return self.model.navigation_traversability(self.model.predict(frame.rgb), self.gate), None
 
 
+def project_point(xyz, frame, tolerance: float = 0.3) -> tuple[float, float] | None:
+    """Pixel (x, y) of world point `xyz` in a CameraFrame (K, T_world_cam, depth), or None when it
+    is behind the camera, outside the image or hidden (the depth there is `tolerance` + 5% nearer)."""
+    T = np.asarray(frame.T_world_cam, float)
+    p = T[:3, :3].T @ (np.asarray(xyz, float) - T[:3, 3])
+    if p[2] <= 0.2:
+        return None
+    K = np.asarray(frame.K, float)
+    u, v = K[0, 0] * p[0] / p[2] + K[0, 2], K[1, 1] * p[1] / p[2] + K[1, 2]
+    h, w = np.asarray(frame.depth).shape
+    ui, vi = int(round(u)), int(round(v))
+    if not (0 <= ui < w and 0 <= vi < h):
+        return None
+    if float(frame.depth[vi, ui]) < p[2] - tolerance - 0.05 * p[2]:
+        return None
+    return float(u), float(v)
+
+
 class HilPredictor:
     """CHUNGUS: the HiL learner decides per frame whether to stop and ask."""
 
@@ -283,14 +307,25 @@ class HilPredictor:
         self.max_images = max_images
         self.gate = familiarity_gate
         self.last_result = None
-        self.pending: str | None = None     # "blocked": ask about the next frame whatever its novelty
+        self.pending: str | None = None     # "blocked" / "reroute": ask about the next frame whatever
+                                            #     its novelty
+        self.pending_target = None          # "reroute": world (x, y, z) of the cell that closed the way
+        self.pending_until = 0              # ... asked about in the first frame that shows it, up to this tick
 
     def __call__(self, frame, tick, visible=None):
         force, self.pending = self.pending, None
+        target, self.pending_target = self.pending_target, None
         if self.max_images is not None and len(self.learner.known) >= self.max_images:
             pred = self.learner.model.predict(frame.rgb)
             return self.learner.model.navigation_traversability(pred, self.gate), None
-        res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible)
+        pixel = None
+        if force == "reroute":
+            pixel = project_point(target, frame) if target is not None else None
+            if pixel is None:
+                force = None                # the culprit is out of this view: wait for one that shows it
+                if target is not None and tick < self.pending_until:
+                    self.pending, self.pending_target = "reroute", target
+        res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel)
         self.last_result = res
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
         if not res.asked:
@@ -453,6 +488,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
         brake_ticks = [0]
         crash_info: dict = {}
         last_blocked = -math.inf
+        last_reroute = -math.inf
 
         def record(st, cmd):
             p = st.pose
@@ -499,6 +535,8 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
         tick = 0
         wall0 = time.perf_counter()          # the real-time factor counts from the first tick
         follower.update(state.pose[:2], state.t)
+        reroute = (RerouteDetector(radius=cfg.robot_radius, lethal=mcfg.lethal_threshold, risky=mcfg.trav_threshold)
+                   if learner is not None and cfg.ask_on_reroute else None)
         while outcome is None:
             holder["state"] = state
             event = method.update(sim, state, tick, timings)
@@ -515,7 +553,8 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                                      "reason": event.reason})
                 thr = getattr(getattr(method.predictor, "last_result", None), "threshold", float("nan"))
                 why = {"blocked": "blocked: every plan ran into the map's obstacles",
-                       "unfamiliar": "unfamiliar: something the head was not taught about is near"
+                       "unfamiliar": "unfamiliar: something the head was not taught about is near",
+                       "reroute": "re-routed: asked about the cell that closed the way"
                        }.get(event.reason, f"novel, threshold was {thr:.3g}")
                 log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
                     f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
@@ -536,6 +575,18 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 method.predictor.pending = "blocked"
                 last_blocked = float(state.t) - t_start
                 v, w = 0.0, 0.0
+            if reroute is not None:
+                culprit = reroute.update(float(state.t) - t_start, ctrl.guide, ctrl.guide_goal, state.pose[:2], trav, method.traction(),
+                                         origin, res)
+                if (culprit is not None and method.predictor.pending is None
+                        and float(state.t) - t_start - last_reroute >= cfg.reroute_interval_s):
+                    # new views closed the way: ask about the cell that did it, in the first frame
+                    # of the next few seconds that shows it
+                    z = method.map.height_at(culprit)
+                    method.predictor.pending = "reroute"
+                    method.predictor.pending_target = (float(culprit[0]), float(culprit[1]), z)
+                    method.predictor.pending_until = tick + int(round(5.0 / cfg.control_dt))
+                    last_reroute = float(state.t) - t_start
             if video is not None and method.last_frame is not None and tick % cfg.perception_every == 0:
                 video.add(method, state, follower, ctrl)
             state = physics(v, w)
@@ -601,6 +652,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             label_events=label_events,
             blocked_asks=sum(1 for e in label_events if e["reason"] == "blocked" and e["labels"]),
             unfamiliar_asks=sum(1 for e in label_events if e["reason"] == "unfamiliar" and e["labels"]),
+            reroute_asks=sum(1 for e in label_events if e["reason"] == "reroute" and e["labels"]),
             failure_pose=None if outcome == "success" else [float(v) for v in state.pose],
             trajectory=traj,
             alpha=cfg.alpha if cfg.method == "chungus" else None,

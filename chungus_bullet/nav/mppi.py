@@ -273,6 +273,15 @@ class MPPI:
         self._rate = None           # per-cell running cost of the last map (the map is not copied:
         self._rate_src = None       # pass a new array when the map changes, as the episode does)
 
+    @property
+    def guide(self) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """The current cost-to-go guide (field, origin, res) toward `guide_goal`, or None."""
+        return self._guide
+
+    @property
+    def guide_goal(self) -> tuple[float, float] | None:
+        return self._guide_goal
+
     def reset(self) -> None:
         self.nominal[:] = 0.0
         self.nominal[:, 0] = 0.5 * self.config.v_max

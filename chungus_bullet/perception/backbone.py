@@ -11,8 +11,9 @@ result is identical because the upsampler is linear.
 
 Registry: `get_backbone("auto" | "embedded" | "embedded-geo" | "dinov2-vits14", weights=None)`.
 "auto" is DINOv2 when its weights are present locally (an explicit file or the torch hub cache),
-else embedded. "embedded-geo" (the embedded filter bank plus surface-orientation channels,
-geometry.py) is chosen by name.
+else "embedded-geo" (the embedded filter bank plus surface-orientation channels, geometry.py:
+40/50 vs 29/50 preset navigation episodes against the plain filter bank, docs/RESULTS_NAV.md).
+"embedded" (the filter bank alone, ~12 ms cheaper per prediction) is chosen by name.
 """
 from __future__ import annotations
 
@@ -267,14 +268,14 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
 
 def get_backbone(name: str = "auto", weights: str | None = None, allow_download: bool = False) -> Backbone:
     """Backbone by name. "auto": DINOv2 ViT-S/14 if weights are given or in the torch hub cache,
-    else embedded (embedded-geo only by name: see geometry.py for why it is not the default). `weights`: the
-    DINOv2 file, or for embedded-geo another geometry weights file."""
+    else embedded-geo. `weights`: the DINOv2 file, or for embedded-geo another geometry weights
+    file."""
     from . import dinov2
 
     if name == "auto":
         if weights is not None or dinov2.cached_weights_path() is not None:
             return dinov2.DinoV2Backbone(weights=weights)
-        return EmbeddedBackbone()
+        return EmbeddedGeoBackbone()
     if name == "embedded":
         return EmbeddedBackbone()
     if name == "embedded-geo":

@@ -22,7 +22,7 @@ from ..errors import UserError
 
 def _add_backbone_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backbone", default="auto", choices=("auto", "embedded", "embedded-geo", "dinov2-vits14"),
-                   help="feature backbone (auto: DINOv2 if its weights are present, else embedded)")
+                   help="feature backbone (auto: DINOv2 if its weights are present, else embedded-geo)")
     p.add_argument("--backbone-weights", default=None, metavar="PATH",
                    help="dinov2_vits14_pretrain.pth (default: the torch hub cache)")
 

@@ -307,3 +307,24 @@ def test_pixels_too_dark_to_see_are_never_asked_about(frames):
     assert min(picked[0.0]) < 2 * W_IMG // 3 - 8
     with pytest.raises(UserError):
         HilConfig(min_snr=-1.0)
+
+
+def test_reroute_ask_asks_about_the_target_pixel(frames):
+    """force="reroute" with a target asks a frame that is not novel, with the intra pair's first
+    pixel on the target (what closed the robot's way) and the second on free ground."""
+    from types import SimpleNamespace
+    from chungus_bullet.hil.selection import FREE_ABOVE
+    L, spy, _ = _learner("smart")
+    _run(L, frames[:6])
+    rgb, gt, sky, seg = frames[0]
+    depth = np.full(gt.shape, 3.0, np.float32)
+    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
+    assert not L.observe_frame(100, frame).asked
+    nav = np.full(gt.shape, 0.9, np.float32)
+    nav[150:170, 200:220] = 0.1
+    L.model.navigation_traversability = lambda pred, gate=True: nav
+    r = L.observe_frame(101, frame, force="reroute", target=(210.4, 160.2))
+    assert r.asked and r.reason == "reroute" and not r.novel and len(r.labels) == 2
+    intra = spy.requests[-1][0]
+    assert intra.reason == "reroute" and (intra.xa, intra.ya) == (210, 160)
+    assert nav[intra.yb, intra.xb] > FREE_ABOVE

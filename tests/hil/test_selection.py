@@ -131,3 +131,18 @@ def test_unfamiliar_blob_and_pair():
     assert unfamiliar_blob(small, trav, mask, depth) is None                           # too small
     assert UNFAMILIAR_MIN_PIXELS > 100
     assert unfamiliar_blob(None, trav, mask, depth) is None                            # untrained head
+
+
+def test_select_target_snaps_to_the_target_and_pairs_it_with_free_ground():
+    from chungus_bullet.hil.selection import FREE_ABOVE, select_target
+    rng = np.random.default_rng(0)
+    mask = np.ones((240, 424), bool)
+    mask[:60] = False                               # sky
+    trav = np.full(mask.shape, 0.9, np.float32)
+    trav[100:120, 300:320] = 0.05
+    xa, ya, xb, yb = select_target(rng, mask, trav, (310.2, 110.7))
+    assert (xa, ya) == (310, 111)
+    assert trav[yb, xb] > FREE_ABOVE and (xb - xa) ** 2 + (yb - ya) ** 2 >= 40 ** 2
+    assert select_target(rng, mask, trav, (200.0, 56.0))[:2] == (200, 60)    # just above: snapped down
+    assert select_target(rng, mask, trav, (200.0, 20.0)) is None               # in the sky
+    assert select_target(rng, mask, trav, (-50.0, 100.0)) is None              # off the image

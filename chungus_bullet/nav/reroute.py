@@ -1,0 +1,135 @@
+"""Re-route trigger: ask about what just closed the way (not a paper trigger; opt-in).
+
+The controller's guide is a Dijkstra cost-to-go over the BEV map (nav/mppi.py). When a new view
+makes the route the robot was following much longer - the guide's cost at the robot jumps by
+more than `jump` m-equivalent and by more than `ratio` - something the camera just saw closed the
+way (compared over a window: a way closes a few cells per view). If that something is a misprediction (lot seed 4: the young head calls the edge of a dirt
+footpath beyond the curb's gap an obstacle, the map closes the gap, and the robot searches the
+curb for 100 s without a novel frame), the novelty trigger never asks about it: the frame looks
+like every other frame of the lot. This module finds the culprit instead:
+
+1. walk the *earlier* guide downhill from the robot (its route before the views that closed it);
+2. the first point on it, within `reach` m, that the new footprint-eroded map calls lethal and
+   the map it was planned on did not (else the same for risky: below `risky`);
+3. the lowest cell of the raw (uneroded) map within the robot's radius of that point: the cell
+   whose prediction closed the way.
+
+The episode then stops and asks about the next frame with that cell's pixel as one end of the
+intra pair (hil/selection.select_target): if the head was wrong, the label opens the way again;
+if it was right (a real obstacle), one image is spent confirming it.
+
+Pure numpy on arrays; no pybullet.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mppi import bilinear, lookup
+
+_STEPS = ((0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))
+
+
+def descend(field: np.ndarray, origin, res: float, xy, max_length: float) -> np.ndarray:
+    """(N, 2) world points of the steepest-descent walk (8-neighbour, cell by cell) on a
+    cost-to-go `field` from `xy`, until a local minimum (the goal) or once it has walked
+    `max_length` metres."""
+    h, w = field.shape
+    r = int(np.clip(math.floor((xy[1] - origin[1]) / res), 0, h - 1))
+    c = int(np.clip(math.floor((xy[0] - origin[0]) / res), 0, w - 1))
+    pts = [(origin[0] + (c + 0.5) * res, origin[1] + (r + 0.5) * res)]
+    length = 0.0
+    while length < max_length:
+        best, step = field[r, c], None
+        for dr, dc in _STEPS:
+            rr, cc = r + dr, c + dc
+            if 0 <= rr < h and 0 <= cc < w and field[rr, cc] < best:
+                best, step = field[rr, cc], (dr, dc)
+        if step is None:
+            break
+        r, c = r + step[0], c + step[1]
+        length += res * math.hypot(*step)
+        pts.append((origin[0] + (c + 0.5) * res, origin[1] + (r + 0.5) * res))
+    return np.asarray(pts, dtype=np.float64)
+
+
+def culprit_cell(path: np.ndarray, trav: np.ndarray, raw: np.ndarray, origin, res: float,
+                 radius: float, lethal: float, risky: float, before: np.ndarray | None = None
+                 ) -> np.ndarray | None:
+    """World (x, y) of the raw-map cell that closes `path`: along the path, the first point whose
+    eroded value (`trav`) is below `lethal` (else below `risky`) and, with `before` (the eroded
+    map the path was planned on), was not so then; then the lowest `raw` cell within `radius` of
+    it. None when the path is open."""
+    if len(path) == 0:
+        return None
+    vals = lookup(trav, origin, res, path[:, 0], path[:, 1], 1.0)
+    was = (lookup(before, origin, res, path[:, 0], path[:, 1], 1.0) if before is not None
+           else np.ones_like(vals))
+    hit = np.nonzero((vals < lethal) & (was >= lethal))[0]
+    if hit.size == 0:
+        hit = np.nonzero((vals < risky) & (was >= risky))[0]
+        if hit.size == 0:
+            return None
+    px, py = path[hit[0]]
+    h, w = raw.shape
+    n = int(math.ceil(radius / res))
+    r0 = int(math.floor((py - origin[1]) / res))
+    c0 = int(math.floor((px - origin[0]) / res))
+    rs = np.arange(max(r0 - n, 0), min(r0 + n + 1, h))
+    cs = np.arange(max(c0 - n, 0), min(c0 + n + 1, w))
+    if rs.size == 0 or cs.size == 0:
+        return None
+    cy = origin[1] + (rs + 0.5) * res
+    cx = origin[0] + (cs + 0.5) * res
+    win = raw[np.ix_(rs, cs)].astype(np.float64)
+    d2 = (cx[None, :] - px) ** 2 + (cy[:, None] - py) ** 2
+    win = np.where(d2 <= (radius + 0.5 * res) ** 2, win, np.inf)
+    i, j = np.unravel_index(int(np.argmin(win)), win.shape)
+    return np.array([cx[j], cy[i]])
+
+
+@dataclass
+class RerouteDetector:
+    """Watches the guide; `update` returns the culprit's world (x, y) when the route from where the
+    robot stands got much longer than it was under the guide of up to `window` s ago (the map
+    closes a way gradually, a few cells per view, so one recomputation to the next barely moves)."""
+    jump: float = 10.0          # [m-equivalent] rise of the guide's cost at the robot ...
+    ratio: float = 1.2          # ... and the factor it rose by
+    window: float = 15.0        # [s] compared with the guides of this long ago and since
+    reach: float = 6.0          # [m] look this far along the earlier route (about the map's
+                                #     fusion range: beyond it the camera has not looked)
+    radius: float = 0.35        # [m] robot radius (the eroded map's disc)
+    lethal: float = 0.2
+    risky: float = 0.45
+
+    def __post_init__(self):
+        self._fields: list = []     # [(t, field, origin, res, eroded map)] of the recent guides, oldest first
+        self._goal = None
+
+    def update(self, t: float, guide, goal, xy, trav: np.ndarray, raw: np.ndarray, map_origin,
+               map_res: float) -> np.ndarray | None:
+        """Call after each controller solve at sim time `t`. `guide`: the controller's (field,
+        origin, res) toward `goal`; `trav`/`raw`: the eroded / raw BEV maps (`map_origin`, `map_res`;
+        a new array whenever the map changes - kept by reference, not copied)."""
+        if guide is None:
+            return None
+        if goal != self._goal:
+            self._fields, self._goal = [], goal
+        if self._fields and self._fields[-1][1] is guide[0]:
+            return None                                     # not recomputed since the last call
+        self._fields = [f for f in self._fields if t - f[0] <= self.window]
+        x, y = np.array([xy[0]], float), np.array([xy[1]], float)
+        new = float(bilinear(guide[0], guide[1], guide[2], x, y)[0])
+        worst, ref = 0.0, None
+        for f in self._fields:
+            old = float(bilinear(f[1], f[2], f[3], x, y)[0])
+            if new - old > worst and new > self.ratio * max(old, 1e-6):
+                worst, ref = new - old, f
+        self._fields.append((t, guide[0], guide[1], guide[2], trav))
+        if ref is None or worst <= self.jump:
+            return None
+        self._fields = self._fields[-1:]                    # fire once per closing
+        path = descend(ref[1], ref[2], ref[3], xy, self.reach)
+        return culprit_cell(path, trav, raw, map_origin, map_res, self.radius, self.lethal, self.risky, ref[4])
