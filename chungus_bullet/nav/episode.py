@@ -34,7 +34,7 @@ from ..perception.visibility import MIN_SNR
 from ..seeding import SeedTree
 from .methods import METHODS, BlindMethod, LidarMethod, MethodEvent, Timings, VisionMethod
 from .mppi import MPPI, MPPIConfig, WaypointFollower
-from .reroute import RerouteDetector
+from .reroute import RerouteDetector, flat_ground
 
 PRESETS = ("forest", "warehouse", "lot", "dark_lot")
 DEFAULT_WORLD = "lot"
@@ -576,8 +576,10 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 last_blocked = float(state.t) - t_start
                 v, w = 0.0, 0.0
             if reroute is not None:
-                culprit = reroute.update(float(state.t) - t_start, ctrl.guide, ctrl.guide_goal, state.pose[:2], trav, method.traction(),
-                                         origin, res)
+                mp = method.map
+                culprit = reroute.update(float(state.t) - t_start, ctrl.guide, ctrl.guide_goal, state.pose[:2], trav,
+                                         method.traction(), origin, res,
+                                         lambda: flat_ground(mp.elevation, mp.known_mask(), mp.config.ground_height))
                 if (culprit is not None and method.predictor.pending is None
                         and float(state.t) - t_start - last_reroute >= cfg.reroute_interval_s):
                     # new views closed the way: ask about the cell that did it, in the first frame

@@ -56,38 +56,56 @@ def descend(field: np.ndarray, origin, res: float, xy, max_length: float) -> np.
 
 
 def culprit_cell(path: np.ndarray, trav: np.ndarray, raw: np.ndarray, origin, res: float,
-                 radius: float, lethal: float, risky: float, before: np.ndarray | None = None
+                 radius: float, lethal: float, risky: float, before: np.ndarray | None = None,
+                 flat: np.ndarray | None = None, avoid=(), avoid_radius: float = 1.0
                  ) -> np.ndarray | None:
-    """World (x, y) of the raw-map cell that closes `path`: along the path, the first point whose
+    """World (x, y) of the raw-map cell that closes `path`: along the path, the points whose
     eroded value (`trav`) is below `lethal` (else below `risky`) and, with `before` (the eroded
-    map the path was planned on), was not so then; then the lowest `raw` cell within `radius` of
-    it. None when the path is open."""
+    map the path was planned on), was not so then; at the first of them that has one, the lowest
+    `raw` cell within `radius`. With `flat` (bool grid: the depth says level ground there), only
+    flat cells count - where the head's obstacle has no height, it may be a misprediction; a curb
+    or a block is not asked about. Cells within `avoid_radius` of a point in `avoid` (asked
+    already) are skipped. None when nothing qualifies."""
     if len(path) == 0:
         return None
     vals = lookup(trav, origin, res, path[:, 0], path[:, 1], 1.0)
     was = (lookup(before, origin, res, path[:, 0], path[:, 1], 1.0) if before is not None
            else np.ones_like(vals))
-    hit = np.nonzero((vals < lethal) & (was >= lethal))[0]
-    if hit.size == 0:
-        hit = np.nonzero((vals < risky) & (was >= risky))[0]
-        if hit.size == 0:
-            return None
-    px, py = path[hit[0]]
     h, w = raw.shape
     n = int(math.ceil(radius / res))
-    r0 = int(math.floor((py - origin[1]) / res))
-    c0 = int(math.floor((px - origin[0]) / res))
-    rs = np.arange(max(r0 - n, 0), min(r0 + n + 1, h))
-    cs = np.arange(max(c0 - n, 0), min(c0 + n + 1, w))
-    if rs.size == 0 or cs.size == 0:
-        return None
-    cy = origin[1] + (rs + 0.5) * res
-    cx = origin[0] + (cs + 0.5) * res
-    win = raw[np.ix_(rs, cs)].astype(np.float64)
-    d2 = (cx[None, :] - px) ** 2 + (cy[:, None] - py) ** 2
-    win = np.where(d2 <= (radius + 0.5 * res) ** 2, win, np.inf)
-    i, j = np.unravel_index(int(np.argmin(win)), win.shape)
-    return np.array([cx[j], cy[i]])
+    for thr in (lethal, risky):
+        for k in np.nonzero((vals < thr) & (was >= thr))[0]:
+            px, py = path[k]
+            r0 = int(math.floor((py - origin[1]) / res))
+            c0 = int(math.floor((px - origin[0]) / res))
+            rs = np.arange(max(r0 - n, 0), min(r0 + n + 1, h))
+            cs = np.arange(max(c0 - n, 0), min(c0 + n + 1, w))
+            if rs.size == 0 or cs.size == 0:
+                continue
+            cy = origin[1] + (rs + 0.5) * res
+            cx = origin[0] + (cs + 0.5) * res
+            win = raw[np.ix_(rs, cs)].astype(np.float64)
+            ok = (cx[None, :] - px) ** 2 + (cy[:, None] - py) ** 2 <= (radius + 0.5 * res) ** 2
+            if flat is not None:
+                ok &= flat[np.ix_(rs, cs)]
+            for ax, ay in avoid:
+                ok &= (cx[None, :] - ax) ** 2 + (cy[:, None] - ay) ** 2 > avoid_radius ** 2
+            win = np.where(ok & (win < thr), win, np.inf)
+            if np.isfinite(win).any():
+                i, j = np.unravel_index(int(np.argmin(win)), win.shape)
+                return np.array([cx[j], cy[i]])
+    return None
+
+
+def flat_ground(elevation: np.ndarray, known: np.ndarray, ground: float = 0.0, tol: float = 0.05
+                ) -> np.ndarray:
+    """(H, W) bool: measured cells within `tol` of the ground height whose 3x3 neighbourhood
+    differs by less than `tol` (no step: not a curb, a block, a rock's flank)."""
+    import cv2
+
+    e = np.where(known, elevation, np.float32(ground)).astype(np.float32)
+    k = np.ones((3, 3), np.uint8)
+    return known & (np.abs(e - ground) < tol) & (cv2.dilate(e, k) - cv2.erode(e, k) < tol)
 
 
 @dataclass
@@ -107,9 +125,10 @@ class RerouteDetector:
     def __post_init__(self):
         self._fields: list = []     # [(t, field, origin, res, eroded map)] of the recent guides, oldest first
         self._goal = None
+        self.asked: list = []       # culprits asked about (never twice within 1 m)
 
     def update(self, t: float, guide, goal, xy, trav: np.ndarray, raw: np.ndarray, map_origin,
-               map_res: float) -> np.ndarray | None:
+               map_res: float, flat_fn=None) -> np.ndarray | None:
         """Call after each controller solve at sim time `t`. `guide`: the controller's (field,
         origin, res) toward `goal`; `trav`/`raw`: the eroded / raw BEV maps (`map_origin`, `map_res`;
         a new array whenever the map changes - kept by reference, not copied)."""
@@ -130,6 +149,11 @@ class RerouteDetector:
         self._fields.append((t, guide[0], guide[1], guide[2], trav))
         if ref is None or worst <= self.jump:
             return None
-        self._fields = self._fields[-1:]                    # fire once per closing
         path = descend(ref[1], ref[2], ref[3], xy, self.reach)
-        return culprit_cell(path, trav, raw, map_origin, map_res, self.radius, self.lethal, self.risky, ref[4])
+        flat = flat_fn() if flat_fn is not None else None
+        c = culprit_cell(path, trav, raw, map_origin, map_res, self.radius, self.lethal, self.risky, ref[4],
+                         flat, self.asked)
+        if c is not None:
+            self._fields = self._fields[-1:]                # fire once per closing
+            self.asked.append((float(c[0]), float(c[1])))
+        return c

@@ -67,3 +67,20 @@ def test_detector_ignores_a_small_detour():
     m = _open_map()
     m[15:25, 50:53] = 0.05                           # a post 1 m wide: a short way round
     assert det.update(T, cost_to_go(m, ORIGIN, RES, GOAL, CFG), GOAL, xy, m, m, ORIGIN, RES) is None
+
+
+def test_culprit_on_flat_ground_only_and_never_twice():
+    from chungus_bullet.nav.reroute import flat_ground
+    field, o, r = cost_to_go(_open_map(), ORIGIN, RES, GOAL, CFG)
+    path = descend(field, o, r, (1.0, 2.0), 8.0)
+    raw = _open_map()
+    raw[:, 30:33] = 0.05                            # a curb across x = 3.0-3.3 m (it has height) ...
+    raw[15:25, 60:63] = 0.05                        # ... and a flat false obstacle at x = 6.0-6.3 m
+    elev = np.zeros_like(raw)
+    elev[:, 30:33] = 0.15
+    flat = flat_ground(elev, np.ones_like(raw, bool))
+    assert not flat[20, 31] and not flat[20, 29] and flat[20, 61] and flat[20, 10]
+    c = culprit_cell(path, raw, raw, ORIGIN, RES, 0.35, 0.2, 0.45, flat=flat)
+    assert c is not None and 6.0 <= c[0] <= 6.3                 # the curb is skipped
+    assert culprit_cell(path, raw, raw, ORIGIN, RES, 0.35, 0.2, 0.45, flat=flat, avoid=[tuple(c)]) is None
+    assert 3.0 <= culprit_cell(path, raw, raw, ORIGIN, RES, 0.35, 0.2, 0.45)[0] <= 3.3   # without: the curb
