@@ -311,6 +311,7 @@ class HilPredictor:
                                             #     its novelty
         self.pending_target = None          # "reroute": world (x, y, z) of the cell that closed the way
         self.pending_until = 0              # ... asked about in the first frame that shows it, up to this tick
+        self.waiting = None                 # a culprit not yet in view (does not force a frame per tick)
 
     def __call__(self, frame, tick, visible=None):
         force, self.pending = self.pending, None
@@ -319,12 +320,15 @@ class HilPredictor:
             pred = self.learner.model.predict(frame.rgb)
             return self.learner.model.navigation_traversability(pred, self.gate), None
         pixel = None
+        if force is None and self.waiting is not None and tick < self.pending_until:
+            force, target = "reroute", self.waiting          # still looking for the culprit
+        self.waiting = None
         if force == "reroute":
             pixel = project_point(target, frame) if target is not None else None
             if pixel is None:
-                force = None                # the culprit is out of this view: wait for one that shows it
-                if target is not None and tick < self.pending_until:
-                    self.pending, self.pending_target = "reroute", target
+                force = None                # the culprit is out of this view: look again in the next
+                if target is not None and tick < self.pending_until:    # frames (at the normal
+                    self.waiting = target                                 # perception rate)
         res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel)
         self.last_result = res
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
@@ -580,7 +584,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 culprit = reroute.update(float(state.t) - t_start, ctrl.guide, ctrl.guide_goal, state.pose[:2], trav,
                                          method.traction(), origin, res,
                                          lambda: flat_ground(mp.elevation, mp.known_mask(), mp.config.ground_height))
-                if (culprit is not None and method.predictor.pending is None
+                if (culprit is not None and method.predictor.pending is None and method.predictor.waiting is None
                         and float(state.t) - t_start - last_reroute >= cfg.reroute_interval_s):
                     # new views closed the way: ask about the cell that did it, in the first frame
                     # of the next few seconds that shows it
