@@ -1,22 +1,25 @@
 """Re-route trigger: ask about what just closed the way (not a paper trigger; opt-in).
 
-The controller's guide is a Dijkstra cost-to-go over the BEV map (nav/mppi.py). When a new view
-makes the route the robot was following much longer - the guide's cost at the robot jumps by
-more than `jump` m-equivalent and by more than `ratio` - something the camera just saw closed the
-way (compared over a window: a way closes a few cells per view). If that something is a misprediction (lot seed 4: the young head calls the edge of a dirt
-footpath beyond the curb's gap an obstacle, the map closes the gap, and the robot searches the
-curb for 100 s without a novel frame), the novelty trigger never asks about it: the frame looks
-like every other frame of the lot. This module finds the culprit instead:
+The controller's guide is a Dijkstra cost-to-go over the BEV map (nav/mppi.py). When new views
+make the route the robot was following much longer - the guide's cost at the robot rose by more
+than `jump` m-equivalent and by more than `ratio` against the guides of the last `window` s (a
+way closes a few cells per view) - something the camera saw closed the way. If that something is
+a misprediction, the novelty trigger never asks about it: in lot seed 4 the young head calls the
+edge of a dirt footpath beyond the curb's gap an obstacle, the map closes the gap, and the robot
+searches the curb for 100 s without a novel frame (every frame looks like the lot). This module
+finds the culprit instead:
 
 1. walk the *earlier* guide downhill from the robot (its route before the views that closed it);
-2. the first point on it, within `reach` m, that the new footprint-eroded map calls lethal and
-   the map it was planned on did not (else the same for risky: below `risky`);
-3. the lowest cell of the raw (uneroded) map within the robot's radius of that point: the cell
-   whose prediction closed the way.
+2. along it, within `reach` m, the points that the new footprint-eroded map calls lethal and the
+   map it was planned on did not (else the same for risky: below `risky`);
+3. at the first of them that has one, the lowest cell of the raw (uneroded) map within the
+   robot's radius that lies on flat ground (`flat_ground`: level with the ground, no step - a
+   curb, a block or a rock is geometry, not a question) and was not asked about within 1 m.
 
-The episode then stops and asks about the next frame with that cell's pixel as one end of the
-intra pair (hil/selection.select_target): if the head was wrong, the label opens the way again;
-if it was right (a real obstacle), one image is spent confirming it.
+The episode then asks, in the first frame of the next 5 s that shows that cell, with the cell's
+pixel as one end of the intra pair (hil/selection.select_target): if the head was wrong, the label
+opens the way again; if it was right (mud, water), one image is spent confirming it. The geometry
+only chooses what to ask about; the map's values still come from the head alone.
 
 Pure numpy on arrays; no pybullet.
 """
