@@ -153,6 +153,15 @@ FREE_ABOVE = 0.6            # ... and of the free pixel it is compared with
 BLOCKED_NEAR = 4.0          # [m] both pixels within this depth (when a depth image is known)
 
 
+def _near_pixels(mask: np.ndarray, depth: np.ndarray | None) -> np.ndarray:
+    """`mask` within BLOCKED_NEAR metres when a depth image is known and any pixel is that close."""
+    if depth is not None:
+        close = mask & (np.asarray(depth) <= BLOCKED_NEAR)
+        if close.any():
+            return close
+    return mask
+
+
 def select_blocked(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray,
                    depth: np.ndarray | None = None, min_distance: float = 40.0
                    ) -> tuple[int, int, int, int] | None:
@@ -160,11 +169,7 @@ def select_blocked(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray,
     near pixels predicted below BLOCKER_BELOW, and a random near pixel predicted above FREE_ABOVE
     at least `min_distance` away. None when the prediction has no such two pixels (the block
     came from the map's memory, not this view): the caller falls back to its strategy."""
-    near = mask
-    if depth is not None:
-        close = mask & (np.asarray(depth) <= BLOCKED_NEAR)
-        if close.any():
-            near = close
+    near = _near_pixels(mask, depth)
     low = near & (trav < BLOCKER_BELOW)
     if not low.any():
         return None
@@ -201,12 +206,7 @@ def select_target(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray, 
     if d2[k] > snap ** 2:
         return None
     xa, ya = int(xs[k] + x0), int(ys[k] + y0)
-    near = mask
-    if depth is not None:
-        close = mask & (np.asarray(depth) <= BLOCKED_NEAR)
-        if close.any():
-            near = close
-    high = _far_mask(near & (trav > FREE_ABOVE), xa, ya, min_distance)
+    high = _far_mask(_near_pixels(mask, depth) & (trav > FREE_ABOVE), xa, ya, min_distance)
     if not high.any():
         high = _far_mask(mask, xa, ya, min_distance)
         if not high.any():
