@@ -642,7 +642,14 @@ def _prism(profile_xz: np.ndarray, width: float):
             V.append((x, y, z))
         UV += [(0, 0), (1, 0), (1, 1), (0, 1)]
         F += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
-    return np.array(V), np.array(F), np.array(UV)
+    V, F = np.array(V), np.array(F)
+    # outward normals whichever way the profile runs: the renderer culls back faces, so an
+    # inside-out prism shows the ground beneath it through its near side (a parking block's
+    # near half read as ground in the depth and the class images)
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    if np.einsum("ij,ij->i", a, np.cross(b, c)).sum() < 0:
+        F = F[:, ::-1]
+    return V, F, np.array(UV)
 
 
 def _parking_block(seed: int, params: dict) -> MeshAsset:

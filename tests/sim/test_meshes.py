@@ -106,3 +106,19 @@ def test_rocks_and_logs_stay_low_for_any_seed(seed):
     assert np.asarray(rock.mesh.vertices)[:, 2].max() <= M.ROCK_MAX_HEIGHT + 1e-9
     log = M.build_mesh({"procedural": "log", "seed": seed, "params": {"radius": 0.17}})
     assert np.asarray(log.mesh.vertices)[:, 2].max() < LIDAR_PLANE
+
+
+@pytest.mark.parametrize("kind", PROCEDURAL_MESHES)
+def test_closed_parts_face_outwards(kind):
+    """The renderer culls back faces: a closed part wound inside out shows what lies behind its
+    near side (a parking block's near half read as the ground under it, cars looked hollow)."""
+    import trimesh
+
+    for seed in (1, 5):
+        a = M.build_mesh({"procedural": kind, "seed": seed, "params": {}})
+        merged = trimesh.Trimesh(np.asarray(a.mesh.vertices), np.asarray(a.mesh.faces), process=True)
+        closed = merged.split(only_watertight=True)
+        for part in closed:
+            assert part.volume > 0, f"{kind} seed {seed}: a closed part of volume {part.volume:.4f} is inside out"
+        if kind in ("parking_block", "car", "box", "cuboid"):
+            assert len(closed) > 0, kind

@@ -183,3 +183,20 @@ def test_bad_settings_are_user_errors():
         SimConfig(physics_hz=0)
     with pytest.raises(UserError):
         Simulator(small_spec(), SimConfig(renderer="tiny"), seed=-1)
+
+
+def test_the_camera_does_not_see_through_a_parking_block():
+    """Depth points inside a block's footprint lie on the block, not on the ground beneath it
+    (an inside-out mesh let the camera see the ground through the block's near side)."""
+    block_x, block_y = 3.0, 0.0
+    spec = small_spec([{"class": "parking_block", "mesh": "block", "pose": [block_x, block_y, 0.0, math.pi / 2]}])
+    with Simulator(spec, SimConfig(renderer="tiny"), seed=0) as sim:
+        sim.reset((0.0, -0.5, 0.2))
+        frame = sim.camera()
+        P = sim.pixel_to_world(
+            frame, *np.meshgrid(np.arange(frame.depth.shape[1]), np.arange(frame.depth.shape[0]))
+        ).reshape(*frame.depth.shape, 3)
+        inside = (np.abs(P[..., 0] - block_x) < 0.08) & (np.abs(P[..., 1] - block_y) < 0.8)
+        assert inside.sum() > 50
+        assert np.all(P[..., 2][inside] > 0.03), "the camera sees the ground through the block"
+        assert np.all(frame.class_ids[inside] == CLASSES["parking_block"].id)
