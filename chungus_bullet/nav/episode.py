@@ -581,11 +581,13 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 v, w = 0.0, 0.0
             if reroute is not None:
                 mp = method.map
+                can_ask = (method.predictor.pending is None and method.predictor.waiting is None
+                           and float(state.t) - t_start - last_reroute >= cfg.reroute_interval_s)
                 culprit = reroute.update(float(state.t) - t_start, ctrl.guide, ctrl.guide_goal, state.pose[:2], trav,
                                          method.traction(), origin, res,
-                                         lambda: flat_ground(mp.elevation, mp.known_mask(), mp.config.ground_height))
-                if (culprit is not None and method.predictor.pending is None and method.predictor.waiting is None
-                        and float(state.t) - t_start - last_reroute >= cfg.reroute_interval_s):
+                                         lambda: flat_ground(mp.elevation, mp.known_mask(), mp.config.ground_height),
+                                         can_ask=can_ask)
+                if culprit is not None:
                     # new views closed the way: ask about the cell that did it, in the first frame
                     # of the next few seconds that shows it
                     z = method.map.height_at(culprit)

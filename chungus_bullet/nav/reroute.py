@@ -131,10 +131,12 @@ class RerouteDetector:
         self.asked: list = []       # culprits asked about (never twice within 1 m)
 
     def update(self, t: float, guide, goal, xy, trav: np.ndarray, raw: np.ndarray, map_origin,
-               map_res: float, flat_fn=None) -> np.ndarray | None:
+               map_res: float, flat_fn=None, can_ask: bool = True) -> np.ndarray | None:
         """Call after each controller solve at sim time `t`. `guide`: the controller's (field,
         origin, res) toward `goal`; `trav`/`raw`: the eroded / raw BEV maps (`map_origin`, `map_res`;
-        a new array whenever the map changes - kept by reference, not copied)."""
+        a new array whenever the map changes - kept by reference, not copied). `can_ask` False
+        (another ask is pending, or the last re-route ask is too recent): the guide is recorded but
+        nothing fires, so a closing seen then is still asked about once the caller can ask."""
         if guide is None:
             return None
         if goal != self._goal:
@@ -150,7 +152,7 @@ class RerouteDetector:
             if new - old > worst and new > self.ratio * max(old, 1e-6):
                 worst, ref = new - old, f
         self._fields.append((t, guide[0], guide[1], guide[2], trav))
-        if ref is None or worst <= self.jump:
+        if ref is None or worst <= self.jump or not can_ask:
             return None
         path = descend(ref[1], ref[2], ref[3], xy, self.reach)
         flat = flat_fn() if flat_fn is not None else None

@@ -84,3 +84,19 @@ def test_culprit_on_flat_ground_only_and_never_twice():
     assert c is not None and 6.0 <= c[0] <= 6.3                 # the curb is skipped
     assert culprit_cell(path, raw, raw, ORIGIN, RES, 0.35, 0.2, 0.45, flat=flat, avoid=[tuple(c)]) is None
     assert 3.0 <= culprit_cell(path, raw, raw, ORIGIN, RES, 0.35, 0.2, 0.45)[0] <= 3.3   # without: the curb
+
+
+def test_a_closing_seen_while_it_cannot_ask_fires_once_it_can():
+    """While another ask is pending (or the last one is too recent) the detector records the guide
+    but neither fires nor marks the culprit as asked: the closing is asked about later."""
+    det = RerouteDetector(jump=5.0, ratio=1.3)
+    xy = (1.0, 2.0)
+    det.update(T, cost_to_go(_open_map(), ORIGIN, RES, GOAL, CFG), GOAL, xy, _open_map(), _open_map(), ORIGIN, RES)
+    walled = _walled_map(gap=True)
+    after = cost_to_go(walled, ORIGIN, RES, GOAL, CFG)
+    assert det.update(T, after, GOAL, xy, walled, walled, ORIGIN, RES, can_ask=False) is None
+    assert det.asked == []
+    again = cost_to_go(walled, ORIGIN, RES, GOAL, CFG)          # the next recomputation, same map
+    c = det.update(T + 1.0, again, GOAL, xy, walled, walled, ORIGIN, RES, can_ask=True)
+    assert c is not None and 5.0 <= c[0] <= 5.3
+    assert len(det.asked) == 1
