@@ -745,6 +745,10 @@ def build_mesh(entry: dict[str, Any]) -> MeshAsset:
 def load_file_mesh(path) -> MeshAsset:
     """A mesh file from a world's folder: visual as is (its own UVs if any), convex-hull collision."""
     mesh = trimesh.load(str(path), force="mesh", process=False)
+    closed = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=True)
+    if closed.is_watertight and closed.volume < 0:
+        # wound inside out: the renderer culls back faces, so it would show what lies behind it
+        mesh.faces = np.ascontiguousarray(np.asarray(mesh.faces)[:, ::-1])
     uv = getattr(mesh.visual, "uv", None)
     if uv is None or len(uv) != len(mesh.vertices):
         uv = np.zeros((len(mesh.vertices), 2))

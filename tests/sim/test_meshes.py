@@ -122,3 +122,17 @@ def test_closed_parts_face_outwards(kind):
             assert part.volume > 0, f"{kind} seed {seed}: a closed part of volume {part.volume:.4f} is inside out"
         if kind in ("parking_block", "car", "box", "cuboid"):
             assert len(closed) > 0, kind
+
+
+def test_an_inside_out_mesh_file_is_turned_outwards(tmp_path):
+    import trimesh
+
+    box = trimesh.creation.box((1.0, 0.5, 0.3))
+    inside_out = trimesh.Trimesh(box.vertices, box.faces[:, ::-1], process=False)
+    assert inside_out.volume < 0
+    for name, mesh in (("in.obj", inside_out), ("out.obj", box)):
+        path = tmp_path / name
+        mesh.export(path)
+        a = M.load_file_mesh(path)
+        merged = trimesh.Trimesh(np.asarray(a.mesh.vertices), np.asarray(a.mesh.faces), process=True)
+        assert merged.volume > 0, name
