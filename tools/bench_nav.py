@@ -62,6 +62,10 @@ def main() -> int:
     ap.add_argument("--backbone", default="auto", help="chungus / big-chungus feature backbone (auto | embedded | embedded-geo | dinov2-vits14)")
     ap.add_argument("--ask-unfamiliar", action="store_true",
                     help="chungus also asks when a near blob unlike every labelled pixel is in view (not a paper trigger)")
+    ap.add_argument("--aim-unfamiliar", action="store_true",
+                    help="chungus: a novel ask's first pixel goes on the near unfamiliar blob when there is one")
+    ap.add_argument("--light-weighting", action="store_true",
+                    help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less")
     ap.add_argument("--ask-on-reroute", action="store_true",
                     help="chungus also asks when a new view made the route much longer, about what closed "
                          "the way (nav/reroute.py; not a paper trigger)")
@@ -89,6 +93,8 @@ def main() -> int:
                        + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}")
                        + ("-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
                        + ("-unf" if args.ask_unfamiliar and method == "chungus" else "")
+                       + ("-aim" if args.aim_unfamiliar and method == "chungus" else "")
+                       + ("-light" if args.light_weighting and method not in ("blind", "lidar") else "")
                        + ("-rr" if args.ask_on_reroute and method == "chungus" else "")
                        + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
@@ -106,7 +112,8 @@ def main() -> int:
                                         max_label_depth=args.max_label_depth or None,
                                         familiarity_gate=not args.no_familiarity_gate,
                                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
-                                        ask_on_reroute=args.ask_on_reroute,
+                                        ask_on_reroute=args.ask_on_reroute, aim_unfamiliar=args.aim_unfamiliar,
+                                        light_weighting=args.light_weighting,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                         project_at_top=not args.project_at_mean,
                                         **({"min_snr": 0.0} if args.use_dark_pixels else {}),
@@ -137,6 +144,8 @@ def main() -> int:
                        " (auto: " + ", ".join(sorted({str(r.get("backbone")) for r in rs})) + ")")
                     + (" at-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
                     + (" +unfamiliar" if args.ask_unfamiliar and method == "chungus" else "")
+                    + (" +aim" if args.aim_unfamiliar and method == "chungus" else "")
+                    + (" +light" if args.light_weighting and method not in ("blind", "lidar") else "")
                     + (" +reroute" if args.ask_on_reroute and method == "chungus" else "")
                     + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
             lines.append(

@@ -62,6 +62,9 @@ class HilConfig:
                                   # (selection.unfamiliar_blob) is in view, however familiar the
                                   # image as a whole (not a paper trigger; opt-in)
     unfamiliar_interval: int = 10  # frames between two unfamiliar asks
+    aim_unfamiliar: bool = False  # a novel ask's intra pair goes on the near blob the head has not
+                                  # been taught about (selection.unfamiliar_blob) when there is one,
+                                  # instead of a random pixel (not the paper's; the navigation's default)
     seed: int = 0
 
     def __post_init__(self):
@@ -234,7 +237,7 @@ class HilLearner:
         unfamiliar = None               # (blob mask, familiarity map) when the unfamiliar trigger fires
         if (not novel and force is None and self.config.ask_unfamiliar and self.known
                 and self.frames_seen - self._last_unfamiliar >= self.config.unfamiliar_interval):
-            unfamiliar = self._unfamiliar(rgb, pred, sky, depth)
+            unfamiliar = self._unfamiliar(pred, valid_mask(rgb.shape[:2], sky, self.config.margin), depth)
             if unfamiliar is not None:
                 force = "unfamiliar"
                 self._last_unfamiliar = self.frames_seen
@@ -255,15 +258,15 @@ class HilLearner:
             if self.on_resume:
                 self.on_resume(image)
 
-    def _unfamiliar(self, rgb, pred, sky, depth):
-        """(blob, familiarity map) of the near unfamiliar blob (selection.unfamiliar_blob), or None."""
+    def _unfamiliar(self, pred, valid, depth):
+        """(blob, familiarity map) of the near unfamiliar blob among the `valid` pixels
+        (selection.unfamiliar_blob), or None."""
         fam_fn = getattr(self.model, "familiarity", None)
         if fam_fn is None:
             return None
         fam = fam_fn(np.asarray(pred.novelty))
         cal = getattr(self.model, "calibrated", None)
         trav = cal(pred.traversability) if cal is not None else np.asarray(pred.traversability)
-        valid = valid_mask(rgb.shape[:2], sky, self.config.margin)
         blob = unfamiliar_blob(fam, trav, valid, depth)
         return None if blob is None else (blob, fam)
 
@@ -289,6 +292,10 @@ class HilLearner:
             nav = getattr(self.model, "navigation_traversability", None)
             pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target, depth, cfg.min_distance)
         shown = reason if pair is not None else "novel"     # what the UI says about the intra pair
+        if pair is None and cfg.aim_unfamiliar and self.known:
+            blob = self._unfamiliar(pred, valid, depth)
+            if blob is not None:
+                pair = select_unfamiliar(rng, valid, *blob, depth, cfg.min_distance)
         if pair is None:
             pair = select_intra(cfg.selection, rng, valid, novelty=novelty, segments=segments,
                                 min_distance=cfg.min_distance)

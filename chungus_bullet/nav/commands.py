@@ -41,6 +41,12 @@ def register(subparsers) -> None:
                    help="chungus: also ask when every plan runs into the map's obstacles (default: novelty only)")
     p.add_argument("--ask-unfamiliar", action="store_true",
                    help="chungus: also ask when a near blob unlike every labelled pixel is in view (default: novelty only)")
+    p.add_argument("--aim-unfamiliar", action="store_true",
+                   help="chungus: a novel ask's first pixel goes on the near blob the head was never taught about, "
+                        "when there is one (default: a random pixel, the paper's)")
+    p.add_argument("--light-weighting", action="store_true",
+                   help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less "
+                        "(night; default: every reading 0.7)")
     p.add_argument("--ask-on-reroute", action="store_true",
                    help="chungus: also ask when a new view made the route much longer, about what closed the way "
                         "(default: novelty only)")
@@ -116,6 +122,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         replay_file=args.replay_file, label_noise=args.label_noise, timeout_s=args.timeout,
                         perception_every=args.perception_every, status=not args.quiet,
                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
+                        aim_unfamiliar=args.aim_unfamiliar, light_weighting=args.light_weighting,
                         ask_on_reroute=args.ask_on_reroute, backbone=args.backbone)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "

@@ -48,6 +48,11 @@ class MapConfig:
     trav_near_weighting: bool = False   # a view farther than the cell's closest one so far gets
                                         #     its weight scaled by (closest / distance)^2, so far
                                         #     glancing views don't wash out close observations
+    trav_light_weighting: bool = False  # with a per-pixel confidence image (how well lit: perception/
+                                        #     visibility.light_confidence), a reading less confident
+                                        #     than the cell's best so far gets its weight scaled by
+                                        #     (confidence / best)^2, so a dim view at the flashlight
+                                        #     cone's edge does not wash out a lit one
     project_at_top: bool = True         # a cell is also read at the highest point measured in it
                                         #     (<= max_height) and the lower reading is fused: a
                                         #     wall's mean height lands on the camera's horizon at
@@ -92,6 +97,7 @@ class ElevationMap:
         self.trav_seen = np.zeros(shape, dtype=bool)
         self.trav_stale = np.zeros(shape, dtype=bool)     # fused by a model that has changed since
         self.trav_best_range = np.full(shape, np.inf, dtype=np.float32)   # closest view so far [m]
+        self.trav_best_conf = np.zeros(shape, dtype=np.float32)   # best-lit view so far (light weighting)
         # cell centres, for projecting cells into the image
         self._cx = (self.origin[0] + (np.arange(self.width) + 0.5) * c.resolution).astype(np.float32)
         self._cy = (self.origin[1] + (np.arange(self.height) + 0.5) * c.resolution).astype(np.float32)
@@ -164,7 +170,7 @@ class ElevationMap:
 
     # ------------------------------------------------------------------ traversability layer
     def fuse_traversability(self, trav: np.ndarray, depth: np.ndarray, K: np.ndarray,
-                            T_world_cam: np.ndarray) -> int:
+                            T_world_cam: np.ndarray, confidence: np.ndarray | None = None) -> int:
         """Fuse a per-pixel traversability image into the layer; returns the cells updated.
 
         Every cell within `trav_range` of the camera is projected into the image at its height
@@ -173,6 +179,8 @@ class ElevationMap:
         A reading counts only when the cell lands in the image in front of the camera and is not
         occluded (its camera depth is at most the depth image's value there plus a tolerance).
         A NaN pixel is no reading (a pixel too dark to show anything, perception/visibility.py).
+        `confidence` (H, W) in [0, 1], with `trav_light_weighting`: how far each pixel's reading is
+        to be trusted (read at the same pixel as the value it weights).
         """
         c = self.config
         trav = np.asarray(trav, dtype=np.float32)
@@ -198,13 +206,24 @@ class ElevationMap:
         t = T_world_cam[:3, 3].astype(np.float32)
         dx, dy = X - t[0], Y - t[1]
         in_range = dx * dx + dy * dy <= c.trav_range ** 2
+        conf = None
+        if c.trav_light_weighting and confidence is not None:
+            conf = np.asarray(confidence, dtype=np.float32)
+            if conf.shape != depth.shape:
+                raise UserError(f"confidence image {conf.shape} and depth {depth.shape} differ in shape")
         pix = self._read(trav, depth, K, R, t, X, Y, mean, in_range)
+        cpx = None if conf is None else self._read(conf, depth, K, R, t, X, Y, mean, in_range)
         if c.project_at_top:
             top = self.top[r0:r1, q0:q1]
             raised = in_range & known & (top > mean + TOP_ABOVE_MEAN)
             if raised.any():
                 # read again at the top; the lower (more cautious) reading wins
-                pix = np.fmin(pix, self._read(trav, depth, K, R, t, X, Y, np.where(raised, top, mean), raised))
+                zt = np.where(raised, top, mean)
+                pt = self._read(trav, depth, K, R, t, X, Y, zt, raised)
+                if cpx is not None:
+                    take = (pt < pix) | (np.isnan(pix) & ~np.isnan(pt))
+                    cpx = np.where(take, self._read(conf, depth, K, R, t, X, Y, zt, raised), cpx)
+                pix = np.fmin(pix, pt)
         fused = ~np.isnan(pix)
         if not fused.any():
             return 0
@@ -220,6 +239,12 @@ class ElevationMap:
             best = self.trav_best_range[ii, jj]
             w_new = w_new * np.minimum(1.0, (best / np.maximum(rng, 1e-3)) ** 2)
             self.trav_best_range[ii, jj] = np.minimum(best, rng)
+        if cpx is not None:
+            cv = np.nan_to_num(cpx[fused], nan=0.0)
+            best = np.where(seen, self.trav_best_conf[ii, jj], np.float32(0.0))
+            w_new = w_new * np.where(cv >= best, np.float32(1.0),
+                                     (cv / np.maximum(best, np.float32(1e-6))) ** 2).astype(np.float32)
+            self.trav_best_conf[ii, jj] = np.maximum(best, cv)
         self.traversability[ii, jj] = np.where(seen, (1.0 - w_new) * old + w_new * pix, pix)
         self.trav_seen[ii, jj] = True
         self.trav_stale[ii, jj] = False

@@ -71,6 +71,9 @@ class EpisodeConfig:
                                         #     of the camera's noise std are neither fused into the map
                                         #     nor asked about - they show nothing (perception/
                                         #     visibility.py; only the dark lot has any); 0: every pixel
+    light_weighting: bool = False       # vision methods: a map reading from a dimmer pixel than the
+                                        #     cell's best-lit view so far weighs less (nav/elevation.py;
+                                        #     only the dark lot has pixels below full light)
     familiarity_gate: bool = True       # vision methods: pixels the head's reconstruction marks as
                                         #     unfamiliar cannot vouch for more than risky ground
     ask_when_blocked: bool = False      # chungus: also stop and ask about the current view when the
@@ -81,6 +84,8 @@ class EpisodeConfig:
     ask_unfamiliar: bool = False        # chungus: also stop and ask when a near blob the head was never
                                         #     taught about is in view (hil/selection.unfamiliar_blob;
                                         #     not a paper trigger; opt-in)
+    aim_unfamiliar: bool = False        # chungus: a novel ask's intra pair goes on the near blob the head
+                                        #     was never taught about, when there is one (hil/loop.py)
     ask_on_reroute: bool = False        # chungus: also stop and ask when a new view made the guide's
                                         #     route much longer, about the cell that closed the way
                                         #     (nav/reroute.py; not a paper trigger; opt-in)
@@ -395,14 +400,14 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
     if cfg.method == "gt-vision":
         m = VisionMethod("gt-vision", lambda frame, tick, visible=None: (frame.traversability, None), bounds, cfg.map_resolution,
                          cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                         min_snr=cfg.min_snr)
+                         min_snr=cfg.min_snr, light_weighting=cfg.light_weighting)
         return m, ["gt-vision: ground-truth pixels instead of a prediction (diagnostic upper bound)"], None
     if cfg.method == "big-chungus":
         model, note = load_big_chungus(cfg.checkpoint, cfg.seed, log, cfg.backbone)
         notes.append(note)
         m = VisionMethod("big-chungus", ModelPredictor(model, cfg.familiarity_gate), bounds, cfg.map_resolution, cfg.robot_radius,
                          cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                         min_snr=cfg.min_snr)
+                         min_snr=cfg.min_snr, light_weighting=cfg.light_weighting)
         return m, notes, None
     # chungus: HiL from no labels
     from ..hil.annotators import make_annotator
@@ -425,6 +430,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
                                                      max_label_depth=cfg.max_label_depth,
                                                      min_snr=cfg.min_snr,
                                                      ask_unfamiliar=cfg.ask_unfamiliar,
+                                                     aim_unfamiliar=cfg.aim_unfamiliar,
                                                      seed=seeds.int_seed("hil")),
                          store=store, on_pause=on_pause, log=None)   # the runner logs each pause
     if resume:
@@ -433,7 +439,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         log(f"resumed {resume}: {n} labelled images, {len(learner.labels)} labels")
     m = VisionMethod("chungus", HilPredictor(learner, cfg.max_labels_images, cfg.familiarity_gate), bounds, cfg.map_resolution,
                      cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                     refresh_on_retrain=cfg.refresh_on_retrain, min_snr=cfg.min_snr)
+                     refresh_on_retrain=cfg.refresh_on_retrain, min_snr=cfg.min_snr, light_weighting=cfg.light_weighting)
     return m, notes, learner
 
 

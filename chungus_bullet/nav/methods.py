@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..perception.visibility import frame_visible
+from ..perception.visibility import frame_visible, light_confidence
 from .elevation import ElevationMap, MapConfig, erode_traversability
 from .occupancy import OccupancyConfig, OccupancyGrid
 
@@ -129,13 +129,15 @@ class VisionMethod:
 
     def __init__(self, name: str, predictor, bounds, resolution: float = 0.1, robot_radius: float = 0.3,
                  every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False,
-                 refresh_on_retrain: bool = True, project_at_top: bool = True, min_snr: float = 0.0):
+                 refresh_on_retrain: bool = True, project_at_top: bool = True, min_snr: float = 0.0,
+                 light_weighting: bool = False):
         self.name = name
         self.min_snr = float(min_snr)     # pixels the camera cannot resolve from its noise: not fused
         self.predictor = predictor
         self.map = ElevationMap(MapConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
                                           trav_prior=trav_prior, step_check=step_check,
-                                          project_at_top=project_at_top))
+                                          project_at_top=project_at_top,
+                                          trav_light_weighting=light_weighting))
         self.every = max(1, int(every))
         self.robot_radius = robot_radius
         self.refresh_on_retrain = refresh_on_retrain
@@ -161,7 +163,9 @@ class VisionMethod:
         fuse = trav
         if seen is not None and not seen.all():
             fuse = np.where(seen, np.asarray(trav, np.float32), np.float32(np.nan))
-        self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam)
+        conf = (light_confidence(frame.rgb, getattr(frame, "noise", (0.0, 0.0)))
+                if self.map.config.trav_light_weighting else None)
+        self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam, confidence=conf)
         self._raw = self.map.traversability_map()
         self._trav = erode_traversability(self._raw, self.robot_radius, self.map.resolution)
         t3 = time.perf_counter()

@@ -69,6 +69,30 @@ def visible_mask(rgb: np.ndarray, noise=(0.0, 0.0), min_snr: float = MIN_SNR, fl
     return lum >= np.float32(thr)
 
 
+LIGHT_FULL_SNR = 3.0     # SNR from which a pixel is fully lit for the map's light weighting
+
+
+def light_confidence(rgb: np.ndarray, noise=(0.0, 0.0), full_snr: float = LIGHT_FULL_SNR,
+                     window: int = WINDOW) -> np.ndarray | None:
+    """(H, W) float32 in [0, 1]: how well lit each pixel is, SNR / full_snr clipped (the SNR of
+    the module docstring, on the box-blurred luminance). None without a noise model (every pixel
+    is fully lit). Daylight cameras are at SNR >= 4 even in the darkest shadows, so this is all
+    ones there; at night it falls from 1 in the flashlight cone to 0 outside it."""
+    import cv2
+
+    shot, read = (max(float(v), 0.0) for v in noise)
+    if shot == 0.0 and read == 0.0:
+        return None
+    rgb = np.asarray(rgb)
+    lum = rgb.astype(np.float32).mean(axis=2)
+    if rgb.dtype == np.uint8:
+        lum *= np.float32(1.0 / 255.0)
+    if window > 1:
+        lum = cv2.blur(lum, (int(window), int(window)), borderType=cv2.BORDER_REPLICATE)
+    snr = lum / np.sqrt(np.float32(shot) * lum + np.float32(read * read))
+    return np.clip(snr / np.float32(full_snr), 0.0, 1.0).astype(np.float32)
+
+
 def frame_visible(frame, min_snr: float = MIN_SNR) -> np.ndarray:
     """visible_mask of a camera frame with its own noise model (`frame.noise`, if it has one)."""
     return visible_mask(frame.rgb, getattr(frame, "noise", (0.0, 0.0)), min_snr)

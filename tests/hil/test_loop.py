@@ -281,6 +281,37 @@ def test_unfamiliar_ask_asks_a_familiar_frame_about_the_thing_ahead(frames):
         assert L.observe_frame(103, frame).reason == "unfamiliar"
 
 
+def test_aim_unfamiliar_puts_a_novel_asks_intra_pair_on_the_unfamiliar_blob(frames):
+    """aim_unfamiliar: a novel frame with a near blob the head cannot vouch for but calls ground
+    has its intra pair's first pixel inside the blob (not a random pixel); off, the paper's random
+    pixel, which here lands outside the blob. The reason stays "novel"."""
+    from types import SimpleNamespace
+    rgb, gt, sky, seg = frames[6]                               # a dark frame: novel after the day ones
+    depth = np.full(gt.shape, 2.0, np.float32)
+    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
+    fam = np.ones(gt.shape, np.float32)
+    fam[150:200, 100:200] = 0.0
+    inside = []
+    for on in (False, True):
+        ref = []
+        spy = Spy(ref)
+        L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy,
+                       HilConfig(selection="smart", seed=0, aim_unfamiliar=on))
+        ref.append(L)
+        _run(L, frames[:6])
+        L.model.familiarity = lambda novelty: fam
+        L.model.calibrated = lambda trav: np.full(gt.shape, 0.9, np.float32)
+        L.config = HilConfig(selection="smart", seed=0, aim_unfamiliar=on, alpha=0.0)   # every frame novel
+        r = L.observe_frame(100, frame)
+        assert r.asked and r.novel and r.reason == "novel"
+        intra = spy.requests[-1][0]
+        assert intra.reason == "novel"
+        inside.append(bool(fam[intra.ya, intra.xa] == 0.0))
+        if on:
+            assert fam[intra.yb, intra.xb] == 1.0
+    assert inside == [False, True]
+
+
 def test_pixels_too_dark_to_see_are_never_asked_about(frames):
     """With min_snr, pixels the camera cannot resolve from its noise join the sky as never picked
     (perception/visibility.py); without it, they may be."""

@@ -195,3 +195,44 @@ def test_nan_pixels_are_not_fused():
     iy = m.world_to_cell(np.array([2.0, 1.0]))[0]
     assert not seen[iy:].any()                          # nothing on the dark side was touched
     assert np.allclose(m.traversability[~seen], 0.5)
+
+
+def test_light_weighting_keeps_a_lit_reading_against_a_dim_one():
+    """trav_light_weighting: a lit obstacle reading (confidence 1) is barely moved by a dim ground
+    reading (0.3: weight 0.7 * 0.3^2); a reading as well lit as the best so far blends as usual,
+    and a stale cell (retrained head) takes the new value outright. Off: the dim view overwrites."""
+    K, T = camera()
+    depth = render_depth(K, T)
+    lit, dim = np.ones((H, W), np.float32), np.full((H, W), 0.3, np.float32)
+    out = {}
+    for on in (False, True):
+        m = ElevationMap(MapConfig(bounds=(-5, -5, 10, 5), margin=0.0, trav_light_weighting=on))
+        m.fuse_traversability(np.zeros((H, W), np.float32), depth, K, T, confidence=lit)
+        seen = m.trav_seen.copy()
+        m.fuse_traversability(np.ones((H, W), np.float32), depth, K, T, confidence=dim)
+        out[on] = m.traversability[seen]
+        if on:
+            assert np.allclose(out[on], 0.7 * 0.09)
+            m.fuse_traversability(np.ones((H, W), np.float32), depth, K, T, confidence=lit)
+            assert np.allclose(m.traversability[seen], 0.3 * 0.7 * 0.09 + 0.7)
+            m.mark_stale()
+            m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, confidence=dim)
+            assert np.allclose(m.traversability[seen], 0.2)             # outright, and the best resets
+            m.fuse_traversability(np.ones((H, W), np.float32), depth, K, T, confidence=dim)
+            assert np.allclose(m.traversability[seen], 0.3 * 0.2 + 0.7)
+    assert np.allclose(out[False], 0.7)
+    with pytest.raises(UserError):
+        ElevationMap(MapConfig(bounds=(-5, -5, 10, 5), trav_light_weighting=True)).fuse_traversability(
+            np.ones((H, W), np.float32), depth, K, T, confidence=np.ones((H, W + 1), np.float32))
+
+
+def test_light_confidence_is_one_in_daylight_and_falls_in_the_dark():
+    from chungus_bullet.perception.visibility import light_confidence
+    rgb = np.full((40, 60, 3), 20, np.uint8)                 # L = 0.078: a deep daylight shadow
+    assert light_confidence(rgb, (0.0, 0.0)) is None
+    assert np.allclose(light_confidence(rgb, (0.004, 0.004)), 1.0)
+    c = light_confidence(rgb, (0.04, 0.03))                  # the dark lot's sensor
+    assert np.all((c > 0.2) & (c < 0.6))
+    rgb[:, 30:] = 200
+    c = light_confidence(rgb, (0.04, 0.03))
+    assert c[:, -1].min() == 1.0 and c[:, 0].max() < 0.6
