@@ -187,3 +187,47 @@ def test_vision_map_does_not_fuse_pixels_too_dark_to_see():
     assert seen[1.0].sum() < 0.7 * seen[0.0].sum()
     # what is left of the dark side is the few pixels at the light's edge that the blur lifts
     assert lethal[0.0].sum() > 200 and lethal[1.0].sum() < 0.1 * lethal[0.0].sum()
+
+
+def test_only_a_blocked_ask_forces_a_frame_off_the_perception_cadence():
+    """A blocked ask renders a frame on the next tick; a pending re-route ask waits for the next
+    regular frame (every `every` ticks), so a trigger that then asks nothing leaves the episode's
+    frames as they were. The light weighting reaches the map: a lit view's obstacle outlasts a
+    dim view's ground."""
+    from types import SimpleNamespace
+
+    from chungus_bullet.nav.methods import Timings, VisionMethod
+    from .test_elevation import H, W, camera, render_depth
+
+    K, T = camera()
+    depth = render_depth(K, T)
+    frames = []
+    frame = SimpleNamespace(rgb=np.full((H, W, 3), 200, np.uint8), depth=depth, K=K, T_world_cam=T, noise=(0.04, 0.03))
+    sim = SimpleNamespace(camera=lambda: frames.append(1) or frame)
+
+    class Pred:
+        pending = None
+        value = 0.0
+
+        def __call__(self, fr, tick, visible=None):
+            self.pending = None
+            return np.full((H, W), self.value, np.float32), None
+
+    for light in (False, True):
+        p = Pred()
+        m = VisionMethod("chungus", p, (-5, -5, 10, 5), robot_radius=0.0, every=3, light_weighting=light)
+        frames.clear()
+        m.update(sim, None, 0, Timings())                    # a regular frame: lit, obstacle
+        p.pending = "reroute"
+        assert m.update(sim, None, 1, Timings()) is None and len(frames) == 1
+        p.pending = "blocked"
+        m.update(sim, None, 2, Timings())
+        assert len(frames) == 2 and p.pending is None
+        seen = m.map.trav_seen.copy()
+        frame.rgb = np.full((H, W, 3), 25, np.uint8)          # dim: confidence ~0.45
+        p.value = 1.0
+        m.update(sim, None, 3, Timings())
+        frame.rgb = np.full((H, W, 3), 200, np.uint8)
+        p.value = 0.0
+        v = float(np.median(m.map.traversability[seen]))
+        assert (v < 0.3) if light else (v == pytest.approx(0.7))
