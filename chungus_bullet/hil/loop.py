@@ -64,7 +64,7 @@ class HilConfig:
     unfamiliar_interval: int = 10  # frames between two unfamiliar asks
     aim_unfamiliar: bool = False  # a novel ask's intra pair goes on the near blob the head has not
                                   # been taught about (selection.unfamiliar_blob) when there is one,
-                                  # instead of a random pixel (not the paper's; the navigation's default)
+                                  # instead of a random pixel (not the paper's; opt-in: on the lot it did worse)
     seed: int = 0
 
     def __post_init__(self):

@@ -38,6 +38,21 @@ FLOOR = 0.02             # threshold without a noise model (blurred luminance in
 WINDOW = 15              # [px] box blur before the threshold
 
 
+def _blurred_luminance(rgb: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    """(H, W) float32: mean(R, G, B) in [0, 1] (uint8 input scaled by 1/255), box-blurred."""
+    import cv2
+
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"expected an (H, W, 3) image, got shape {rgb.shape}")
+    lum = rgb.astype(np.float32).mean(axis=2)
+    if rgb.dtype == np.uint8:
+        lum *= np.float32(1.0 / 255.0)
+    if window > 1:
+        lum = cv2.blur(lum, (int(window), int(window)), borderType=cv2.BORDER_REPLICATE)
+    return lum
+
+
 def brightness_threshold(noise=(0.0, 0.0), min_snr: float = MIN_SNR, floor: float = FLOOR) -> float:
     """The luminance L* at which L / sqrt(shot L + read_std^2) = min_snr (at least `floor`);
     `noise` = (shot, read_std). min_snr <= 0: 0 (every pixel is visible)."""
@@ -53,20 +68,13 @@ def visible_mask(rgb: np.ndarray, noise=(0.0, 0.0), min_snr: float = MIN_SNR, fl
                  window: int = WINDOW) -> np.ndarray:
     """(H, W) bool: pixels bright enough to show something through the camera's noise (see the
     module docstring). min_snr <= 0: every pixel."""
-    import cv2
-
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ValueError(f"visible_mask expects an (H, W, 3) image, got shape {rgb.shape}")
     thr = brightness_threshold(noise, min_snr, floor)
     if thr <= 0:
         return np.ones(rgb.shape[:2], bool)
-    lum = rgb.astype(np.float32).mean(axis=2)
-    if rgb.dtype == np.uint8:
-        lum *= np.float32(1.0 / 255.0)
-    if window > 1:
-        lum = cv2.blur(lum, (int(window), int(window)), borderType=cv2.BORDER_REPLICATE)
-    return lum >= np.float32(thr)
+    return _blurred_luminance(rgb, window) >= np.float32(thr)
 
 
 LIGHT_FULL_SNR = 3.0     # SNR from which a pixel is fully lit for the map's light weighting
@@ -76,20 +84,13 @@ def light_confidence(rgb: np.ndarray, noise=(0.0, 0.0), full_snr: float = LIGHT_
                      window: int = WINDOW) -> np.ndarray | None:
     """(H, W) float32 in [0, 1]: how well lit each pixel is, SNR / full_snr clipped (the SNR of
     the module docstring, on the box-blurred luminance). None without a noise model (every pixel
-    is fully lit). Daylight cameras are at SNR >= 4 even in the darkest shadows, so this is all
-    ones there; at night it falls from 1 in the flashlight cone to 0 outside it."""
-    import cv2
-
+    is fully lit). By day it is all ones (no pixel within 6.5 m of 30 views per preset day world
+    is below 1); at night it falls from 1 in the flashlight cone to 0 outside it."""
     shot, read = (max(float(v), 0.0) for v in noise)
     if shot == 0.0 and read == 0.0:
         return None
-    rgb = np.asarray(rgb)
-    lum = rgb.astype(np.float32).mean(axis=2)
-    if rgb.dtype == np.uint8:
-        lum *= np.float32(1.0 / 255.0)
-    if window > 1:
-        lum = cv2.blur(lum, (int(window), int(window)), borderType=cv2.BORDER_REPLICATE)
-    snr = lum / np.sqrt(np.float32(shot) * lum + np.float32(read * read))
+    lum = _blurred_luminance(rgb, window)
+    snr = lum / np.sqrt(np.maximum(np.float32(shot) * lum + np.float32(read * read), np.float32(1e-12)))
     return np.clip(snr / np.float32(full_snr), 0.0, 1.0).astype(np.float32)
 
 
