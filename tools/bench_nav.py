@@ -66,9 +66,9 @@ def main() -> int:
                     help="chungus: a novel ask's first pixel goes on the near unfamiliar blob when there is one")
     ap.add_argument("--light-weighting", action="store_true",
                     help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less")
-    ap.add_argument("--ask-on-reroute", action="store_true",
+    ap.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                     help="chungus also asks when a new view made the route much longer, about what closed "
-                         "the way (nav/reroute.py; not a paper trigger)")
+                         "the way (nav/reroute.py; not a paper trigger; default on; --no-ask-on-reroute: novelty only)")
     ap.add_argument("--project-at-mean", action="store_true",
                     help="ablation: project map cells into the image at their mean height, not their top")
     ap.add_argument("--use-dark-pixels", action="store_true",

@@ -47,9 +47,9 @@ def register(subparsers) -> None:
     p.add_argument("--light-weighting", action="store_true",
                    help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less "
                         "(night; default: every reading 0.7)")
-    p.add_argument("--ask-on-reroute", action="store_true",
+    p.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                    help="chungus: also ask when a new view made the route much longer, about what closed the way "
-                        "(default: novelty only)")
+                        "(default: on; --no-ask-on-reroute: novelty only, the paper's trigger)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (default: 0)")
     p.add_argument("--backbone", default="auto", choices=("auto",) + BACKBONES,
                    help="chungus / big-chungus feature backbone (auto: DINOv2 if its weights are present, else embedded-geo)")

@@ -86,9 +86,11 @@ class EpisodeConfig:
                                         #     not a paper trigger; opt-in)
     aim_unfamiliar: bool = False        # chungus: a novel ask's intra pair goes on the near blob the head
                                         #     was never taught about, when there is one (hil/loop.py)
-    ask_on_reroute: bool = False        # chungus: also stop and ask when a new view made the guide's
+    ask_on_reroute: bool = True         # chungus: also stop and ask when a new view made the guide's
                                         #     route much longer, about the cell that closed the way
-                                        #     (nav/reroute.py; not a paper trigger; opt-in)
+                                        #     (nav/reroute.py; not a paper trigger; on by default since
+                                        #     it met the 9/10 floor in all five preset tasks, seeds 0-9;
+                                        #     False: the paper's novelty-only trigger)
     reroute_interval_s: float = 10.0    # [s] of driving between two re-route asks
     refresh_on_retrain: bool = True     # vision: after a HiL retrain, cells seen again take the new
                                         #     head's prediction outright (no blend with the old head)
