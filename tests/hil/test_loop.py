@@ -301,7 +301,7 @@ def test_aim_unfamiliar_puts_a_novel_asks_intra_pair_on_the_unfamiliar_blob(fram
         _run(L, frames[:6])
         L.model.familiarity = lambda novelty: fam
         L.model.calibrated = lambda trav: np.full(gt.shape, 0.9, np.float32)
-        L.config = HilConfig(selection="smart", seed=0, aim_unfamiliar=on, alpha=0.0)   # every frame novel
+        L.config = HilConfig(selection="smart", seed=0, aim_unfamiliar=on, alpha=0.0)   # a low threshold: this frame is novel
         r = L.observe_frame(100, frame)
         assert r.asked and r.novel and r.reason == "novel"
         intra = spy.requests[-1][0]
