@@ -320,6 +320,13 @@ class HilPredictor:
         self.pending_until = 0              # ... asked about in the first frame that shows it, up to this tick
         self.waiting = None                 # a culprit not yet in view (does not force a frame per tick)
 
+    @property
+    def needs_frame(self) -> bool:
+        """Render a frame on the next tick, off the perception cadence: only for a blocked ask. A
+        re-route ask waits for the next regular frame (forcing one changed the trajectory of
+        episodes in which nothing was then asked)."""
+        return self.pending == "blocked"
+
     def __call__(self, frame, tick, visible=None):
         force, self.pending = self.pending, None
         target, self.pending_target = self.pending_target, None

@@ -147,10 +147,8 @@ class VisionMethod:
         self.last_prediction = None
 
     def update(self, sim, state, tick, timings: Timings):
-        if tick % self.every and getattr(self.predictor, "pending", None) != "blocked":
-            return None             # (a blocked ask runs on the next tick; a re-route ask waits for
-                                    # the next regular frame: forcing one changed the trajectory of
-                                    # episodes in which nothing was then asked)
+        if tick % self.every and not getattr(self.predictor, "needs_frame", False):
+            return None             # (the predictor may ask for a frame now: HilPredictor.needs_frame)
         t0 = time.perf_counter()
         frame = sim.camera()
         t1 = time.perf_counter()

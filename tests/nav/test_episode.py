@@ -205,9 +205,12 @@ def test_only_a_blocked_ask_forces_a_frame_off_the_perception_cadence():
     frame = SimpleNamespace(rgb=np.full((H, W, 3), 200, np.uint8), depth=depth, K=K, T_world_cam=T, noise=(0.04, 0.03))
     sim = SimpleNamespace(camera=lambda: frames.append(1) or frame)
 
+    from chungus_bullet.nav.episode import HilPredictor
+
     class Pred:
         pending = None
         value = 0.0
+        needs_frame = HilPredictor.needs_frame          # the rule under test
 
         def __call__(self, fr, tick, visible=None):
             self.pending = None
