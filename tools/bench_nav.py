@@ -69,6 +69,9 @@ def main() -> int:
     ap.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                     help="chungus also asks when a new view made the route much longer, about what closed "
                          "the way (nav/reroute.py; not a paper trigger; default on; --no-ask-on-reroute: novelty only)")
+    ap.add_argument("--ask-on-step", action="store_true",
+                    help="chungus also asks about a step on the route ahead that the map calls passable, when "
+                         "the head cannot vouch for it (nav/stepask.py; not a paper trigger)")
     ap.add_argument("--project-at-mean", action="store_true",
                     help="ablation: project map cells into the image at their mean height, not their top")
     ap.add_argument("--use-dark-pixels", action="store_true",
@@ -96,6 +99,7 @@ def main() -> int:
                        + ("-aim" if args.aim_unfamiliar and method == "chungus" else "")
                        + ("-light" if args.light_weighting and method not in ("blind", "lidar") else "")
                        + ("-rr" if args.ask_on_reroute and method == "chungus" else "")
+                       + ("-step" if args.ask_on_step and method == "chungus" else "")
                        + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
@@ -113,6 +117,7 @@ def main() -> int:
                                         familiarity_gate=not args.no_familiarity_gate,
                                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
                                         ask_on_reroute=args.ask_on_reroute, aim_unfamiliar=args.aim_unfamiliar,
+                                        ask_on_step=args.ask_on_step,
                                         light_weighting=args.light_weighting,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                         project_at_top=not args.project_at_mean,
@@ -147,6 +152,7 @@ def main() -> int:
                     + (" +aim" if args.aim_unfamiliar and method == "chungus" else "")
                     + (" +light" if args.light_weighting and method not in ("blind", "lidar") else "")
                     + (" +reroute" if args.ask_on_reroute and method == "chungus" else "")
+                    + (" +step" if args.ask_on_step and method == "chungus" else "")
                     + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "

@@ -37,9 +37,9 @@ from ..labels import EQUAL_TOLERANCE, PairLabel, relation_from_values
 from ..perception.visibility import frame_visible
 from ..seeding import SeedTree
 from .annotators import PairRequest
-from .selection import (SelectionConfig, segment_map, select_blocked, select_cross, select_intra, select_target,
-                        select_unfamiliar,
-                        unfamiliar_blob, valid_mask)
+from .selection import (UNFAMILIAR_BELOW, UNFAMILIAR_VOUCHED, SelectionConfig, segment_map, select_blocked,
+                        select_cross, select_intra, select_target, select_unfamiliar, unfamiliar_blob,
+                        valid_mask)
 
 
 MIN_NEAR_PIXELS = 2000           # fewer near pixels than this: the far ones stay pickable
@@ -103,7 +103,8 @@ class ObserveResult:
     retrain_s: float = 0.0
     prediction: object = None            # perception Prediction for this frame (after retraining)
     quit: bool = False                   # the annotator quit (labels so far are saved)
-    reason: str | None = None            # why it asked: "novel" | "blocked" (None: not asked)
+    reason: str | None = None            # why it asked: "novel" | "blocked" | "unfamiliar" | "reroute" |
+                                         #     "step" (None: not asked)
 
     @property
     def pause_s(self) -> float:
@@ -225,8 +226,11 @@ class HilLearner:
         this frame even if it is not novel (an image already labelled is not asked again), with
         the intra pair on a near blocker vs a near free pixel (`selection.select_blocked`).
         force="reroute" with `target` (x, y): the pixel of what just closed the robot's way
-        (nav/reroute.py) is one end of the intra pair (`selection.select_target`)."""
-        if force not in (None, "blocked", "unfamiliar", "reroute"):
+        (nav/reroute.py) is one end of the intra pair (`selection.select_target`).
+        force="step" with `target`: the pixel of a step on the route ahead that the map calls
+        passable (nav/stepask.py); asked as "reroute" is, but only when the head cannot vouch for
+        that pixel (`vouches_for`): else nothing is asked."""
+        if force not in (None, "blocked", "unfamiliar", "reroute", "step"):
             raise ValueError(f"unknown ask reason {force!r}")
         image = image_id_for(frame_id)
         self.frames_seen += 1
@@ -241,11 +245,14 @@ class HilLearner:
             if unfamiliar is not None:
                 force = "unfamiliar"
                 self._last_unfamiliar = self.frames_seen
+        if force == "step" and (target is None or self.vouches_for(pred, target)):
+            force = None
         if image in self.known:
             novel = force = False   # a frame id seen again (resume): already labelled
         if not (novel or force):
             return ObserveResult(image, False, False, dist, thr, prediction=pred)
-        reason = "novel" if novel else force
+        # a step the head cannot vouch for is what this frame must teach, novel or not
+        reason = "step" if force == "step" else "novel" if novel else force
 
         self.paused = True
         if self.on_pause:
@@ -270,6 +277,24 @@ class HilLearner:
         blob = unfamiliar_blob(fam, trav, valid, depth)
         return None if blob is None else (blob, fam)
 
+    def vouches_for(self, pred, pixel) -> bool:
+        """Whether the head can vouch for what it predicts at `pixel` (x, y): it was taught about
+        something like it (familiarity at least UNFAMILIAR_BELOW), or it calls it no better than
+        UNFAMILIAR_VOUCHED (calibrated) - it does not claim ground there. Without a familiarity
+        (an untrained head) it cannot."""
+        fam_fn = getattr(self.model, "familiarity", None)
+        fam = fam_fn(np.asarray(pred.novelty)) if fam_fn is not None else None
+        if fam is None:
+            return False
+        h, w = fam.shape
+        x = int(np.clip(round(float(pixel[0])), 0, w - 1))
+        y = int(np.clip(round(float(pixel[1])), 0, h - 1))
+        if float(fam[y, x]) >= UNFAMILIAR_BELOW:
+            return True
+        cal = getattr(self.model, "calibrated", None)
+        trav = cal(pred.traversability) if cal is not None else np.asarray(pred.traversability)
+        return float(trav[y, x]) <= UNFAMILIAR_VOUCHED
+
     def _predict(self, rgb, feats):
         fn = getattr(self.model, "predict_features", None)
         if fn is not None:
@@ -288,7 +313,7 @@ class HilLearner:
             pair = select_blocked(rng, valid, nav(pred) if nav is not None else trav, depth, cfg.min_distance)
         elif reason == "unfamiliar" and unfamiliar is not None:
             pair = select_unfamiliar(rng, valid, *unfamiliar, depth, cfg.min_distance)
-        elif reason == "reroute" and target is not None:
+        elif reason in ("reroute", "step") and target is not None:
             nav = getattr(self.model, "navigation_traversability", None)
             pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target, depth, cfg.min_distance)
         shown = reason if pair is not None else "novel"     # what the UI says about the intra pair

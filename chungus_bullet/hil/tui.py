@@ -320,7 +320,8 @@ class LabelUI:
                                         f"{self.arrangement[1]} labelled {r.image_b}")
         why = {"blocked": " | blocked: is this an obstacle?",
                "unfamiliar": " | unfamiliar: what is this?",
-               "reroute": " | re-routed: is this really an obstacle?"}.get(r.reason, "") if r.intra else ""
+               "reroute": " | re-routed: is this really an obstacle?",
+               "step": " | a step ahead: can the robot drive here?"}.get(r.reason, "") if r.intra else ""
         parts = [f" pair {r.index + 1}/{r.total} {kind} | {r.strategy}{why} | {now - self.shown_at:4.1f} s "
                  f"(session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
                  f" {r.index + 1}/{r.total} {'intra' if r.intra else 'cross'} {r.strategy} "

@@ -50,6 +50,9 @@ def register(subparsers) -> None:
     p.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                    help="chungus: also ask when a new view made the route much longer, about what closed the way "
                         "(default: on; --no-ask-on-reroute: novelty only, the paper's trigger)")
+    p.add_argument("--ask-on-step", action="store_true",
+                   help="chungus: also ask about a step on the route ahead (the depth sees it) that the map "
+                        "calls passable, when the head cannot vouch for it (not a paper trigger; default: off)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (default: 0)")
     p.add_argument("--backbone", default="auto", choices=("auto",) + BACKBONES,
                    help="chungus / big-chungus feature backbone (auto: DINOv2 if its weights are present, else embedded-geo)")
@@ -123,7 +126,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         perception_every=args.perception_every, status=not args.quiet,
                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
                         aim_unfamiliar=args.aim_unfamiliar, light_weighting=args.light_weighting,
-                        ask_on_reroute=args.ask_on_reroute, backbone=args.backbone)
+                        ask_on_reroute=args.ask_on_reroute, ask_on_step=args.ask_on_step, backbone=args.backbone)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)

@@ -35,6 +35,7 @@ from ..seeding import SeedTree
 from .methods import METHODS, BlindMethod, LidarMethod, MethodEvent, Timings, VisionMethod
 from .mppi import MPPI, MPPIConfig, WaypointFollower
 from .reroute import RerouteDetector, flat_ground
+from .stepask import StepDetector
 
 PRESETS = ("forest", "warehouse", "lot", "dark_lot")
 DEFAULT_WORLD = "lot"
@@ -92,6 +93,10 @@ class EpisodeConfig:
                                         #     it met the 9/10 floor in all five preset tasks, seeds 0-9;
                                         #     False: the paper's novelty-only trigger)
     reroute_interval_s: float = 10.0    # [s] of driving between two re-route asks
+    ask_on_step: bool = False           # chungus: also stop and ask about a step on the route ahead
+                                        #     (the depth sees it) that the map calls passable, when
+                                        #     the head cannot vouch for it (nav/stepask.py; not a
+                                        #     paper trigger)
     refresh_on_retrain: bool = True     # vision: after a HiL retrain, cells seen again take the new
                                         #     head's prediction outright (no blend with the old head)
     checkpoint: str | None = None       # big-chungus head checkpoint (None: train one, says so)
@@ -153,6 +158,7 @@ class EpisodeResult:
     blocked_asks: int = 0                # chungus: asks triggered by a blocked plan (not novelty)
     unfamiliar_asks: int = 0             # chungus: asks triggered by a near unfamiliar blob
     reroute_asks: int = 0                # chungus: asks about what closed the robot's way
+    step_asks: int = 0                   # chungus: asks about a step on the route the map called passable
     selection: str | None = None
     annotator: str | None = None
     backbone: str | None = None          # vision methods: the feature backbone's name
@@ -314,11 +320,11 @@ class HilPredictor:
         self.max_images = max_images
         self.gate = familiarity_gate
         self.last_result = None
-        self.pending: str | None = None     # "blocked" / "reroute": ask about the next frame whatever
-                                            #     its novelty
-        self.pending_target = None          # "reroute": world (x, y, z) of the cell that closed the way
+        self.pending: str | None = None     # "blocked" / "reroute" / "step": ask about the next frame
+                                            #     whatever its novelty
+        self.pending_target = None          # "reroute" / "step": world (x, y, z) of the cell to ask about
         self.pending_until = 0              # ... asked about in the first frame that shows it, up to this tick
-        self.waiting = None                 # a culprit not yet in view (does not force a frame per tick)
+        self.waiting = None                 # (reason, cell) not yet in view (does not force a frame per tick)
 
     @property
     def needs_frame(self) -> bool:
@@ -335,14 +341,14 @@ class HilPredictor:
             return self.learner.model.navigation_traversability(pred, self.gate), None
         pixel = None
         if force is None and self.waiting is not None and tick < self.pending_until:
-            force, target = "reroute", self.waiting          # still looking for the culprit
+            force, target = self.waiting                     # still looking for the cell
         self.waiting = None
-        if force == "reroute":
+        if force in ("reroute", "step"):
             pixel = project_point(target, frame) if target is not None else None
             if pixel is None:
-                force = None                # the culprit is out of this view: look again in the next
-                if target is not None and tick < self.pending_until:    # frames (at the normal
-                    self.waiting = target                                 # perception rate)
+                if target is not None and tick < self.pending_until:    # the cell is out of this view:
+                    self.waiting = (force, target)                        # look again in the next frames
+                force = None                                              # (at the normal perception rate)
         res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel)
         self.last_result = res
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
@@ -556,6 +562,8 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
         follower.update(state.pose[:2], state.t)
         reroute = (RerouteDetector(radius=cfg.robot_radius, lethal=mcfg.lethal_threshold, risky=mcfg.trav_threshold)
                    if learner is not None and cfg.ask_on_reroute else None)
+        steps = (StepDetector(radius=cfg.robot_radius, passable=mcfg.lethal_threshold)
+                 if learner is not None and cfg.ask_on_step else None)
         while outcome is None:
             holder["state"] = state
             event = method.update(sim, state, tick, timings)
@@ -573,7 +581,8 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 thr = getattr(getattr(method.predictor, "last_result", None), "threshold", float("nan"))
                 why = {"blocked": "blocked: every plan ran into the map's obstacles",
                        "unfamiliar": "unfamiliar: something the head was not taught about is near",
-                       "reroute": "re-routed: asked about the cell that closed the way"
+                       "reroute": "re-routed: asked about the cell that closed the way",
+                       "step": "a step on the route the map called passable"
                        }.get(event.reason, f"novel, threshold was {thr:.3g}")
                 log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
                     f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
@@ -610,6 +619,16 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                     method.predictor.pending_target = (float(culprit[0]), float(culprit[1]), z)
                     method.predictor.pending_until = tick + int(round(5.0 / cfg.control_dt))
                     last_reroute = float(state.t) - t_start
+            if steps is not None and method.predictor.pending is None and method.predictor.waiting is None:
+                mp = method.map
+                step = steps.update(ctrl.guide, state.pose[:2], method.traction(), mp.elevation, mp.known_mask(),
+                                    origin, res, mp.config.ground_height)
+                if step is not None:
+                    # the depth sees a step on the route that the map would drive over: ask about
+                    # it in the first frame of the next 2 s that shows it, if the head cannot vouch
+                    method.predictor.pending = "step"
+                    method.predictor.pending_target = (float(step[0]), float(step[1]), method.map.height_at(step))
+                    method.predictor.pending_until = tick + int(round(2.0 / cfg.control_dt))
             if video is not None and method.last_frame is not None and tick % cfg.perception_every == 0:
                 video.add(method, state, follower, ctrl)
             state = physics(v, w)
@@ -676,6 +695,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             blocked_asks=sum(1 for e in label_events if e["reason"] == "blocked" and e["labels"]),
             unfamiliar_asks=sum(1 for e in label_events if e["reason"] == "unfamiliar" and e["labels"]),
             reroute_asks=sum(1 for e in label_events if e["reason"] == "reroute" and e["labels"]),
+            step_asks=sum(1 for e in label_events if e["reason"] == "step" and e["labels"]),
             failure_pose=None if outcome == "success" else [float(v) for v in state.pose],
             trajectory=traj,
             alpha=cfg.alpha if cfg.method == "chungus" else None,
