@@ -359,3 +359,32 @@ def test_reroute_ask_asks_about_the_target_pixel(frames):
     intra = spy.requests[-1][0]
     assert intra.reason == "reroute" and (intra.xa, intra.ya) == (210, 160)
     assert nav[intra.yb, intra.xb] > FREE_ABOVE
+
+
+def test_step_ask_only_where_the_head_cannot_vouch_for_the_target(frames):
+    """force="step" with a target (a step on the route the map calls passable, nav/stepask.py):
+    asked - intra pair on the target - only when the target pixel is unfamiliar to the head and
+    the head calls it ground; where it is familiar, or the head already calls it an obstacle,
+    nothing is asked (a step the head was taught about, tall grass, is not asked again)."""
+    from types import SimpleNamespace
+    L, spy, _ = _learner("smart")
+    _run(L, frames[:6])
+    rgb, gt, sky, seg = frames[0]
+    depth = np.full(gt.shape, 2.0, np.float32)
+    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
+    fam = np.ones(gt.shape, np.float32)
+    fam[150:170, 200:220] = 0.0                               # the step's pixels: never taught about
+    cal = np.full(gt.shape, 0.9, np.float32)
+    L.model.familiarity = lambda novelty: fam
+    L.model.calibrated = lambda trav: cal
+    n = len(spy.requests)
+    assert not L.observe_frame(100, frame, force="step", target=(100.0, 100.0)).asked     # familiar there
+    assert not L.observe_frame(101, frame, force="step", target=None).asked               # not in view
+    cal[150:170, 200:220] = 0.1
+    assert not L.observe_frame(102, frame, force="step", target=(210.0, 160.0)).asked     # called an obstacle
+    assert len(spy.requests) == n
+    cal[150:170, 200:220] = 0.9
+    r = L.observe_frame(103, frame, force="step", target=(210.4, 160.2))
+    assert r.asked and r.reason == "step" and not r.novel and len(r.labels) == 2
+    intra = spy.requests[-1][0]
+    assert intra.reason == "step" and (intra.xa, intra.ya) == (210, 160)

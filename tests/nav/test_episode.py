@@ -234,3 +234,44 @@ def test_only_a_blocked_ask_forces_a_frame_off_the_perception_cadence():
         p.value = 0.0
         v = float(np.median(m.map.traversability[seen]))
         assert (v < 0.3) if light else (v == pytest.approx(0.7))
+
+
+def test_a_step_ask_goes_to_the_learner_with_the_cells_pixel_and_waits_while_out_of_view():
+    """HilPredictor with a pending "step" (nav/stepask.py): the learner gets force="step" and the
+    pixel of the cell when the frame shows it; a cell out of view is looked for again in the next
+    frames (up to `pending_until`), as a re-route ask's; neither forces a frame."""
+    from types import SimpleNamespace
+
+    from chungus_bullet.nav.episode import HilPredictor, project_point
+    from .test_elevation import H, W, camera, render_depth
+
+    K, T = camera()
+    frame = SimpleNamespace(rgb=np.zeros((H, W, 3), np.uint8), depth=render_depth(K, T), K=K, T_world_cam=T)
+    calls = []
+
+    class Learner:
+        known = {}
+
+        def observe_frame(self, tick, fr, force=None, visible=None, target=None):
+            calls.append((force, target))
+            pred = SimpleNamespace(traversability=np.ones((H, W), np.float32))
+            return SimpleNamespace(asked=False, prediction=pred)
+
+    class Model:
+        navigation_traversability = staticmethod(lambda pred, gate=True: pred.traversability)
+
+    learner = Learner()
+    learner.model = Model()
+    p = HilPredictor(learner)
+    ahead, behind = (2.0, 0.0, 0.0), (-2.0, 0.0, 0.0)
+    p.pending, p.pending_target, p.pending_until = "step", ahead, 10
+    assert not p.needs_frame
+    p(frame, 0)
+    assert calls[-1][0] == "step" and calls[-1][1] == pytest.approx(project_point(ahead, frame))
+    p.pending, p.pending_target, p.pending_until = "step", behind, 10
+    p(frame, 3)
+    assert calls[-1] == (None, None) and p.waiting == ("step", behind)
+    p(frame, 6)                                                     # still looking for it
+    assert calls[-1] == (None, None) and p.waiting == ("step", behind)
+    p(frame, 12)                                                    # past pending_until: given up
+    assert calls[-1] == (None, None) and p.waiting is None
