@@ -211,18 +211,19 @@ class ElevationMap:
             conf = np.asarray(confidence, dtype=np.float32)
             if conf.shape != depth.shape:
                 raise UserError(f"confidence image {conf.shape} and depth {depth.shape} differ in shape")
-        pix = self._read(trav, depth, K, R, t, X, Y, mean, in_range)
-        cpx = None if conf is None else self._read(conf, depth, K, R, t, X, Y, mean, in_range)
+        images = (trav,) if conf is None else (trav, conf)      # read at the same pixels, in one projection
+        pix, *cpx = self._read(images, depth, K, R, t, X, Y, mean, in_range)
+        cpx = cpx[0] if cpx else None
         if c.project_at_top:
             top = self.top[r0:r1, q0:q1]
             raised = in_range & known & (top > mean + TOP_ABOVE_MEAN)
             if raised.any():
                 # read again at the top; the lower (more cautious) reading wins
                 zt = np.where(raised, top, mean)
-                pt = self._read(trav, depth, K, R, t, X, Y, zt, raised)
+                pt, *ct = self._read(images, depth, K, R, t, X, Y, zt, raised)
                 if cpx is not None:
                     take = (pt < pix) | (np.isnan(pix) & ~np.isnan(pt))
-                    cpx = np.where(take, self._read(conf, depth, K, R, t, X, Y, zt, raised), cpx)
+                    cpx = np.where(take, ct[0], cpx)
                 pix = np.fmin(pix, pt)
         fused = ~np.isnan(pix)
         if not fused.any():
@@ -250,9 +251,9 @@ class ElevationMap:
         self.trav_stale[ii, jj] = False
         return int(ii.size)
 
-    def _read(self, trav, depth, K, R, t, X, Y, zs, where) -> np.ndarray:
-        """The prediction at each window cell projected at height zs (NaN: not in the image, behind
-        the camera, occluded, or not in `where`)."""
+    def _read(self, images, depth, K, R, t, X, Y, zs, where) -> list[np.ndarray]:
+        """For each (H, W) image in `images`, its value at each window cell projected at height zs
+        (NaN: not in the image, behind the camera, occluded, or not in `where`), clipped to [0, 1]."""
         c = self.config
         H, W = depth.shape
         dx, dy, dz = X - t[0], Y - t[1], zs - t[2]
@@ -260,14 +261,14 @@ class ElevationMap:
         xc = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
         yc = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
         zc = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
-        out = np.full(zs.shape, np.nan, dtype=np.float32)
+        outs = [np.full(zs.shape, np.nan, dtype=np.float32) for _ in images]
         front = where & (zc > c.min_depth)
         zc_safe = np.where(front, zc, 1.0)
         u = np.rint(K[0, 0] * xc / zc_safe + K[0, 2]).astype(np.int64)
         v = np.rint(K[1, 1] * yc / zc_safe + K[1, 2]).astype(np.int64)
         ok = front & (u >= 0) & (u < W) & (v >= 0) & (v < H)
         if not ok.any():
-            return out
+            return outs
         ii, jj = np.nonzero(ok)
         uu, vv = u[ok], v[ok]
         z_img = depth[vv, uu]
@@ -283,8 +284,9 @@ class ElevationMap:
             pw = R[:2].astype(np.float64) @ ray + t[:2, None]
             near = np.hypot(pw[0] - X[ok][hidden], pw[1] - Y[ok][hidden]) <= c.occluder_radius
             visible[hidden[near]] = True
-        out[ii[visible], jj[visible]] = np.clip(trav[vv[visible], uu[visible]], 0.0, 1.0)
-        return out
+        for img, out in zip(images, outs):
+            out[ii[visible], jj[visible]] = np.clip(img[vv[visible], uu[visible]], 0.0, 1.0)
+        return outs
 
     def height_at(self, xy) -> float:
         """Fused height [m] of the cell holding world point `xy` (`ground_height` if never measured

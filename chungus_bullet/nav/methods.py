@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..perception.visibility import frame_visible, light_confidence
+from ..perception.visibility import blurred_luminance, frame_visible, light_confidence
 from .elevation import ElevationMap, MapConfig, erode_traversability
 from .occupancy import OccupancyConfig, OccupancyGrid
 
@@ -154,7 +154,9 @@ class VisionMethod:
         t1 = time.perf_counter()
         # pixels that show nothing (night, outside every light) say nothing about the ground:
         # not fused (their cells keep what they had) and not asked about (perception/visibility.py)
-        seen = frame_visible(frame, self.min_snr) if self.min_snr > 0 else None
+        light = self.map.config.trav_light_weighting
+        lum = blurred_luminance(frame.rgb) if light and self.min_snr > 0 else None   # one blur for both
+        seen = frame_visible(frame, self.min_snr, lum=lum) if self.min_snr > 0 else None
         trav, event = self.predictor(frame, tick, seen)
         t2 = time.perf_counter()
         if event is not None and event.n_labels and self.refresh_on_retrain:
@@ -163,8 +165,7 @@ class VisionMethod:
         fuse = trav
         if seen is not None and not seen.all():
             fuse = np.where(seen, np.asarray(trav, np.float32), np.float32(np.nan))
-        conf = (light_confidence(frame.rgb, getattr(frame, "noise", (0.0, 0.0)))
-                if self.map.config.trav_light_weighting else None)
+        conf = light_confidence(frame.rgb, getattr(frame, "noise", (0.0, 0.0)), lum=lum) if light else None
         self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam, confidence=conf)
         self._raw = self.map.traversability_map()
         self._trav = erode_traversability(self._raw, self.robot_radius, self.map.resolution)
