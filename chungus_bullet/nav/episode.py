@@ -605,7 +605,11 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 v, w = 0.0, 0.0
             if reroute is not None:
                 mp = method.map
-                can_ask = (method.predictor.pending is None and method.predictor.waiting is None
+                # a pending step ask (which the learner may decline) does not hold a re-route ask
+                # back: it is overridden, so an episode whose step trigger asks nothing is the
+                # episode without it
+                waiting = method.predictor.waiting
+                can_ask = (method.predictor.pending in (None, "step") and (waiting is None or waiting[0] == "step")
                            and float(state.t) - t_start - last_reroute >= cfg.reroute_interval_s)
                 culprit = reroute.update(float(state.t) - t_start, ctrl.guide, ctrl.guide_goal, state.pose[:2], trav,
                                          method.traction(), origin, res,
@@ -618,6 +622,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                     method.predictor.pending = "reroute"
                     method.predictor.pending_target = (float(culprit[0]), float(culprit[1]), z)
                     method.predictor.pending_until = tick + int(round(5.0 / cfg.control_dt))
+                    method.predictor.waiting = None
                     last_reroute = float(state.t) - t_start
             if steps is not None and method.predictor.pending is None and method.predictor.waiting is None:
                 mp = method.map
