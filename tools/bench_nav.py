@@ -32,33 +32,6 @@ def parse_seeds(items: list[str]) -> list[int]:
     return out
 
 
-def environment() -> str:
-    """One line naming what the numbers were made on. Episodes are deterministic on one machine
-    and install, not across them: float rounding in the renderer (Mesa's llvmpipe JIT) and in the
-    CPU kernels of torch / numpy / OpenCV depends on the CPU and the library versions, and a
-    marginal episode can flip (dark lot seeds 11 and 13 crashed on one machine, succeeded on
-    another, same commit)."""
-    import platform
-    from importlib import metadata
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    vers = []
-    for pkg in ("pybullet", "torch", "numpy", "opencv-python-headless", "faiss-cpu", "scipy"):
-        try:
-            vers.append(f"{pkg} {metadata.version(pkg)}")
-        except metadata.PackageNotFoundError:
-            pass
-    import os
-    return f"environment: {cpu} x{os.cpu_count()}, Python {platform.python_version()}, " + ", ".join(vers)
-
-
 def median(xs):
     xs = sorted(xs)
     if not xs:
@@ -199,7 +172,10 @@ def main() -> int:
         per = {s: sum(r["stage_ms_per_tick"][s] * r["ticks"] for r in rs) / max(ticks, 1) for s in STAGES}
         lines.append(f"| {method} | " + " | ".join(f"{per[s]:.1f}" for s in STAGES)
                      + f" | {sum(per.values()):.1f} | {ticks} |")
-    lines += ["", environment()]
+    envs = sorted({r.get("environment") or "not recorded" for r in rows})
+    lines += [""] + [f"environment: {e}" for e in envs]
+    if len(envs) > 1:
+        lines.append("(episodes made on different machines or installs: not comparable one to one)")
     table = "\n".join(lines)
     print(table)
     out.mkdir(parents=True, exist_ok=True)

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..perception.visibility import MIN_SNR
+from ..provenance import environment
 from ..seeding import SeedTree
 from .methods import METHODS, BlindMethod, LidarMethod, MethodEvent, Timings, VisionMethod
 from .mppi import MPPI, MPPIConfig, WaypointFollower
@@ -164,6 +165,8 @@ class EpisodeResult:
     backbone: str | None = None          # vision methods: the feature backbone's name
     notes: list = field(default_factory=list)
     out_dir: str | None = None
+    environment: str | None = None       # CPU and library versions (chungus_bullet/provenance.py):
+                                         #     episodes are deterministic within one, not across them
     shortest_path_m: float | None = None  # shortest feasible route on the ground truth (sets the timeout)
     timeout_s: float | None = None       # [s] of driving this episode was allowed
 
@@ -707,7 +710,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             selection=cfg.selection if cfg.method == "chungus" else None,
             annotator=cfg.annotator if cfg.method == "chungus" else None,
             backbone=_backbone_name(method),
-            notes=notes, out_dir=str(out_dir) if out_dir is not None else None)
+            notes=notes, out_dir=str(out_dir) if out_dir is not None else None, environment=environment())
         if video is not None:
             video.close()
         if out_dir is not None:

@@ -20,6 +20,8 @@ def check_folder(out, result):
                 "path_length_m", "trajectory", "stage_ms_per_tick", "real_time_factor"):
         assert key in data
     assert len(data["trajectory"]) == result.ticks + 1 or len(data["trajectory"]) >= result.ticks
+    # what it was made on (episodes are deterministic within one machine and install only)
+    assert "numpy " + np.__version__ in data["environment"] and "pybullet" in data["environment"]
 
 
 def test_blind_drives_straight_into_the_low_block(tmp_path):
