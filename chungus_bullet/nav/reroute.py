@@ -58,6 +58,27 @@ def descend(field: np.ndarray, origin, res: float, xy, max_length: float) -> np.
     return np.asarray(pts, dtype=np.float64)
 
 
+def disc_window(point, origin, res: float, radius: float, shape, avoid=(), avoid_radius: float = 1.0):
+    """The grid cells within `radius` (+ half a cell) of world `point`, less those within
+    `avoid_radius` of a point in `avoid`: (rows, cols, centre xs, centre ys, (rows, cols) bool
+    mask), or None when the window is off the grid."""
+    h, w = shape
+    n = int(math.ceil(radius / res))
+    px, py = point
+    r0 = int(math.floor((py - origin[1]) / res))
+    c0 = int(math.floor((px - origin[0]) / res))
+    rs = np.arange(max(r0 - n, 0), min(r0 + n + 1, h))
+    cs = np.arange(max(c0 - n, 0), min(c0 + n + 1, w))
+    if rs.size == 0 or cs.size == 0:
+        return None
+    cy = origin[1] + (rs + 0.5) * res
+    cx = origin[0] + (cs + 0.5) * res
+    ok = (cx[None, :] - px) ** 2 + (cy[:, None] - py) ** 2 <= (radius + 0.5 * res) ** 2
+    for ax, ay in avoid:
+        ok &= (cx[None, :] - ax) ** 2 + (cy[:, None] - ay) ** 2 > avoid_radius ** 2
+    return rs, cs, cx, cy, ok
+
+
 def culprit_cell(path: np.ndarray, trav: np.ndarray, raw: np.ndarray, origin, res: float,
                  radius: float, lethal: float, risky: float, before: np.ndarray | None = None,
                  flat: np.ndarray | None = None, avoid=(), avoid_radius: float = 1.0
@@ -74,25 +95,15 @@ def culprit_cell(path: np.ndarray, trav: np.ndarray, raw: np.ndarray, origin, re
     vals = lookup(trav, origin, res, path[:, 0], path[:, 1], 1.0)
     was = (lookup(before, origin, res, path[:, 0], path[:, 1], 1.0) if before is not None
            else np.ones_like(vals))
-    h, w = raw.shape
-    n = int(math.ceil(radius / res))
     for thr in (lethal, risky):
         for k in np.nonzero((vals < thr) & (was >= thr))[0]:
-            px, py = path[k]
-            r0 = int(math.floor((py - origin[1]) / res))
-            c0 = int(math.floor((px - origin[0]) / res))
-            rs = np.arange(max(r0 - n, 0), min(r0 + n + 1, h))
-            cs = np.arange(max(c0 - n, 0), min(c0 + n + 1, w))
-            if rs.size == 0 or cs.size == 0:
+            disc = disc_window(path[k], origin, res, radius, raw.shape, avoid, avoid_radius)
+            if disc is None:
                 continue
-            cy = origin[1] + (rs + 0.5) * res
-            cx = origin[0] + (cs + 0.5) * res
+            rs, cs, cx, cy, ok = disc
             win = raw[np.ix_(rs, cs)].astype(np.float64)
-            ok = (cx[None, :] - px) ** 2 + (cy[:, None] - py) ** 2 <= (radius + 0.5 * res) ** 2
             if flat is not None:
                 ok &= flat[np.ix_(rs, cs)]
-            for ax, ay in avoid:
-                ok &= (cx[None, :] - ax) ** 2 + (cy[:, None] - ay) ** 2 > avoid_radius ** 2
             win = np.where(ok & (win < thr), win, np.inf)
             if np.isfinite(win).any():
                 i, j = np.unravel_index(int(np.argmin(win)), win.shape)

@@ -28,11 +28,9 @@ Pure numpy on arrays; no pybullet.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from .reroute import descend
+from .reroute import descend, disc_window
 
 
 def step_on_route(path: np.ndarray, elevation: np.ndarray, known: np.ndarray, trav: np.ndarray,
@@ -47,24 +45,14 @@ def step_on_route(path: np.ndarray, elevation: np.ndarray, known: np.ndarray, tr
     nothing qualifies."""
     if len(path) == 0:
         return None
-    h, w = elevation.shape
-    n = int(math.ceil(radius / res))
     along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
     for k in np.nonzero(along >= start)[0]:
-        px, py = path[k]
-        r0 = int(math.floor((py - origin[1]) / res))
-        c0 = int(math.floor((px - origin[0]) / res))
-        rs = np.arange(max(r0 - n, 0), min(r0 + n + 1, h))
-        cs = np.arange(max(c0 - n, 0), min(c0 + n + 1, w))
-        if rs.size == 0 or cs.size == 0:
+        disc = disc_window(path[k], origin, res, radius, elevation.shape, avoid, avoid_radius)
+        if disc is None:
             continue
-        cy = origin[1] + (rs + 0.5) * res
-        cx = origin[0] + (cs + 0.5) * res
+        rs, cs, cx, cy, ok = disc
         win = elevation[np.ix_(rs, cs)].astype(np.float64) - ground
-        ok = ((cx[None, :] - px) ** 2 + (cy[:, None] - py) ** 2 <= (radius + 0.5 * res) ** 2)
         ok &= known[np.ix_(rs, cs)] & (win >= min_height) & (trav[np.ix_(rs, cs)] >= passable)
-        for ax, ay in avoid:
-            ok &= (cx[None, :] - ax) ** 2 + (cy[:, None] - ay) ** 2 > avoid_radius ** 2
         if ok.any():
             i, j = np.unravel_index(int(np.argmax(np.where(ok, win, -np.inf))), win.shape)
             return np.array([cx[j], cy[i]])
