@@ -90,9 +90,9 @@ class EpisodeConfig:
                                         #     was never taught about, when there is one (hil/loop.py)
     ask_on_reroute: bool = True         # chungus: also stop and ask when a new view made the guide's
                                         #     route much longer, about the cell that closed the way
-                                        #     (nav/reroute.py; not a paper trigger; on by default since
-                                        #     it met the 9/10 floor in all five preset tasks, seeds 0-9;
-                                        #     False: the paper's novelty-only trigger)
+                                        #     (nav/reroute.py; not a paper trigger; on by default: it
+                                        #     took seeds 0-9 from 43/50 to 46/50 on the machine it was
+                                        #     measured on; False: the paper's novelty-only trigger)
     reroute_interval_s: float = 10.0    # [s] of driving between two re-route asks
     ask_on_step: bool = False           # chungus: also stop and ask about a step on the route ahead
                                         #     (the depth sees it) that the map calls passable, when
@@ -629,7 +629,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                     last_reroute = float(state.t) - t_start
             if steps is not None and method.predictor.pending is None and method.predictor.waiting is None:
                 mp = method.map
-                step = steps.update(ctrl.guide, state.pose[:2], method.traction(), mp.elevation, mp.known_mask(),
+                step = steps.update(ctrl.guide, state.pose[:2], method.traction(), mp.elevation, mp.known_mask,
                                     origin, res, mp.config.ground_height)
                 if step is not None:
                     # the depth sees a step on the route that the map would drive over: ask about

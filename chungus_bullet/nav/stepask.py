@@ -70,15 +70,17 @@ class StepDetector:
         self.asked: list = []           # steps already proposed (never twice within avoid_radius)
         self._last_raw = None           # the map last looked at (it changes only with a new frame)
 
-    def update(self, guide, xy, raw: np.ndarray, elevation: np.ndarray, known: np.ndarray, map_origin,
+    def update(self, guide, xy, raw: np.ndarray, elevation: np.ndarray, known, map_origin,
                map_res: float, ground: float = 0.0) -> np.ndarray | None:
-        """`guide`: the controller's (field, origin, res); `raw`: the uneroded BEV map; `elevation`,
-        `known`: the height layer and where it was measured (same grid as `raw`). Looks only when
-        `raw` is a new array (the map changed): between frames nothing new can be found."""
+        """`guide`: the controller's (field, origin, res); `raw`: the uneroded BEV map; `elevation`:
+        the height layer, `known`: where it was measured (a bool grid, or a function returning one,
+        called only when needed; same grid as `raw`). Looks only when `raw` is a new array (the map
+        changed): between frames nothing new can be found."""
         if guide is None or raw is self._last_raw:
             return None
         self._last_raw = raw
         path = descend(guide[0], guide[1], guide[2], xy, self.reach)
+        known = known() if callable(known) else known
         c = step_on_route(path, elevation, known, raw, map_origin, map_res, self.radius, ground,
                           self.min_height, self.passable, self.start, self.asked, self.avoid_radius)
         if c is not None:

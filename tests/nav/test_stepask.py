@@ -59,3 +59,13 @@ def test_detector_proposes_a_step_once_and_only_when_the_map_changed():
     assert det.update(guide, (1.0, 2.0), trav, elev, known, ORIGIN, RES) is None      # same map array
     assert det.update(guide, (1.0, 2.0), trav.copy(), elev, known, ORIGIN, RES) is None   # asked already
     assert det.update(None, (1.0, 2.0), trav.copy(), elev, known, ORIGIN, RES) is None
+
+
+def test_detector_takes_the_measured_mask_as_a_function_called_only_when_it_looks():
+    elev, known, trav = _world()
+    det = StepDetector(radius=0.35, reach=8.0)
+    guide = cost_to_go(np.ones((100, 100), np.float32), ORIGIN, RES, GOAL, CFG)
+    calls = []
+    fn = lambda: calls.append(1) or known
+    assert det.update(guide, (1.0, 2.0), trav, elev, fn, ORIGIN, RES) is not None and calls == [1]
+    assert det.update(guide, (1.0, 2.0), trav, elev, fn, ORIGIN, RES) is None and calls == [1]   # same map
