@@ -265,16 +265,24 @@ class HilLearner:
             if self.on_resume:
                 self.on_resume(image)
 
+    def _familiarity(self, pred):
+        """The head's per-pixel familiarity of `pred` (model.familiarity), or None (a model without
+        one, or an untrained head)."""
+        fam_fn = getattr(self.model, "familiarity", None)
+        return None if fam_fn is None else fam_fn(np.asarray(pred.novelty))
+
+    def _calibrated(self, pred) -> np.ndarray:
+        """The head's calibrated traversability of `pred` (its raw output without a calibration)."""
+        cal = getattr(self.model, "calibrated", None)
+        return cal(pred.traversability) if cal is not None else np.asarray(pred.traversability)
+
     def _unfamiliar(self, pred, valid, depth):
         """(blob, familiarity map) of the near unfamiliar blob among the `valid` pixels
         (selection.unfamiliar_blob), or None."""
-        fam_fn = getattr(self.model, "familiarity", None)
-        if fam_fn is None:
+        if getattr(self.model, "familiarity", None) is None:
             return None
-        fam = fam_fn(np.asarray(pred.novelty))
-        cal = getattr(self.model, "calibrated", None)
-        trav = cal(pred.traversability) if cal is not None else np.asarray(pred.traversability)
-        blob = unfamiliar_blob(fam, trav, valid, depth)
+        fam = self._familiarity(pred)
+        blob = unfamiliar_blob(fam, self._calibrated(pred), valid, depth)
         return None if blob is None else (blob, fam)
 
     def vouches_for(self, pred, pixel) -> bool:
@@ -282,8 +290,7 @@ class HilLearner:
         something like it (familiarity at least UNFAMILIAR_BELOW), or it calls it no better than
         UNFAMILIAR_VOUCHED (calibrated) - it does not claim ground there. Without a familiarity
         (an untrained head) it cannot."""
-        fam_fn = getattr(self.model, "familiarity", None)
-        fam = fam_fn(np.asarray(pred.novelty)) if fam_fn is not None else None
+        fam = self._familiarity(pred)
         if fam is None:
             return False
         h, w = fam.shape
@@ -291,9 +298,7 @@ class HilLearner:
         y = int(np.clip(round(float(pixel[1])), 0, h - 1))
         if float(fam[y, x]) >= UNFAMILIAR_BELOW:
             return True
-        cal = getattr(self.model, "calibrated", None)
-        trav = cal(pred.traversability) if cal is not None else np.asarray(pred.traversability)
-        return float(trav[y, x]) <= UNFAMILIAR_VOUCHED
+        return float(self._calibrated(pred)[y, x]) <= UNFAMILIAR_VOUCHED
 
     def _predict(self, rgb, feats):
         fn = getattr(self.model, "predict_features", None)
