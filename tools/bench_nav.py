@@ -66,6 +66,8 @@ def main() -> int:
                     help="chungus: a novel ask's first pixel goes on the near unfamiliar blob when there is one")
     ap.add_argument("--light-weighting", action="store_true",
                     help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less")
+    ap.add_argument("--shadow-px", type=int, default=0, metavar="N",
+                    help="vision methods: do not fuse pixels within N px of a nearer raised surface (default 0: off)")
     ap.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                     help="chungus also asks when a new view made the route much longer, about what closed "
                          "the way (nav/reroute.py; not a paper trigger; default on; --no-ask-on-reroute: novelty only)")
@@ -98,6 +100,7 @@ def main() -> int:
                        + ("-unf" if args.ask_unfamiliar and method == "chungus" else "")
                        + ("-aim" if args.aim_unfamiliar and method == "chungus" else "")
                        + ("-light" if args.light_weighting and method not in ("blind", "lidar") else "")
+                       + (f"-sh{args.shadow_px}" if args.shadow_px and method not in ("blind", "lidar") else "")
                        + ("-rr" if args.ask_on_reroute and method == "chungus" else "")
                        + ("-step" if args.ask_on_step and method == "chungus" else "")
                        + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
@@ -118,7 +121,7 @@ def main() -> int:
                                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
                                         ask_on_reroute=args.ask_on_reroute, aim_unfamiliar=args.aim_unfamiliar,
                                         ask_on_step=args.ask_on_step,
-                                        light_weighting=args.light_weighting,
+                                        light_weighting=args.light_weighting, shadow_px=args.shadow_px,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                         project_at_top=not args.project_at_mean,
                                         **({"min_snr": 0.0} if args.use_dark_pixels else {}),
@@ -151,6 +154,7 @@ def main() -> int:
                     + (" +unfamiliar" if args.ask_unfamiliar and method == "chungus" else "")
                     + (" +aim" if args.aim_unfamiliar and method == "chungus" else "")
                     + (" +light" if args.light_weighting and method not in ("blind", "lidar") else "")
+                    + (f" +shadow {args.shadow_px} px" if args.shadow_px and method not in ("blind", "lidar") else "")
                     + (" +reroute" if args.ask_on_reroute and method == "chungus" else "")
                     + (" +step" if args.ask_on_step and method == "chungus" else "")
                     + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))

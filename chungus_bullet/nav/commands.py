@@ -47,6 +47,9 @@ def register(subparsers) -> None:
     p.add_argument("--light-weighting", action="store_true",
                    help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less "
                         "(night; default: every reading 0.7)")
+    p.add_argument("--shadow-px", type=int, default=0, metavar="N",
+                   help="vision methods: do not fuse pixels within N px of a nearer raised surface in the image "
+                        "(the far side of a curb's or a block's edge, where the prediction bleeds; default: 0, off)")
     p.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                    help="chungus: also ask when a new view made the route much longer, about what closed the way "
                         "(default: on; --no-ask-on-reroute: novelty only, the paper's trigger)")
@@ -126,7 +129,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         perception_every=args.perception_every, status=not args.quiet,
                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
                         aim_unfamiliar=args.aim_unfamiliar, light_weighting=args.light_weighting,
-                        ask_on_reroute=args.ask_on_reroute, ask_on_step=args.ask_on_step, backbone=args.backbone)
+                        shadow_px=args.shadow_px, ask_on_reroute=args.ask_on_reroute, ask_on_step=args.ask_on_step, backbone=args.backbone)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)

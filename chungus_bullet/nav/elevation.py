@@ -59,6 +59,11 @@ class MapConfig:
                                         #     the wall's foot, where the upsampled prediction bleeds
                                         #     from the floor in front (grey warehouse walls fused
                                         #     as floor); its top is the obstacle itself
+    shadow_px: int = 0                  # [px] a pixel this close in the image to a nearer raised
+                                        #     surface (an occluding edge: a curb's or a block's top
+                                        #     against the ground behind it) is not fused; 0: off.
+                                        #     The upsampled prediction bleeds across such edges onto
+                                        #     the far ground (occlusion_shadow below)
     step_check: bool = False            # geometric step check (off: the paper's comparison)
     max_step: float = 0.12              # [m] height step above which a cell is untraversable
 
@@ -72,11 +77,36 @@ class MapConfig:
             raise UserError(f"traversability prior must be in [0, 1], got {self.trav_prior}")
         if not 0.0 <= self.trav_old_weight < 1.0:
             raise UserError(f"trav_old_weight must be in [0, 1), got {self.trav_old_weight}")
+        if self.shadow_px < 0:
+            raise UserError(f"shadow_px must be >= 0, got {self.shadow_px}")
         if self.depth_stride < 1:
             raise UserError(f"depth_stride must be >= 1, got {self.depth_stride}")
 
 
 TOP_ABOVE_MEAN = 0.05   # [m] a cell whose highest point is this far above its mean height is read twice
+SHADOW_RAISED = 0.05    # [m] occluding edges: a pixel this far above ground_height stands up
+SHADOW_JUMP = (0.3, 0.15)   # [m, fraction of depth] ... and is nearer than the pixel by more than both
+
+
+def occlusion_shadow(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, radius_px: int,
+                     ground_height: float = 0.0) -> np.ndarray:
+    """(H, W) bool: pixels within `radius_px` of a pixel that stands up (its 3-D point at least
+    SHADOW_RAISED above `ground_height`) and is nearer than them by more than SHADOW_JUMP - the
+    far side of an occluding edge, where a prediction upsampled from a coarse feature grid mixes
+    the occluder with what lies behind it. The ground's own depth gradient (nearer ground rows
+    below) does not count: ground does not stand up."""
+    import cv2
+
+    d = np.where(np.isfinite(depth) & (depth > 0), depth, np.float32(1e6)).astype(np.float32)
+    H, W = d.shape
+    v, u = np.mgrid[0:H, 0:W].astype(np.float32)
+    T = np.asarray(T_world_cam, np.float32)
+    z = (T[2, 0] * (u - K[0, 2]) / K[0, 0] + T[2, 1] * (v - K[1, 2]) / K[1, 1] + T[2, 2]) * d + T[2, 3]
+    raised = np.where(z >= ground_height + SHADOW_RAISED, d, np.float32(1e6)).astype(np.float32)
+    r = int(radius_px)
+    nearest = cv2.erode(raised, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    ab, rel = SHADOW_JUMP
+    return nearest < d - np.maximum(np.float32(ab), np.float32(rel) * d)
 
 
 class ElevationMap:
@@ -180,7 +210,8 @@ class ElevationMap:
         occluded (its camera depth is at most the depth image's value there plus a tolerance).
         A NaN pixel is no reading (a pixel too dark to show anything, perception/visibility.py).
         `confidence` (H, W) in [0, 1], with `trav_light_weighting`: how far each pixel's reading is
-        to be trusted (read at the same pixel as the value it weights).
+        to be trusted (read at the same pixel as the value it weights). With `shadow_px`, pixels
+        just beyond an occluding edge (`occlusion_shadow`) are no reading either.
         """
         c = self.config
         trav = np.asarray(trav, dtype=np.float32)
@@ -188,6 +219,9 @@ class ElevationMap:
         self._check_frame(depth, K, T_world_cam)
         if trav.shape != depth.shape:
             raise UserError(f"traversability image {trav.shape} and depth {depth.shape} differ in shape")
+        if c.shadow_px > 0:
+            trav = np.where(occlusion_shadow(depth, K, T_world_cam, c.shadow_px, c.ground_height),
+                            np.float32(np.nan), trav)
         cam = T_world_cam[:3, 3]
         # window of cells around the camera
         r0, q0 = self.world_to_cell(cam[:2] - c.trav_range)

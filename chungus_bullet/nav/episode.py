@@ -76,6 +76,9 @@ class EpisodeConfig:
     light_weighting: bool = False       # vision methods: a map reading from a dimmer pixel than the
                                         #     cell's best-lit view so far weighs less (nav/elevation.py;
                                         #     only the dark lot has pixels below full light)
+    shadow_px: int = 0                  # vision methods: pixels this close to a nearer raised
+                                        #     surface in the image (the far side of an occluding
+                                        #     edge) are not fused (nav/elevation.py); 0: off
     familiarity_gate: bool = True       # vision methods: pixels the head's reconstruction marks as
                                         #     unfamiliar cannot vouch for more than risky ground
     ask_when_blocked: bool = False      # chungus: also stop and ask about the current view when the
@@ -418,14 +421,16 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
     if cfg.method == "gt-vision":
         m = VisionMethod("gt-vision", lambda frame, tick, visible=None: (frame.traversability, None), bounds, cfg.map_resolution,
                          cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                         min_snr=cfg.min_snr, light_weighting=cfg.light_weighting)
+                         min_snr=cfg.min_snr, light_weighting=cfg.light_weighting,
+                         shadow_px=cfg.shadow_px)
         return m, ["gt-vision: ground-truth pixels instead of a prediction (diagnostic upper bound)"], None
     if cfg.method == "big-chungus":
         model, note = load_big_chungus(cfg.checkpoint, cfg.seed, log, cfg.backbone)
         notes.append(note)
         m = VisionMethod("big-chungus", ModelPredictor(model, cfg.familiarity_gate), bounds, cfg.map_resolution, cfg.robot_radius,
                          cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                         min_snr=cfg.min_snr, light_weighting=cfg.light_weighting)
+                         min_snr=cfg.min_snr, light_weighting=cfg.light_weighting,
+                         shadow_px=cfg.shadow_px)
         return m, notes, None
     # chungus: HiL from no labels
     from ..hil.annotators import make_annotator
@@ -457,7 +462,8 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         log(f"resumed {resume}: {n} labelled images, {len(learner.labels)} labels")
     m = VisionMethod("chungus", HilPredictor(learner, cfg.max_labels_images, cfg.familiarity_gate), bounds, cfg.map_resolution,
                      cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                     refresh_on_retrain=cfg.refresh_on_retrain, min_snr=cfg.min_snr, light_weighting=cfg.light_weighting)
+                     refresh_on_retrain=cfg.refresh_on_retrain, min_snr=cfg.min_snr, light_weighting=cfg.light_weighting,
+                         shadow_px=cfg.shadow_px)
     return m, notes, learner
 
 

@@ -130,14 +130,14 @@ class VisionMethod:
     def __init__(self, name: str, predictor, bounds, resolution: float = 0.1, robot_radius: float = 0.3,
                  every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False,
                  refresh_on_retrain: bool = True, project_at_top: bool = True, min_snr: float = 0.0,
-                 light_weighting: bool = False):
+                 light_weighting: bool = False, shadow_px: int = 0):
         self.name = name
         self.min_snr = float(min_snr)     # pixels the camera cannot resolve from its noise: not fused
         self.predictor = predictor
         self.map = ElevationMap(MapConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
                                           trav_prior=trav_prior, step_check=step_check,
                                           project_at_top=project_at_top,
-                                          trav_light_weighting=light_weighting))
+                                          trav_light_weighting=light_weighting, shadow_px=shadow_px))
         self.every = max(1, int(every))
         self.robot_radius = robot_radius
         self.refresh_on_retrain = refresh_on_retrain
