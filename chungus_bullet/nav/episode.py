@@ -128,6 +128,8 @@ class EpisodeConfig:
             raise UserError("max_speed must be positive")
         if not self.min_snr >= 0:
             raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
+        if not (isinstance(self.shadow_px, int) and self.shadow_px >= 0):
+            raise UserError(f"--shadow-px must be a non-negative integer, got {self.shadow_px!r}")
 
 
 @dataclass

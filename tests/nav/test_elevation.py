@@ -236,3 +236,43 @@ def test_light_confidence_is_one_in_daylight_and_falls_in_the_dark():
     rgb[:, 30:] = 200
     c = light_confidence(rgb, (0.04, 0.03))
     assert c[:, -1].min() == 1.0 and c[:, 0].max() < 0.6
+
+
+def test_occlusion_shadow_is_the_far_ground_just_beyond_a_raised_edge():
+    from chungus_bullet.nav.elevation import occlusion_shadow
+
+    K, T = camera(pitch=0.15)
+    flat = render_depth(K, T)
+    # the ground's own depth gradient (nearer rows below) is no occluding edge
+    assert not occlusion_shadow(flat, K, T, 8).any()
+    depth = render_depth(K, T, box=(2.0, 2.3, -0.5, 0.5, 0.15))    # a curb-like block 2 m ahead
+    shadow = occlusion_shadow(depth, K, T, 8)
+    beyond = depth > flat - 1e-3          # pixels that still see the ground (not the block)
+    assert shadow.any() and (shadow <= beyond).all()              # never the block itself
+    rows, cols = np.nonzero(shadow)
+    block_rows, block_cols = np.nonzero(depth < flat - 1e-3)
+    assert rows.min() >= block_rows.min() - 8 and rows.max() <= block_rows.max()   # within 8 px of it
+    assert cols.min() >= block_cols.min() - 8 and cols.max() <= block_cols.max() + 8
+    assert occlusion_shadow(depth, K, T, 3).sum() < shadow.sum()   # the radius sets the band
+
+
+def test_shadow_px_keeps_the_edges_far_side_out_of_the_layer():
+    K, T = camera(pitch=0.15)
+    depth = render_depth(K, T, box=(2.0, 2.3, -0.5, 0.5, 0.15))
+    trav = np.where(depth < render_depth(K, T) - 1e-3, 0.0, 1.0).astype(np.float32)
+    # the prediction bleeds: the block's value spreads 4 px up into the ground beyond it
+    bled = trav.copy()
+    for k in range(1, 5):
+        bled[:-k] = np.minimum(bled[:-k], trav[k:])
+    out = {}
+    for px in (0, 8):
+        m = ElevationMap(MapConfig(bounds=(-5, -5, 5, 5), margin=0.0, shadow_px=px))
+        m.update_depth(depth, K, T)
+        m.fuse_traversability(bled, depth, K, T)
+        # the block hides the ground up to x = 2.3 * 0.5 / 0.35 = 3.3 m; just beyond it:
+        behind = np.array([[x, y] for x in np.arange(3.3, 4.0, 0.1) for y in np.linspace(-0.3, 0.3, 7)])
+        out[px] = m.traversability[m.world_to_cell(behind)]
+    assert (out[0] < 0.5).any()                       # without it the bleed is fused behind the block
+    assert (out[8] >= 0.5).all()                      # with it those cells are not read (the prior) or read clean
+    with pytest.raises(UserError):
+        MapConfig(bounds=(-5, -5, 5, 5), shadow_px=-1)

@@ -93,6 +93,8 @@ def test_stuck_and_timeout_and_success_with_fake_sim():
 def test_bad_method_is_a_user_error():
     with pytest.raises(UserError):
         EpisodeConfig(method="wvn")
+    with pytest.raises(UserError, match="shadow-px"):
+        EpisodeConfig(shadow_px=-1)
 
 
 def test_run_command_writes_folder(tmp_path):
