@@ -66,8 +66,9 @@ def main() -> int:
                     help="chungus: a novel ask's first pixel goes on the near unfamiliar blob when there is one")
     ap.add_argument("--light-weighting", action="store_true",
                     help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less")
-    ap.add_argument("--shadow-px", type=int, default=0, metavar="N",
-                    help="vision methods: do not fuse pixels within N px of a nearer raised surface (default 0: off)")
+    ap.add_argument("--shadow-px", type=int, default=8, metavar="N",
+                    help="vision methods: do not fuse pixels within N px of a nearer raised surface "
+                         "(default: 8, MapConfig's; 0: off, the map before it)")
     ap.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                     help="chungus also asks when a new view made the route much longer, about what closed "
                          "the way (nav/reroute.py; not a paper trigger; default on; --no-ask-on-reroute: novelty only)")

@@ -28,6 +28,9 @@ def main(argv=None) -> int:
     src.add_argument("--session", help="a HiL session folder: its labels are retrained from scratch")
     src.add_argument("--gt", action="store_true", help="fuse the ground-truth pixels instead")
     ap.add_argument("--ranges", type=float, nargs="+", default=[6.0, 8.0], help="map traversability ranges [m]")
+    ap.add_argument("--shadow-px", type=int, nargs="+", default=[8], metavar="N",
+                    help="MapConfig.shadow_px values to compare (pixels beyond an occluding edge not fused; "
+                         "default: 8, MapConfig's; 0: off)")
     ap.add_argument("--every", type=int, default=3, help="frames every n drive steps (0.1 s each)")
     ap.add_argument("--frames", type=int, default=None)
     args = ap.parse_args(argv)
@@ -62,9 +65,14 @@ def main(argv=None) -> int:
             acc = per_class.setdefault(int(cid), [0, 0.0, 0.0])
             acc[0] += int(sel.sum()); acc[1] += float(nav[sel].sum()); acc[2] += float(fr.traversability[sel].sum())
     print(f"{len(frames)} frames along the route of {spec.name}")
-    print(f"{'range m':>8s} {'cells seen':>11s} {'free->obstacle':>15s} {'obstacle->free':>15s}")
-    for r in args.ranges:
-        mp = ElevationMap(MapConfig(bounds=tuple(spec.bounds), trav_range=r))
+    print(f"{'range m':>8s} {'shadow px':>10s} {'cells seen':>11s} {'free->obstacle':>15s} {'obstacle->free':>15s}")
+    try:
+        configs = [MapConfig(bounds=tuple(spec.bounds), trav_range=r, shadow_px=sp) for r in args.ranges for sp in args.shadow_px]
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for cfg in configs:
+        mp = ElevationMap(cfg)
         for d, K, T, tr in frames:
             mp.update_depth(d, K, T)
             mp.fuse_traversability(tr, d, K, T)
@@ -72,7 +80,8 @@ def main(argv=None) -> int:
         seen = mp.trav_seen & inside
         t = mp.traversability_map()
         free, obst = seen & (gt >= 0.6), seen & (gt <= 0.1)
-        print(f"{r:8.1f} {int(seen.sum()):11d} {np.mean(t[free] < 0.45):15.3f} {np.mean(t[obst] >= 0.45):15.3f}")
+        print(f"{cfg.trav_range:8.1f} {cfg.shadow_px:10d} {int(seen.sum()):11d} {np.mean(t[free] < 0.45):15.3f} "
+              f"{np.mean(t[obst] >= 0.45):15.3f}")
     print(f"\n{'class (< 6 m)':16s} {'pixels':>9s} {'truth':>6s} {'map value':>10s}")
     for cid, (n, s, g) in sorted(per_class.items(), key=lambda kv: -kv[1][0]):
         print(f"{CLASSES_BY_ID[cid].name:16s} {n:9d} {g / n:6.2f} {s / n:10.2f}")

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from ..errors import UserError
 from ..perception.backbone import BACKBONES
+from .elevation import MapConfig
 from .methods import METHODS
 
 SELECTIONS = ("random", "smart", "smart-both", "manual")
@@ -47,9 +48,10 @@ def register(subparsers) -> None:
     p.add_argument("--light-weighting", action="store_true",
                    help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less "
                         "(night; default: every reading 0.7)")
-    p.add_argument("--shadow-px", type=int, default=0, metavar="N",
+    p.add_argument("--shadow-px", type=int, default=MapConfig.shadow_px, metavar="N",
                    help="vision methods: do not fuse pixels within N px of a nearer raised surface in the image "
-                        "(the far side of a curb's or a block's edge, where the prediction bleeds; default: 0, off)")
+                        f"(the far side of a curb's or a block's edge, where the prediction bleeds; default: "
+                        f"{MapConfig.shadow_px}; 0: off, every pixel is fused)")
     p.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                    help="chungus: also ask when a new view made the route much longer, about what closed the way "
                         "(default: on; --no-ask-on-reroute: novelty only, the paper's trigger)")

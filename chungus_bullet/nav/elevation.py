@@ -59,11 +59,15 @@ class MapConfig:
                                         #     the wall's foot, where the upsampled prediction bleeds
                                         #     from the floor in front (grey warehouse walls fused
                                         #     as floor); its top is the obstacle itself
-    shadow_px: int = 0                  # [px] a pixel this close in the image to a nearer raised
+    shadow_px: int = 8                  # [px] a pixel this close in the image to a nearer raised
                                         #     surface (an occluding edge: a curb's or a block's top
                                         #     against the ground behind it) is not fused; 0: off.
                                         #     The upsampled prediction bleeds across such edges onto
-                                        #     the far ground (occlusion_shadow below)
+                                        #     the far ground (occlusion_shadow below). 8 px is about
+                                        #     one feature cell across at the 424x240 camera; with a
+                                        #     fixed head it cut phantom obstacles in every preset
+                                        #     world and missed ones in all but the dark lot
+                                        #     (docs/RESULTS_NAV.md)
     step_check: bool = False            # geometric step check (off: the paper's comparison)
     max_step: float = 0.12              # [m] height step above which a cell is untraversable
 

@@ -33,6 +33,7 @@ from ..errors import UserError
 from ..perception.visibility import MIN_SNR
 from ..provenance import environment
 from ..seeding import SeedTree
+from .elevation import MapConfig
 from .methods import METHODS, BlindMethod, LidarMethod, MethodEvent, Timings, VisionMethod
 from .mppi import MPPI, MPPIConfig, WaypointFollower
 from .reroute import RerouteDetector, flat_ground
@@ -76,7 +77,7 @@ class EpisodeConfig:
     light_weighting: bool = False       # vision methods: a map reading from a dimmer pixel than the
                                         #     cell's best-lit view so far weighs less (nav/elevation.py;
                                         #     only the dark lot has pixels below full light)
-    shadow_px: int = 0                  # vision methods: pixels this close to a nearer raised
+    shadow_px: int = MapConfig.shadow_px   # vision methods: pixels this close to a nearer raised
                                         #     surface in the image (the far side of an occluding
                                         #     edge) are not fused (nav/elevation.py); 0: off
     familiarity_gate: bool = True       # vision methods: pixels the head's reconstruction marks as

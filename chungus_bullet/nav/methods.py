@@ -130,7 +130,7 @@ class VisionMethod:
     def __init__(self, name: str, predictor, bounds, resolution: float = 0.1, robot_radius: float = 0.3,
                  every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False,
                  refresh_on_retrain: bool = True, project_at_top: bool = True, min_snr: float = 0.0,
-                 light_weighting: bool = False, shadow_px: int = 0):
+                 light_weighting: bool = False, shadow_px: int = MapConfig.shadow_px):
         self.name = name
         self.min_snr = float(min_snr)     # pixels the camera cannot resolve from its noise: not fused
         self.predictor = predictor
