@@ -44,6 +44,8 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=float, default=8.0, help="[m] map crop side")
     ap.add_argument("--view", dest="views", type=_pose, action="append", default=[],
                     help="a camera pose x,y,yaw to render (repeatable; --view=-21,-5,0.5 when x < 0)")
+    ap.add_argument("--shadow-px", type=int, default=None, metavar="N",
+                    help="the maps' MapConfig.shadow_px (default: the episode's, else MapConfig's; 0: off)")
     ap.add_argument("-o", "--out", default="replay.png")
     args = ap.parse_args(argv)
 
@@ -82,7 +84,12 @@ def main(argv=None) -> int:
                 print(f"error: no poses between {t0:g} and {t1:g} s (the episode ran {traj[-1, 0]:.1f} s)",
                       file=sys.stderr)
                 return 2
-            maps = {k: ElevationMap(MapConfig(bounds=tuple(spec.bounds))) for k in ("gt", "head")}
+            sp = args.shadow_px if args.shadow_px is not None else res.get("shadow_px", MapConfig.shadow_px)
+            try:
+                maps = {k: ElevationMap(MapConfig(bounds=tuple(spec.bounds), shadow_px=sp)) for k in ("gt", "head")}
+            except UserError as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
             for row in sel:
                 fr = sim.camera_at((row[1], row[2], row[3]))
                 vis = frame_visible(fr, MIN_SNR)

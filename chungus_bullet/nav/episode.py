@@ -169,6 +169,7 @@ class EpisodeResult:
     selection: str | None = None
     annotator: str | None = None
     backbone: str | None = None          # vision methods: the feature backbone's name
+    shadow_px: int | None = None         # vision methods: MapConfig.shadow_px of the map (0: off)
     notes: list = field(default_factory=list)
     out_dir: str | None = None
     environment: str | None = None       # CPU and library versions (chungus_bullet/provenance.py):
@@ -719,6 +720,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             selection=cfg.selection if cfg.method == "chungus" else None,
             annotator=cfg.annotator if cfg.method == "chungus" else None,
             backbone=_backbone_name(method),
+            shadow_px=method.map.config.shadow_px if isinstance(method, VisionMethod) else None,
             notes=notes, out_dir=str(out_dir) if out_dir is not None else None, environment=environment())
         if video is not None:
             video.close()

@@ -22,6 +22,8 @@ def check_folder(out, result):
     assert len(data["trajectory"]) == result.ticks + 1 or len(data["trajectory"]) >= result.ticks
     # what it was made on (episodes are deterministic within one machine and install only)
     assert "numpy " + np.__version__ in data["environment"] and "pybullet" in data["environment"]
+    # the map's occlusion-shadow setting, where there is a camera map
+    assert data["shadow_px"] == (None if data["method"] in ("blind", "lidar") else EpisodeConfig().shadow_px)
 
 
 def test_blind_drives_straight_into_the_low_block(tmp_path):
