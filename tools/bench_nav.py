@@ -66,9 +66,11 @@ def main() -> int:
                     help="chungus: a novel ask's first pixel goes on the near unfamiliar blob when there is one")
     ap.add_argument("--light-weighting", action="store_true",
                     help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less")
-    ap.add_argument("--shadow-px", type=int, default=8, metavar="N",
+    from chungus_bullet.nav.elevation import MapConfig
+
+    ap.add_argument("--shadow-px", type=int, default=MapConfig.shadow_px, metavar="N",
                     help="vision methods: do not fuse pixels within N px of a nearer raised surface "
-                         "(default: 8, MapConfig's; 0: off, the map before it)")
+                         f"(default: {MapConfig.shadow_px}, MapConfig's; 0: off, the map before it)")
     ap.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                     help="chungus also asks when a new view made the route much longer, about what closed "
                          "the way (nav/reroute.py; not a paper trigger; default on; --no-ask-on-reroute: novelty only)")
@@ -82,6 +84,8 @@ def main() -> int:
     ap.add_argument("--no-refresh", action="store_true",
                     help="ablation: after a retrain, blend new predictions with the old head's map")
     args = ap.parse_args()
+    if args.shadow_px < 0:
+        ap.error(f"--shadow-px must be >= 0, got {args.shadow_px}")
 
     from chungus_bullet.nav.episode import EpisodeConfig, preset_tasks, resolve_world, run_episode
 

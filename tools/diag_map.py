@@ -28,9 +28,11 @@ def main(argv=None) -> int:
     src.add_argument("--session", help="a HiL session folder: its labels are retrained from scratch")
     src.add_argument("--gt", action="store_true", help="fuse the ground-truth pixels instead")
     ap.add_argument("--ranges", type=float, nargs="+", default=[6.0, 8.0], help="map traversability ranges [m]")
-    ap.add_argument("--shadow-px", type=int, nargs="+", default=[8], metavar="N",
+    from chungus_bullet.nav.elevation import MapConfig
+
+    ap.add_argument("--shadow-px", type=int, nargs="+", default=[MapConfig.shadow_px], metavar="N",
                     help="MapConfig.shadow_px values to compare (pixels beyond an occluding edge not fused; "
-                         "default: 8, MapConfig's; 0: off)")
+                         f"default: {MapConfig.shadow_px}, MapConfig's; 0: off)")
     ap.add_argument("--every", type=int, default=3, help="frames every n drive steps (0.1 s each)")
     ap.add_argument("--frames", type=int, default=None)
     args = ap.parse_args(argv)
@@ -52,6 +54,7 @@ def main(argv=None) -> int:
         elif args.session:
             model = TraversabilityModel(get_backbone("auto"), seed=0)
             model.retrain(FeatureCache.load(Path(args.session) / "features.npz"))
+        configs = [MapConfig(bounds=tuple(spec.bounds), trav_range=r, shadow_px=sp) for r in args.ranges for sp in args.shadow_px]
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -66,11 +69,6 @@ def main(argv=None) -> int:
             acc[0] += int(sel.sum()); acc[1] += float(nav[sel].sum()); acc[2] += float(fr.traversability[sel].sum())
     print(f"{len(frames)} frames along the route of {spec.name}")
     print(f"{'range m':>8s} {'shadow px':>10s} {'cells seen':>11s} {'free->obstacle':>15s} {'obstacle->free':>15s}")
-    try:
-        configs = [MapConfig(bounds=tuple(spec.bounds), trav_range=r, shadow_px=sp) for r in args.ranges for sp in args.shadow_px]
-    except UserError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     for cfg in configs:
         mp = ElevationMap(cfg)
         for d, K, T, tr in frames:
