@@ -92,6 +92,22 @@ SHADOW_RAISED = 0.05    # [m] occluding edges: a pixel this far above ground_hei
 SHADOW_JUMP = (0.3, 0.15)   # [m, fraction of depth] ... and is nearer than the pixel by more than both
 
 
+_RAYS: dict = {}
+
+
+def _pixel_rays(shape, K) -> tuple[np.ndarray, np.ndarray]:
+    """((u - cx) / fx, (v - cy) / fy) for every pixel of an image of `shape`; cached per camera."""
+    K = np.asarray(K, dtype=np.float64)
+    key = (tuple(shape), K.tobytes())
+    if key not in _RAYS:
+        H, W = shape
+        v, u = np.mgrid[0:H, 0:W].astype(np.float32)
+        if len(_RAYS) > 8:
+            _RAYS.clear()
+        _RAYS[key] = ((u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1])
+    return _RAYS[key]
+
+
 def occlusion_shadow(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, radius_px: int,
                      ground_height: float = 0.0) -> np.ndarray:
     """(H, W) bool: pixels within `radius_px` of a pixel that stands up (its 3-D point at least
@@ -102,10 +118,9 @@ def occlusion_shadow(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, 
     import cv2
 
     d = np.where(np.isfinite(depth) & (depth > 0), depth, np.float32(1e6)).astype(np.float32)
-    H, W = d.shape
-    v, u = np.mgrid[0:H, 0:W].astype(np.float32)
+    rx, ry = _pixel_rays(d.shape, K)
     T = np.asarray(T_world_cam, np.float32)
-    z = (T[2, 0] * (u - K[0, 2]) / K[0, 0] + T[2, 1] * (v - K[1, 2]) / K[1, 1] + T[2, 2]) * d + T[2, 3]
+    z = (T[2, 0] * rx + T[2, 1] * ry + T[2, 2]) * d + T[2, 3]
     raised = np.where(z >= ground_height + SHADOW_RAISED, d, np.float32(1e6)).astype(np.float32)
     r = int(radius_px)
     nearest = cv2.erode(raised, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
