@@ -45,9 +45,12 @@ def main(argv=None) -> int:
     ap.add_argument("--view", dest="views", type=_pose, action="append", default=[],
                     help="a camera pose x,y,yaw to render (repeatable; --view=-21,-5,0.5 when x < 0)")
     ap.add_argument("--shadow-px", type=int, default=None, metavar="N",
-                    help="the maps' MapConfig.shadow_px (default: the episode's, else MapConfig's; 0: off)")
+                    help="the maps' MapConfig.shadow_px (default: the episode's; 0 for an episode from "
+                         "before result.json recorded it, which had no such rule)")
     ap.add_argument("-o", "--out", default="replay.png")
     args = ap.parse_args(argv)
+    if args.shadow_px is not None and args.shadow_px < 0:
+        ap.error(f"--shadow-px must be >= 0, got {args.shadow_px}")
 
     import cv2
     import torch
@@ -84,12 +87,8 @@ def main(argv=None) -> int:
                 print(f"error: no poses between {t0:g} and {t1:g} s (the episode ran {traj[-1, 0]:.1f} s)",
                       file=sys.stderr)
                 return 2
-            sp = args.shadow_px if args.shadow_px is not None else res.get("shadow_px", MapConfig.shadow_px)
-            try:
-                maps = {k: ElevationMap(MapConfig(bounds=tuple(spec.bounds), shadow_px=sp)) for k in ("gt", "head")}
-            except UserError as exc:
-                print(f"error: {exc}", file=sys.stderr)
-                return 2
+            sp = args.shadow_px if args.shadow_px is not None else int(res.get("shadow_px") or 0)
+            maps = {k: ElevationMap(MapConfig(bounds=tuple(spec.bounds), shadow_px=sp)) for k in ("gt", "head")}
             for row in sel:
                 fr = sim.camera_at((row[1], row[2], row[3]))
                 vis = frame_visible(fr, MIN_SNR)

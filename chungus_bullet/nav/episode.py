@@ -422,19 +422,18 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         return BlindMethod(bounds, cfg.map_resolution), notes, None
     if cfg.method == "lidar":
         return LidarMethod(bounds, cfg.map_resolution, cfg.robot_radius, cfg.lidar_every), notes, None
+    # what every camera map takes from the config (only the predictor differs between them)
+    vision = dict(step_check=cfg.step_check, project_at_top=cfg.project_at_top, min_snr=cfg.min_snr,
+                  light_weighting=cfg.light_weighting, shadow_px=cfg.shadow_px)
     if cfg.method == "gt-vision":
         m = VisionMethod("gt-vision", lambda frame, tick, visible=None: (frame.traversability, None), bounds, cfg.map_resolution,
-                         cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                         min_snr=cfg.min_snr, light_weighting=cfg.light_weighting,
-                         shadow_px=cfg.shadow_px)
+                         cfg.robot_radius, cfg.perception_every, cfg.trav_prior, **vision)
         return m, ["gt-vision: ground-truth pixels instead of a prediction (diagnostic upper bound)"], None
     if cfg.method == "big-chungus":
         model, note = load_big_chungus(cfg.checkpoint, cfg.seed, log, cfg.backbone)
         notes.append(note)
         m = VisionMethod("big-chungus", ModelPredictor(model, cfg.familiarity_gate), bounds, cfg.map_resolution, cfg.robot_radius,
-                         cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                         min_snr=cfg.min_snr, light_weighting=cfg.light_weighting,
-                         shadow_px=cfg.shadow_px)
+                         cfg.perception_every, cfg.trav_prior, **vision)
         return m, notes, None
     # chungus: HiL from no labels
     from ..hil.annotators import make_annotator
@@ -465,9 +464,8 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         notes.append(f"resumed session {resume} with {n} labelled images")
         log(f"resumed {resume}: {n} labelled images, {len(learner.labels)} labels")
     m = VisionMethod("chungus", HilPredictor(learner, cfg.max_labels_images, cfg.familiarity_gate), bounds, cfg.map_resolution,
-                     cfg.robot_radius, cfg.perception_every, cfg.trav_prior, step_check=cfg.step_check, project_at_top=cfg.project_at_top,
-                     refresh_on_retrain=cfg.refresh_on_retrain, min_snr=cfg.min_snr, light_weighting=cfg.light_weighting,
-                         shadow_px=cfg.shadow_px)
+                     cfg.robot_radius, cfg.perception_every, cfg.trav_prior, refresh_on_retrain=cfg.refresh_on_retrain,
+                     **vision)
     return m, notes, learner
 
 
