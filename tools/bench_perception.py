@@ -4,7 +4,7 @@
     .venv/bin/python tools/bench_perception.py [--repeats 20] [--threads N] [--dataset DIR] [--no-dinov2] [--train-repeats 7]
 
 Rows: full predict at 240x424 (embedded and embedded-geo backbones; DINOv2 ViT-S/14 with random weights), their
-parts, features_at, HiL retrain (30 images x 2 pairs), training on the 4000-image train split
+parts, the prediction as an episode runs it (one torch thread) split across the perception workers or not, features_at, HiL retrain (30 images x 2 pairs), training on the 4000-image train split
 (the dataset's cached pixel features with --dataset, else a synthetic cache of the same size:
 16000 pixels, 32000 pairs) and a novelty query against a 4000-entry index.
 """
@@ -32,6 +32,32 @@ def med(fn, repeats: int, warmup: int = 2) -> float:
         fn()
         ts.append(time.perf_counter() - t0)
     return statistics.median(ts)
+
+
+def med_alternating(fa, fb, repeats: int, warmup: int = 2) -> tuple[float, float]:
+    """Medians of fa and fb run in turn (the same machine load for both)."""
+    for _ in range(warmup):
+        fa(), fb()
+    ta, tb = [], []
+    for _ in range(repeats):
+        for fn, ts in ((fa, ta), (fb, tb)):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+    return statistics.median(ta), statistics.median(tb)
+
+
+def with_workers(n: int, fn, *args):
+    from chungus_bullet.perception.workers import ENV
+    before = os.environ.get(ENV)
+    os.environ[ENV] = str(n)
+    try:
+        return fn(*args)
+    finally:
+        if before is None:
+            del os.environ[ENV]
+        else:
+            os.environ[ENV] = before
 
 
 def scene(seed: int) -> np.ndarray:
@@ -73,6 +99,18 @@ def main(argv=None) -> int:
     rows.append(("predict 240x424, embedded-geo + JBU (full)", med(lambda: geo.predict(rgb), R), "10 Hz floor"))
     rows.append(("  embedded-geo backbone (filter bank + geometry net + token)",
                  med(lambda: geo.backbone(geo.backbone.prepare(rgb)), R), ""))
+    # as in an episode: one torch thread, the prediction split across the perception workers
+    # (perception/workers.py; bit-identical) or not - alternated, so both see the same machine
+    from chungus_bullet.perception import workers
+    n_split = workers.n_workers()
+    threads_before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    for name, m in (("embedded", emb), ("embedded-geo", geo)):
+        t1, tn = med_alternating(lambda: with_workers(1, m.predict, rgb), lambda: with_workers(n_split, m.predict, rgb), R)
+        rows.append((f"predict, {name}, 1 torch thread, not split", t1, "as in an episode before"))
+        rows.append((f"predict, {name}, 1 torch thread, split across {n_split} workers", tn,
+                     f"{t1 / tn:.2f}x; as in an episode"))
+    torch.set_num_threads(threads_before)
     if not args.no_dinov2:
         dino = TraversabilityModel(DinoV2Backbone.random(0), seed=0)
         rows.append(("predict 240x424, DINOv2 ViT-S/14 (random weights) + JBU", med(lambda: dino.predict(rgb), max(5, R // 4)), ""))

@@ -22,6 +22,7 @@ import io
 import os
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -35,9 +36,12 @@ from ..seeding import SeedTree
 from .backbone import FEATURE_DIM, Backbone, CoarseFeatures, get_backbone
 from .head import HeadConfig, TrainStats, TraversabilityHead, train_head
 from .upsample import JBU, Bilinear, Upsampler, UpsamplePlan, make_upsampler, sample_points
+from .workers import n_workers, run_all, split
 
 IMAGE_SIZE = (240, 424)
 NOVELTY_MIN_GRID = 56
+HEAD_CHUNK_PIXELS = 2048     # pixels per chunk of the head's dense pass: 128 x 2048 floats = 1 MB
+                             # (the whole image's hidden layer at once was 2.5-4x slower)
 CHECKPOINT_VERSION = 1
 
 
@@ -90,9 +94,17 @@ class TraversabilityModel:
     def features(self, rgb) -> ImageFeatures:
         rgb = self._check_rgb(rgb)
         rgb224 = Backbone.prepare(rgb)
-        coarse = self.backbone(rgb224)
         guide = torch.from_numpy(rgb224).permute(2, 0, 1).float().div_(255.0)
-        plan = self.upsampler.plan(guide, tuple(coarse.grid.shape[-2:]))
+        n = getattr(self.backbone, "grid_size", None)        # known before the backbone runs:
+        if n is not None:                                    # its pass and the plan's in parallel
+            coarse, plan = run_all([partial(self.backbone, rgb224),
+                                    partial(self.upsampler.plan, guide, (n, n))])
+            if tuple(coarse.grid.shape[-2:]) != (n, n):
+                raise RuntimeError(f"backbone {self.backbone.name} gave a {tuple(coarse.grid.shape[-2:])} "
+                                   f"grid, not its grid_size {n}")
+        else:
+            coarse = self.backbone(rgb224)
+            plan = self.upsampler.plan(guide, tuple(coarse.grid.shape[-2:]))
         return ImageFeatures(coarse, plan, tuple(rgb.shape[:2]))
 
     def features_at(self, feats: ImageFeatures, xy) -> np.ndarray:
@@ -144,15 +156,43 @@ class TraversabilityModel:
                                  align_corners=False)[0]
         c, h, w = grid.shape
         x = grid.reshape(c, h * w).T
-        if cf.basis is not None:
-            x = x @ cf.basis.T
-        return self.head.pixel_mse(x).reshape(h, w)
+        out = torch.empty(h * w)
+
+        def pixels(p0: int, p1: int) -> None:      # shared among the perception workers (bit-identical)
+            xs = x[p0:p1] @ cf.basis.T if cf.basis is not None else x[p0:p1]
+            out[p0:p1] = self.head.pixel_mse(xs)
+
+        run_all([partial(pixels, p0, p1) for p0, p1 in split(h * w, n_workers())])
+        return out.reshape(h, w)
+
+    def _traversability_grid(self, feats: ImageFeatures) -> torch.Tensor:
+        """The head's traversability on the upsampler's output grid, (H', W'). For a factored
+        backbone the pixels are shared among the perception workers (workers.py): each share
+        runs the same first layer, ReLU and output layer on its columns (bit-identical)."""
+        head, cf = self.head, feats.coarse
+        W1, b1 = head.W1(), head.fc1.bias
+        if not (cf.basis is not None and cf.grid.shape[0] < W1.shape[0]):
+            return head.traversability_from_hidden_pre(self._hidden_pre(feats))
+        up = self.upsampler.apply(feats.plan, cf.grid)                  # (d, H', W')
+        d, H, W = up.shape
+        W1b, flat = W1 @ cf.basis, up.reshape(d, H * W)
+        W2, b2 = head.W2(), head.fc2.bias[:, None]
+        out = torch.empty(H, W)
+        chunk = max(1, HEAD_CHUNK_PIXELS // W)
+
+        def rows(r0: int, r1: int) -> None:
+            for a in range(r0, r1, chunk):       # a chunk's 128-D hidden layer stays in the cache
+                b = min(a + chunk, r1)
+                h = torch.addmm(b1[:, None], W1b, flat[:, a * W:b * W]).relu_()
+                out[a:b] = torch.sigmoid(W2 @ h + b2)[0].reshape(b - a, W)   # = traversability_from_hidden_pre
+
+        run_all([partial(rows, r0, r1) for r0, r1 in split(H, n_workers())])
+        return out
 
     def predict_features(self, feats: ImageFeatures) -> Prediction:
         H, W = feats.image_size
         with torch.no_grad():
-            hp = self._hidden_pre(feats)
-            trav = self.head.traversability_from_hidden_pre(hp).numpy()
+            trav = self._traversability_grid(feats).numpy()
             nov = self._novelty_grid(feats).numpy()
         trav = cv2.resize(np.ascontiguousarray(trav, dtype=np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         nov = cv2.resize(np.ascontiguousarray(nov, dtype=np.float32), (W, H), interpolation=cv2.INTER_LINEAR)

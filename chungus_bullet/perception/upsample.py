@@ -23,13 +23,22 @@ once per image and `apply(plan, src)` reuses them (prediction and `features_at` 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
+from .workers import n_workers, run_all, split
+
 RADIUS = 3          # 7x7 window
 _OFFSETS = [(dy, dx) for dy in range(-RADIUS, RADIUS + 1) for dx in range(-RADIUS, RADIUS + 1)]
+SPLIT_MIN_ELEMENTS = 1 << 16    # smaller work runs in one pass: the split would cost more than it saves
+
+
+def _shares(elements: int) -> int:
+    """How many perception workers a piece of work of this many elements is split across."""
+    return n_workers() if elements >= SPLIT_MIN_ELEMENTS else 1
 
 
 @dataclass
@@ -106,16 +115,23 @@ class JBU(Upsampler):
         return max(n, 1)
 
     def stage_weights(self, guide: torch.Tensor) -> torch.Tensor:
-        """guide (3, H, W) standardised -> (49, H, W) kernel weights, normalised over the taps."""
+        """guide (3, H, W) standardised -> (49, H, W) kernel weights, normalised over the taps.
+        The taps are shared among the perception workers (workers.py; bit-identical)."""
         _, H, W = guide.shape
         gp = F.pad(guide[None], (RADIUS,) * 4, mode="replicate")[0]
         logits = torch.empty(49, H, W)
-        for k, (dy, dx) in enumerate(_OFFSETS):
-            diff = gp[:, RADIUS + dy:RADIUS + dy + H, RADIUS + dx:RADIUS + dx + W] - guide
-            torch.sum(diff.mul_(diff), dim=0, out=logits[k])
-        logits.mul_(-1.0 / (2 * self.sigma_range ** 2)).add_(self._log_spatial)
-        # the centre tap has logit 0 = the maximum, so exp cannot overflow
-        w = logits.exp_()
+        scale = -1.0 / (2 * self.sigma_range ** 2)
+
+        def taps(k0: int, k1: int) -> None:
+            for k in range(k0, k1):
+                dy, dx = _OFFSETS[k]
+                diff = gp[:, RADIUS + dy:RADIUS + dy + H, RADIUS + dx:RADIUS + dx + W] - guide
+                torch.sum(diff.mul_(diff), dim=0, out=logits[k])
+            # the centre tap has logit 0 = the maximum, so exp cannot overflow
+            logits[k0:k1].mul_(scale).add_(self._log_spatial[k0:k1]).exp_()
+
+        run_all([partial(taps, k0, k1) for k0, k1 in split(49, _shares(H * W))])
+        w = logits
         return w.div_(w.sum(0, keepdim=True))
 
     def plan(self, guidance_rgb: torch.Tensor, src_size) -> UpsamplePlan:
@@ -138,10 +154,25 @@ class JBU(Upsampler):
 
     @staticmethod
     def apply_stage(src: torch.Tensor, size, weights: torch.Tensor) -> torch.Tensor:
+        """One x2 stage. The channels are shared among the perception workers (workers.py: each
+        channel is computed exactly as in one pass); a source that needs gradients
+        (`sample_points`) runs in one pass."""
         H, W = size
+        if src.requires_grad and torch.is_grad_enabled():
+            return JBU._stage(src, H, W, weights)
+        out = torch.empty(src.shape[0], H, W, dtype=src.dtype)
+
+        def share(c0: int, c1: int) -> None:
+            JBU._stage(src[c0:c1], H, W, weights, out=out[c0:c1])
+
+        run_all([partial(share, c0, c1) for c0, c1 in split(src.shape[0], _shares(src.shape[0] * H * W))])
+        return out
+
+    @staticmethod
+    def _stage(src: torch.Tensor, H: int, W: int, weights: torch.Tensor, out: torch.Tensor | None = None):
         up = F.interpolate(src[None], size=(H, W), mode="bicubic", align_corners=False)
         up = F.pad(up, (RADIUS,) * 4, mode="replicate")[0]
-        out = torch.zeros(src.shape[0], H, W, dtype=src.dtype)
+        out = torch.zeros(src.shape[0], H, W, dtype=src.dtype) if out is None else out.zero_()
         for k, (dy, dx) in enumerate(_OFFSETS):
             out.addcmul_(up[:, RADIUS + dy:RADIUS + dy + H, RADIUS + dx:RADIUS + dx + W], weights[k])
         return out

@@ -1,0 +1,79 @@
+import numpy as np
+import pytest
+import torch
+
+from chungus_bullet.errors import UserError
+from chungus_bullet.perception import workers
+from chungus_bullet.perception.backbone import EmbeddedBackbone, get_backbone
+from chungus_bullet.perception.dinov2 import DinoV2Backbone
+from chungus_bullet.perception.model import TraversabilityModel
+
+from .synth import scene
+from .test_model import _label_scenes
+
+
+def _outputs(model, images):
+    out = []
+    for rgb in images:
+        f = model.features(rgb)
+        pred = model.predict_features(f)
+        out += [pred.traversability, pred.novelty, pred.class_token,
+                np.stack([w.numpy() for w in f.plan.stage_weights[-1:]]),
+                model.features_at(f, [[3.0, 5.0], [200.5, 117.25], [423.0, 239.0]])]
+    return out
+
+
+@pytest.mark.parametrize("backbone", ["embedded", "embedded-geo", "dinov2"])
+def test_split_prediction_is_bit_identical_to_one_pass(backbone, monkeypatch):
+    """Splitting one image's prediction across threads changes no bit of it: a trained head, the
+    factored (embedded) and the dense (DINOv2, random weights) paths, 1 vs 2 vs 3 workers."""
+    torch.manual_seed(0)
+    bb = DinoV2Backbone.random(0) if backbone == "dinov2" else get_backbone(backbone)
+    model = TraversabilityModel(bb, seed=0)
+    cache = _label_scenes(model, [0, 1, 2], 6, np.random.default_rng(0))
+    model.retrain(cache)
+    images = [scene(s)[0] for s in (3, 4)]
+    monkeypatch.setenv(workers.ENV, "1")
+    one = _outputs(model, images)
+    for n in ("2", "3"):
+        monkeypatch.setenv(workers.ENV, n)
+        many = _outputs(model, images)
+        for a, b in zip(one, many):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+
+
+def test_n_workers_reads_the_environment(monkeypatch):
+    monkeypatch.setenv(workers.ENV, "3")
+    assert workers.n_workers() == 3
+    monkeypatch.delenv(workers.ENV)
+    assert 1 <= workers.n_workers() <= workers.MAX_DEFAULT
+    for bad in ("two", "0", "-1"):
+        monkeypatch.setenv(workers.ENV, bad)
+        with pytest.raises(UserError, match=workers.ENV):
+            workers.n_workers()
+
+
+def test_run_all_keeps_order_and_does_not_nest(monkeypatch):
+    monkeypatch.setenv(workers.ENV, "2")
+    assert workers.run_all([lambda i=i: i * i for i in range(5)]) == [0, 1, 4, 9, 16]
+    inner = workers.run_all([lambda: workers.run_all([workers.in_worker, workers.in_worker]),
+                             lambda: workers.run_all([workers.in_worker, workers.in_worker])])
+    assert inner[0] == [False, True]        # the caller's share splits again (here and in the pool) ...
+    assert inner[1] == [True, True]         # ... a pool thread's share runs its calls itself (no
+                                            # pool thread waits on the pool: no deadlock)
+    assert workers.split(10, 3) == [(0, 3), (3, 6), (6, 10)] and workers.split(2, 4) == [(0, 1), (1, 2)]
+
+
+def test_exception_in_a_share_reaches_the_caller(monkeypatch):
+    monkeypatch.setenv(workers.ENV, "2")
+
+    def boom():
+        raise ValueError("share failed")
+    with pytest.raises(ValueError, match="share failed"):
+        workers.run_all([lambda: 1, boom])
+
+
+def test_embedded_backbone_grid_size_matches_its_output():
+    rgb = scene(0)[0]
+    bb = EmbeddedBackbone()
+    assert tuple(bb(bb.prepare(rgb)).grid.shape[-2:]) == (bb.grid_size, bb.grid_size)
