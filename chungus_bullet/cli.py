@@ -44,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        from .perception.workers import n_workers
+
+        n_workers()                     # a bad $CHUNGUS_PERCEPTION_WORKERS fails here, before any work
         return int(args.func(args) or 0)
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
