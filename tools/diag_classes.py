@@ -20,7 +20,6 @@ and still mapped at 0.70-1.00, because no label ranks it below the ground.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -32,6 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", help="episode folder (result.json, session/)")
+    ap.add_argument("--world", default=None, help="the world .json the episode ran in (default: the preset "
+                                                  "its result.json names)")
     ap.add_argument("--from", dest="t0", type=float, default=None, help="[s] poses from (default: --last)")
     ap.add_argument("--to", dest="t1", type=float, default=None, help="[s] ... to (default: the end)")
     ap.add_argument("--last", type=float, default=6.0, help="[s] without --from: this long before the end")
@@ -44,10 +45,7 @@ def main(argv=None) -> int:
     import torch
 
     from chungus_bullet.errors import UserError
-    from chungus_bullet.nav.episode import resolve_world
-    from chungus_bullet.perception.backbone import get_backbone
-    from chungus_bullet.perception.head import HIL_HEAD_CONFIG
-    from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
+    from chungus_bullet.nav.episode import episode_head
     from chungus_bullet.perception.visibility import MIN_SNR, frame_visible
     from chungus_bullet.sim.classes import _TABLE
     from chungus_bullet.sim.simulator import Simulator
@@ -58,12 +56,7 @@ def main(argv=None) -> int:
     try:
         if args.every < 1 or args.per_frame < 1 or not args.near > 0:
             raise UserError("--every and --per-frame must be >= 1 and --near positive")
-        if not (run / "result.json").is_file() or not (run / "session" / "features.npz").is_file():
-            raise UserError(f"{run}: not a CHUNGUS episode folder (needs result.json and session/features.npz)")
-        res = json.loads((run / "result.json").read_text())
-        spec = resolve_world(res["world"])
-        model = TraversabilityModel(get_backbone(res.get("backbone") or "auto"), HIL_HEAD_CONFIG, seed=0)
-        model.retrain(FeatureCache.load(run / "session" / "features.npz"))
+        res, spec, model = episode_head(run, args.world)
         if model.familiar_error is None:
             raise UserError(f"{run}: the session has fewer than 2 labelled pixels; no head to read")
         traj = np.asarray(res["trajectory"], float)

@@ -18,7 +18,6 @@ sidewalk just beyond the gap - the young head calls the footpath's edge an obsta
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -38,6 +37,8 @@ def _pose(text: str) -> tuple[float, float, float]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", help="episode folder (result.json, session/)")
+    ap.add_argument("--world", default=None, help="the world .json the episode ran in (default: the preset "
+                                                  "its result.json names)")
     ap.add_argument("--from", dest="t0", type=float, default=None, help="[s] replay poses from")
     ap.add_argument("--to", dest="t1", type=float, default=None, help="[s] ... to")
     ap.add_argument("--at", type=float, nargs=2, default=None, metavar=("X", "Y"), help="map crop centre [m]")
@@ -57,22 +58,14 @@ def main(argv=None) -> int:
 
     from chungus_bullet.errors import UserError
     from chungus_bullet.nav.elevation import ElevationMap, MapConfig
-    from chungus_bullet.nav.episode import _colour_map, ground_truth_on, resolve_world
-    from chungus_bullet.perception.backbone import get_backbone
-    from chungus_bullet.perception.head import HIL_HEAD_CONFIG
-    from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
+    from chungus_bullet.nav.episode import _colour_map, episode_head, ground_truth_on
     from chungus_bullet.perception.visibility import MIN_SNR, frame_visible
     from chungus_bullet.sim.simulator import Simulator
 
     torch.set_num_threads(1)
     run = Path(args.run)
     try:
-        if not (run / "result.json").is_file() or not (run / "session" / "features.npz").is_file():
-            raise UserError(f"{run}: not a CHUNGUS episode folder (needs result.json and session/features.npz)")
-        res = json.loads((run / "result.json").read_text())
-        spec = resolve_world(res["world"])
-        model = TraversabilityModel(get_backbone(res.get("backbone") or "auto"), HIL_HEAD_CONFIG, seed=0)
-        model.retrain(FeatureCache.load(run / "session" / "features.npz"))
+        res, spec, model = episode_head(run, args.world)
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -243,6 +243,27 @@ def _build_model(seed: int, backbone: str = "auto"):
     return TraversabilityModel(get_backbone(backbone), HIL_HEAD_CONFIG, seed=seed)
 
 
+def episode_head(run: str | os.PathLike, world=None):
+    """(result dict, WorldSpec, model) of an episode folder (`run` / `bench_nav.py` output): the
+    session's head retrained from its feature cache - all its labels, the head the robot had at
+    the end (retraining is seeded and deterministic). `world`: a WorldSpec, a preset or a world
+    .json (default: the preset result.json names; a generated world's file must be given). For
+    the diagnosis tools (tools/diag_*.py)."""
+    from ..perception.model import FeatureCache
+
+    run = Path(run)
+    if not (run / "result.json").is_file() or not (run / "session" / "features.npz").is_file():
+        raise UserError(f"{run}: not a CHUNGUS episode folder (needs result.json and session/features.npz)")
+    res = json.loads((run / "result.json").read_text())
+    spec = world if hasattr(world, "task") else resolve_world(world or res["world"])
+    if spec.name != res["world"]:
+        raise UserError(f"{run}: the episode ran in world {res['world']!r}, not {spec.name!r}")
+    # the episode's own head seed (run_episode), so the retrained head is the robot's, bit for bit
+    model = _build_model(SeedTree(int(res.get("seed", 0))).int_seed("perception/head"), res.get("backbone") or "auto")
+    model.retrain(FeatureCache.load(run / "session" / "features.npz"))
+    return res, spec, model
+
+
 def default_checkpoint_path(backbone: str = "embedded") -> Path:
     name = "big_chungus.pt" if backbone == "embedded" else f"big_chungus_{backbone}.pt"
     return Path(os.environ.get("CHUNGUS_CACHE", Path.home() / ".cache" / "chungus-bullet")) / name

@@ -281,3 +281,25 @@ def test_a_step_ask_goes_to_the_learner_with_the_cells_pixel_and_waits_while_out
     assert calls[-1] == (None, None) and p.waiting == ("step", behind)
     p(frame, 12)                                                    # past pending_until: given up
     assert calls[-1] == (None, None) and p.waiting is None
+
+
+def test_episode_head_is_the_robots_own_head_bit_for_bit(tmp_path):
+    """The diagnosis tools read an episode through `episode_head`: the session's labels retrained
+    with the episode's own head seed give the head the robot ended with (session/head.pt)."""
+    import torch
+
+    from chungus_bullet.nav.episode import episode_head
+
+    run_episode(corridor_spec(), EpisodeConfig(method="chungus", status=False, seed=3), out=tmp_path,
+                annotator=QuitAfter(2))
+    with pytest.raises(UserError, match="unknown world 'test_corridor'"):
+        episode_head(tmp_path)                  # not a preset: its world must be given
+    res, spec, model = episode_head(tmp_path, corridor_spec())
+    assert res["seed"] == 3 and spec.name == corridor_spec().name
+    saved = torch.load(tmp_path / "session" / "head.pt", weights_only=False)["state"]["head"]
+    mine = model.state_dict()["head"]
+    assert saved.keys() == mine.keys() and all(torch.equal(saved[k], mine[k]) for k in saved)
+    with pytest.raises(UserError, match="not a CHUNGUS episode folder"):
+        episode_head(tmp_path / "session", corridor_spec())
+    with pytest.raises(UserError, match="ran in world 'test_corridor', not 'lot'"):
+        episode_head(tmp_path, "lot")
