@@ -62,6 +62,9 @@ def main() -> int:
     ap.add_argument("--backbone", default="auto", help="chungus / big-chungus feature backbone (auto | embedded | embedded-geo | dinov2-vits14)")
     ap.add_argument("--ask-unfamiliar", action="store_true",
                     help="chungus also asks when a near blob unlike every labelled pixel is in view (not a paper trigger)")
+    ap.add_argument("--ask-unfamiliar-raised", action="store_true",
+                    help="chungus: --ask-unfamiliar, counting only pixels that stand up from the ground "
+                         "(the depth: a rock, a log, a block; not a lit patch of ground; opt-in)")
     ap.add_argument("--aim-unfamiliar", action="store_true",
                     help="chungus: a novel ask's first pixel goes on the near unfamiliar blob when there is one")
     ap.add_argument("--light-weighting", action="store_true",
@@ -103,6 +106,7 @@ def main() -> int:
                        + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}")
                        + ("-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
                        + ("-unf" if args.ask_unfamiliar and method == "chungus" else "")
+                       + ("-unfr" if args.ask_unfamiliar_raised and method == "chungus" else "")
                        + ("-aim" if args.aim_unfamiliar and method == "chungus" else "")
                        + ("-light" if args.light_weighting and method not in ("blind", "lidar") else "")
                        + (f"-sh{args.shadow_px}" if args.shadow_px and method not in ("blind", "lidar") else "")
@@ -123,7 +127,7 @@ def main() -> int:
                                         perception_every=args.perception_every,
                                         max_label_depth=args.max_label_depth or None,
                                         familiarity_gate=not args.no_familiarity_gate,
-                                        ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
+                                        ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,
                                         ask_on_reroute=args.ask_on_reroute, aim_unfamiliar=args.aim_unfamiliar,
                                         ask_on_step=args.ask_on_step,
                                         light_weighting=args.light_weighting, shadow_px=args.shadow_px,
@@ -157,6 +161,7 @@ def main() -> int:
                        " (auto: " + ", ".join(sorted({str(r.get("backbone")) for r in rs})) + ")")
                     + (" at-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
                     + (" +unfamiliar" if args.ask_unfamiliar and method == "chungus" else "")
+                    + (" +unfamiliar-raised" if args.ask_unfamiliar_raised and method == "chungus" else "")
                     + (" +aim" if args.aim_unfamiliar and method == "chungus" else "")
                     + (" +light" if args.light_weighting and method not in ("blind", "lidar") else "")
                     + (f" +shadow {args.shadow_px} px" if args.shadow_px and method not in ("blind", "lidar") else "")

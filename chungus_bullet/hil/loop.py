@@ -36,6 +36,7 @@ from ..errors import UserError
 from ..labels import EQUAL_TOLERANCE, PairLabel, relation_from_values
 from ..perception.visibility import frame_visible
 from ..seeding import SeedTree
+from ..sim.sensors import pixel_heights
 from .annotators import PairRequest
 from .selection import (UNFAMILIAR_BELOW, UNFAMILIAR_VOUCHED, SelectionConfig, segment_map, select_blocked,
                         select_cross, select_intra, select_target, select_unfamiliar, unfamiliar_blob,
@@ -62,6 +63,11 @@ class HilConfig:
                                   # (selection.unfamiliar_blob) is in view, however familiar the
                                   # image as a whole (not a paper trigger; opt-in)
     unfamiliar_interval: int = 10  # frames between two unfamiliar asks
+    unfamiliar_raised: float | None = None   # [m] simulator frames: the unfamiliar trigger counts
+                                  # only pixels whose 3-D point (depth) stands at least this far
+                                  # above the ground (z = 0): a rock, a log, a block - not a lit
+                                  # patch of asphalt; the map's values still come from the head
+                                  # alone (not a paper trigger; opt-in); None: every pixel
     aim_unfamiliar: bool = False  # a novel ask's intra pair goes on the near blob the head has not
                                   # been taught about (selection.unfamiliar_blob) when there is one,
                                   # instead of a random pixel (not the paper's; opt-in: on the lot it did worse)
@@ -72,6 +78,8 @@ class HilConfig:
             raise UserError(f"--alpha must be a finite number >= 0, got {self.alpha!r}")
         if self.metric not in ("l2", "cosine"):
             raise UserError(f"novelty metric must be l2 or cosine, got {self.metric!r}")
+        if self.unfamiliar_raised is not None and not self.unfamiliar_raised > 0:
+            raise UserError(f"unfamiliar_raised must be a positive height [m] or None, got {self.unfamiliar_raised!r}")
         if not self.min_snr >= 0:
             raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
         if self.max_label_depth is not None and not self.max_label_depth > 0:
@@ -211,12 +219,17 @@ class HilLearner:
                 if near.sum() >= MIN_NEAR_PIXELS and (segments is None or np.unique(segments[near]).size >= 2):
                     sky = unlabelable
                     break
+        raised = None
+        if (self.config.ask_unfamiliar and self.config.unfamiliar_raised is not None and depth is not None
+                and getattr(frame, "K", None) is not None and getattr(frame, "T_world_cam", None) is not None):
+            raised = pixel_heights(np.asarray(depth), frame.K, frame.T_world_cam) >= self.config.unfamiliar_raised
         return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
-                            sky=sky, segments=segments, feats=feats, depth=depth, force=force, target=target)
+                            sky=sky, segments=segments, feats=feats, depth=depth, force=force, target=target,
+                            raised=raised)
 
     def observe(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
                 segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,
-                force: str | None = None, target=None) -> ObserveResult:
+                force: str | None = None, target=None, raised: np.ndarray | None = None) -> ObserveResult:
         """One camera frame. gt: ground-truth traversability (oracle only); sky: (H, W) bool, never
         picked; segments: region ids (selection avoids two pixels of one region); feats: the
         model's ImageFeatures of `rgb` when the caller already has them (saves a backbone pass);
@@ -229,7 +242,8 @@ class HilLearner:
         (nav/reroute.py) is one end of the intra pair (`selection.select_target`).
         force="step" with `target`: the pixel of a step on the route ahead that the map calls
         passable (nav/stepask.py); asked as "reroute" is, but only when the head cannot vouch for
-        that pixel (`vouches_for`): else nothing is asked."""
+        that pixel (`vouches_for`): else nothing is asked. raised: (H, W) bool, the pixels that
+        stand up from the ground (`unfamiliar_raised`); the unfamiliar trigger looks only at them."""
         if force not in (None, "blocked", "unfamiliar", "reroute", "step"):
             raise ValueError(f"unknown ask reason {force!r}")
         image = image_id_for(frame_id)
@@ -241,7 +255,8 @@ class HilLearner:
         unfamiliar = None               # (blob mask, familiarity map) when the unfamiliar trigger fires
         if (not novel and force is None and self.config.ask_unfamiliar and self.known
                 and self.frames_seen - self._last_unfamiliar >= self.config.unfamiliar_interval):
-            unfamiliar = self._unfamiliar(pred, valid_mask(rgb.shape[:2], sky, self.config.margin), depth)
+            valid = valid_mask(rgb.shape[:2], sky, self.config.margin)
+            unfamiliar = self._unfamiliar(pred, valid if raised is None else valid & raised, depth)
             if unfamiliar is not None:
                 force = "unfamiliar"
                 self._last_unfamiliar = self.frames_seen

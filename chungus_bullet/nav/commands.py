@@ -42,6 +42,9 @@ def register(subparsers) -> None:
                    help="chungus: also ask when every plan runs into the map's obstacles (default: novelty only)")
     p.add_argument("--ask-unfamiliar", action="store_true",
                    help="chungus: also ask when a near blob unlike every labelled pixel is in view (default: novelty only)")
+    p.add_argument("--ask-unfamiliar-raised", action="store_true",
+                   help="chungus: --ask-unfamiliar, counting only pixels that stand up from the ground "
+                        "(the depth: a rock, a log, a block; not a lit patch of ground; opt-in)")
     p.add_argument("--aim-unfamiliar", action="store_true",
                    help="chungus: a novel ask's first pixel goes on the near blob the head was never taught about, "
                         "when there is one (default: a random pixel, the paper's)")
@@ -129,7 +132,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         seed=args.seed, renderer=args.renderer, video=args.video, checkpoint=args.checkpoint,
                         replay_file=args.replay_file, label_noise=args.label_noise, timeout_s=args.timeout,
                         perception_every=args.perception_every, status=not args.quiet,
-                        ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar,
+                        ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,
                         aim_unfamiliar=args.aim_unfamiliar, light_weighting=args.light_weighting,
                         shadow_px=args.shadow_px, ask_on_reroute=args.ask_on_reroute, ask_on_step=args.ask_on_step, backbone=args.backbone)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UserError
+from ..sim.sensors import pixel_rays as _pixel_rays
 
 
 @dataclass(frozen=True)
@@ -90,22 +91,6 @@ class MapConfig:
 TOP_ABOVE_MEAN = 0.05   # [m] a cell whose highest point is this far above its mean height is read twice
 SHADOW_RAISED = 0.05    # [m] occluding edges: a pixel this far above ground_height stands up
 SHADOW_JUMP = (0.3, 0.15)   # [m, fraction of depth] ... and is nearer than the pixel by more than both
-
-
-_RAYS: dict = {}
-
-
-def _pixel_rays(shape, K) -> tuple[np.ndarray, np.ndarray]:
-    """((u - cx) / fx, (v - cy) / fy) for every pixel of an image of `shape`; cached per camera."""
-    K = np.asarray(K, dtype=np.float64)
-    key = (tuple(shape), K.tobytes())
-    if key not in _RAYS:
-        H, W = shape
-        v, u = np.mgrid[0:H, 0:W].astype(np.float32)
-        if len(_RAYS) > 8:
-            _RAYS.clear()
-        _RAYS[key] = ((u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1])
-    return _RAYS[key]
 
 
 def occlusion_shadow(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, radius_px: int,

@@ -40,6 +40,8 @@ from .reroute import RerouteDetector, flat_ground
 from .stepask import StepDetector
 
 PRESETS = ("forest", "warehouse", "lot", "dark_lot")
+UNFAMILIAR_RAISED = 0.05    # [m] --ask-unfamiliar-raised: a pixel this far above the ground stands up
+                            #     (as the occlusion-shadow rule's SHADOW_RAISED)
 DEFAULT_WORLD = "lot"
 WORLDS_DIR = Path(__file__).resolve().parents[2] / "worlds"
 
@@ -90,6 +92,9 @@ class EpisodeConfig:
     ask_unfamiliar: bool = False        # chungus: also stop and ask when a near blob the head was never
                                         #     taught about is in view (hil/selection.unfamiliar_blob;
                                         #     not a paper trigger; opt-in)
+    ask_unfamiliar_raised: bool = False  # chungus: --ask-unfamiliar, counting only pixels that stand
+                                        #     up from the ground (depth: a rock, a log, a block; not a
+                                        #     lit patch of asphalt); implies ask_unfamiliar (opt-in)
     aim_unfamiliar: bool = False        # chungus: a novel ask's intra pair goes on the near blob the head
                                         #     was never taught about, when there is one (hil/loop.py)
     ask_on_reroute: bool = True         # chungus: also stop and ask when a new view made the guide's
@@ -476,7 +481,8 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
     learner = HilLearner(model, annotator, HilConfig(alpha=cfg.alpha, selection=cfg.selection,
                                                      max_label_depth=cfg.max_label_depth,
                                                      min_snr=cfg.min_snr,
-                                                     ask_unfamiliar=cfg.ask_unfamiliar,
+                                                     ask_unfamiliar=cfg.ask_unfamiliar or cfg.ask_unfamiliar_raised,
+                                                     unfamiliar_raised=UNFAMILIAR_RAISED if cfg.ask_unfamiliar_raised else None,
                                                      aim_unfamiliar=cfg.aim_unfamiliar,
                                                      seed=seeds.int_seed("hil")),
                          store=store, on_pause=on_pause, log=None)   # the runner logs each pause
