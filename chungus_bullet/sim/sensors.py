@@ -127,14 +127,14 @@ def pixel_rays(shape, K) -> tuple[np.ndarray, np.ndarray]:
 
 
 def pixel_heights(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
-    """(H, W) float32 world height z of every pixel's 3-D point (+inf where the depth is not finite
-    or not positive: the sky)."""
+    """(H, W) float32 world height z of every pixel's 3-D point (NaN where the depth is not finite
+    or not positive - the sky: it compares false with every height)."""
     ok = np.isfinite(depth) & (depth > 0)
     d = np.where(ok, depth, np.float32(0.0)).astype(np.float32)
     rx, ry = pixel_rays(d.shape, K)
     T = np.asarray(T_world_cam, np.float32)
     z = (T[2, 0] * rx + T[2, 1] * ry + T[2, 2]) * d + T[2, 3]
-    return np.where(ok, z, np.float32(np.inf)).astype(np.float32)
+    return np.where(ok, z, np.float32(np.nan)).astype(np.float32)
 
 
 # ----------------------------------------------------------------------------- LiDAR

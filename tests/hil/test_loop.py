@@ -281,6 +281,41 @@ def test_unfamiliar_ask_asks_a_familiar_frame_about_the_thing_ahead(frames):
         assert L.observe_frame(103, frame).reason == "unfamiliar"
 
 
+def test_unfamiliar_raised_asks_about_what_stands_up_not_about_flat_ground(frames):
+    """unfamiliar_raised: the same unfamiliar blob is asked about when the depth puts it above the
+    ground (a rock 2 m ahead) and not when it lies flat on it (a patch of new ground)."""
+    from types import SimpleNamespace
+    rgb, gt, sky, seg = frames[0]
+    H, W = gt.shape
+    K = np.array([[300.0, 0, (W - 1) / 2], [0, 300.0, (H - 1) / 2], [0, 0, 1]])
+    T = np.eye(4)                                   # level camera 0.5 m up, looking along +x
+    T[:3, :3] = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], float)
+    T[2, 3] = 0.5
+    rows = np.arange(H, dtype=np.float64)[:, None] - K[1, 2]
+    with np.errstate(divide="ignore"):
+        ground = np.where(rows > 0, 0.5 * K[1, 1] / rows, 50.0) * np.ones((1, W))   # flat ground
+    rock = ground.copy()
+    rock[150:200, 100:200] = 2.0                    # a face 2 m ahead: up to ~0.3 m above the ground
+    fam = np.ones(gt.shape, np.float32)
+    fam[150:200, 100:200] = 0.0
+    asked = {}
+    for name, depth in (("rock", rock), ("flat", ground)):
+        ref = []
+        L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), Spy(ref),
+                       HilConfig(selection="smart", seed=0, ask_unfamiliar=True, unfamiliar_raised=0.05,
+                                 max_label_depth=None))
+        ref.append(L)
+        _run(L, frames[:6])
+        L.model.familiarity = lambda novelty: fam
+        L.model.calibrated = lambda trav: np.full(gt.shape, 0.9, np.float32)
+        L._last_unfamiliar = -10 ** 9
+        frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth.astype(np.float32),
+                                segmentation=None, class_ids=None, K=K, T_world_cam=T)
+        r = L.observe_frame(100, frame)
+        asked[name] = r.asked and r.reason == "unfamiliar"
+    assert asked == {"rock": True, "flat": False}
+
+
 def test_aim_unfamiliar_puts_a_novel_asks_intra_pair_on_the_unfamiliar_blob(frames):
     """aim_unfamiliar: a novel frame with a near blob the head cannot vouch for but calls ground
     has its intra pair's first pixel inside the blob (not a random pixel); off, the paper's random

@@ -276,3 +276,23 @@ def test_shadow_px_keeps_the_edges_far_side_out_of_the_layer():
     assert (out[8] >= 0.5).all()                      # with it those cells are not read (the prior) or read clean
     with pytest.raises(UserError):
         MapConfig(bounds=(-5, -5, 5, 5), shadow_px=-1)
+
+
+def test_pixel_heights_are_the_world_height_of_each_pixels_point():
+    from chungus_bullet.hil.loop import HilConfig
+    from chungus_bullet.sim.sensors import pixel_heights
+
+    K, T = camera(pitch=0.15)
+    flat = render_depth(K, T)
+    z = pixel_heights(flat.astype(np.float32), K, T)
+    ground = flat < 50.0 - 1e-6                 # rays that meet the ground (the rest: far plane)
+    assert np.abs(z[ground]).max() < 1e-4
+    depth = render_depth(K, T, box=(2.0, 2.3, -0.5, 0.5, 0.15))
+    block = depth < flat - 1e-3
+    zb = pixel_heights(depth.astype(np.float32), K, T)[block]
+    assert zb.min() > -1e-4 and zb.max() < 0.15 + 1e-4 and (zb >= 0.05).mean() > 0.5
+    sky = depth.astype(np.float32).copy()
+    sky[0, 0], sky[0, 1] = np.inf, 0.0
+    assert not (pixel_heights(sky, K, T)[0, :2] >= 0.05).any()       # no depth: never raised
+    with pytest.raises(UserError, match="unfamiliar_raised"):
+        HilConfig(unfamiliar_raised=0.0)
