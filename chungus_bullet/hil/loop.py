@@ -36,6 +36,7 @@ from ..errors import UserError
 from ..labels import EQUAL_TOLERANCE, PairLabel, relation_from_values
 from ..perception.visibility import frame_visible
 from ..seeding import SeedTree
+from ..sim.pixels import pixel_heights
 from .annotators import PairRequest
 from .selection import (UNFAMILIAR_BELOW, UNFAMILIAR_VOUCHED, SelectionConfig, segment_map, select_blocked,
                         select_cross, select_intra, select_target, select_unfamiliar, unfamiliar_blob,
@@ -221,8 +222,6 @@ class HilLearner:
         raised = None
         if (self.config.ask_unfamiliar and self.config.unfamiliar_raised is not None and depth is not None
                 and getattr(frame, "K", None) is not None and getattr(frame, "T_world_cam", None) is not None):
-            from ..sim.sensors import pixel_heights         # (here: sim.sensors loads pybullet, which
-                                                            # prints a banner; `label` needs none of it)
             raised = pixel_heights(np.asarray(depth), frame.K, frame.T_world_cam) >= self.config.unfamiliar_raised
         return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
                             sky=sky, segments=segments, feats=feats, depth=depth, force=force, target=target,

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UserError
-from ..sim.sensors import pixel_rays as _pixel_rays
+from ..sim.pixels import pixel_rays as _pixel_rays
 
 
 @dataclass(frozen=True)

@@ -280,7 +280,7 @@ def test_shadow_px_keeps_the_edges_far_side_out_of_the_layer():
 
 def test_pixel_heights_are_the_world_height_of_each_pixels_point():
     from chungus_bullet.hil.loop import HilConfig
-    from chungus_bullet.sim.sensors import pixel_heights
+    from chungus_bullet.sim.pixels import pixel_heights
 
     K, T = camera(pitch=0.15)
     flat = render_depth(K, T)
