@@ -71,8 +71,16 @@ def run_all(calls) -> list:
     n = n_workers()
     if n == 1 or len(calls) < 2 or in_worker():
         return [c() for c in calls]
+    import torch
+
+    grad = torch.is_grad_enabled()      # thread-local in torch: the shares run in the caller's mode
+
+    def share(call):
+        with torch.set_grad_enabled(grad):
+            return call()
+
     ex = _executor(n)
-    futures = [ex.submit(c) for c in calls[1:]]
+    futures = [ex.submit(share, c) for c in calls[1:]]
     first = calls[0]()                  # this thread takes a share too
     return [first] + [f.result() for f in futures]
 

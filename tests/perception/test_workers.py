@@ -42,6 +42,21 @@ def test_split_prediction_is_bit_identical_to_one_pass(backbone, monkeypatch):
             assert a.dtype == b.dtype and np.array_equal(a, b)
 
 
+def test_chunked_head_is_the_heads_own_formula(monkeypatch):
+    """The split, chunked dense pass gives exactly what traversability_from_hidden_pre gives on the
+    whole image's hidden layer (the one-pass code before the split); shares run in the caller's
+    grad mode (torch's is thread-local)."""
+    model = TraversabilityModel(get_backbone("embedded-geo"), seed=0)
+    model.retrain(_label_scenes(model, [0, 1], 6, np.random.default_rng(1)))
+    f = model.features(scene(5)[0])
+    monkeypatch.setenv(workers.ENV, "2")
+    with torch.no_grad():
+        whole = model.head.traversability_from_hidden_pre(model._hidden_pre(f))
+        assert torch.equal(model._traversability_grid(f), whole)
+        assert workers.run_all([torch.is_grad_enabled, torch.is_grad_enabled]) == [False, False]
+    assert workers.run_all([torch.is_grad_enabled, torch.is_grad_enabled]) == [True, True]
+
+
 def test_n_workers_reads_the_environment(monkeypatch):
     monkeypatch.setenv(workers.ENV, "3")
     assert workers.n_workers() == 3
