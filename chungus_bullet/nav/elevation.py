@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UserError
-from ..sim.pixels import pixel_rays as _pixel_rays
+from ..sim.pixels import pixel_heights
 
 
 @dataclass(frozen=True)
@@ -103,9 +103,7 @@ def occlusion_shadow(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, 
     import cv2
 
     d = np.where(np.isfinite(depth) & (depth > 0), depth, np.float32(1e6)).astype(np.float32)
-    rx, ry = _pixel_rays(d.shape, K)
-    T = np.asarray(T_world_cam, np.float32)
-    z = (T[2, 0] * rx + T[2, 1] * ry + T[2, 2]) * d + T[2, 3]
+    z = pixel_heights(depth, K, T_world_cam)               # NaN without a depth: never raised
     raised = np.where(z >= ground_height + SHADOW_RAISED, d, np.float32(1e6)).astype(np.float32)
     r = int(radius_px)
     nearest = cv2.erode(raised, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
