@@ -74,6 +74,7 @@ class TrainStats:
     loss_first: float
     loss_last: float
     seconds: float
+    retries: int = 0             # refits at a lower learning rate after a collapsed fit (model.retrain)
 
 
 class TraversabilityHead(nn.Module):

@@ -21,7 +21,7 @@ from __future__ import annotations
 import io
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 
@@ -213,7 +213,16 @@ class TraversabilityModel:
         """Fresh head trained from scratch on the whole cache (seeded, deterministic)."""
         X, ia, ib, t = cache.training_arrays()
         basis = getattr(self.backbone, "basis", None)
-        head, stats = train_head(X, ia, ib, t, config or self.head_config, seed=self.seed, basis=basis)
+        config = config or self.head_config
+        head, stats = train_head(X, ia, ib, t, config, seed=self.seed, basis=basis)
+        retries = 0
+        while retries < self.COLLAPSE_RETRIES and self._collapsed(head, stats, X, t):
+            # a fit that saturated (every output ~0 or ~1: dead units, no gradient left) - seen in 2
+            # of 75 night-park episodes' last heads, both failures; half the step size fits them
+            retries += 1
+            config = replace(config, lr=config.lr / 2)
+            head, stats = train_head(X, ia, ib, t, config, seed=self.seed, basis=basis)
+        stats.retries = retries
         self.head = head
         self.trained = stats.pairs > 0
         self.last_stats = stats
@@ -221,6 +230,22 @@ class TraversabilityModel:
         self.labels_alike = self.trained and self.calibration is None
         self.familiar_error = self._fit_familiarity(X) if self.trained else None
         return stats
+
+    COLLAPSE_RETRIES = 2
+    COLLAPSE_SPREAD = 0.05       # 5-95 % spread of the outputs on the labelled pixels below this ...
+    COLLAPSE_LOSS = 0.1          # ... with the loss still above this, and unequal pairs to separate
+
+    def _collapsed(self, head, stats: TrainStats, X, t) -> bool:
+        """A fit that failed: there are unequal pairs, the loss stayed high and the head gives every
+        labelled pixel the same output (healthy HiL fits end at a loss of 0.01-0.03 with a spread of
+        0.7-0.9)."""
+        t = np.asarray(t).reshape(-1)
+        if stats.pairs == 0 or not (t != 0).any() or not stats.loss_last > self.COLLAPSE_LOSS:
+            return False
+        with torch.no_grad():
+            p = head.forward_pixels(torch.as_tensor(np.asarray(X, dtype=np.float32)))[0].numpy()
+        lo, hi = np.percentile(p, [5.0, 95.0])
+        return bool(hi - lo < self.COLLAPSE_SPREAD)
 
     # Familiarity (navigation): the head ranks only what resembles its labelled pixels; on a thing
     # it has never been asked about (a parking block in the first minute at night) its output is

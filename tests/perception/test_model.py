@@ -209,3 +209,24 @@ def test_unfamiliar_pixels_cannot_vouch_for_more_than_risky_ground(tmp_path):
     assert np.array_equal(model.navigation_traversability(pred, familiarity_gate=False), cal)
     model.save(tmp_path / "m.pt")
     assert TraversabilityModel.load(tmp_path / "m.pt").familiar_error == pytest.approx(ref)
+
+
+def test_a_collapsed_fit_is_refit_at_half_the_learning_rate():
+    """A fit whose outputs all saturate (seen in 2 of 75 night-park episodes' last heads) is refit
+    at a lower learning rate; a healthy fit is kept as it is, bit for bit."""
+    import dataclasses
+
+    from chungus_bullet.perception.head import HIL_HEAD_CONFIG, train_head
+
+    m = TraversabilityModel(EmbeddedBackbone(), HIL_HEAD_CONFIG, seed=0)
+    cache = _label_scenes(m, [0, 1, 2, 3], 4, np.random.default_rng(0))
+    X, ia, ib, t = cache.training_arrays()
+    steep = dataclasses.replace(HIL_HEAD_CONFIG, lr=0.1)
+    bad, bad_stats = train_head(X, ia, ib, t, steep, seed=0, basis=m.backbone.basis)
+    assert m._collapsed(bad, bad_stats, X, t)                       # this step size saturates
+    stats = m.retrain(cache, steep)
+    assert stats.retries == 1 and not m._collapsed(m.head, stats, X, t) and m.calibration is not None
+    stats = m.retrain(cache)                                        # the default: healthy, kept
+    direct, _ = train_head(X, ia, ib, t, HIL_HEAD_CONFIG, seed=0, basis=m.backbone.basis)
+    assert stats.retries == 0
+    assert all(torch.equal(a, b) for a, b in zip(m.head.state_dict().values(), direct.state_dict().values()))
