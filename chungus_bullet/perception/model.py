@@ -176,15 +176,14 @@ class TraversabilityModel:
         up = self.upsampler.apply(feats.plan, cf.grid)                  # (d, H', W')
         d, H, W = up.shape
         W1b, flat = W1 @ cf.basis, up.reshape(d, H * W)
-        W2, b2 = head.W2(), head.fc2.bias[:, None]
         out = torch.empty(H, W)
         chunk = max(1, HEAD_CHUNK_PIXELS // W)
 
         def rows(r0: int, r1: int) -> None:
             for a in range(r0, r1, chunk):       # a chunk's 128-D hidden layer stays in the cache
                 b = min(a + chunk, r1)
-                h = torch.addmm(b1[:, None], W1b, flat[:, a * W:b * W]).relu_()
-                out[a:b] = torch.sigmoid(W2 @ h + b2)[0].reshape(b - a, W)   # = traversability_from_hidden_pre
+                hp = torch.addmm(b1[:, None], W1b, flat[:, a * W:b * W]).reshape(-1, b - a, W)
+                out[a:b] = head.traversability_from_hidden_pre(hp)
 
         run_all([partial(rows, r0, r1) for r0, r1 in split(H, n_workers())])
         return out

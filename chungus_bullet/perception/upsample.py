@@ -116,22 +116,16 @@ class JBU(Upsampler):
 
     def stage_weights(self, guide: torch.Tensor) -> torch.Tensor:
         """guide (3, H, W) standardised -> (49, H, W) kernel weights, normalised over the taps.
-        The taps are shared among the perception workers (workers.py; bit-identical)."""
+        One pass: sharing the taps among the perception workers did not make it faster."""
         _, H, W = guide.shape
         gp = F.pad(guide[None], (RADIUS,) * 4, mode="replicate")[0]
         logits = torch.empty(49, H, W)
-        scale = -1.0 / (2 * self.sigma_range ** 2)
-
-        def taps(k0: int, k1: int) -> None:
-            for k in range(k0, k1):
-                dy, dx = _OFFSETS[k]
-                diff = gp[:, RADIUS + dy:RADIUS + dy + H, RADIUS + dx:RADIUS + dx + W] - guide
-                torch.sum(diff.mul_(diff), dim=0, out=logits[k])
-            # the centre tap has logit 0 = the maximum, so exp cannot overflow
-            logits[k0:k1].mul_(scale).add_(self._log_spatial[k0:k1]).exp_()
-
-        run_all([partial(taps, k0, k1) for k0, k1 in split(49, _shares(H * W))])
-        w = logits
+        for k, (dy, dx) in enumerate(_OFFSETS):
+            diff = gp[:, RADIUS + dy:RADIUS + dy + H, RADIUS + dx:RADIUS + dx + W] - guide
+            torch.sum(diff.mul_(diff), dim=0, out=logits[k])
+        logits.mul_(-1.0 / (2 * self.sigma_range ** 2)).add_(self._log_spatial)
+        # the centre tap has logit 0 = the maximum, so exp cannot overflow
+        w = logits.exp_()
         return w.div_(w.sum(0, keepdim=True))
 
     def plan(self, guidance_rgb: torch.Tensor, src_size) -> UpsamplePlan:
