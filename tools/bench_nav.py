@@ -77,6 +77,9 @@ def main() -> int:
     ap.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                     help="chungus also asks when a new view made the route much longer, about what closed "
                          "the way (nav/reroute.py; not a paper trigger; default on; --no-ask-on-reroute: novelty only)")
+    ap.add_argument("--ask-on-terrain", action="store_true",
+                    help="chungus also asks when the route ahead crosses ground unlike the ground the robot drives "
+                         "onto that the head calls ground (hil/terrain.py; not a paper trigger)")
     ap.add_argument("--ask-on-step", action="store_true",
                     help="chungus also asks about a step on the route ahead that the map calls passable, when "
                          "the head cannot vouch for it (nav/stepask.py; not a paper trigger)")
@@ -112,6 +115,7 @@ def main() -> int:
                        + (f"-sh{args.shadow_px}" if args.shadow_px and method not in ("blind", "lidar") else "")
                        + ("-rr" if args.ask_on_reroute and method == "chungus" else "")
                        + ("-step" if args.ask_on_step and method == "chungus" else "")
+                       + ("-ter" if args.ask_on_terrain and method == "chungus" else "")
                        + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
@@ -129,7 +133,7 @@ def main() -> int:
                                         familiarity_gate=not args.no_familiarity_gate,
                                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,
                                         ask_on_reroute=args.ask_on_reroute, aim_unfamiliar=args.aim_unfamiliar,
-                                        ask_on_step=args.ask_on_step,
+                                        ask_on_step=args.ask_on_step, ask_on_terrain=args.ask_on_terrain,
                                         light_weighting=args.light_weighting, shadow_px=args.shadow_px,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                         project_at_top=not args.project_at_mean,
@@ -167,6 +171,7 @@ def main() -> int:
                     + (f" +shadow {args.shadow_px} px" if args.shadow_px and method not in ("blind", "lidar") else "")
                     + (" +reroute" if args.ask_on_reroute and method == "chungus" else "")
                     + (" +step" if args.ask_on_step and method == "chungus" else "")
+                    + (" +terrain" if args.ask_on_terrain and method == "chungus" else "")
                     + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "

@@ -41,6 +41,7 @@ from .annotators import PairRequest
 from .selection import (UNFAMILIAR_BELOW, UNFAMILIAR_VOUCHED, SelectionConfig, segment_map, select_blocked,
                         select_cross, select_intra, select_target, select_unfamiliar, unfamiliar_blob,
                         valid_mask)
+from .terrain import terrain_change
 
 
 MIN_NEAR_PIXELS = 2000           # fewer near pixels than this: the far ones stay pickable
@@ -71,6 +72,10 @@ class HilConfig:
     aim_unfamiliar: bool = False  # a novel ask's intra pair goes on the near blob the head has not
                                   # been taught about (selection.unfamiliar_blob) when there is one,
                                   # instead of a random pixel (not the paper's; opt-in: on the lot it did worse)
+    ask_terrain: bool = False     # also ask when the route ahead (observe's `route`) crosses ground
+                                  # unlike the ground the robot drives onto and the head calls it
+                                  # ground (hil/terrain.py; not a paper trigger; opt-in)
+    terrain_interval: int = 10    # frames between two terrain asks
     seed: int = 0
 
     def __post_init__(self):
@@ -78,6 +83,8 @@ class HilConfig:
             raise UserError(f"--alpha must be a finite number >= 0, got {self.alpha!r}")
         if self.metric not in ("l2", "cosine"):
             raise UserError(f"novelty metric must be l2 or cosine, got {self.metric!r}")
+        if not (isinstance(self.terrain_interval, int) and self.terrain_interval >= 1):
+            raise UserError(f"terrain_interval must be an integer >= 1, got {self.terrain_interval!r}")
         if self.unfamiliar_raised is not None and not self.unfamiliar_raised > 0:
             raise UserError(f"unfamiliar_raised must be a positive height [m] or None, got {self.unfamiliar_raised!r}")
         if not self.min_snr >= 0:
@@ -112,7 +119,8 @@ class ObserveResult:
     prediction: object = None            # perception Prediction for this frame (after retraining)
     quit: bool = False                   # the annotator quit (labels so far are saved)
     reason: str | None = None            # why it asked: "novel" | "blocked" | "unfamiliar" | "reroute" |
-                                         #     "step" (None: not asked)
+                                         #     "step" | "terrain" (None: not asked)
+    route_index: int | None = None       # "terrain": the index of the route point asked about
 
     @property
     def pause_s(self) -> float:
@@ -161,6 +169,7 @@ class HilLearner:
         self.frames_seen = 0
         self.retrain_count = 0
         self._last_unfamiliar = -10 ** 9            # frames_seen at the last unfamiliar ask
+        self._last_terrain = -10 ** 9               # ... and at the last terrain ask
 
     # -- state --------------------------------------------------------------------------------
     @property
@@ -187,7 +196,7 @@ class HilLearner:
 
     # -- main entry ---------------------------------------------------------------------------
     def observe_frame(self, frame_id, frame, feats=None, force: str | None = None,
-                      visible: np.ndarray | None = None, target=None) -> ObserveResult:
+                      visible: np.ndarray | None = None, target=None, route=None) -> ObserveResult:
         """Convenience for simulator CameraFrames (rgb, traversability, sky, depth, segmentation,
         class_ids). Pixels beyond `max_label_depth` join the sky as never picked (they are stored
         with it, so a resumed session picks the same pixels), unless that leaves fewer than
@@ -225,11 +234,12 @@ class HilLearner:
             raised = pixel_heights(np.asarray(depth), frame.K, frame.T_world_cam) >= self.config.unfamiliar_raised
         return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
                             sky=sky, segments=segments, feats=feats, depth=depth, force=force, target=target,
-                            raised=raised)
+                            raised=raised, route=route)
 
     def observe(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
                 segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,
-                force: str | None = None, target=None, raised: np.ndarray | None = None) -> ObserveResult:
+                force: str | None = None, target=None, raised: np.ndarray | None = None,
+                route=None) -> ObserveResult:
         """One camera frame. gt: ground-truth traversability (oracle only); sky: (H, W) bool, never
         picked; segments: region ids (selection avoids two pixels of one region); feats: the
         model's ImageFeatures of `rgb` when the caller already has them (saves a backbone pass);
@@ -243,7 +253,9 @@ class HilLearner:
         force="step" with `target`: the pixel of a step on the route ahead that the map calls
         passable (nav/stepask.py); asked as "reroute" is, but only when the head cannot vouch for
         that pixel (`vouches_for`): else nothing is asked. raised: (H, W) bool, the pixels that
-        stand up from the ground (`unfamiliar_raised`); the unfamiliar trigger looks only at them."""
+        stand up from the ground (`unfamiliar_raised`); the unfamiliar trigger looks only at them.
+        route: ((N, 2) pixels, (N,) metres along) of the controller's route ahead in this image
+        (NaN: not in view), for the terrain trigger (`ask_terrain`, hil/terrain.py)."""
         if force not in (None, "blocked", "unfamiliar", "reroute", "step"):
             raise ValueError(f"unknown ask reason {force!r}")
         image = image_id_for(frame_id)
@@ -262,6 +274,15 @@ class HilLearner:
                 self._last_unfamiliar = self.frames_seen
         if force == "step" and (target is None or self.vouches_for(pred, target)):
             force = None
+        terrain = None                  # (route index, intra pair) when the terrain trigger fires
+        if (not novel and force is None and self.config.ask_terrain and route is not None and self.known
+                and self.frames_seen - self._last_terrain >= self.config.terrain_interval):
+            valid = valid_mask(rgb.shape[:2], sky, self.config.margin)
+            terrain = terrain_change(lambda pts: self.model.features_at(feats, pts), route[0], route[1], valid,
+                                     self._calibrated(pred))
+            if terrain is not None:
+                force = "terrain"
+                self._last_terrain = self.frames_seen
         if image in self.known:
             novel = force = False   # a frame id seen again (resume): already labelled
         if not (novel or force):
@@ -273,8 +294,11 @@ class HilLearner:
         if self.on_pause:
             self.on_pause(image)
         try:
-            return self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel, unfamiliar,
-                             target)
+            res = self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel, unfamiliar,
+                            terrain[1] if reason == "terrain" else target)
+            if reason == "terrain":
+                res.route_index = terrain[0]
+            return res
         finally:
             self.paused = False
             if self.on_resume:
@@ -333,6 +357,8 @@ class HilLearner:
             pair = select_blocked(rng, valid, nav(pred) if nav is not None else trav, depth, cfg.min_distance)
         elif reason == "unfamiliar" and unfamiliar is not None:
             pair = select_unfamiliar(rng, valid, *unfamiliar, depth, cfg.min_distance)
+        elif reason == "terrain" and target is not None:
+            pair = tuple(target)                    # the new terrain vs the ground right ahead
         elif reason in ("reroute", "step") and target is not None:
             nav = getattr(self.model, "navigation_traversability", None)
             pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target, depth, cfg.min_distance)

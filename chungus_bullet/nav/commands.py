@@ -58,6 +58,9 @@ def register(subparsers) -> None:
     p.add_argument("--ask-on-reroute", action=argparse.BooleanOptionalAction, default=True,
                    help="chungus: also ask when a new view made the route much longer, about what closed the way "
                         "(default: on; --no-ask-on-reroute: novelty only, the paper's trigger)")
+    p.add_argument("--ask-on-terrain", action="store_true",
+                   help="chungus: also ask when the route ahead crosses ground that looks unlike the ground the robot "
+                        "drives onto and the head calls it ground (a puddle, mud; not a paper trigger; default: off)")
     p.add_argument("--ask-on-step", action="store_true",
                    help="chungus: also ask about a step on the route ahead (the depth sees it) that the map "
                         "calls passable, when the head cannot vouch for it (not a paper trigger; default: off)")
@@ -134,7 +137,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                         perception_every=args.perception_every, status=not args.quiet,
                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,
                         aim_unfamiliar=args.aim_unfamiliar, light_weighting=args.light_weighting,
-                        shadow_px=args.shadow_px, ask_on_reroute=args.ask_on_reroute, ask_on_step=args.ask_on_step, backbone=args.backbone)
+                        shadow_px=args.shadow_px, ask_on_reroute=args.ask_on_reroute, ask_on_step=args.ask_on_step,
+                        ask_on_terrain=args.ask_on_terrain, backbone=args.backbone)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)

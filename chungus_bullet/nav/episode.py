@@ -36,7 +36,7 @@ from ..seeding import SeedTree
 from .elevation import MapConfig
 from .methods import METHODS, BlindMethod, LidarMethod, MethodEvent, Timings, VisionMethod
 from .mppi import MPPI, MPPIConfig, WaypointFollower
-from .reroute import RerouteDetector, flat_ground
+from .reroute import RerouteDetector, descend, flat_ground
 from .stepask import StepDetector
 
 PRESETS = ("forest", "warehouse", "lot", "dark_lot")
@@ -103,6 +103,10 @@ class EpisodeConfig:
                                         #     took seeds 0-9 from 43/50 to 46/50 on the machine it was
                                         #     measured on; False: the paper's novelty-only trigger)
     reroute_interval_s: float = 10.0    # [s] of driving between two re-route asks
+    ask_on_terrain: bool = False        # chungus: also stop and ask when the route ahead crosses ground
+                                        #     that looks unlike the ground the robot drives onto and
+                                        #     the head calls it ground (hil/terrain.py; not a paper
+                                        #     trigger; opt-in)
     ask_on_step: bool = False           # chungus: also stop and ask about a step on the route ahead
                                         #     (the depth sees it) that the map calls passable, when
                                         #     the head cannot vouch for it (nav/stepask.py; not a
@@ -171,6 +175,7 @@ class EpisodeResult:
     unfamiliar_asks: int = 0             # chungus: asks triggered by a near unfamiliar blob
     reroute_asks: int = 0                # chungus: asks about what closed the robot's way
     step_asks: int = 0                   # chungus: asks about a step on the route the map called passable
+    terrain_asks: int = 0                # chungus: asks about new terrain on the route ahead
     selection: str | None = None
     annotator: str | None = None
     backbone: str | None = None          # vision methods: the feature backbone's name
@@ -361,6 +366,26 @@ class HilPredictor:
         self.pending_target = None          # "reroute" / "step": world (x, y, z) of the cell to ask about
         self.pending_until = 0              # ... asked about in the first frame that shows it, up to this tick
         self.waiting = None                 # (reason, cell) not yet in view (does not force a frame per tick)
+        self.route_fn = None                # terrain trigger: () -> (N, 2) world points of the route ahead
+        self.ground = 0.0                   # ... projected at this height [m]
+        self.terrain_asked: list = []       # world (x, y) of the terrain asks so far (never again within
+        self.terrain_avoid = 1.5            #     this many metres)
+
+    def _route(self, frame):
+        """((N, 2) pixels, (N,) metres along) of the route ahead in `frame` (NaN where a point is
+        out of view or hidden), less the points near an earlier terrain ask; None without a route."""
+        pts = self.route_fn() if self.route_fn is not None else None
+        if pts is None or len(pts) < 2:
+            return None
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        pix = np.full((len(pts), 2), np.nan)
+        for k, (x, y) in enumerate(pts):
+            if any(math.hypot(x - ax, y - ay) < self.terrain_avoid for ax, ay in self.terrain_asked):
+                continue
+            uv = project_point((x, y, self.ground), frame)
+            if uv is not None:
+                pix[k] = uv
+        return pix, along, pts
 
     @property
     def needs_frame(self) -> bool:
@@ -385,8 +410,12 @@ class HilPredictor:
                 if target is not None and tick < self.pending_until:    # the cell is out of this view:
                     self.waiting = (force, target)                        # look again in the next frames
                 force = None                                              # (at the normal perception rate)
-        res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel)
+        route = self._route(frame) if self.learner.config.ask_terrain and force is None else None
+        res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel,
+                                         route=None if route is None else route[:2])
         self.last_result = res
+        if res.asked and res.reason == "terrain" and res.route_index is not None:
+            self.terrain_asked.append(tuple(float(v) for v in route[2][res.route_index]))
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
         if not res.asked:
             return trav, None
@@ -484,6 +513,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
                                                      ask_unfamiliar=cfg.ask_unfamiliar or cfg.ask_unfamiliar_raised,
                                                      unfamiliar_raised=UNFAMILIAR_RAISED if cfg.ask_unfamiliar_raised else None,
                                                      aim_unfamiliar=cfg.aim_unfamiliar,
+                                                     ask_terrain=cfg.ask_on_terrain,
                                                      seed=seeds.int_seed("hil")),
                          store=store, on_pause=on_pause, log=None)   # the runner logs each pause
     if resume:
@@ -602,6 +632,11 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                    if learner is not None and cfg.ask_on_reroute else None)
         steps = (StepDetector(radius=cfg.robot_radius, passable=mcfg.lethal_threshold)
                  if learner is not None and cfg.ask_on_step else None)
+        if learner is not None and cfg.ask_on_terrain:
+            from ..hil.terrain import AHEAD
+            method.predictor.ground = method.map.config.ground_height
+            method.predictor.route_fn = lambda: (None if ctrl.guide is None
+                                                 else descend(*ctrl.guide, holder["state"].pose[:2], AHEAD[1]))
         while outcome is None:
             holder["state"] = state
             event = method.update(sim, state, tick, timings)
@@ -620,7 +655,8 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 why = {"blocked": "blocked: every plan ran into the map's obstacles",
                        "unfamiliar": "unfamiliar: something the head was not taught about is near",
                        "reroute": "re-routed: asked about the cell that closed the way",
-                       "step": "a step on the route the map called passable"
+                       "step": "a step on the route the map called passable",
+                       "terrain": "the route ahead crosses ground unlike the ground the robot is on"
                        }.get(event.reason, f"novel, threshold was {thr:.3g}")
                 log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
                     f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
@@ -739,6 +775,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             unfamiliar_asks=sum(1 for e in label_events if e["reason"] == "unfamiliar" and e["labels"]),
             reroute_asks=sum(1 for e in label_events if e["reason"] == "reroute" and e["labels"]),
             step_asks=sum(1 for e in label_events if e["reason"] == "step" and e["labels"]),
+            terrain_asks=sum(1 for e in label_events if e["reason"] == "terrain" and e["labels"]),
             failure_pose=None if outcome == "success" else [float(v) for v in state.pose],
             trajectory=traj,
             alpha=cfg.alpha if cfg.method == "chungus" else None,

@@ -423,3 +423,42 @@ def test_step_ask_only_where_the_head_cannot_vouch_for_the_target(frames):
     assert r.asked and r.reason == "step" and not r.novel and len(r.labels) == 2
     intra = spy.requests[-1][0]
     assert intra.reason == "step" and (intra.xa, intra.ya) == (210, 160)
+
+
+def test_terrain_ask_asks_a_familiar_frame_about_new_ground_on_the_route(frames):
+    """ask_terrain with a route in view: a familiar frame whose route crosses ground with other
+    features than the ground right ahead, which the head calls ground, is asked about - intra pair
+    the new ground vs the ground ahead, reason "terrain", the route point's index returned -
+    once per terrain_interval frames; without a route, nothing is asked."""
+    from types import SimpleNamespace
+
+    from chungus_bullet.hil.terrain import REF
+    rgb, gt, sky, seg = frames[0]
+    H, W = gt.shape
+    depth = np.full(gt.shape, 2.0, np.float32)
+    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
+    along = np.linspace(0.0, 4.0, 41)
+    y = np.where(along >= 0.6, H - 20 - (along - 0.6) * 30.0, np.nan)
+    route = (np.stack([np.full(along.shape, W / 2.0), y], 1), along)
+    ref = []
+    spy = Spy(ref)
+    L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy,
+                   HilConfig(selection="smart", seed=0, ask_terrain=True, terrain_interval=5, max_label_depth=None))
+    ref.append(L)
+    _run(L, frames[:6])
+    kind = np.zeros((H, W), int)
+    kind[130:170] = 1                                        # a puddle across the route, ~2.1-3.4 m along
+    eye = np.eye(384, dtype=np.float32)                     # the features' width (the cache checks it)
+    L.model.features_at = lambda feats, pts: eye[kind[np.clip(np.rint(pts[:, 1]).astype(int), 0, H - 1),
+                                                      np.clip(np.rint(pts[:, 0]).astype(int), 0, W - 1)]]
+    L.model.calibrated = lambda trav: np.full(gt.shape, 0.9, np.float32)
+    n = len(spy.requests)
+    assert not L.observe_frame(100, frame).asked                          # no route: nothing
+    assert len(spy.requests) == n
+    r = L.observe_frame(101, frame, route=route)
+    assert r.asked and r.reason == "terrain" and not r.novel and len(r.labels) == 2
+    intra = spy.requests[-1][0]
+    assert 130 <= intra.ya < 170 and intra.yb >= 170                       # the puddle vs the ground ahead
+    assert REF[0] <= along[np.nanargmin(np.abs(route[0][:, 1] - intra.yb))] < REF[1]
+    assert 130 <= route[0][r.route_index, 1] < 170
+    assert not L.observe_frame(102, frame, route=route).asked             # within terrain_interval
