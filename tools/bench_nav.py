@@ -61,10 +61,12 @@ def main() -> int:
                     help="footprint radius for the map's erosion / LiDAR inflation [m] (default: EpisodeConfig's)")
     ap.add_argument("--backbone", default="auto", help="chungus / big-chungus feature backbone (auto | embedded | embedded-geo | dinov2-vits14)")
     ap.add_argument("--ask-unfamiliar", action="store_true",
-                    help="chungus also asks when a near blob unlike every labelled pixel is in view (not a paper trigger)")
-    ap.add_argument("--ask-unfamiliar-raised", action="store_true",
-                    help="chungus: --ask-unfamiliar, counting only pixels that stand up from the ground "
-                         "(the depth: a rock, a log, a block; not a lit patch of ground; opt-in)")
+                    help="chungus also asks when any near blob unlike every labelled pixel is in view, flat ground "
+                         "included (not a paper trigger; overrides --ask-unfamiliar-raised)")
+    ap.add_argument("--ask-unfamiliar-raised", action=argparse.BooleanOptionalAction, default=True,
+                    help="chungus also asks when a near blob unlike every labelled pixel stands up from the ground "
+                         "(the depth: a rock, a log, a block; not a paper trigger; default on; "
+                         "--no-ask-unfamiliar-raised: without it)")
     ap.add_argument("--aim-unfamiliar", action="store_true",
                     help="chungus: a novel ask's first pixel goes on the near unfamiliar blob when there is one")
     ap.add_argument("--light-weighting", action="store_true",
@@ -109,7 +111,7 @@ def main() -> int:
                        + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}")
                        + ("-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
                        + ("-unf" if args.ask_unfamiliar and method == "chungus" else "")
-                       + ("-unfr" if args.ask_unfamiliar_raised and method == "chungus" else "")
+                       + ("-unfr" if args.ask_unfamiliar_raised and not args.ask_unfamiliar and method == "chungus" else "")
                        + ("-aim" if args.aim_unfamiliar and method == "chungus" else "")
                        + ("-light" if args.light_weighting and method not in ("blind", "lidar") else "")
                        + (f"-sh{args.shadow_px}" if args.shadow_px and method not in ("blind", "lidar") else "")
@@ -165,7 +167,7 @@ def main() -> int:
                        " (auto: " + ", ".join(sorted({str(r.get("backbone")) for r in rs})) + ")")
                     + (" at-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
                     + (" +unfamiliar" if args.ask_unfamiliar and method == "chungus" else "")
-                    + (" +unfamiliar-raised" if args.ask_unfamiliar_raised and method == "chungus" else "")
+                    + (" +unfamiliar-raised" if args.ask_unfamiliar_raised and not args.ask_unfamiliar and method == "chungus" else "")
                     + (" +aim" if args.aim_unfamiliar and method == "chungus" else "")
                     + (" +light" if args.light_weighting and method not in ("blind", "lidar") else "")
                     + (f" +shadow {args.shadow_px} px" if args.shadow_px and method not in ("blind", "lidar") else "")

@@ -41,10 +41,12 @@ def register(subparsers) -> None:
     p.add_argument("--ask-when-blocked", action="store_true",
                    help="chungus: also ask when every plan runs into the map's obstacles (default: novelty only)")
     p.add_argument("--ask-unfamiliar", action="store_true",
-                   help="chungus: also ask when a near blob unlike every labelled pixel is in view (default: novelty only)")
-    p.add_argument("--ask-unfamiliar-raised", action="store_true",
-                   help="chungus: --ask-unfamiliar, counting only pixels that stand up from the ground "
-                        "(the depth: a rock, a log, a block; not a lit patch of ground; opt-in)")
+                   help="chungus: also ask when any near blob unlike every labelled pixel is in view, flat ground "
+                        "included (overrides --ask-unfamiliar-raised; default: off)")
+    p.add_argument("--ask-unfamiliar-raised", action=argparse.BooleanOptionalAction, default=True,
+                   help="chungus: also ask when a near blob unlike every labelled pixel stands up from the ground "
+                        "(the depth: a rock, a log, a block; not a lit patch of ground; default: on; "
+                        "--no-ask-unfamiliar-raised --no-ask-on-reroute: the paper's novelty-only trigger)")
     p.add_argument("--aim-unfamiliar", action="store_true",
                    help="chungus: a novel ask's first pixel goes on the near blob the head was never taught about, "
                         "when there is one (default: a random pixel, the paper's)")

@@ -92,9 +92,12 @@ class EpisodeConfig:
     ask_unfamiliar: bool = False        # chungus: also stop and ask when a near blob the head was never
                                         #     taught about is in view (hil/selection.unfamiliar_blob;
                                         #     not a paper trigger; opt-in)
-    ask_unfamiliar_raised: bool = False  # chungus: --ask-unfamiliar, counting only pixels that stand
-                                        #     up from the ground (depth: a rock, a log, a block; not a
-                                        #     lit patch of asphalt); implies ask_unfamiliar (opt-in)
+    ask_unfamiliar_raised: bool = True  # chungus: also stop and ask when a near blob the head was never
+                                        #     taught about stands up from the ground (depth: a rock, a
+                                        #     log, a block; not a lit patch of asphalt; not a paper
+                                        #     trigger; on by default: seeds 0-14 went from 11/15 to 14/15
+                                        #     in the forest, level elsewhere but the night park, see
+                                        #     docs/RESULTS_NAV.md; ask_unfamiliar overrides it: every pixel)
     aim_unfamiliar: bool = False        # chungus: a novel ask's intra pair goes on the near blob the head
                                         #     was never taught about, when there is one (hil/loop.py)
     ask_on_reroute: bool = True         # chungus: also stop and ask when a new view made the guide's
@@ -410,9 +413,9 @@ class HilPredictor:
                 if target is not None and tick < self.pending_until:    # the cell is out of this view:
                     self.waiting = (force, target)                        # look again in the next frames
                 force = None                                              # (at the normal perception rate)
-        route = self._route(frame) if self.learner.config.ask_terrain and force is None else None
-        res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel,
-                                         route=None if route is None else route[:2])
+        route = self._route(frame) if self.route_fn is not None and force is None else None
+        extra = {} if route is None else {"route": route[:2]}
+        res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel, **extra)
         self.last_result = res
         if res.asked and res.reason == "terrain" and res.route_index is not None:
             self.terrain_asked.append(tuple(float(v) for v in route[2][res.route_index]))
@@ -511,7 +514,8 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
                                                      max_label_depth=cfg.max_label_depth,
                                                      min_snr=cfg.min_snr,
                                                      ask_unfamiliar=cfg.ask_unfamiliar or cfg.ask_unfamiliar_raised,
-                                                     unfamiliar_raised=UNFAMILIAR_RAISED if cfg.ask_unfamiliar_raised else None,
+                                                     unfamiliar_raised=(UNFAMILIAR_RAISED if cfg.ask_unfamiliar_raised
+                                                                        and not cfg.ask_unfamiliar else None),
                                                      aim_unfamiliar=cfg.aim_unfamiliar,
                                                      ask_terrain=cfg.ask_on_terrain,
                                                      seed=seeds.int_seed("hil")),
