@@ -75,7 +75,7 @@ class HilConfig:
     ask_terrain: bool = False     # also ask when the route ahead (observe's `route`) crosses ground
                                   # unlike the ground the robot drives onto and the head calls it
                                   # ground (hil/terrain.py; not a paper trigger; opt-in)
-    terrain_interval: int = 10    # frames between two terrain asks
+    terrain_interval: int = 20    # frames between two terrain asks (6 s at the episode's 3.3 Hz)
     seed: int = 0
 
     def __post_init__(self):

@@ -33,7 +33,7 @@ import numpy as np
 
 REF = (0.8, 1.5)        # [m] along the route: the ground the robot drives onto next
 AHEAD = (1.5, 4.0)      # [m] ... and what the route crosses after it
-CHANGE = 0.18           # median cosine distance of a patch to the nearest reference feature
+CHANGE = 0.22           # median cosine distance of a patch to the nearest reference feature
 VOUCHED = 0.3           # the head's calibrated value at the pixel is above this (it calls it ground)
 PATCH = 4               # [px] spacing of the 3 x 3 patch around a route pixel
 MIN_SEPARATION = 20.0   # [px] the two pixels of the pair at least this far apart

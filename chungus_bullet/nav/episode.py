@@ -372,7 +372,7 @@ class HilPredictor:
         self.route_fn = None                # terrain trigger: () -> (N, 2) world points of the route ahead
         self.ground = 0.0                   # ... projected at this height [m]
         self.terrain_asked: list = []       # world (x, y) of the terrain asks so far (never again within
-        self.terrain_avoid = 1.5            #     this many metres)
+        self.terrain_avoid = 2.0            #     this many metres)
 
     def _route(self, frame):
         """((N, 2) pixels, (N,) metres along) of the route ahead in `frame` (NaN where a point is
