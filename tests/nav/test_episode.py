@@ -283,6 +283,58 @@ def test_a_step_ask_goes_to_the_learner_with_the_cells_pixel_and_waits_while_out
     assert calls[-1] == (None, None) and p.waiting is None
 
 
+def test_the_terrain_ask_gets_the_route_ahead_in_pixels_and_never_asks_twice_at_one_place():
+    """HilPredictor with a route (the terrain trigger, hil/terrain.py): the learner gets the route's
+    points as pixels of this frame (NaN where out of view) and their metres along; once it asked
+    about one of them, the route's points within `terrain_avoid` of it are no longer offered."""
+    from types import SimpleNamespace
+
+    from chungus_bullet.nav.episode import HilPredictor, project_point
+    from .test_elevation import H, W, camera, render_depth
+
+    K, T = camera()
+    frame = SimpleNamespace(rgb=np.zeros((H, W, 3), np.uint8), depth=render_depth(K, T), K=K, T_world_cam=T)
+    calls = []
+    ask = {"index": None}
+
+    class Learner:
+        known = {}
+
+        def observe_frame(self, tick, fr, force=None, visible=None, target=None, route=None):
+            calls.append(route)
+            pred = SimpleNamespace(traversability=np.ones((H, W), np.float32))
+            k = ask["index"]
+            return SimpleNamespace(asked=k is not None, reason="terrain", route_index=k, prediction=pred,
+                                   frame_id=str(tick), labels=[1, 2] if k is not None else [], annotation_s=0.0,
+                                   annotation_wall_s=0.0, retrain_s=0.0, quit=False)
+
+    class Model:
+        navigation_traversability = staticmethod(lambda pred, gate=True: pred.traversability)
+
+    learner = Learner()
+    learner.model = Model()
+    p = HilPredictor(learner)
+    p(frame, 0)
+    assert calls[-1] is None                                        # no route function: nothing passed
+    pts = np.stack([np.linspace(-1.0, 4.0, 51), np.zeros(51)], 1)  # a straight route, from behind the robot
+    p.route_fn = lambda: pts
+    p(frame, 3)
+    pix, along = calls[-1]
+    assert pix.shape == (51, 2) and along[-1] == pytest.approx(5.0)
+    seen = np.isfinite(pix).all(1)
+    assert not seen[0] and seen[-1]                                 # behind the camera: not in view
+    k = int(np.nonzero(seen)[0][-1])
+    assert pix[k] == pytest.approx(project_point((pts[k, 0], pts[k, 1], 0.0), frame))
+    ask["index"] = k
+    p(frame, 6)                                                     # the learner asks about point k
+    assert p.terrain_asked == [tuple(pts[k])]
+    ask["index"] = None
+    p(frame, 9)
+    pix2, _ = calls[-1]
+    near = np.hypot(*(pts - pts[k]).T) < p.terrain_avoid
+    assert not np.isfinite(pix2[near]).any() and np.isfinite(pix2[~near & seen]).all()
+
+
 def test_episode_head_is_the_robots_own_head_bit_for_bit(tmp_path):
     """The diagnosis tools read an episode through `episode_head`: the session's labels retrained
     with the episode's own head seed give the head the robot ended with (session/head.pt)."""
