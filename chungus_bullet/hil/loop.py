@@ -41,7 +41,8 @@ from .annotators import PairRequest
 from .selection import (UNFAMILIAR_BELOW, UNFAMILIAR_VOUCHED, SelectionConfig, segment_map, select_blocked,
                         select_cross, select_intra, select_target, select_unfamiliar, unfamiliar_blob,
                         valid_mask)
-from .terrain import terrain_change
+from .terrain import MEMORY as TERRAIN_MEMORY
+from .terrain import patch_features, terrain_change
 
 
 MIN_NEAR_PIXELS = 2000           # fewer near pixels than this: the far ones stay pickable
@@ -170,6 +171,7 @@ class HilLearner:
         self.retrain_count = 0
         self._last_unfamiliar = -10 ** 9            # frames_seen at the last unfamiliar ask
         self._last_terrain = -10 ** 9               # ... and at the last terrain ask
+        self._terrain_memory = None                 # features of terrain asks answered "equal" (hil/terrain.py)
 
     # -- state --------------------------------------------------------------------------------
     @property
@@ -279,7 +281,7 @@ class HilLearner:
                 and self.frames_seen - self._last_terrain >= self.config.terrain_interval):
             valid = valid_mask(rgb.shape[:2], sky, self.config.margin)
             terrain = terrain_change(lambda pts: self.model.features_at(feats, pts), route[0], route[1], valid,
-                                     self._calibrated(pred))
+                                     self._calibrated(pred), memory=self._terrain_memory)
             if terrain is not None:
                 force = "terrain"
                 self._last_terrain = self.frames_seen
@@ -298,11 +300,20 @@ class HilLearner:
                             terrain[1] if reason == "terrain" else target)
             if reason == "terrain":
                 res.route_index = terrain[0]
+                if res.labels and res.labels[0].t == 0:
+                    self._remember_terrain(feats, terrain[1][:2], valid)
             return res
         finally:
             self.paused = False
             if self.on_resume:
                 self.on_resume(image)
+
+    def _remember_terrain(self, feats, pixel, valid) -> None:
+        """A terrain ask answered "equal": the asked patch's features count as the ground from now on."""
+        f = patch_features(lambda pts: self.model.features_at(feats, pts), pixel, valid)
+        if f.size:
+            m = f if self._terrain_memory is None else np.concatenate([self._terrain_memory, f])
+            self._terrain_memory = m[-TERRAIN_MEMORY:]
 
     def _familiarity(self, pred):
         """The head's per-pixel familiarity of `pred` (model.familiarity), or None (a model without

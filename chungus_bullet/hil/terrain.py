@@ -18,7 +18,10 @@ So, per frame (hil/loop.py), with the controller's route ahead projected into th
    median distance to the nearest reference feature is above `CHANGE`, and which the head calls
    traversable (calibrated above `VOUCHED`) - new ground that nothing has taught the head about;
 3. the intra pair is that pixel against the reference pixel nearest it along the route: the
-   annotator ranks the new terrain against the ground the robot is on.
+   annotator ranks the new terrain against the ground the robot is on;
+4. when the answer is "equal", the asked patch's features join the reference for the rest of the
+   session (`memory`, at most MEMORY rows): ground that only looks different under another light
+   is asked about once.
 
 Only what to ask about comes from this; the map's values still come from the head alone. The
 thresholds are cosine distances of the embedded-geo backbone's features (measured on it).
@@ -37,6 +40,7 @@ CHANGE = 0.22           # median cosine distance of a patch to the nearest refer
 VOUCHED = 0.3           # the head's calibrated value at the pixel is above this (it calls it ground)
 PATCH = 4               # [px] spacing of the 3 x 3 patch around a route pixel
 MIN_SEPARATION = 20.0   # [px] the two pixels of the pair at least this far apart
+MEMORY = 900            # features of "equal" terrain answers kept (100 asks' patches)
 
 
 def _patch_points(pixels: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -58,14 +62,22 @@ def _unit(f: np.ndarray) -> np.ndarray:
     return f / np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12)
 
 
+def patch_features(features_at: Callable[[np.ndarray], np.ndarray], pixel, valid: np.ndarray) -> np.ndarray:
+    """(M, D) unit features of the 3 x 3 patch around one pixel (x, y) (its valid pixels)."""
+    pts, _ = _patch_points(np.asarray(pixel, float).reshape(1, 2), valid)
+    return _unit(features_at(pts)) if len(pts) else np.zeros((0, 0))
+
+
 def terrain_change(features_at: Callable[[np.ndarray], np.ndarray], pixels: np.ndarray, along: np.ndarray,
-                   valid: np.ndarray, trav: np.ndarray, change: float = CHANGE, vouched: float = VOUCHED
-                   ) -> tuple[int, tuple[int, int, int, int]] | None:
+                   valid: np.ndarray, trav: np.ndarray, change: float = CHANGE, vouched: float = VOUCHED,
+                   memory: np.ndarray | None = None) -> tuple[int, tuple[int, int, int, int]] | None:
     """(route index, intra pair (xa, ya, xb, yb)) of the first route pixel `AHEAD` that looks unlike
     the route's pixels `REF` m along and that the head calls ground (see the module docstring), or
     None. `pixels`: (N, 2) x, y of the route's points in the image (NaN: not in view); `along`:
     (N,) metres along the route; `valid`: (H, W) bool, pickable pixels; `trav`: (H, W) the head's
-    calibrated traversability; `features_at`: (M, 2) float points -> (M, D) features."""
+    calibrated traversability; `features_at`: (M, 2) float points -> (M, D) features; `memory`:
+    (K, D) unit features that also count as the ground (terrain asks answered "equal" so far: a lit
+    patch of asphalt, once answered, does not fire again)."""
     pixels = np.asarray(pixels, float).reshape(-1, 2)
     along = np.asarray(along, float).reshape(-1)
     h, w = valid.shape
@@ -85,6 +97,8 @@ def terrain_change(features_at: Callable[[np.ndarray], np.ndarray], pixels: np.n
         return None
     f = features_at(np.concatenate([rpts, apts]))
     R, A = _unit(f[:len(rpts)]), _unit(f[len(rpts):])
+    if memory is not None and len(memory) and memory.shape[1] == R.shape[1]:
+        R = np.concatenate([R, memory])
     d = 1.0 - (A @ R.T).max(1)
     for k in range(len(ahead)):                      # nearest first (the route is in order)
         mine = d[owner == k]

@@ -461,4 +461,9 @@ def test_terrain_ask_asks_a_familiar_frame_about_new_ground_on_the_route(frames)
     assert 130 <= intra.ya < 170 and intra.yb >= 170                       # the puddle vs the ground ahead
     assert REF[0] <= along[np.nanargmin(np.abs(route[0][:, 1] - intra.yb))] < REF[1]
     assert 130 <= route[0][r.route_index, 1] < 170
+    # an "equal" answer makes the asked patch count as the ground from then on
+    assert (L._terrain_memory is not None) == (r.labels[0].t == 0)
     assert not L.observe_frame(102, frame, route=route).asked             # within terrain_interval
+    L._terrain_memory = L.model.features_at(None, np.array([[W / 2.0, 150.0]]))   # the puddle, "equal"
+    L._last_terrain = -10 ** 9
+    assert not L.observe_frame(103, frame, route=route).asked             # ... is not asked about again

@@ -66,3 +66,19 @@ def test_no_ask_without_the_ground_right_ahead_in_view():
     pix2 = pix.copy()
     pix2[along < REF[1]] = np.nan                             # or out of view
     assert terrain_change(_features(slice(100, 130)), pix2, along, np.ones((H, W), bool), trav) is None
+
+
+def test_ground_answered_equal_once_does_not_fire_again():
+    """`memory` (the patches of terrain asks answered "equal"): terrain whose features are in it
+    counts as the ground; other new terrain still fires."""
+    from chungus_bullet.hil.terrain import patch_features
+    pix, along = _route()
+    valid = np.ones((H, W), bool)
+    trav = np.full((H, W), 0.9, np.float32)
+    feats = _features(slice(100, 130))
+    k, (xa, ya, _, _) = terrain_change(feats, pix, along, valid, trav)
+    mem = patch_features(feats, (xa, ya), valid)
+    assert mem.shape == (9, 4) and np.allclose(np.linalg.norm(mem, axis=1), 1.0)
+    assert terrain_change(feats, pix, along, valid, trav, memory=mem) is None
+    other = np.eye(4)[[2]]                                    # a memory of some other terrain
+    assert terrain_change(feats, pix, along, valid, trav, memory=other) is not None
