@@ -36,7 +36,7 @@ from ..seeding import SeedTree
 from .elevation import MapConfig
 from .methods import METHODS, BlindMethod, LidarMethod, MethodEvent, Timings, VisionMethod
 from .mppi import MPPI, MPPIConfig, WaypointFollower
-from .reroute import RerouteDetector, descend, flat_ground
+from .reroute import RerouteDetector, descend, flat_ground, path_along
 from .stepask import StepDetector
 
 PRESETS = ("forest", "warehouse", "lot", "dark_lot")
@@ -380,7 +380,7 @@ class HilPredictor:
         pts = self.route_fn() if self.route_fn is not None else None
         if pts is None or len(pts) < 2:
             return None
-        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        along = path_along(pts)
         pix = np.full((len(pts), 2), np.nan)
         for k, (x, y) in enumerate(pts):
             if any(math.hypot(x - ax, y - ay) < self.terrain_avoid for ax, ay in self.terrain_asked):

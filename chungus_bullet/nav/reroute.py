@@ -58,6 +58,11 @@ def descend(field: np.ndarray, origin, res: float, xy, max_length: float) -> np.
     return np.asarray(pts, dtype=np.float64)
 
 
+def path_along(path: np.ndarray) -> np.ndarray:
+    """(N,) metres along an (N, 2) polyline from its first point."""
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+
+
 def disc_window(point, origin, res: float, radius: float, shape, avoid=(), avoid_radius: float = 1.0):
     """The grid cells within `radius` (+ half a cell) of world `point`, less those within
     `avoid_radius` of a point in `avoid`: (rows, cols, centre xs, centre ys, (rows, cols) bool

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .reroute import descend, disc_window
+from .reroute import descend, disc_window, path_along
 
 
 def step_on_route(path: np.ndarray, elevation: np.ndarray, known: np.ndarray, trav: np.ndarray,
@@ -45,7 +45,7 @@ def step_on_route(path: np.ndarray, elevation: np.ndarray, known: np.ndarray, tr
     nothing qualifies."""
     if len(path) == 0:
         return None
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    along = path_along(path)
     for k in np.nonzero(along >= start)[0]:
         disc = disc_window(path[k], origin, res, radius, elevation.shape, avoid, avoid_radius)
         if disc is None:
