@@ -82,6 +82,9 @@ def main() -> int:
     ap.add_argument("--ask-on-terrain", action="store_true",
                     help="chungus also asks when the route ahead crosses ground unlike the ground the robot drives "
                          "onto that the head calls ground (hil/terrain.py; not a paper trigger)")
+    ap.add_argument("--ask-on-slip", action=argparse.BooleanOptionalAction, default=False,
+                    help="chungus also asks when the wheels slip, about that ground in an earlier view "
+                         "(nav/slip.py; not a paper trigger; default off)")
     ap.add_argument("--ask-on-step", action="store_true",
                     help="chungus also asks about a step on the route ahead that the map calls passable, when "
                          "the head cannot vouch for it (nav/stepask.py; not a paper trigger)")
@@ -118,6 +121,7 @@ def main() -> int:
                        + ("-rr" if args.ask_on_reroute and method == "chungus" else "")
                        + ("-step" if args.ask_on_step and method == "chungus" else "")
                        + ("-ter" if args.ask_on_terrain and method == "chungus" else "")
+                       + ("-slip" if args.ask_on_slip and method == "chungus" else "")
                        + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
@@ -136,6 +140,7 @@ def main() -> int:
                                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,
                                         ask_on_reroute=args.ask_on_reroute, aim_unfamiliar=args.aim_unfamiliar,
                                         ask_on_step=args.ask_on_step, ask_on_terrain=args.ask_on_terrain,
+                                        ask_on_slip=args.ask_on_slip,
                                         light_weighting=args.light_weighting, shadow_px=args.shadow_px,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                         project_at_top=not args.project_at_mean,
@@ -174,6 +179,7 @@ def main() -> int:
                     + (" +reroute" if args.ask_on_reroute and method == "chungus" else "")
                     + (" +step" if args.ask_on_step and method == "chungus" else "")
                     + (" +terrain" if args.ask_on_terrain and method == "chungus" else "")
+                    + (" +slip" if args.ask_on_slip and method == "chungus" else "")
                     + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "

@@ -64,7 +64,8 @@ class PairRequest:
     frame_id: str | None = None          # the novel frame this pair belongs to
     reason: str = "novel"                # why the robot asked: novel | blocked (the controller found no
                                          #     plan clear of the map's obstacles) | unfamiliar | reroute
-                                         #     (pixel a closed the way the robot was taking)
+                                         #     (pixel a closed the way the robot was taking) | step |
+                                         #     terrain | slip (pixel a: ground the robot slipped on)
 
     @property
     def intra(self) -> bool:

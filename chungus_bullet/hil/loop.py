@@ -120,7 +120,7 @@ class ObserveResult:
     prediction: object = None            # perception Prediction for this frame (after retraining)
     quit: bool = False                   # the annotator quit (labels so far are saved)
     reason: str | None = None            # why it asked: "novel" | "blocked" | "unfamiliar" | "reroute" |
-                                         #     "step" | "terrain" (None: not asked)
+                                         #     "step" | "terrain" | "slip" (None: not asked)
     route_index: int | None = None       # "terrain": the index of the route point asked about
 
     @property
@@ -254,11 +254,13 @@ class HilLearner:
         (nav/reroute.py) is one end of the intra pair (`selection.select_target`).
         force="step" with `target`: the pixel of a step on the route ahead that the map calls
         passable (nav/stepask.py); asked as "reroute" is, but only when the head cannot vouch for
-        that pixel (`vouches_for`): else nothing is asked. raised: (H, W) bool, the pixels that
+        that pixel (`vouches_for`): else nothing is asked. force="slip" with `target`: the pixel
+        of the ground the robot is losing traction on (nav/slip.py; in a frame from before it got
+        there); asked as "reroute" is, novel or not. raised: (H, W) bool, the pixels that
         stand up from the ground (`unfamiliar_raised`); the unfamiliar trigger looks only at them.
         route: ((N, 2) pixels, (N,) metres along) of the controller's route ahead in this image
         (NaN: not in view), for the terrain trigger (`ask_terrain`, hil/terrain.py)."""
-        if force not in (None, "blocked", "unfamiliar", "reroute", "step"):
+        if force not in (None, "blocked", "unfamiliar", "reroute", "step", "slip"):
             raise ValueError(f"unknown ask reason {force!r}")
         image = image_id_for(frame_id)
         self.frames_seen += 1
@@ -289,8 +291,9 @@ class HilLearner:
             novel = force = False   # a frame id seen again (resume): already labelled
         if not (novel or force):
             return ObserveResult(image, False, False, dist, thr, prediction=pred)
-        # a step the head cannot vouch for is what this frame must teach, novel or not
-        reason = "step" if force == "step" else "novel" if novel else force
+        # a step the head cannot vouch for, or ground the robot slipped on, is what this frame
+        # must teach, novel or not
+        reason = force if force in ("step", "slip") else "novel" if novel else force
 
         self.paused = True
         if self.on_pause:
@@ -350,6 +353,10 @@ class HilLearner:
             return True
         return float(self._calibrated(pred)[y, x]) <= UNFAMILIAR_VOUCHED
 
+    def predict(self, rgb: np.ndarray):
+        """The current head's Prediction of an image (nothing is asked or counted)."""
+        return self._predict(rgb, self.model.features(rgb))
+
     def _predict(self, rgb, feats):
         fn = getattr(self.model, "predict_features", None)
         if fn is not None:
@@ -370,7 +377,7 @@ class HilLearner:
             pair = select_unfamiliar(rng, valid, *unfamiliar, depth, cfg.min_distance)
         elif reason == "terrain" and target is not None:
             pair = tuple(target)                    # the new terrain vs the ground right ahead
-        elif reason in ("reroute", "step") and target is not None:
+        elif reason in ("reroute", "step", "slip") and target is not None:
             nav = getattr(self.model, "navigation_traversability", None)
             pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target, depth, cfg.min_distance)
         shown = reason if pair is not None else "novel"     # what the UI says about the intra pair

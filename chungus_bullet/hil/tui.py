@@ -321,7 +321,10 @@ class LabelUI:
         why = {"blocked": " | blocked: is this an obstacle?",
                "unfamiliar": " | unfamiliar: what is this?",
                "reroute": " | re-routed: is this really an obstacle?",
-               "step": " | a step ahead: can the robot drive here?"}.get(r.reason, "") if r.intra else ""
+               "step": " | a step ahead: can the robot drive here?",
+               "terrain": " | new ground ahead: how good is it?",
+               "slip": " | the wheels slipped here (an earlier view): how good is this ground?"
+               }.get(r.reason, "") if r.intra else ""
         parts = [f" pair {r.index + 1}/{r.total} {kind} | {r.strategy}{why} | {now - self.shown_at:4.1f} s "
                  f"(session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
                  f" {r.index + 1}/{r.total} {'intra' if r.intra else 'cross'} {r.strategy} "

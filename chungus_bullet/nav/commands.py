@@ -63,6 +63,9 @@ def register(subparsers) -> None:
     p.add_argument("--ask-on-terrain", action="store_true",
                    help="chungus: also ask when the route ahead crosses ground that looks unlike the ground the robot "
                         "drives onto and the head calls it ground (a puddle, mud; not a paper trigger; default: off)")
+    p.add_argument("--ask-on-slip", action=argparse.BooleanOptionalAction, default=False,
+                   help="chungus: also ask when the wheels slip (under 0.6 of the commanded speed achieved), about "
+                        "that ground in an earlier view (mud, a spill; not a paper trigger; default: off)")
     p.add_argument("--ask-on-step", action="store_true",
                    help="chungus: also ask about a step on the route ahead (the depth sees it) that the map "
                         "calls passable, when the head cannot vouch for it (not a paper trigger; default: off)")
@@ -140,7 +143,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,
                         aim_unfamiliar=args.aim_unfamiliar, light_weighting=args.light_weighting,
                         shadow_px=args.shadow_px, ask_on_reroute=args.ask_on_reroute, ask_on_step=args.ask_on_step,
-                        ask_on_terrain=args.ask_on_terrain, backbone=args.backbone)
+                        ask_on_terrain=args.ask_on_terrain, ask_on_slip=args.ask_on_slip, backbone=args.backbone)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)

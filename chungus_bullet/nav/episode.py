@@ -110,6 +110,10 @@ class EpisodeConfig:
                                         #     that looks unlike the ground the robot drives onto and
                                         #     the head calls it ground (hil/terrain.py; not a paper
                                         #     trigger; opt-in)
+    ask_on_slip: bool = False           # chungus: also stop and ask about the ground the wheels slip on
+                                        #     (achieved under 0.6 of the commanded speed for 0.3 s), in
+                                        #     an earlier frame that saw it (nav/slip.py; not a paper
+                                        #     trigger)
     ask_on_step: bool = False           # chungus: also stop and ask about a step on the route ahead
                                         #     (the depth sees it) that the map calls passable, when
                                         #     the head cannot vouch for it (nav/stepask.py; not a
@@ -179,6 +183,7 @@ class EpisodeResult:
     reroute_asks: int = 0                # chungus: asks about what closed the robot's way
     step_asks: int = 0                   # chungus: asks about a step on the route the map called passable
     terrain_asks: int = 0                # chungus: asks about new terrain on the route ahead
+    slip_asks: int = 0                   # chungus: asks about ground the wheels slipped on
     selection: str | None = None
     annotator: str | None = None
     backbone: str | None = None          # vision methods: the feature backbone's name
@@ -373,6 +378,7 @@ class HilPredictor:
         self.ground = 0.0                   # ... projected at this height [m]
         self.terrain_asked: list = []       # world (x, y) of the terrain asks so far (never again within
         self.terrain_avoid = 2.0            #     this many metres)
+        self.recent = None                  # slip trigger: deque of the last (tick, frame)s (nav/slip.py)
 
     def _route(self, frame):
         """((N, 2) pixels, (N,) metres along) of the route ahead in `frame` (NaN where a point is
@@ -397,12 +403,50 @@ class HilPredictor:
         episodes in which nothing was then asked)."""
         return self.pending == "blocked"
 
+    def _slip_frame(self, target):
+        """(tick, frame, pixel) of the most recent kept frame, not labelled yet, that saw the world
+        point `target` (x, y, z) from at least SEEN_FROM m away; None if none did."""
+        from ..hil.loop import image_id_for
+        from .slip import SEEN_FROM
+        for tick, frame in reversed(self.recent or ()):
+            if image_id_for(int(tick)) in self.learner.known:
+                continue
+            cam = np.asarray(frame.T_world_cam, float)[:2, 3]
+            if math.hypot(target[0] - cam[0], target[1] - cam[1]) < SEEN_FROM:
+                continue
+            uv = project_point(target, frame)
+            if uv is not None:
+                return tick, frame, uv
+        return None
+
+    def _ask_slip(self, frame, tick, target):
+        """The slip ask (nav/slip.py): ask about the past frame that saw the ground under the robot,
+        then the current frame's map values from the retrained head (nothing else asked now)."""
+        past = self._slip_frame(target) if target is not None else None
+        if past is None:
+            return None
+        res = self.learner.observe_frame(int(past[0]), past[1], force="slip", target=past[2])
+        self.last_result = res
+        if not res.asked:
+            return None
+        pred = self.learner.predict(frame.rgb)
+        trav = self.learner.model.navigation_traversability(pred, self.gate)
+        return trav, MethodEvent(res.frame_id, len(res.labels), res.annotation_s, res.annotation_wall_s,
+                                 res.retrain_s, quit=res.quit, reason=res.reason)
+
     def __call__(self, frame, tick, visible=None):
         force, self.pending = self.pending, None
         target, self.pending_target = self.pending_target, None
+        if self.recent is not None:
+            self.recent.append((int(tick), frame))
         if self.max_images is not None and len(self.learner.known) >= self.max_images:
             pred = self.learner.model.predict(frame.rgb)
             return self.learner.model.navigation_traversability(pred, self.gate), None
+        if force == "slip":
+            out = self._ask_slip(frame, tick, target)
+            if out is not None:
+                return out
+            force = None                    # nothing kept saw it: this frame goes on as usual
         pixel = None
         if force is None and self.waiting is not None and tick < self.pending_until:
             force, target = self.waiting                     # still looking for the cell
@@ -636,6 +680,13 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                    if learner is not None and cfg.ask_on_reroute else None)
         steps = (StepDetector(radius=cfg.robot_radius, passable=mcfg.lethal_threshold)
                  if learner is not None and cfg.ask_on_step else None)
+        slips = None
+        if learner is not None and cfg.ask_on_slip:
+            from collections import deque
+
+            from .slip import RECENT, SlipDetector
+            slips = SlipDetector()
+            method.predictor.recent = deque(maxlen=RECENT)
         if learner is not None and cfg.ask_on_terrain:
             from ..hil.terrain import AHEAD
             method.predictor.ground = method.map.config.ground_height
@@ -660,7 +711,8 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                        "unfamiliar": "unfamiliar: something the head was not taught about is near",
                        "reroute": "re-routed: asked about the cell that closed the way",
                        "step": "a step on the route the map called passable",
-                       "terrain": "the route ahead crosses ground unlike the ground the robot is on"
+                       "terrain": "the route ahead crosses ground unlike the ground the robot is on",
+                       "slip": "the wheels slipped: asked about that ground in an earlier view"
                        }.get(event.reason, f"novel, threshold was {thr:.3g}")
                 log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
                     f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
@@ -712,6 +764,12 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                     method.predictor.pending = "step"
                     method.predictor.pending_target = (float(step[0]), float(step[1]), method.map.height_at(step))
                     method.predictor.pending_until = tick + int(round(2.0 / cfg.control_dt))
+            if (slips is not None and method.predictor.pending is None and method.predictor.waiting is None
+                    and slips.update(float(state.t), state.pose[:2], traj[-1][4], traj[-1][6])):
+                # the wheels are slipping: ask, in the next frame, about an earlier view of this ground
+                method.predictor.pending = "slip"
+                method.predictor.pending_target = (float(state.pose[0]), float(state.pose[1]),
+                                                   method.map.config.ground_height)
             if video is not None and method.last_frame is not None and tick % cfg.perception_every == 0:
                 video.add(method, state, follower, ctrl)
             state = physics(v, w)
@@ -780,6 +838,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             reroute_asks=sum(1 for e in label_events if e["reason"] == "reroute" and e["labels"]),
             step_asks=sum(1 for e in label_events if e["reason"] == "step" and e["labels"]),
             terrain_asks=sum(1 for e in label_events if e["reason"] == "terrain" and e["labels"]),
+            slip_asks=sum(1 for e in label_events if e["reason"] == "slip" and e["labels"]),
             failure_pose=None if outcome == "success" else [float(v) for v in state.pose],
             trajectory=traj,
             alpha=cfg.alpha if cfg.method == "chungus" else None,
