@@ -39,8 +39,8 @@ from ..seeding import SeedTree
 from ..sim.pixels import pixel_heights
 from .annotators import PairRequest
 from .selection import (UNFAMILIAR_BELOW, UNFAMILIAR_VOUCHED, SelectionConfig, segment_map, select_blocked,
-                        select_cross, select_intra, select_target, select_unfamiliar, unfamiliar_blob,
-                        valid_mask)
+                        select_cross, select_intra, select_target, select_unfamiliar, snap_pixel,
+                        unfamiliar_blob, valid_mask)
 from .terrain import MEMORY as TERRAIN_MEMORY
 from .terrain import patch_features, terrain_change
 
@@ -256,7 +256,8 @@ class HilLearner:
         passable (nav/stepask.py); asked as "reroute" is, but only when the head cannot vouch for
         that pixel (`vouches_for`): else nothing is asked. force="slip" with `target`: the pixel
         of the ground the robot is losing traction on (nav/slip.py; in a frame from before it got
-        there); asked as "reroute" is, novel or not. raised: (H, W) bool, the pixels that
+        there), or (xa, ya, xb, yb) with the pixel of the ground it gripped before as the second:
+        the intra pair (snapped to valid pixels; else as "reroute" is), novel or not. raised: (H, W) bool, the pixels that
         stand up from the ground (`unfamiliar_raised`); the unfamiliar trigger looks only at them.
         route: ((N, 2) pixels, (N,) metres along) of the controller's route ahead in this image
         (NaN: not in view), for the terrain trigger (`ask_terrain`, hil/terrain.py)."""
@@ -377,6 +378,15 @@ class HilLearner:
             pair = select_unfamiliar(rng, valid, *unfamiliar, depth, cfg.min_distance)
         elif reason == "terrain" and target is not None:
             pair = tuple(target)                    # the new terrain vs the ground right ahead
+        elif reason == "slip" and target is not None and len(target) == 4:
+            # the ground the wheels slipped on vs the ground they gripped just before (nav/slip.py)
+            a, b = snap_pixel(valid, target[:2]), snap_pixel(valid, target[2:])
+            if a is not None and b is not None and a != b:
+                pair = (*a, *b)
+            else:
+                nav = getattr(self.model, "navigation_traversability", None)
+                pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target[:2], depth,
+                                     cfg.min_distance)
         elif reason in ("reroute", "step", "slip") and target is not None:
             nav = getattr(self.model, "navigation_traversability", None)
             pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target, depth, cfg.min_distance)

@@ -185,13 +185,8 @@ def select_blocked(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray,
     return xa, ya, xb, yb
 
 
-def select_target(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray, target,
-                  depth: np.ndarray | None = None, min_distance: float = 40.0, snap: float = 8.0
-                  ) -> tuple[int, int, int, int] | None:
-    """Intra pair for a re-route ask (nav/reroute.py): the target pixel (x, y) - where the cell
-    that closed the robot's way lands in this image - snapped to the nearest valid pixel within
-    `snap` px, and a random near pixel predicted above FREE_ABOVE at least `min_distance` away
-    (any valid pixel that far if none is). None when the target is not on a valid pixel."""
+def snap_pixel(mask: np.ndarray, target, snap: float = 8.0) -> tuple[int, int] | None:
+    """The `mask` pixel (x, y) nearest the point `target` (x, y), if one is within `snap` px."""
     h, w = mask.shape
     tx, ty = int(round(float(target[0]))), int(round(float(target[1])))
     n = int(math.ceil(snap))
@@ -205,7 +200,20 @@ def select_target(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray, 
     k = int(np.argmin(d2))
     if d2[k] > snap ** 2:
         return None
-    xa, ya = int(xs[k] + x0), int(ys[k] + y0)
+    return int(xs[k] + x0), int(ys[k] + y0)
+
+
+def select_target(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray, target,
+                  depth: np.ndarray | None = None, min_distance: float = 40.0, snap: float = 8.0
+                  ) -> tuple[int, int, int, int] | None:
+    """Intra pair for a re-route ask (nav/reroute.py): the target pixel (x, y) - where the cell
+    that closed the robot's way lands in this image - snapped to the nearest valid pixel within
+    `snap` px, and a random near pixel predicted above FREE_ABOVE at least `min_distance` away
+    (any valid pixel that far if none is). None when the target is not on a valid pixel."""
+    snapped = snap_pixel(mask, target, snap)
+    if snapped is None:
+        return None
+    xa, ya = snapped
     high = _far_mask(_near_pixels(mask, depth) & (trav > FREE_ABOVE), xa, ya, min_distance)
     if not high.any():
         high = _far_mask(mask, xa, ya, min_distance)

@@ -371,7 +371,8 @@ class HilPredictor:
         self.last_result = None
         self.pending: str | None = None     # "blocked" / "reroute" / "step": ask about the next frame
                                             #     whatever its novelty
-        self.pending_target = None          # "reroute" / "step": world (x, y, z) of the cell to ask about
+        self.pending_target = None          # "reroute" / "step": world (x, y, z) of the cell to ask about;
+                                            #     "slip": (slip point, gripping point or None)
         self.pending_until = 0              # ... asked about in the first frame that shows it, up to this tick
         self.waiting = None                 # (reason, cell) not yet in view (does not force a frame per tick)
         self.route_fn = None                # terrain trigger: () -> (N, 2) world points of the route ahead
@@ -403,11 +404,15 @@ class HilPredictor:
         episodes in which nothing was then asked)."""
         return self.pending == "blocked"
 
-    def _slip_frame(self, target):
-        """(tick, frame, pixel) of the most recent kept frame, not labelled yet, that saw the world
-        point `target` (x, y, z) from at least SEEN_FROM m away; None if none did."""
+    def _slip_frame(self, target, reference=None):
+        """(tick, frame, pixels) of the most recent kept frame, not labelled yet, that saw the world
+        point `target` (x, y, z) from at least SEEN_FROM m away: pixels (x, y, xr, yr) with the
+        `reference` point's pixel too, from the newest such frame that shows both MIN_SEPARATION
+        px apart, else (x, y) from the newest that shows the target; None if none did."""
         from ..hil.loop import image_id_for
+        from ..hil.terrain import MIN_SEPARATION
         from .slip import SEEN_FROM
+        alone = None
         for tick, frame in reversed(self.recent or ()):
             if image_id_for(int(tick)) in self.learner.known:
                 continue
@@ -415,14 +420,19 @@ class HilPredictor:
             if math.hypot(target[0] - cam[0], target[1] - cam[1]) < SEEN_FROM:
                 continue
             uv = project_point(target, frame)
-            if uv is not None:
-                return tick, frame, uv
-        return None
+            if uv is None:
+                continue
+            ref = project_point(reference, frame) if reference is not None else None
+            if ref is not None and math.hypot(uv[0] - ref[0], uv[1] - ref[1]) >= MIN_SEPARATION:
+                return tick, frame, (*uv, *ref)
+            alone = alone or (tick, frame, uv)
+        return alone
 
     def _ask_slip(self, frame, tick, target):
-        """The slip ask (nav/slip.py): ask about the past frame that saw the ground under the robot,
-        then the current frame's map values from the retrained head (nothing else asked now)."""
-        past = self._slip_frame(target) if target is not None else None
+        """The slip ask (nav/slip.py): ask about the past frame that saw the ground under the robot
+        (`target`: (slip point, gripping point or None), world (x, y, z)), then the current frame's
+        map values from the retrained head (nothing else is asked now)."""
+        past = self._slip_frame(*target) if target is not None else None
         if past is None:
             return None
         res = self.learner.observe_frame(int(past[0]), past[1], force="slip", target=past[2])
@@ -767,9 +777,11 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             if (slips is not None and method.predictor.pending is None and method.predictor.waiting is None
                     and slips.update(float(state.t), state.pose[:2], traj[-1][4], traj[-1][6])):
                 # the wheels are slipping: ask, in the next frame, about an earlier view of this ground
+                z = method.map.config.ground_height
+                ref = slips.reference
                 method.predictor.pending = "slip"
-                method.predictor.pending_target = (float(state.pose[0]), float(state.pose[1]),
-                                                   method.map.config.ground_height)
+                method.predictor.pending_target = ((float(state.pose[0]), float(state.pose[1]), z),
+                                                   None if ref is None else (ref[0], ref[1], z))
             if video is not None and method.last_frame is not None and tick % cfg.perception_every == 0:
                 video.add(method, state, follower, ctrl)
             state = physics(v, w)

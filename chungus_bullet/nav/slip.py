@@ -15,9 +15,12 @@ So, per control tick (nav/episode.py):
    of here before;
 2. the episode asks (HilPredictor) about the most recent camera frame that saw the ground
    under the robot's centre from at least `SEEN_FROM` m away (the camera cannot see the ground
-   under the robot now), with that pixel as one end of the intra pair
-   (hil/selection.select_target): the person ranks the ground the robot is slipping on against
-   ground the head calls free.
+   under the robot now), with that pixel as one end of the intra pair; the other end is where
+   the robot last drove with good traction (at least `GOOD` of the command), `REF_BACK` m or more
+   before it began to slip, when that frame shows it (else a pixel the head calls free,
+   hil/selection.select_target). So the person ranks the ground the wheels slip on against the
+   ground they just gripped: a pair that the wheels already say differ (a pair of two pixels
+   the head calls free was answered "equal" - mud against mud - in a first version).
 
 Pure Python on numbers; no pybullet.
 """
@@ -27,6 +30,8 @@ import math
 
 SEEN_FROM = 0.8     # [m] a past frame must have seen the slipping ground at least this far ahead
 RECENT = 20         # camera frames kept to look for it (6 s at the episode's 3.3 Hz)
+GOOD = 0.8          # achieved / commanded at or above this: the wheels grip
+REF_BACK = 0.6      # [m] the reference (gripping) ground at least this far before the slip point
 
 
 class SlipDetector:
@@ -34,16 +39,22 @@ class SlipDetector:
     forward speed, commanded >= `min_cmd` m/s) for `hold` s, at most once per `avoid_radius` m
     of the world."""
 
-    def __init__(self, ratio: float = 0.6, min_cmd: float = 0.3, hold: float = 0.3, avoid_radius: float = 2.0):
+    def __init__(self, ratio: float = 0.6, min_cmd: float = 0.3, hold: float = 0.3, avoid_radius: float = 1.0):
         if not (0.0 < ratio < 1.0):
             raise ValueError(f"slip ratio must be in (0, 1), got {ratio!r}")
         self.ratio, self.min_cmd, self.hold, self.avoid_radius = ratio, min_cmd, hold, avoid_radius
         self.asked: list[tuple[float, float]] = []    # where it fired (never again within avoid_radius)
+        self.reference: tuple[float, float] | None = None   # at a firing: gripping ground before the slip
         self._since: float | None = None              # sim time the current slip began
+        self._good: list[tuple[float, float]] = []    # recent positions where the wheels gripped
 
     def update(self, t: float, xy, v_cmd: float, v: float) -> bool:
         """`t`: sim time [s]; `xy`: the robot's position; `v_cmd`: the forward speed commanded in
-        the last step; `v`: the forward speed it achieved."""
+        the last step; `v`: the forward speed it achieved. When it returns True, `reference` is
+        the newest gripping position at least REF_BACK m from here (None if there is none)."""
+        x, y = float(xy[0]), float(xy[1])
+        if v_cmd >= self.min_cmd and v >= GOOD * v_cmd:
+            self._good = (self._good + [(x, y)])[-100:]
         if not (v_cmd >= self.min_cmd and v < self.ratio * v_cmd):
             self._since = None
             return False
@@ -51,9 +62,9 @@ class SlipDetector:
             self._since = t
         if t - self._since < self.hold - 1e-9:
             return False
-        x, y = float(xy[0]), float(xy[1])
         if any(math.hypot(x - ax, y - ay) < self.avoid_radius for ax, ay in self.asked):
             return False
         self.asked.append((x, y))
         self._since = None
+        self.reference = next((g for g in reversed(self._good) if math.hypot(x - g[0], y - g[1]) >= REF_BACK), None)
         return True

@@ -396,6 +396,28 @@ def test_reroute_ask_asks_about_the_target_pixel(frames):
     assert nav[intra.yb, intra.xb] > FREE_ABOVE
 
 
+def test_slip_ask_puts_the_target_pixel_in_the_intra_pair_even_in_a_novel_frame(frames):
+    """force="slip" with a target (ground the wheels slipped on, nav/slip.py): asked with the
+    intra pair's first pixel on the target whether or not the frame is novel (a novel ask would
+    otherwise pick its own pair), and the frame's reason says so."""
+    from types import SimpleNamespace
+    L, spy, _ = _learner("smart")
+    _run(L, frames[:2])
+    rgb, gt, sky, seg = frames[5]
+    depth = np.full(gt.shape, 2.0, np.float32)
+    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
+    r = L.observe_frame(200, frame, force="slip", target=(120.2, 150.4))
+    assert r.asked and r.reason == "slip" and len(r.labels) == 2
+    intra = spy.requests[-1][0]
+    assert intra.reason == "slip" and (intra.xa, intra.ya) == (120, 150)
+    assert L.predict(rgb).traversability.shape == gt.shape     # a prediction without an ask
+    assert L.frames_seen == 3                                   # ... not counted as a frame seen
+    # with the gripping ground's pixel: that is the pair's second pixel (snapped to a valid one)
+    r = L.observe_frame(201, frame, force="slip", target=(120.0, 150.0, 300.3, 180.2))
+    intra = spy.requests[-1][0]
+    assert r.reason == "slip" and (intra.xa, intra.ya, intra.xb, intra.yb) == (120, 150, 300, 180)
+
+
 def test_step_ask_only_where_the_head_cannot_vouch_for_the_target(frames):
     """force="step" with a target (a step on the route the map calls passable, nav/stepask.py):
     asked - intra pair on the target - only when the target pixel is unfamiliar to the head and
