@@ -7,15 +7,21 @@ and prints, per ground-truth class of the visible pixels within `--near` m, thei
 familiarity (1 = like the labelled pixels, 0 = unlike them: model.familiarity), calibrated value
 (the head's raw traversability on the labels' scale), map value (what the map fuses: calibrated,
 capped at 0.4 where unfamiliar), reconstruction error over the labelled pixels' 95th percentile,
-and which class the nearest labelled-or-not pixel in feature space belongs to (cosine 1-NN among
-`--per-frame` sampled pixels of every frame: do the features tell this class apart?).
+which class the nearest labelled-or-not pixel in feature space belongs to (cosine 1-NN among
+`--per-frame` sampled pixels of every frame: do the features tell this class apart?), and what
+the labels say about pixels like it: the cosine distance to the nearest labelled pixel and that
+pixel's ground-truth traversability (medians; from the session's stored ground truth, so oracle
+sessions only: a class whose nearest labelled pixels are good ground cannot be taught apart from
+it by labels on the head's features).
 
     .venv/bin/python tools/diag_classes.py runs/forest14                     # the last 6 s
     .venv/bin/python tools/diag_classes.py runs/dark_lot_star12 --from 0 --every 20
 
 What it found (docs/RESULTS_NAV.md): forest rocks and logs are unfamiliar (capped at 0.4, "risky")
-but the head calls them ground; night water is told apart by the features (90-93 % water 1-NN)
-and still mapped at 0.70-1.00, because no label ranks it below the ground.
+but the head calls them ground; night water is told apart by the features from the lawn around it
+(90-93 % water 1-NN) and still mapped at 0.70-1.00: its nearest labelled pixels are lit asphalt and
+lawn (ground truth 1.0) at a cosine distance of 0.02-0.03, as close as labelled pixels are to
+each other.
 """
 from __future__ import annotations
 
@@ -98,12 +104,14 @@ def main(argv=None) -> int:
     X = np.concatenate(feats)
     C = np.concatenate(feat_cls)
     Xn = X / np.maximum(np.linalg.norm(X, axis=1, keepdims=True), 1e-9)
+    Ln, Lgt = labelled_pixels(run)
 
     print(f"{run}: {res.get('outcome')} ({res.get('failure_reason') or 'no failure'}) after "
           f"{res.get('drive_time_s')} s, {res.get('images_annotated')} images; {len(sel)} poses "
           f"{sel[0, 0]:.1f}-{sel[-1, 0]:.1f} s, pixels within {args.near:g} m")
     print(f"{'class':14s} {'pixels':>8s} {'familiarity':>11s} {'calibrated':>10s} {'map value':>9s} "
-          f"{'error/ref':>9s}  nearest pixel in feature space is of class (1-NN of {len(C)} samples)")
+          f"{'error/ref':>9s} {'labelled':>8s} {'its gt':>6s}  nearest pixel in feature space is of class "
+          f"(1-NN of {len(C)} samples)")
     for c, slot in sorted(acc.items()):
         fam, cal, nav, err = (np.concatenate(v) for v in slot)
         if len(fam) < args.min_pixels:
@@ -116,9 +124,36 @@ def main(argv=None) -> int:
             u, n = np.unique(C[S.argmax(1)], return_counts=True)
             order = np.argsort(-n)[:3]
             nn = ", ".join(f"{names.get(int(u[k]), u[k])} {n[k] / len(mine):.0%}" for k in order)
+        lab = f"{'-':>8s} {'-':>6s}"
+        if len(mine) and Ln is not None:
+            S = Xn[mine] @ Ln.T
+            lab = f"{np.median(1.0 - S.max(1)):8.3f} {np.median(Lgt[S.argmax(1)]):6.2f}"
         print(f"{names.get(c, str(c)):14s} {len(fam):8d} {np.median(fam):11.2f} {np.median(cal):10.2f} "
-              f"{np.median(nav):9.2f} {np.median(err):9.2f}  {nn}")
+              f"{np.median(nav):9.2f} {np.median(err):9.2f} {lab}  {nn}")
     return 0
+
+
+def labelled_pixels(run: Path):
+    """(L, D) unit features of the session's labelled pixels and (L,) their ground-truth
+    traversability (from the stored ground-truth images), or (None, None) when the session has
+    no ground truth (a person labelled it)."""
+    from chungus_bullet.perception.model import FeatureCache
+
+    cache = FeatureCache.load(run / "session" / "features.npz")
+    rows, gts, maps = [], [], {}
+    for lab in cache.labels:
+        for im, x, y in ((lab.image_a, lab.xa, lab.ya), (lab.image_b, lab.xb, lab.yb)):
+            if im not in maps:
+                p = run / "session" / "images" / f"{im}.gt.npy"
+                maps[im] = np.load(p) if p.is_file() else None
+            if maps[im] is None:
+                return None, None
+            rows.append(cache._pixel_index[(im, x, y)])
+            gts.append(float(maps[im][y, x]))
+    if not rows:
+        return None, None
+    L = np.stack([cache._features[r] for r in rows]).astype(np.float64)
+    return L / np.maximum(np.linalg.norm(L, axis=1, keepdims=True), 1e-9), np.asarray(gts)
 
 
 if __name__ == "__main__":

@@ -16,8 +16,8 @@ So, per control tick (nav/episode.py):
 2. the episode asks (HilPredictor) about the most recent camera frame that saw the ground
    under the robot's centre from at least `SEEN_FROM` m away (the camera cannot see the ground
    under the robot now), with that pixel as one end of the intra pair; the other end is where
-   the robot last drove with good traction (at least `GOOD` of the command), `REF_BACK` m or more
-   before it began to slip, when that frame shows it (else a pixel the head calls free,
+   the robot drove with good traction (at least `GOOD` of the command), `REF_BACK` m before
+   the last place it gripped (the edge of the slippery ground), when that frame shows it (else a pixel the head calls free,
    hil/selection.select_target). So the person ranks the ground the wheels slip on against the
    ground they just gripped: a pair that the wheels already say differ (a pair of two pixels
    the head calls free was answered "equal" - mud against mud - in a first version).
@@ -31,7 +31,8 @@ import math
 SEEN_FROM = 0.8     # [m] a past frame must have seen the slipping ground at least this far ahead
 RECENT = 20         # camera frames kept to look for it (6 s at the episode's 3.3 Hz)
 GOOD = 0.8          # achieved / commanded at or above this: the wheels grip
-REF_BACK = 0.6      # [m] the reference (gripping) ground at least this far before the slip point
+REF_BACK = 0.6      # [m] the reference (gripping) ground at least this far before the last gripping
+                    #     position (the edge of the slippery ground)
 
 
 class SlipDetector:
@@ -51,7 +52,8 @@ class SlipDetector:
     def update(self, t: float, xy, v_cmd: float, v: float) -> bool:
         """`t`: sim time [s]; `xy`: the robot's position; `v_cmd`: the forward speed commanded in
         the last step; `v`: the forward speed it achieved. When it returns True, `reference` is
-        the newest gripping position at least REF_BACK m from here (None if there is none)."""
+        the newest gripping position at least REF_BACK m before the last one (None if there is
+        none)."""
         x, y = float(xy[0]), float(xy[1])
         if v_cmd >= self.min_cmd and v >= GOOD * v_cmd:
             self._good = (self._good + [(x, y)])[-100:]
@@ -66,5 +68,9 @@ class SlipDetector:
             return False
         self.asked.append((x, y))
         self._since = None
-        self.reference = next((g for g in reversed(self._good) if math.hypot(x - g[0], y - g[1]) >= REF_BACK), None)
+        # the last gripping position is the edge of the slippery ground: the reference lies
+        # REF_BACK before it, clear of the edge
+        edge = self._good[-1] if self._good else None
+        self.reference = None if edge is None else next(
+            (g for g in reversed(self._good) if math.hypot(edge[0] - g[0], edge[1] - g[1]) >= REF_BACK), None)
         return True

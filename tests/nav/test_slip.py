@@ -28,8 +28,8 @@ def test_the_reference_is_gripping_ground_at_least_ref_back_before_the_slip_poin
     speeds = [0.63] * 10 + [0.32] * 10                          # grips up to x = 0.9, slips from x = 1.0
     fired = [k for k in range(20) if det.update(0.1 * k, (xs[k], 0.0), 0.7, speeds[k])]
     assert fired == [13]                                        # at x = 1.3
-    assert det.reference == pytest.approx((0.7, 0.0))           # the newest gripping point >= 0.6 m back
-    assert 1.3 - det.reference[0] >= REF_BACK - 1e-9
+    assert det.reference == pytest.approx((0.3, 0.0))           # 0.6 m before the last grip (x = 0.9)
+    assert 0.9 - det.reference[0] >= REF_BACK - 1e-9
     det = SlipDetector(hold=0.3)
     assert drive(det, [0.32] * 10) == [3] and det.reference is None     # it never gripped: no reference
 
@@ -121,3 +121,36 @@ def test_the_slip_ask_asks_about_an_earlier_frame_that_saw_the_ground_under_the_
     p.pending, p.pending_target = "slip", ((2.2, 0.0, 0.0), None)
     p(frame_at(2.0), 30)
     assert calls[-2][1] == "slip" and calls[-2][0] not in (12,) and 2.2 - 0.2 * (calls[-2][0] // 3) >= SEEN_FROM
+
+
+@pytest.mark.slow
+def test_a_slip_ask_in_an_episode_ranks_the_mud_against_the_asphalt_before_it(tmp_path):
+    """End to end (pybullet, oracle): a mud strip lies across the route; the wheels slip on it, and
+    the slip ask's intra pair has its first pixel on the mud and its second on the asphalt the
+    robot drove on before, in an earlier frame, answered "the asphalt is better"."""
+    import json
+
+    from chungus_bullet.nav.episode import EpisodeConfig, run_episode
+    from chungus_bullet.sim.worldspec import spec_from_dict
+    from .worlds import corridor_world
+
+    w = corridor_world(8.0)
+    w["objects"] = []
+    w["bounds"] = [-3.0, -12.0, 11.0, 12.0]                        # the strip spans the whole world
+    w["terrain"]["zones"] = [{"class": "mud", "shape": "rect", "center": [4.0, 0.0], "size": [2.0, 30.0]}]
+    spec = spec_from_dict(w, base_dir=".", source="test_mud")
+    r = run_episode(spec, EpisodeConfig(method="chungus", status=False, ask_on_slip=True, timeout_s=60.0),
+                    out=tmp_path)
+    slips = [e for e in r.label_events if e["reason"] == "slip"]
+    assert r.slip_asks >= 1 and slips, r.summary()
+    assert 3.0 <= slips[0]["x"] <= 5.0                              # asked while on the mud
+    frame = slips[0]["frame"]
+    assert int(frame) < int(round(slips[0]["t"] / 0.1))            # an earlier frame than the ask's tick
+    labels = [json.loads(line) for line in (tmp_path / "session" / "labels.jsonl").read_text().splitlines()]
+    intra = next(lab for lab in labels if lab.get("image_a", lab.get("label", {}).get("image_a")) == frame
+                 and lab.get("pair") == 0)
+    lab = intra.get("label", intra)
+    gt = np.load(tmp_path / "session" / "images" / f"{frame}.gt.npy")
+    assert gt[lab["ya"], lab["xa"]] == pytest.approx(0.35)         # mud
+    assert gt[lab["yb"], lab["xb"]] == pytest.approx(1.0)          # the asphalt it gripped
+    assert lab["t"] == 1                                            # b (the asphalt) is better
