@@ -774,8 +774,9 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                     method.predictor.pending = "step"
                     method.predictor.pending_target = (float(step[0]), float(step[1]), method.map.height_at(step))
                     method.predictor.pending_until = tick + int(round(2.0 / cfg.control_dt))
-            if (slips is not None and method.predictor.pending is None and method.predictor.waiting is None
-                    and slips.update(float(state.t), state.pose[:2], traj[-1][4], traj[-1][6])):
+            if slips is not None and slips.update(float(state.t), state.pose[:2], traj[-1][4], traj[-1][6],
+                                                  can_ask=method.predictor.pending is None
+                                                  and method.predictor.waiting is None):
                 # the wheels are slipping: ask, in the next frame, about an earlier view of this ground
                 z = method.map.config.ground_height
                 ref = slips.reference

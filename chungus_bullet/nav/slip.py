@@ -49,9 +49,10 @@ class SlipDetector:
         self._since: float | None = None              # sim time the current slip began
         self._good: list[tuple[float, float]] = []    # recent positions where the wheels gripped
 
-    def update(self, t: float, xy, v_cmd: float, v: float) -> bool:
+    def update(self, t: float, xy, v_cmd: float, v: float, can_ask: bool = True) -> bool:
         """`t`: sim time [s]; `xy`: the robot's position; `v_cmd`: the forward speed commanded in
-        the last step; `v`: the forward speed it achieved. When it returns True, `reference` is
+        the last step; `v`: the forward speed it achieved; `can_ask`: False while another ask is
+        pending (it keeps track, and fires once it may). When it returns True, `reference` is
         the newest gripping position at least REF_BACK m before the last one (None if there is
         none)."""
         x, y = float(xy[0]), float(xy[1])
@@ -62,7 +63,7 @@ class SlipDetector:
             return False
         if self._since is None:
             self._since = t
-        if t - self._since < self.hold - 1e-9:
+        if t - self._since < self.hold - 1e-9 or not can_ask:
             return False
         if any(math.hypot(x - ax, y - ay) < self.avoid_radius for ax, ay in self.asked):
             return False

@@ -34,6 +34,14 @@ def test_the_reference_is_gripping_ground_at_least_ref_back_before_the_slip_poin
     assert drive(det, [0.32] * 10) == [3] and det.reference is None     # it never gripped: no reference
 
 
+def test_while_another_ask_is_pending_it_keeps_track_and_fires_once_it_may():
+    det = SlipDetector(hold=0.3)
+    xs = np.arange(20) * 0.1
+    speeds = [0.63] * 10 + [0.32] * 10
+    fired = [k for k in range(20) if det.update(0.1 * k, (xs[k], 0.0), 0.7, speeds[k], can_ask=k >= 16)]
+    assert fired == [16] and det.reference == pytest.approx((0.3, 0.0))
+
+
 def test_a_short_slip_or_a_slow_command_does_not_fire():
     det = SlipDetector(hold=0.3)
     assert drive(det, [0.63, 0.32, 0.32, 0.63, 0.32, 0.32, 0.63] * 4) == []   # never 0.3 s in a row
