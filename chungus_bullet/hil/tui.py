@@ -325,8 +325,12 @@ class LabelUI:
                "terrain": " | new ground ahead: how good is it?",
                "slip": " | the wheels slipped here (an earlier view): how good is this ground?"
                }.get(r.reason, "") if r.intra else ""
+        short = {"blocked": " blocked", "unfamiliar": " unfamiliar", "reroute": " re-routed", "step": " step ahead",
+                 "terrain": " new ground", "slip": " slipped here (earlier view)"}.get(r.reason, "") if r.intra else ""
         parts = [f" pair {r.index + 1}/{r.total} {kind} | {r.strategy}{why} | {now - self.shown_at:4.1f} s "
                  f"(session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
+                 f" {r.index + 1}/{r.total} {'intra' if r.intra else 'cross'} {r.strategy}{' |' + short if short else ''} "
+                 f"{now - self.shown_at:.0f}s |{mv} {help_}",
                  f" {r.index + 1}/{r.total} {'intra' if r.intra else 'cross'} {r.strategy} "
                  f"{now - self.shown_at:.0f}s |{mv} {help_}",
                  f" {r.index + 1}/{r.total} {now - self.shown_at:.0f}s |{mv} {help_}"]

@@ -193,3 +193,15 @@ def test_status_line_says_when_the_robot_asks_because_it_is_blocked():
     assert "blocked: is this an obstacle?" in ui.status_text(200)
     _, _, _, ui = _run("q")
     assert "blocked" not in ui.status_text(200)
+
+
+def test_status_line_says_a_slip_ask_shows_an_earlier_view():
+    import dataclasses
+    reqs = _requests()
+    reqs[0] = dataclasses.replace(reqs[0], reason="slip")
+    _, _, _, ui = _run("q", requests=reqs)
+    assert "the wheels slipped here (an earlier view)" in ui.status_text(200)
+    assert "slipped here (earlier view)" in ui.status_text(120)      # a narrower terminal keeps the gist
+    reqs[0] = dataclasses.replace(reqs[0], reason="terrain")
+    _, _, _, ui = _run("q", requests=reqs)
+    assert "new ground ahead" in ui.status_text(200)
