@@ -272,6 +272,18 @@ def _water(s, rng):
     return img
 
 
+def _water_night(s, rng):
+    # still water at night: a flat mirror of the black sky. The flashlight's glare reflects away
+    # from the camera at these grazing angles, so little of it comes back; the diffuse day texture
+    # came back like lit asphalt (docs/RESULTS_NAV.md). About a quarter of the day's brightness,
+    # with brighter glints.
+    n = _band((s, s), rng, 60)
+    img = _tint((16, 21, 27), 0.12 * n, 1.0)
+    glint = np.clip(periodic_noise((s, s), rng, 2.2), 1.6, 4) - 1.6
+    img += (glint * 60)[..., None] * np.array([1.0, 1.0, 1.05])
+    return img
+
+
 def _spill(s, rng):
     # a dark, wet oil stain on concrete: darker where thicker, a faint oily sheen
     img = _concrete(s, rng)
@@ -491,14 +503,18 @@ OBJECT: dict[str, Callable[[int, np.random.Generator], np.ndarray]] = {
 }
 
 MATERIALS = tuple(GROUND) + tuple(OBJECT)
+# ground that looks different at night (a world with `lighting.night`): what the night pass's
+# diffuse relighting cannot do by itself
+NIGHT_GROUND: dict[str, Callable[[int, np.random.Generator], np.ndarray]] = {"water": _water_night}
 
 
-def material(name: str, size: int = 256, seed: int = 0) -> np.ndarray:
+def material(name: str, size: int = 256, seed: int = 0, night: bool = False) -> np.ndarray:
     """A named material as an RGB uint8 (size, size, 3) image (ground materials are tileable).
-    Deterministic in (name, size, seed); results are memoised per process (a copy is returned)."""
+    `night`: its night look where it has one (NIGHT_GROUND), else the same image. Deterministic in
+    (name, size, seed, night); results are memoised per process (a copy is returned)."""
     if name not in GROUND and name not in OBJECT:
         raise KeyError(f"unknown material {name!r} (known: {', '.join(MATERIALS)})")
-    return _material_cached(name, int(size), int(seed)).copy()
+    return _material_cached(name, int(size), int(seed), bool(night and name in NIGHT_GROUND)).copy()
 
 
 # optional folder of already-painted materials (PNG), shared by every world built on this machine;
@@ -507,19 +523,19 @@ DISK_CACHE = None
 
 
 @functools.lru_cache(maxsize=256)
-def _material_cached(name: str, size: int, seed: int) -> np.ndarray:
+def _material_cached(name: str, size: int, seed: int, night: bool = False) -> np.ndarray:
     path = None
     if DISK_CACHE is not None:
         from pathlib import Path
 
-        path = Path(DISK_CACHE) / f"{name}_{size}_{seed}.png"
+        path = Path(DISK_CACHE) / f"{name}{'_night' if night else ''}_{size}_{seed}.png"
         if path.is_file():
             img = cv2.imread(str(path), cv2.IMREAD_COLOR)
             if img is not None and img.shape == (size, size, 3):
                 img = np.ascontiguousarray(img[:, :, ::-1])
                 img.setflags(write=False)
                 return img
-    fn = GROUND.get(name) or OBJECT.get(name)
+    fn = (NIGHT_GROUND.get(name) if night else None) or GROUND.get(name) or OBJECT.get(name)
     rng = np.random.default_rng([seed, _stable_hash(name)])
     img = _to_u8(fn(size, rng))
     if path is not None:

@@ -152,8 +152,11 @@ def mesh_asset_files(entry: dict, cache_dir: Path, name: str = "", base_dir: Pat
 # ----------------------------------------------------------------------------- ground
 
 def ground_key(spec: WorldSpec) -> str:
-    return _hash({"v": BUILD_VERSION, "bounds": list(spec.bounds), "terrain": spec.terrain, "seed": spec.seed,
-                  "tile": [TILE_SIZE, TILE_TEXELS]})
+    key = {"v": BUILD_VERSION, "bounds": list(spec.bounds), "terrain": spec.terrain, "seed": spec.seed,
+           "tile": [TILE_SIZE, TILE_TEXELS]}
+    if spec.lighting.get("night", False):
+        key["night"] = True            # night ground looks different (textures.NIGHT_GROUND)
+    return _hash(key)
 
 
 def tile_grid(spec: WorldSpec) -> tuple[int, int, float, float]:
@@ -263,7 +266,8 @@ def ground_files(spec: WorldSpec, terrain: TerrainMap, cache_dir: Path) -> list[
     rngs = SeedTree(spec.seed)
     palette = {}
     for name in {terrain_name for terrain_name in _terrain_names(spec)}:
-        palette[CLASSES[name].id] = T.material(name, 256, ground_material_seed(spec, name))
+        palette[CLASSES[name].id] = T.material(name, 256, ground_material_seed(spec, name),
+                                               night=bool(spec.lighting.get("night", False)))
     fields = {}
     for nm, shape in (("warp_x", 64), ("warp_y", 64), ("tint", 64), ("hue", 64), ("wear", 128)):
         fields[nm] = T.periodic_noise((shape, shape), rngs.generator(f"ground/field/{nm}"), beta=2.5

@@ -60,3 +60,22 @@ def test_car_paint_and_painted_metal_take_the_colour():
 def test_unknown_material():
     with pytest.raises(KeyError):
         T.material("plutonium")
+
+
+def test_water_has_a_dark_night_look_and_nothing_else_does():
+    day, night = T.material("water", 64, 0), T.material("water", 64, 0, night=True)
+    assert night.mean() < 0.5 * day.mean()                        # a mirror of the black sky
+    assert np.array_equal(T.material("asphalt", 64, 0, night=True), T.material("asphalt", 64, 0))
+    assert np.array_equal(T.material("water", 64, 0), day)        # the day look is memoised apart
+
+
+def test_a_night_world_builds_its_ground_apart_from_the_same_layout_by_day():
+    from chungus_bullet.sim.world import ground_key
+    from chungus_bullet.sim.worldspec import spec_from_dict
+    from tests.nav.worlds import corridor_world
+
+    w = corridor_world()
+    day = spec_from_dict(w, base_dir=".", source="day")
+    w["lighting"] = dict(w["lighting"], night=True)
+    night = spec_from_dict(w, base_dir=".", source="night")
+    assert ground_key(day) != ground_key(night)
