@@ -371,9 +371,13 @@ class HilLearner:
         novelty = np.asarray(pred.novelty)
         trav = np.asarray(pred.traversability)
         pair = None
-        if reason == "blocked":
+
+        def nav_map():                              # what the map fuses (the raw head without it)
             nav = getattr(self.model, "navigation_traversability", None)
-            pair = select_blocked(rng, valid, nav(pred) if nav is not None else trav, depth, cfg.min_distance)
+            return nav(pred) if nav is not None else trav
+
+        if reason == "blocked":
+            pair = select_blocked(rng, valid, nav_map(), depth, cfg.min_distance)
         elif reason == "unfamiliar" and unfamiliar is not None:
             pair = select_unfamiliar(rng, valid, *unfamiliar, depth, cfg.min_distance)
         elif reason == "terrain" and target is not None:
@@ -381,15 +385,10 @@ class HilLearner:
         elif reason == "slip" and target is not None and len(target) == 4:
             # the ground the wheels slipped on vs the ground they gripped just before (nav/slip.py)
             a, b = snap_pixel(valid, target[:2]), snap_pixel(valid, target[2:])
-            if a is not None and b is not None and a != b:
-                pair = (*a, *b)
-            else:
-                nav = getattr(self.model, "navigation_traversability", None)
-                pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target[:2], depth,
-                                     cfg.min_distance)
-        elif reason in ("reroute", "step", "slip") and target is not None:
-            nav = getattr(self.model, "navigation_traversability", None)
-            pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target, depth, cfg.min_distance)
+            pair = (*a, *b) if a is not None and b is not None and a != b else None
+            target = target[:2]                     # else: as a re-route ask about the slip pixel
+        if pair is None and reason in ("reroute", "step", "slip") and target is not None:
+            pair = select_target(rng, valid, nav_map(), target, depth, cfg.min_distance)
         shown = reason if pair is not None else "novel"     # what the UI says about the intra pair
         if pair is None and cfg.aim_unfamiliar and self.known:
             blob = self._unfamiliar(pred, valid, depth)

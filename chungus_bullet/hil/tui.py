@@ -96,6 +96,17 @@ def _fmt_elapsed(s: float) -> str:
     return f"{int(m):02d}:{s:04.1f}"
 
 
+# why the robot asked (PairRequest.reason) -> (the status line's words, a short form for narrow terminals)
+ASK_REASONS = {
+    "blocked": ("blocked: is this an obstacle?", "blocked"),
+    "unfamiliar": ("unfamiliar: what is this?", "unfamiliar"),
+    "reroute": ("re-routed: is this really an obstacle?", "re-routed"),
+    "step": ("a step ahead: can the robot drive here?", "step ahead"),
+    "terrain": ("new ground ahead: how good is it?", "new ground"),
+    "slip": ("the wheels slipped here (an earlier view): how good is this ground?", "slipped here (earlier view)"),
+}
+
+
 class LabelUI:
     """State and drawing of one labelling run (the pairs of one novel image)."""
 
@@ -318,20 +329,13 @@ class LabelUI:
         help_ = HELP_MANUAL if self.manual else HELP
         kind = "intra" if r.intra else (f"cross: {self.arrangement[0]} new {r.image_a}, "
                                         f"{self.arrangement[1]} labelled {r.image_b}")
-        why = {"blocked": " | blocked: is this an obstacle?",
-               "unfamiliar": " | unfamiliar: what is this?",
-               "reroute": " | re-routed: is this really an obstacle?",
-               "step": " | a step ahead: can the robot drive here?",
-               "terrain": " | new ground ahead: how good is it?",
-               "slip": " | the wheels slipped here (an earlier view): how good is this ground?"
-               }.get(r.reason, "") if r.intra else ""
-        short = {"blocked": " blocked", "unfamiliar": " unfamiliar", "reroute": " re-routed", "step": " step ahead",
-                 "terrain": " new ground", "slip": " slipped here (earlier view)"}.get(r.reason, "") if r.intra else ""
-        parts = [f" pair {r.index + 1}/{r.total} {kind} | {r.strategy}{why} | {now - self.shown_at:4.1f} s "
-                 f"(session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
-                 f" {r.index + 1}/{r.total} {'intra' if r.intra else 'cross'} {r.strategy}{' |' + short if short else ''} "
+        why, short = ASK_REASONS.get(r.reason, ("", "")) if r.intra else ("", "")
+        side = "intra" if r.intra else "cross"
+        parts = [f" pair {r.index + 1}/{r.total} {kind} | {r.strategy}{why and ' | ' + why} | "
+                 f"{now - self.shown_at:4.1f} s (session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
+                 f" {r.index + 1}/{r.total} {side} {r.strategy}{short and ' | ' + short} "
                  f"{now - self.shown_at:.0f}s |{mv} {help_}",
-                 f" {r.index + 1}/{r.total} {'intra' if r.intra else 'cross'} {r.strategy} "
+                 f" {r.index + 1}/{r.total} {side} {r.strategy} "
                  f"{now - self.shown_at:.0f}s |{mv} {help_}",
                  f" {r.index + 1}/{r.total} {now - self.shown_at:.0f}s |{mv} {help_}"]
         for text in parts:

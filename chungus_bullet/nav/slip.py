@@ -17,8 +17,8 @@ So, per control tick (nav/episode.py):
    under the robot's centre from at least `SEEN_FROM` m away (the camera cannot see the ground
    under the robot now), with that pixel as one end of the intra pair; the other end is where
    the robot drove with good traction (at least `GOOD` of the command), `REF_BACK` m before
-   the last place it gripped (the edge of the slippery ground), when that frame shows it (else a pixel the head calls free,
-   hil/selection.select_target). So the person ranks the ground the wheels slip on against the
+   the last place it gripped (the edge of the slippery ground), when that frame shows it (else
+   a pixel the head calls free, hil/selection.select_target). So the person ranks the ground the wheels slip on against the
    ground they just gripped: a pair that the wheels already say differ (a pair of two pixels
    the head calls free was answered "equal" - mud against mud - in a first version).
 
@@ -27,6 +27,7 @@ Pure Python on numbers; no pybullet.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 SEEN_FROM = 0.8     # [m] a past frame must have seen the slipping ground at least this far ahead
 RECENT = 20         # camera frames kept to look for it (6 s at the episode's 3.3 Hz)
@@ -47,7 +48,7 @@ class SlipDetector:
         self.asked: list[tuple[float, float]] = []    # where it fired (never again within avoid_radius)
         self.reference: tuple[float, float] | None = None   # at a firing: gripping ground before the slip
         self._since: float | None = None              # sim time the current slip began
-        self._good: list[tuple[float, float]] = []    # recent positions where the wheels gripped
+        self._good: deque = deque(maxlen=100)         # recent positions where the wheels gripped
 
     def update(self, t: float, xy, v_cmd: float, v: float, can_ask: bool = True) -> bool:
         """`t`: sim time [s]; `xy`: the robot's position; `v_cmd`: the forward speed commanded in
@@ -57,7 +58,7 @@ class SlipDetector:
         none)."""
         x, y = float(xy[0]), float(xy[1])
         if v_cmd >= self.min_cmd and v >= GOOD * v_cmd:
-            self._good = (self._good + [(x, y)])[-100:]
+            self._good.append((x, y))
         if not (v_cmd >= self.min_cmd and v < self.ratio * v_cmd):
             self._since = None
             return False
