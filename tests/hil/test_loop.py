@@ -489,3 +489,46 @@ def test_terrain_ask_asks_a_familiar_frame_about_new_ground_on_the_route(frames)
     L._terrain_memory = L.model.features_at(None, np.array([[W / 2.0, 150.0]]))   # the puddle, "equal"
     L._last_terrain = -10 ** 9
     assert not L.observe_frame(103, frame, route=route).asked             # ... is not asked about again
+
+
+def test_colour_snr_puts_the_seen_token_in_the_index_and_a_resume_keeps_it(tmp_path):
+    """With colour_snr, the novelty index holds the class token of the pixels bright enough to have
+    a colour (model.class_token), and a resumed session reads those tokens back from its store."""
+    from types import SimpleNamespace
+
+    from chungus_bullet.perception.visibility import visible_mask
+
+    noise = (0.04, 0.03)
+    frames = []
+    for i in range(3):
+        rgb, gt, sky, seg = scene(i)
+        rgb[sky] = rgb[sky] // 10                        # a black night sky (L ~ 0.07) has no colour
+        frames.append(SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=None, segmentation=None,
+                                      class_ids=None, noise=noise))
+    cfg = HilConfig(alpha=1.0, seed=0, colour_snr=2.0)
+
+    def learner(store):
+        return HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), OracleAnnotator(), cfg, store=store)
+
+    with SessionStore.create(tmp_path / "s") as st:
+        L = learner(st)
+        for i, fr in enumerate(frames[:2]):
+            assert L.observe_frame(i, fr).asked                 # the first two images always ask
+        want = []
+        for fr in frames[:2]:
+            seen = visible_mask(fr.rgb, noise, 2.0)
+            assert 0.1 < seen.mean() < 0.9
+            feats = L.model.features(fr.rgb)
+            want.append(L.model.class_token(feats, fr.rgb, seen))
+            assert not np.array_equal(want[-1], feats.class_token)
+        np.testing.assert_array_equal(L.index.vectors(), np.stack(want))
+    with SessionStore.open(tmp_path / "s") as st:
+        R = learner(st)
+        assert R.restore() == 2
+        np.testing.assert_array_equal(R.index.vectors(), L.index.vectors())
+        assert R.threshold == L.threshold
+
+
+def test_colour_snr_must_not_be_negative():
+    with pytest.raises(UserError, match="colour_snr"):
+        HilConfig(colour_snr=-1.0)

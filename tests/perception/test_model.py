@@ -230,3 +230,42 @@ def test_a_collapsed_fit_is_refit_at_half_the_learning_rate():
     direct, _ = train_head(X, ia, ib, t, HIL_HEAD_CONFIG, seed=0, basis=m.backbone.basis)
     assert stats.retries == 0
     assert all(torch.equal(a, b) for a, b in zip(m.head.state_dict().values(), direct.state_dict().values()))
+
+
+def _night_view(rng, lit_colour=(0.30, 0.30, 0.31), noise=(0.04, 0.03)):
+    """A night frame: the lower half lit ground, the upper half black, under the dark lot's
+    camera noise (variance shot * L + read^2)."""
+    img = np.zeros((240, 424, 3))
+    img[120:] = lit_colour
+    std = np.sqrt(noise[0] * img + noise[1] ** 2)
+    return (np.clip(img + std * rng.standard_normal(img.shape), 0, 1) * 255).astype(np.uint8)
+
+
+def test_class_token_seen_ignores_the_colour_of_pixels_too_dark_to_have_one():
+    from chungus_bullet.perception.visibility import COLOUR_SNR, visible_mask
+
+    noise = (0.04, 0.03)
+    m = TraversabilityModel(backbone=EmbeddedBackbone(), seed=0)
+    rng = np.random.default_rng(0)
+    views = [_night_view(rng), _night_view(rng), _night_view(rng, lit_colour=(0.22, 0.34, 0.12))]
+    feats = [m.features(v) for v in views]
+    seen = [visible_mask(v, noise, COLOUR_SNR) for v in views]
+    assert all(0.3 < s.mean() < 0.7 for s in seen)               # the black half is not seen
+    plain = [f.class_token for f in feats]
+    masked = [m.class_token(f, v, s) for f, v, s in zip(feats, views, seen)]
+    d = lambda toks, i, j: float(np.linalg.norm(toks[i] - toks[j]))
+    # two frames of one view differ only in the noise: their tokens come much closer ...
+    assert d(masked, 0, 1) < 0.6 * d(plain, 0, 1)             # measured: 1.75 against 3.54
+    # ... while lit grass still stands far from lit asphalt
+    assert d(masked, 0, 2) > 4 * d(masked, 0, 1)
+    # every pixel seen (any daylight frame): the backbone's own token, bit for bit
+    assert np.array_equal(m.class_token(feats[0], views[0], np.ones(views[0].shape[:2], bool)), plain[0])
+    assert m.class_token(feats[0], views[0]) is plain[0]
+
+
+def test_a_learned_class_token_is_not_rebuilt_from_the_seen_pixels():
+    from chungus_bullet.perception.backbone import Backbone, CoarseFeatures
+
+    coarse = CoarseFeatures(torch.zeros(384, 16, 16), np.arange(384, dtype=np.float32))
+    out = Backbone().class_token_seen(coarse, np.zeros((240, 424, 3), np.uint8), np.zeros((240, 424), bool))
+    assert out is coarse.class_token
