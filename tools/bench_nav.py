@@ -92,17 +92,11 @@ def main() -> int:
                     help="ablation: project map cells into the image at their mean height, not their top")
     ap.add_argument("--use-dark-pixels", action="store_true",
                     help="ablation: fuse and label pixels too dark to show anything (perception/visibility.py)")
-    ap.add_argument("--colour-snr", type=float, default=None, metavar="K",
-                    help="chungus: the novelty check's class token counts the colour only of pixels at least K "
-                         "noise stds bright (default: EpisodeConfig's, perception/visibility.COLOUR_SNR; "
-                         "0: the backbone's own token, as before)")
     ap.add_argument("--no-refresh", action="store_true",
                     help="ablation: after a retrain, blend new predictions with the old head's map")
     args = ap.parse_args()
     if args.shadow_px < 0:
         ap.error(f"--shadow-px must be >= 0, got {args.shadow_px}")
-    if args.colour_snr is not None and not args.colour_snr >= 0:
-        ap.error(f"--colour-snr must be >= 0, got {args.colour_snr}")
 
     from chungus_bullet.nav.episode import EpisodeConfig, preset_tasks, resolve_world, run_episode
 
@@ -128,8 +122,7 @@ def main() -> int:
                        + ("-step" if args.ask_on_step and method == "chungus" else "")
                        + ("-ter" if args.ask_on_terrain and method == "chungus" else "")
                        + ("-slip" if args.ask_on_slip and method == "chungus" else "")
-                       + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else "")
-                       + (f"-cs{args.colour_snr:g}" if args.colour_snr is not None and method == "chungus" else ""))
+                       + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
                     r = json.loads((d / "result.json").read_text())
@@ -152,7 +145,6 @@ def main() -> int:
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                         project_at_top=not args.project_at_mean,
                                         **({"min_snr": 0.0} if args.use_dark_pixels else {}),
-                                        **({} if args.colour_snr is None else {"colour_snr": args.colour_snr}),
                                         **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))
                     t0 = time.perf_counter()
                     res = run_episode(specs[world], cfg, task=task, out=d)
@@ -188,8 +180,7 @@ def main() -> int:
                     + (" +step" if args.ask_on_step and method == "chungus" else "")
                     + (" +terrain" if args.ask_on_terrain and method == "chungus" else "")
                     + (" +slip" if args.ask_on_slip and method == "chungus" else "")
-                    + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else "")
-                    + (f" colour-snr {args.colour_snr:g}" if args.colour_snr is not None and method == "chungus" else ""))
+                    + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "
                 + (f"{median([r['labelling_time_s'] for r in ok]):.1f} | {median([r['images_annotated'] for r in rs]):.0f}"

@@ -189,12 +189,10 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
     else:
         if source is None:
             raise UserError("label needs a world or an image folder (or --resume DIR)")
-    from ..perception.visibility import COLOUR_SNR, MIN_SNR
+    from ..perception.visibility import MIN_SNR
     from .loop import HilConfig
-    # pixels too dark to see are never picked, and the novelty check ignores the colour of those
-    # too dark to have one (perception/visibility.py; only night frames have any)
-    hil_cfg = HilConfig(alpha=float(alpha), selection=selection, metric=metric, min_snr=MIN_SNR,
-                        colour_snr=COLOUR_SNR, seed=int(seed))
+    # pixels too dark to see are never picked (perception/visibility.py; only night frames have any)
+    hil_cfg = HilConfig(alpha=float(alpha), selection=selection, metric=metric, min_snr=MIN_SNR, seed=int(seed))
     if annotator not in ANNOTATORS:
         raise UserError(f"unknown annotator {annotator!r}; choose one of {', '.join(ANNOTATORS)}")
     src_path = Path(source)

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..labels import EQUAL_TOLERANCE, PairLabel, relation_from_values
-from ..perception.visibility import frame_visible, visible_mask
+from ..perception.visibility import frame_visible
 from ..seeding import SeedTree
 from ..sim.pixels import pixel_heights
 from .annotators import PairRequest
@@ -61,11 +61,6 @@ class HilConfig:
     min_snr: float = 0.0          # simulator frames: pixels whose brightness is under this many of
                                   # the camera's noise std (perception/visibility.py) are not picked
                                   # - nobody can say what a black pixel is; 0: any pixel
-    colour_snr: float = 0.0       # simulator frames with a noise model: the novelty check's class
-                                  # token counts the colour only of pixels at least this many noise
-                                  # stds bright (Backbone.class_token_seen: at night the chroma of
-                                  # the unlit pixels is sensor noise, and it made frames of one pose
-                                  # look novel); 0: the backbone's own token
     ask_unfamiliar: bool = False  # also ask when a near blob the head has not been taught about
                                   # (selection.unfamiliar_blob) is in view, however familiar the
                                   # image as a whole (not a paper trigger; opt-in)
@@ -95,8 +90,6 @@ class HilConfig:
             raise UserError(f"unfamiliar_raised must be a positive height [m] or None, got {self.unfamiliar_raised!r}")
         if not self.min_snr >= 0:
             raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
-        if not self.colour_snr >= 0:
-            raise UserError(f"colour_snr must be >= 0, got {self.colour_snr!r}")
         if self.max_label_depth is not None and not self.max_label_depth > 0:
             raise UserError(f"max label depth must be positive, got {self.max_label_depth!r}")
         SelectionConfig(self.selection, self.margin, self.min_distance)   # validates
@@ -237,22 +230,18 @@ class HilLearner:
                 if near.sum() >= MIN_NEAR_PIXELS and (segments is None or np.unique(segments[near]).size >= 2):
                     sky = unlabelable
                     break
-        seen = None
-        noise = getattr(frame, "noise", None)
-        if self.config.colour_snr > 0 and noise is not None:
-            seen = visible_mask(frame.rgb, noise, self.config.colour_snr)
         raised = None
         if (self.config.ask_unfamiliar and self.config.unfamiliar_raised is not None and depth is not None
                 and getattr(frame, "K", None) is not None and getattr(frame, "T_world_cam", None) is not None):
             raised = pixel_heights(np.asarray(depth), frame.K, frame.T_world_cam) >= self.config.unfamiliar_raised
         return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
                             sky=sky, segments=segments, feats=feats, depth=depth, force=force, target=target,
-                            raised=raised, route=route, seen=seen)
+                            raised=raised, route=route)
 
     def observe(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
                 segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,
                 force: str | None = None, target=None, raised: np.ndarray | None = None,
-                route=None, seen: np.ndarray | None = None) -> ObserveResult:
+                route=None) -> ObserveResult:
         """One camera frame. gt: ground-truth traversability (oracle only); sky: (H, W) bool, never
         picked; segments: region ids (selection avoids two pixels of one region); feats: the
         model's ImageFeatures of `rgb` when the caller already has them (saves a backbone pass);
@@ -271,9 +260,7 @@ class HilLearner:
         the intra pair (snapped to valid pixels; else as "reroute" is), novel or not. raised: (H, W) bool, the pixels that
         stand up from the ground (`unfamiliar_raised`); the unfamiliar trigger looks only at them.
         route: ((N, 2) pixels, (N,) metres along) of the controller's route ahead in this image
-        (NaN: not in view), for the terrain trigger (`ask_terrain`, hil/terrain.py). seen: (H, W)
-        bool, the pixels bright enough to have a colour (`colour_snr`): the novelty check's class
-        token counts only their colour (model.class_token)."""
+        (NaN: not in view), for the terrain trigger (`ask_terrain`, hil/terrain.py)."""
         if force not in (None, "blocked", "unfamiliar", "reroute", "step", "slip"):
             raise ValueError(f"unknown ask reason {force!r}")
         image = image_id_for(frame_id)
@@ -281,8 +268,7 @@ class HilLearner:
         if feats is None:
             feats = self.model.features(rgb)
         pred = self._predict(rgb, feats)
-        token = pred.class_token if seen is None else self.model.class_token(feats, rgb, seen)
-        novel, dist, thr = self._is_novel(token)
+        novel, dist, thr = self._is_novel(pred.class_token)
         unfamiliar = None               # (blob mask, familiarity map) when the unfamiliar trigger fires
         if (not novel and force is None and self.config.ask_unfamiliar and self.known
                 and self.frames_seen - self._last_unfamiliar >= self.config.unfamiliar_interval):
@@ -315,7 +301,7 @@ class HilLearner:
             self.on_pause(image)
         try:
             res = self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel, unfamiliar,
-                            terrain[1] if reason == "terrain" else target, token)
+                            terrain[1] if reason == "terrain" else target)
             if reason == "terrain":
                 res.route_index = terrain[0]
                 if res.labels and res.labels[0].t == 0:
@@ -436,7 +422,7 @@ class HilLearner:
         return reqs
 
     def _ask(self, image, rgb, feats, pred, gt, sky, segments, dist, thr, depth=None, reason="novel",
-             novel=True, unfamiliar=None, target=None, token=None) -> ObserveResult:
+             novel=True, unfamiliar=None, target=None) -> ObserveResult:
         cfg = self.config
         valid = valid_mask(rgb.shape[:2], sky, cfg.margin)
         if not valid.any():
@@ -480,7 +466,7 @@ class HilLearner:
         labels = [have[i] for i in sorted(have)]
 
         # add the image and its labels to the training set, retrain from scratch
-        self._add_labelled(image, rgb, valid, gt, feats, pred.class_token if token is None else token, labels)
+        self._add_labelled(image, rgb, valid, gt, feats, pred.class_token, labels)
         if self.store is not None:
             self.store.mark_done(image, image)
         self.log(f"frame {image}: retraining the head on {len(self.labels)} label(s)...")
@@ -529,14 +515,12 @@ class HilLearner:
         if self.store is None:
             return 0
         st = self.store.state
-        stored = self.store.load_cache()        # the class tokens the novelty check used (colour_snr)
         for image, _frame in st.done:
             rgb, sky, gt = self.store.load_image(image)
             feats = self.model.features(rgb)
             valid = valid_mask(rgb.shape[:2], sky, self.config.margin)
             labels = [r.label for r in st.labels_of(image)]
-            token = stored.class_token(image) if stored is not None and stored.has_image(image) else feats.class_token
-            self._add_labelled(image, rgb, valid, gt, feats, token, labels)
+            self._add_labelled(image, rgb, valid, gt, feats, self._predict(rgb, feats).class_token, labels)
         if self.known:
             self._retrain()
             self.store.save_head(self.model, self.labels)

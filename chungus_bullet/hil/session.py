@@ -315,18 +315,6 @@ class SessionStore:
         cache.save(self.root / "features.npz")
         _fsync_dir(self.root)
 
-    def load_cache(self):
-        """The feature cache last written (perception.model.FeatureCache), or None when there is
-        none or it cannot be read (the images and labels, which are what counts, are kept apart)."""
-        from ..perception.model import FeatureCache
-        p = self.root / "features.npz"
-        if not p.exists():
-            return None
-        try:
-            return FeatureCache.load(p)
-        except (UserError, KeyError, ValueError):
-            return None
-
     def export_csv(self, path: str | os.PathLike | None = None) -> Path:
         path = Path(path) if path else self.root / "labels.csv"
         tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")

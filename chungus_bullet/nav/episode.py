@@ -30,7 +30,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import UserError
-from ..perception.visibility import COLOUR_SNR, MIN_SNR
+from ..perception.visibility import MIN_SNR
 from ..provenance import environment
 from ..seeding import SeedTree
 from .elevation import MapConfig
@@ -76,11 +76,6 @@ class EpisodeConfig:
                                         #     of the camera's noise std are neither fused into the map
                                         #     nor asked about - they show nothing (perception/
                                         #     visibility.py; only the dark lot has any); 0: every pixel
-    colour_snr: float = COLOUR_SNR      # chungus: the novelty check's class token counts the colour
-                                        #     only of pixels at least this many noise stds bright (at
-                                        #     night the unlit pixels' chroma is sensor noise;
-                                        #     perception/visibility.py, Backbone.class_token_seen; by
-                                        #     day no pixel is that dark); 0: the backbone's own token
     light_weighting: bool = False       # vision methods: a map reading from a dimmer pixel than the
                                         #     cell's best-lit view so far weighs less (nav/elevation.py;
                                         #     only the dark lot has pixels below full light)
@@ -150,8 +145,6 @@ class EpisodeConfig:
             raise UserError("max_speed must be positive")
         if not self.min_snr >= 0:
             raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
-        if not self.colour_snr >= 0:
-            raise UserError(f"colour_snr must be >= 0, got {self.colour_snr!r}")
         if not (isinstance(self.shadow_px, int) and self.shadow_px >= 0):
             raise UserError(f"--shadow-px must be a non-negative integer, got {self.shadow_px!r}")
 
@@ -573,7 +566,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
             "selection": cfg.selection, "annotator": cfg.annotator, "backbone": model.backbone.name})
     learner = HilLearner(model, annotator, HilConfig(alpha=cfg.alpha, selection=cfg.selection,
                                                      max_label_depth=cfg.max_label_depth,
-                                                     min_snr=cfg.min_snr, colour_snr=cfg.colour_snr,
+                                                     min_snr=cfg.min_snr,
                                                      ask_unfamiliar=cfg.ask_unfamiliar or cfg.ask_unfamiliar_raised,
                                                      unfamiliar_raised=(UNFAMILIAR_RAISED if cfg.ask_unfamiliar_raised
                                                                         and not cfg.ask_unfamiliar else None),

@@ -53,12 +53,6 @@ class Backbone:
     def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
         raise NotImplementedError
 
-    def class_token_seen(self, coarse: CoarseFeatures, rgb: np.ndarray, seen: np.ndarray) -> np.ndarray:
-        """The class token of image `rgb` (any size; `coarse` its features) whose pixels outside
-        `seen` ((H, W) bool or weights in [0, 1]) show the camera's noise rather than a colour. A learned token (DINOv2) is
-        returned as it is; the embedded backbone rebuilds its colour histograms from `seen`."""
-        return coarse.class_token
-
     @staticmethod
     def prepare(rgb: np.ndarray) -> np.ndarray:
         """Any HxWx3 uint8 image -> the 224x224 network input (area resize)."""
@@ -106,9 +100,7 @@ class EmbeddedBackbone(Backbone):
     chroma histogram (weighted most), a log-brightness histogram and a gradient-energy histogram (what is on the
     horizon - cars, poles, shelves, tree trunks - separates look-alike grass views of the lot's park
     and the forest, so the top third's histograms count twice), lifted to 384-D by a second fixed orthonormal-scaled projection (distances
-    are preserved up to one scale factor). `class_token_seen` leaves the cells too dark to have a
-    colour out of the chroma histograms (at night their chroma is sensor noise: it was most of the
-    distance between two frames of one pose, docs/RESULTS_NAV.md).
+    are preserved up to one scale factor).
     """
     name = "embedded"
     grid_size = 56
@@ -208,22 +200,7 @@ class EmbeddedBackbone(Backbone):
         out += [self._row]
         return np.stack(out).astype(np.float32)
 
-    def class_token_seen(self, coarse: CoarseFeatures, rgb: np.ndarray, seen: np.ndarray) -> np.ndarray:
-        """The class token with the chroma histograms counting each 4x4 cell by the fraction of it
-        that `seen` marks: a cell too dark to have a colour (its chroma is sensor noise) does not
-        vote. Only the colour needs it: the brightness histogram counts every cell, so how much of
-        the view is dark still counts. With every pixel seen this is the backbone's own token."""
-        seen = np.asarray(seen, dtype=np.float32)
-        if seen.min() >= 1.0:
-            return coarse.class_token
-        n = self.grid_size
-        weight = np.clip(cv2.resize(seen, (n, n), interpolation=cv2.INTER_AREA), 0.0, 1.0)
-        base = coarse.grid[: len(EmbeddedBackbone._channel_names())].numpy()
-        return self.class_token_from(base, self.prepare(rgb), colour_weight=weight).astype(np.float32)
-
-    def class_token_from(self, ch: np.ndarray, rgb224: np.ndarray, colour_weight: np.ndarray | None = None) -> np.ndarray:
-        """The class token from the filter bank `ch` (d, 56, 56); `colour_weight` (56, 56) in [0, 1]:
-        how much each cell counts in the chroma histograms (None: fully)."""
+    def class_token_from(self, ch: np.ndarray, rgb224: np.ndarray) -> np.ndarray:
         d, h, w = ch.shape
         names = self._channel_names()
         flat = ch.reshape(d, -1)
@@ -239,8 +216,7 @@ class EmbeddedBackbone(Backbone):
             sl = slice(edges[i], edges[i + 1])
             a, b = c1[sl].ravel(), c2[sl].ravel()
             hc, _, _ = np.histogram2d(np.clip(a, -lim, lim), np.clip(b, -lim, lim), bins=self._CHROMA_BINS,
-                                      range=[[-lim, lim], [-lim, lim]],
-                                      weights=None if colour_weight is None else colour_weight[sl].ravel())
+                                      range=[[-lim, lim], [-lim, lim]])
             hb, _ = np.histogram(np.log2(gray[sl].ravel() + 1.0 / 256), bins=self._BRIGHT_BINS, range=(-8.0, 0.0))
             hg, _ = np.histogram(ge[sl].ravel(), bins=self._GRAD_BINS, range=(0.0, 4.0))
             m = float(a.size) / self._BAND_W[i]

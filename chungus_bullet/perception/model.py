@@ -107,14 +107,6 @@ class TraversabilityModel:
             plan = self.upsampler.plan(guide, tuple(coarse.grid.shape[-2:]))
         return ImageFeatures(coarse, plan, tuple(rgb.shape[:2]))
 
-    def class_token(self, feats: ImageFeatures, rgb, seen: np.ndarray | None = None) -> np.ndarray:
-        """(384,) the class token of `rgb` (`feats` its features); with `seen` ((H, W) bool: the
-        pixels bright enough to have a colour, perception/visibility.py), what the backbone makes
-        of only those (Backbone.class_token_seen; a learned token is unchanged)."""
-        if seen is None:
-            return feats.class_token
-        return np.asarray(self.backbone.class_token_seen(feats.coarse, rgb, seen), dtype=np.float32)
-
     def features_at(self, feats: ImageFeatures, xy) -> np.ndarray:
         """(N, 384) upsampled features at pixels xy (N, 2) = (x col, y row) of the original image."""
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)

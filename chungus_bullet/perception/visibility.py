@@ -26,9 +26,6 @@ tools/diag_visibility.py prints the per-world and per-class table.
 
 Used by the navigation map (a pixel that is not visible is not fused: its cells keep what they
 had, the prior if nothing) and by the HiL selection (not visible: not asked about, like the sky).
-The HiL novelty check uses the stricter COLOUR_SNR: a cell darker than that does not vote in the
-embedded backbone's colour histograms (Backbone.class_token_seen), so the camera's noise does
-not make a frame novel.
 """
 from __future__ import annotations
 
@@ -37,11 +34,6 @@ import math
 import numpy as np
 
 MIN_SNR = 1.0            # expected brightness / noise std below which a pixel shows nothing
-COLOUR_SNR = 2.0         # ... below which it has no colour: the embedded backbone's chroma, log(R + 0.02)
-                         # - log(G + 0.02) pooled over a 4x4 cell, has a noise std of about
-                         # sqrt(2) sigma / (L + 0.02) / 4, under one of its histogram's 0.15-wide bins
-                         # where (L + 0.02) / sigma > 2.4, about 2 noise stds: L* = 0.18 at night,
-                         # 0.02-0.039 by day (no day pixel is that dark)
 FLOOR = 0.02             # threshold without a noise model (blurred luminance in [0, 1])
 WINDOW = 15              # [px] box blur before the threshold
 
