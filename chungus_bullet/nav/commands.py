@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -121,16 +122,27 @@ def cmd_run(args: argparse.Namespace) -> int:
         for key, val in (("seed", args.seed), ("alpha", args.alpha), ("selection", args.selection)):
             if key in meta and meta[key] != val:
                 raise UserError(f"--resume {args.resume}: the session used --{key} {meta[key]}, not {val}")
-    world = args.world
-    if world is None and args.task:                  # `--task dark_lot_star`: the preset that has it
-        from .episode import PRESETS
+    from .episode import PRESETS
 
+    world, task_name = args.world, args.task
+    if args.resume:                                  # the session's own world and task, unless given
+        if world is None and task_name is None and meta.get("world") in PRESETS:
+            world = meta["world"]
+        if task_name is None and (run_dir / "result.json").is_file():
+            try:
+                task_name = json.loads((run_dir / "result.json").read_text()).get("task")
+            except (OSError, ValueError):
+                task_name = None
+    if world is None and task_name:                  # `--task dark_lot_star`: the preset that has it
         for name in PRESETS:
-            if any(t.name == args.task for t in resolve_world(name).tasks):
+            if any(t.name == task_name for t in resolve_world(name).tasks):
                 world = name
                 break
     spec = resolve_world(world)
-    task = spec.task(args.task)
+    if args.resume and meta.get("world") not in (None, spec.name):
+        raise UserError(f"--resume {args.resume}: the session was recorded in world {meta['world']}, "
+                        f"not {spec.name}; pass the world it ran in with --world")
+    task = spec.task(task_name)
     if out is None:
         out = str(Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{spec.name}-{args.method}-s{args.seed}")
     elif not args.resume and (Path(out) / "session" / "session.json").exists():
@@ -151,4 +163,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(result.summary())
     print(f"wrote {Path(out) / 'result.json'}, {Path(out) / 'trajectory.png'}"
           + (f", {Path(out) / 'episode.mp4'}" if args.video else ""))
+    if result.outcome == "quit":            # the user's choice, not a failure: say how to go on
+        again = ["chungus-bullet", "run", "--resume", str(out)]
+        if world is not None and world not in PRESETS:
+            again += ["--world", str(world)]
+        for flag, val, default in (("--seed", args.seed, 0), ("--alpha", args.alpha, 1.0),
+                                   ("--selection", args.selection, "smart")):
+            if val != default:
+                again += [flag, f"{val:g}" if isinstance(val, float) else str(val)]
+        print(f"every label so far is saved in {Path(out) / 'session'}; continue with: {shlex.join(again)}")
+        return 0
     return 0 if result.success else 1

@@ -669,6 +669,8 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
 
         method, notes, learner = make_method(cfg, spec, out_dir, log, resume=resume, on_pause=on_pause,
                                              annotator=annotator)
+        if learner is not None:     # a resumed session counts on from what it had (status line, image numbers)
+            n_images, n_labels = len(learner.known), len(learner.labels)
         if cfg.method == "chungus" and cfg.annotator == "terminal":
             status.enabled = status.enabled  # status keeps running between labelling pauses
         video = _Video(out_dir / "episode.mp4", fps=1.0 / (cfg.control_dt * cfg.perception_every)) \
@@ -724,9 +726,13 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                        "terrain": "the route ahead crosses ground unlike the ground the robot is on",
                        "slip": "the wheels slipped: asked about that ground in an earlier view"
                        }.get(event.reason, f"novel, threshold was {thr:.3g}")
-                log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
-                    f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
-                    f"{event.retrain_s:.2f} s ({why})")
+                if event.quit:
+                    log(f"  t={state.t - t_start:6.1f} s  quit while labelling frame {event.frame_id} "
+                        f"({event.n_labels} of its labels confirmed; every confirmed label is saved)")
+                else:
+                    log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
+                        f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
+                        f"{event.retrain_s:.2f} s ({why})")
                 if event.quit:
                     outcome, reason = "quit", "the annotator quit"
                     break

@@ -145,6 +145,25 @@ class QuitAfter:
         return self.oracle.annotate_image(requests, on_confirm=on_confirm, on_undo=on_undo)
 
 
+def test_quitting_a_run_saves_exits_0_and_says_how_to_resume(tmp_path, monkeypatch, capsys):
+    """`q` is the user's choice, not a failure: exit 0 and the exact command that continues; a
+    resume in another world than the session's is a one-line error."""
+    import chungus_bullet.hil.annotators as annotators
+    from chungus_bullet.cli import main
+
+    monkeypatch.setattr(annotators, "make_annotator", lambda *a, **k: QuitAfter(1))
+    world = tmp_path / "corridor.json"
+    world.write_text(json.dumps(corridor_world()))
+    out = tmp_path / "run"
+    assert main(["run", "--world", str(world), "--annotator", "oracle", "--quiet", "--seed", "3", "-o", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert json.loads((out / "result.json").read_text())["outcome"] == "quit"
+    assert f"continue with: chungus-bullet run --resume {out} --world {world} --seed 3" in said
+    assert (out / "session" / "labels.jsonl").read_text().strip()          # the first image's label is kept
+    assert main(["run", "--resume", str(out), "--seed", "3"]) == 2            # without --world: the lot, not its world
+    assert "the session was recorded in world" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_chungus_resume_continues_the_session(tmp_path):
     spec = corridor_spec()
