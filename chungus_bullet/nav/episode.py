@@ -729,13 +729,11 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                 if event.quit:
                     log(f"  t={state.t - t_start:6.1f} s  quit while labelling frame {event.frame_id} "
                         f"({event.n_labels} of its labels confirmed; every confirmed label is saved)")
-                else:
-                    log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
-                        f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
-                        f"{event.retrain_s:.2f} s ({why})")
-                if event.quit:
                     outcome, reason = "quit", "the annotator quit"
                     break
+                log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
+                    f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
+                    f"{event.retrain_s:.2f} s ({why})")
             if crash_info:
                 outcome, reason = "crash", f"collision with {crash_info.get('with') or 'an obstacle'}"
                 break
