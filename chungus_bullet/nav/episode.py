@@ -43,6 +43,13 @@ PRESETS = ("forest", "warehouse", "lot", "dark_lot")
 UNFAMILIAR_RAISED = 0.05    # [m] --ask-unfamiliar-raised: a pixel this far above the ground stands up
                             #     (as the occlusion-shadow rule's SHADOW_RAISED)
 DEFAULT_WORLD = "lot"
+# why the robot asked (ObserveResult.reason), as the episode log says it; "novel" adds the threshold
+LOG_REASONS = {"blocked": "blocked: every plan ran into the map's obstacles",
+               "unfamiliar": "unfamiliar: something the head was not taught about is near",
+               "reroute": "re-routed: asked about the cell that closed the way",
+               "step": "a step on the route the map called passable",
+               "terrain": "the route ahead crosses ground unlike the ground the robot is on",
+               "slip": "the wheels slipped: asked about that ground in an earlier view"}
 WORLDS_DIR = Path(__file__).resolve().parents[2] / "worlds"
 
 
@@ -634,8 +641,6 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
         pause_wall = 0.0
         labelling = 0.0
         retrain = 0.0
-        n_images = 0
-        n_labels = 0
         brake_ticks = [0]
         crash_info: dict = {}
         last_blocked = -math.inf
@@ -669,8 +674,8 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
 
         method, notes, learner = make_method(cfg, spec, out_dir, log, resume=resume, on_pause=on_pause,
                                              annotator=annotator)
-        if learner is not None:     # a resumed session counts on from what it had (status line, image numbers)
-            n_images, n_labels = len(learner.known), len(learner.labels)
+        # a resumed session counts on from what it had (status line, image numbers)
+        n_images, n_labels = (len(learner.known), len(learner.labels)) if learner is not None else (0, 0)
         if cfg.method == "chungus" and cfg.annotator == "terminal":
             status.enabled = status.enabled  # status keeps running between labelling pauses
         video = _Video(out_dir / "episode.mp4", fps=1.0 / (cfg.control_dt * cfg.perception_every)) \
@@ -718,19 +723,13 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
                                      "frame": event.frame_id, "labels": event.n_labels,
                                      "annotation_s": event.annotation_s, "retrain_s": event.retrain_s,
                                      "reason": event.reason})
-                thr = getattr(getattr(method.predictor, "last_result", None), "threshold", float("nan"))
-                why = {"blocked": "blocked: every plan ran into the map's obstacles",
-                       "unfamiliar": "unfamiliar: something the head was not taught about is near",
-                       "reroute": "re-routed: asked about the cell that closed the way",
-                       "step": "a step on the route the map called passable",
-                       "terrain": "the route ahead crosses ground unlike the ground the robot is on",
-                       "slip": "the wheels slipped: asked about that ground in an earlier view"
-                       }.get(event.reason, f"novel, threshold was {thr:.3g}")
                 if event.quit:
                     log(f"  t={state.t - t_start:6.1f} s  quit while labelling frame {event.frame_id} "
                         f"({event.n_labels} of its labels confirmed; every confirmed label is saved)")
                     outcome, reason = "quit", "the annotator quit"
                     break
+                thr = getattr(getattr(method.predictor, "last_result", None), "threshold", float("nan"))
+                why = LOG_REASONS.get(event.reason, f"novel, threshold was {thr:.3g}")
                 log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
                     f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
                     f"{event.retrain_s:.2f} s ({why})")
