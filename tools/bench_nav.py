@@ -94,6 +94,9 @@ def main() -> int:
                     help="ablation: fuse and label pixels too dark to show anything (perception/visibility.py)")
     ap.add_argument("--no-refresh", action="store_true",
                     help="ablation: after a retrain, blend new predictions with the old head's map")
+    ap.add_argument("--record-novelty", action="store_true",
+                    help="chungus: write novelty.npz per episode (every frame's class token, d_new, tau; "
+                         "tools/diag_novelty.py replays the trigger over it)")
     args = ap.parse_args()
     if args.shadow_px < 0:
         ap.error(f"--shadow-px must be >= 0, got {args.shadow_px}")
@@ -143,6 +146,7 @@ def main() -> int:
                                         ask_on_slip=args.ask_on_slip,
                                         light_weighting=args.light_weighting, shadow_px=args.shadow_px,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
+                                        record_novelty=args.record_novelty,
                                         project_at_top=not args.project_at_mean,
                                         **({"min_snr": 0.0} if args.use_dark_pixels else {}),
                                         **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))

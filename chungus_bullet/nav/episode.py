@@ -13,8 +13,9 @@ not to the real-time factor. Success = every waypoint reached in order. Failure:
 driving, or the simulator's own stuck flag held for `stuck_time / 4`), or timeout.
 
 The output folder holds result.json, trajectory.png (the BEV map with the path, the waypoints,
-where labels were asked and where it failed) and, with `video`, episode.mp4 (camera, prediction
-and map side by side).
+where labels were asked and where it failed), with `video` episode.mp4 (camera, prediction
+and map side by side), and with `record_novelty` novelty.npz (every frame the HiL learner looked
+at, with its class token: tools/diag_novelty.py replays the novelty trigger over it).
 """
 from __future__ import annotations
 
@@ -138,6 +139,9 @@ class EpisodeConfig:
     torch_threads: int | None = 1       # torch intra-op threads during the episode (None: leave);
                                         # 1 is far faster on 2 shared cores (no OpenMP spinning)
     max_labels_images: int | None = None  # optional cap on images asked (None: as the novelty says)
+    record_novelty: bool = False        # chungus: write novelty.npz - every frame the learner looked
+                                        #     at: tick, time, pose, d_new, tau, asked, why, class token
+                                        #     (tools/diag_novelty.py replays the trigger over it)
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -387,6 +391,7 @@ class HilPredictor:
         self.terrain_asked: list = []       # world (x, y) of the terrain asks so far (never again within
         self.terrain_avoid = 2.0            #     this many metres)
         self.recent = None                  # slip trigger: deque of the last (tick, frame)s (nav/slip.py)
+        self.frames = None                  # record_novelty: list of (tick, ObserveResult) per frame looked at
 
     def _route(self, frame):
         """((N, 2) pixels, (N,) metres along) of the route ahead in `frame` (NaN where a point is
@@ -444,6 +449,8 @@ class HilPredictor:
             return None
         res = self.learner.observe_frame(int(past[0]), past[1], force="slip", target=past[2])
         self.last_result = res
+        if self.frames is not None:
+            self.frames.append((int(tick), res))
         if not res.asked:
             return None
         pred = self.learner.predict(frame.rgb)
@@ -478,6 +485,8 @@ class HilPredictor:
         extra = {} if route is None else {"route": route[:2]}
         res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel, **extra)
         self.last_result = res
+        if self.frames is not None:
+            self.frames.append((int(tick), res))
         if res.asked and res.reason == "terrain" and res.route_index is not None:
             self.terrain_asked.append(tuple(float(v) for v in route[2][res.route_index]))
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
@@ -709,9 +718,16 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             method.predictor.ground = method.map.config.ground_height
             method.predictor.route_fn = lambda: (None if ctrl.guide is None
                                                  else descend(*ctrl.guide, holder["state"].pose[:2], AHEAD[1]))
+        frames_seen = None                  # record_novelty: where the robot was for each frame looked at
+        if cfg.record_novelty and learner is not None:
+            method.predictor.frames, frames_seen = [], []
         while outcome is None:
             holder["state"] = state
+            n_seen = len(frames_seen) if frames_seen is not None else 0
+            at = (float(state.t) - t_start, *(float(v) for v in state.pose))
             event = method.update(sim, state, tick, timings)
+            if frames_seen is not None:
+                frames_seen += [at] * (len(method.predictor.frames) - n_seen)
             state = holder["state"]                       # braking steps during a pause
             if event is not None:
                 pause_wall += event.annotation_wall_s + event.retrain_s
@@ -870,6 +886,9 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             tmp.write_text(result.to_json())
             os.replace(tmp, out_dir / "result.json")
             write_trajectory_png(out_dir / "trajectory.png", method, spec, tsk, result)
+            if frames_seen is not None:
+                write_novelty_record(out_dir / "novelty.npz", method.predictor.frames, frames_seen,
+                                     learner.config.alpha)
         if learner is not None and learner.store is not None:
             learner.store.close()
         return result
@@ -879,6 +898,31 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             import torch
 
             torch.set_num_threads(threads_before)
+
+
+def write_novelty_record(path: Path, frames, where, alpha: float) -> Path:
+    """novelty.npz (record_novelty): one row per frame the HiL learner looked at, in order -
+    tick (= frame id), t [s of the episode clock's driving], pose (x, y, yaw), d_new, tau (inf:
+    fewer than two images), asked, reason ("" when not asked; "novel" or another trigger's name),
+    and the class token the novelty check used. `perception.novelty.replay` re-runs the trigger
+    over it (tools/diag_novelty.py)."""
+    n = len(frames)
+    dim = next((len(r.prediction.class_token) for _, r in frames if r.prediction is not None), 0)
+    tokens = np.zeros((n, dim), np.float32)
+    for i, (_, r) in enumerate(frames):
+        if r.prediction is not None:
+            tokens[i] = np.asarray(r.prediction.class_token, np.float32)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, tick=np.array([t for t, _ in frames], np.int64),
+                        t=np.array([w[0] for w in where], np.float64).reshape(n),
+                        pose=np.array([w[1:] for w in where], np.float64).reshape(n, 3),
+                        d_new=np.array([r.distance for _, r in frames], np.float64),
+                        tau=np.array([r.threshold for _, r in frames], np.float64),
+                        asked=np.array([bool(r.asked) for _, r in frames]),
+                        reason=np.array([(r.reason or "") if r.asked else "" for _, r in frames], dtype="U12"),
+                        token=tokens, alpha=np.float64(alpha))
+    os.replace(tmp, path)
+    return path
 
 
 # ----------------------------------------------------------------------------- pictures

@@ -117,3 +117,25 @@ class NoveltyIndex:
             # vectors are stored already normalised for cosine; normalising again is a no-op
             idx.add(vec)
         return idx
+
+
+def replay(tokens, alpha: float = 1.0, metric: str = "l2", forced=(), check=None) -> list[int]:
+    """The novelty trigger over a fixed sequence of class tokens ((N, D), one per camera frame in
+    the order the robot saw them): the indices it asks about. Every asked frame's token joins the
+    index, as in the HiL loop. forced: indices asked whatever their novelty (an episode's other
+    triggers: unfamiliar, reroute, ...); check: (N,) bool, the frames the trigger looks at (None:
+    all; a frame not checked is asked only when forced). Same rule as `NoveltyIndex.is_novel`, so
+    with an episode's recorded tokens and its non-novel asks as `forced` this gives back the
+    episode's asks - on those frames; it does not know where the robot would have driven instead."""
+    x = np.asarray(tokens, dtype=np.float32)
+    if x.ndim != 2:
+        raise ValueError(f"tokens must be (N, D), got shape {x.shape}")
+    forced = {int(i) for i in forced}
+    idx = NoveltyIndex(metric, x.shape[1])
+    asked = []
+    for i, t in enumerate(x):
+        looks = check is None or bool(check[i])
+        if i in forced or (looks and idx.is_novel(t, alpha)):
+            idx.add(t)
+            asked.append(i)
+    return asked

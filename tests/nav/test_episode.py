@@ -1,6 +1,9 @@
 """End-to-end episodes on a small hand-written world (tests/nav/worlds.py), one per method."""
 import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -374,3 +377,32 @@ def test_episode_head_is_the_robots_own_head_bit_for_bit(tmp_path):
         episode_head(tmp_path / "session", corridor_spec())
     with pytest.raises(UserError, match="ran in world 'test_corridor', not 'lot'"):
         episode_head(tmp_path, "lot")
+
+
+def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
+    """record_novelty writes every frame the learner looked at; replaying the trigger over its tokens
+    (the other triggers' asks kept as they were) gives back the frames the robot asked about."""
+    from chungus_bullet.perception.novelty import replay
+
+    r = run_episode(corridor_spec(), EpisodeConfig(method="chungus", status=False, seed=3, record_novelty=True),
+                    out=tmp_path, annotator=QuitAfter(4))
+    with np.load(tmp_path / "novelty.npz") as z:
+        rec = {k: z[k] for k in z.files}
+    n = len(rec["tick"])
+    assert n >= 5 and rec["token"].shape == (n, 384) and rec["pose"].shape == (n, 3)
+    assert np.all(np.diff(rec["tick"]) > 0) and np.all(np.diff(rec["t"]) >= 0)
+    asked = list(np.flatnonzero(rec["asked"]))
+    assert len(asked) == r.images_annotated + 1                 # + the frame the annotator quit on
+    assert math.isinf(rec["tau"][0]) and rec["reason"][0] == "novel" and float(rec["alpha"]) == 1.0
+    forced = [i for i in asked if rec["reason"][i] != "novel"]
+    assert replay(rec["token"], 1.0, forced=forced) == asked
+    # the learner's own numbers: each frame after the second image was novel exactly when d_new >= tau
+    late = np.isfinite(rec["tau"])
+    assert np.array_equal((rec["d_new"] >= rec["tau"])[late], (rec["reason"] == "novel")[late])
+    out = subprocess.run([sys.executable, "tools/diag_novelty.py", str(tmp_path)], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[2])
+    assert out.returncode == 0, out.stderr
+    assert "| yes |" in out.stdout and "2nd at frame 3" in out.stdout
+    bad = subprocess.run([sys.executable, "tools/diag_novelty.py", str(tmp_path / "nope")], capture_output=True,
+                         text=True, cwd=Path(__file__).resolve().parents[2])
+    assert bad.returncode == 2 and bad.stderr.startswith("error:") and "Traceback" not in bad.stderr

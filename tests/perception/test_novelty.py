@@ -82,3 +82,27 @@ def test_query_under_a_millisecond():
         idx.distance(q)
         ts.append(time.perf_counter() - t0)
     assert np.median(ts) < 2e-3      # ~0.3 ms on a quiet core; slack for a shared machine
+
+
+def test_replay_is_the_index_rule_frame_by_frame():
+    from chungus_bullet.perception.novelty import replay
+
+    rng = np.random.default_rng(0)
+    tok = np.cumsum(rng.normal(size=(120, 16)), axis=0).astype(np.float32)     # a drifting view
+    idx, asked = NoveltyIndex("l2", 16), []
+    for i, t in enumerate(tok):
+        if idx.is_novel(t, 1.0):
+            idx.add(t)
+            asked.append(i)
+    assert replay(tok, 1.0) == asked and asked[:2] == [0, 1]
+    assert len(replay(tok, 2.0)) < len(asked)                  # a higher alpha asks fewer
+    # a forced ask joins the index (the next frames are measured against it too)
+    forced = replay(tok, 1.0, forced=[5])
+    assert 5 in forced and forced != asked
+    # frames not looked at are not asked; the second image is then the first frame looked at
+    check = np.ones(len(tok), bool)
+    check[1:4] = False
+    later = replay(tok, 1.0, check=check)
+    assert later[:2] == [0, 4] and not set(later) & {1, 2, 3}
+    with pytest.raises(ValueError):
+        replay(tok[0], 1.0)

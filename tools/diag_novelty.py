@@ -1,0 +1,108 @@
+"""Replay the novelty trigger over recorded episodes: how many images would it have asked?
+
+An episode run with `record_novelty` (`tools/bench_nav.py --record-novelty`) writes novelty.npz:
+every frame the HiL learner looked at, with the class token its novelty check used. This tool
+re-runs the trigger (`perception.novelty.replay`) over those exact token sequences:
+
+- first it checks that the replay gives back the episode's own asks (the other triggers' asks -
+  unfamiliar, reroute, ... - are replayed as they were: they add their token to the index too);
+- then it prints, per episode, how many images variants of the trigger would have asked on the
+  same frames: alpha, the cosine index, the second image asked later, every second frame looked at.
+
+A replay keeps the frames fixed: it cannot say where the robot would have driven, or whether it
+would still have reached the goal, with fewer labels. It tells how sensitive the count is.
+
+    .venv/bin/python tools/bench_nav.py --methods chungus --tasks lot:lot --seeds 0-3 --record-novelty --out runs/nov
+    .venv/bin/python tools/diag_novelty.py runs/nov
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from chungus_bullet.perception.novelty import replay  # noqa: E402
+
+SECOND_AT = (2, 3, 5)          # the second image asked at the k-th frame looked at, not the 1st after the first
+
+
+def load(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def variants(rec: dict) -> dict[str, int]:
+    """Images asked on the recorded frames, per variant of the trigger (the other triggers' asks kept)."""
+    tok, alpha = rec["token"], float(rec["alpha"])
+    forced = [i for i in np.flatnonzero(rec["asked"]) if rec["reason"][i] != "novel"]
+    n = len(tok)
+    out = {"replay": replay(tok, alpha, forced=forced)}
+    for a in (1.5, 2.0):
+        if a != alpha:
+            out[f"alpha {a:g}"] = replay(tok, a, forced=forced)
+    out["cosine"] = replay(tok, alpha, "cosine", forced=forced)
+    for k in SECOND_AT:
+        check = np.ones(n, bool)
+        check[1:k] = False
+        out[f"2nd at frame {k}"] = replay(tok, alpha, forced=forced, check=check)
+    check = np.zeros(n, bool)
+    check[::2] = True
+    out["every 2nd frame"] = replay(tok, alpha, forced=forced, check=check)
+    return {k: len(v) for k, v in out.items()} | {"_replay": out["replay"]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", help="episode folders with novelty.npz, or folders to search below")
+    args = ap.parse_args(argv)
+    files = []
+    for r in args.runs:
+        p = Path(r)
+        if p.is_file():
+            files.append(p)
+        elif (p / "novelty.npz").is_file():
+            files.append(p / "novelty.npz")
+        elif p.is_dir():
+            files += sorted(p.rglob("novelty.npz"))
+        else:
+            print(f"error: {r}: no such file or folder", file=sys.stderr)
+            return 2
+    if not files:
+        print("error: no novelty.npz found (run episodes with --record-novelty)", file=sys.stderr)
+        return 2
+    rows, header = [], None
+    bad = 0
+    for f in files:
+        try:
+            rec = load(f)
+            v = variants(rec)
+        except (OSError, KeyError, ValueError) as e:
+            print(f"error: {f}: not a novelty record ({e})", file=sys.stderr)
+            return 2
+        asked = list(np.flatnonzero(rec["asked"]))
+        same = v.pop("_replay") == asked
+        bad += not same
+        novel = int(sum(rec["reason"][i] == "novel" for i in asked))
+        name = str(f.parent)
+        cells = [name, str(len(rec["token"])), f"{len(asked)} ({novel})", "yes" if same else "**no**"]
+        header = header or ["episode", "frames", "asked (novel)", "replay = episode"] + [k for k in v if k != "replay"]
+        rows.append(cells + [str(v[k]) for k in v if k != "replay"])
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+    if len(rows) > 1:
+        cols = np.array([[float(c.split()[0]) for c in r[2:3] + r[4:]] for r in rows])
+        med = np.median(cols, axis=0)
+        print("| median | | " + " | ".join([f"{med[0]:g}", ""] + [f"{m:g}" for m in med[1:]]) + " |")
+    if bad:
+        print(f"warning: {bad} episode(s) replayed to other asks than they made", file=sys.stderr)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
