@@ -74,7 +74,7 @@ def main(argv=None) -> int:
     if not files:
         print("error: no novelty.npz found (run episodes with --record-novelty)", file=sys.stderr)
         return 2
-    rows, header = [], None
+    rows, groups, header = [], [], None
     bad = 0
     for f in files:
         try:
@@ -88,6 +88,7 @@ def main(argv=None) -> int:
         bad += not same
         novel = int(sum(rec["reason"][i] == "novel" for i in asked))
         name = str(f.parent)
+        groups.append(str(f.parent.parent))         # bench_nav's layout: OUT/world-task/method/seedN
         cells = [name, str(len(rec["token"])), f"{len(asked)} ({novel})", "yes" if same else "**no**"]
         header = header or ["episode", "frames", "asked (novel)", "replay = episode"] + [k for k in v if k != "replay"]
         rows.append(cells + [str(v[k]) for k in v if k != "replay"])
@@ -96,9 +97,14 @@ def main(argv=None) -> int:
     for r in rows:
         print("| " + " | ".join(r) + " |")
     if len(rows) > 1:
+        print()
+        print("| median over | episodes | asked | " + " | ".join(header[4:]) + " |")
+        print("|" + "---|" * (len(header) - 1))
         cols = np.array([[float(c.split()[0]) for c in r[2:3] + r[4:]] for r in rows])
-        med = np.median(cols, axis=0)
-        print("| median | | " + " | ".join([f"{med[0]:g}", ""] + [f"{m:g}" for m in med[1:]]) + " |")
+        for g in dict.fromkeys(groups):
+            sel = [i for i, h in enumerate(groups) if h == g]
+            med = np.median(cols[sel], axis=0)
+            print(f"| {g} | {len(sel)} | " + " | ".join(f"{m:g}" for m in med) + " |")
     if bad:
         print(f"warning: {bad} episode(s) replayed to other asks than they made", file=sys.stderr)
     return 1 if bad else 0

@@ -391,7 +391,7 @@ class HilPredictor:
         self.terrain_asked: list = []       # world (x, y) of the terrain asks so far (never again within
         self.terrain_avoid = 2.0            #     this many metres)
         self.recent = None                  # slip trigger: deque of the last (tick, frame)s (nav/slip.py)
-        self.frames = None                  # record_novelty: list of (tick, ObserveResult) per frame looked at
+        self.frames = None                  # record_novelty: a `novelty_row` per frame looked at
 
     def _route(self, frame):
         """((N, 2) pixels, (N,) metres along) of the route ahead in `frame` (NaN where a point is
@@ -450,7 +450,7 @@ class HilPredictor:
         res = self.learner.observe_frame(int(past[0]), past[1], force="slip", target=past[2])
         self.last_result = res
         if self.frames is not None:
-            self.frames.append((int(tick), res))
+            self.frames.append(novelty_row(int(tick), res))
         if not res.asked:
             return None
         pred = self.learner.predict(frame.rgb)
@@ -486,7 +486,7 @@ class HilPredictor:
         res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel, **extra)
         self.last_result = res
         if self.frames is not None:
-            self.frames.append((int(tick), res))
+            self.frames.append(novelty_row(int(tick), res))
         if res.asked and res.reason == "terrain" and res.route_index is not None:
             self.terrain_asked.append(tuple(float(v) for v in route[2][res.route_index]))
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
@@ -900,26 +900,33 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             torch.set_num_threads(threads_before)
 
 
-def write_novelty_record(path: Path, frames, where, alpha: float) -> Path:
+def novelty_row(tick: int, res) -> tuple:
+    """What novelty.npz keeps of one frame the learner looked at (not the prediction's images)."""
+    token = None if res.prediction is None else np.asarray(res.prediction.class_token, np.float32).copy()
+    return (tick, float(res.distance), float(res.threshold), bool(res.asked),
+            (res.reason or "") if res.asked else "", token)
+
+
+def write_novelty_record(path: Path, rows, where, alpha: float) -> Path:
     """novelty.npz (record_novelty): one row per frame the HiL learner looked at, in order -
     tick (= frame id), t [s of the episode clock's driving], pose (x, y, yaw), d_new, tau (inf:
     fewer than two images), asked, reason ("" when not asked; "novel" or another trigger's name),
     and the class token the novelty check used. `perception.novelty.replay` re-runs the trigger
     over it (tools/diag_novelty.py)."""
-    n = len(frames)
-    dim = next((len(r.prediction.class_token) for _, r in frames if r.prediction is not None), 0)
+    n = len(rows)
+    dim = next((len(r[5]) for r in rows if r[5] is not None), 0)
     tokens = np.zeros((n, dim), np.float32)
-    for i, (_, r) in enumerate(frames):
-        if r.prediction is not None:
-            tokens[i] = np.asarray(r.prediction.class_token, np.float32)
+    for i, r in enumerate(rows):
+        if r[5] is not None:
+            tokens[i] = r[5]
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, tick=np.array([t for t, _ in frames], np.int64),
+    np.savez_compressed(tmp, tick=np.array([r[0] for r in rows], np.int64),
                         t=np.array([w[0] for w in where], np.float64).reshape(n),
                         pose=np.array([w[1:] for w in where], np.float64).reshape(n, 3),
-                        d_new=np.array([r.distance for _, r in frames], np.float64),
-                        tau=np.array([r.threshold for _, r in frames], np.float64),
-                        asked=np.array([bool(r.asked) for _, r in frames]),
-                        reason=np.array([(r.reason or "") if r.asked else "" for _, r in frames], dtype="U12"),
+                        d_new=np.array([r[1] for r in rows], np.float64),
+                        tau=np.array([r[2] for r in rows], np.float64),
+                        asked=np.array([r[3] for r in rows], bool),
+                        reason=np.array([r[4] for r in rows], dtype="U12"),
                         token=tokens, alpha=np.float64(alpha))
     os.replace(tmp, path)
     return path
