@@ -38,20 +38,22 @@ def load(path: Path) -> dict:
 def variants(rec: dict) -> dict[str, int]:
     """Images asked on the recorded frames, per variant of the trigger (the other triggers' asks kept)."""
     tok, alpha = rec["token"], float(rec["alpha"])
-    forced = [i for i in np.flatnonzero(rec["asked"]) if rec["reason"][i] != "novel"]
+    kw = {"forced": [i for i in np.flatnonzero(rec["asked"]) if rec["reason"][i] != "novel"],
+          "prior": rec.get("prior")}
     n = len(tok)
-    out = {"replay": replay(tok, alpha, forced=forced)}
+    new = ~rec["known"] if "known" in rec else np.ones(n, bool)      # a resumed run's labelled frames
+    out = {"replay": replay(tok, alpha, **kw, check=new)}
     for a in (1.5, 2.0):
         if a != alpha:
-            out[f"alpha {a:g}"] = replay(tok, a, forced=forced)
-    out["cosine"] = replay(tok, alpha, "cosine", forced=forced)
+            out[f"alpha {a:g}"] = replay(tok, a, **kw, check=new)
+    out["cosine"] = replay(tok, alpha, "cosine", **kw, check=new)
     for k in SECOND_AT:
-        check = np.ones(n, bool)
+        check = new.copy()
         check[1:k] = False
-        out[f"2nd at frame {k}"] = replay(tok, alpha, forced=forced, check=check)
+        out[f"2nd at frame {k}"] = replay(tok, alpha, **kw, check=check)
     check = np.zeros(n, bool)
-    check[::2] = True
-    out["every 2nd frame"] = replay(tok, alpha, forced=forced, check=check)
+    check[::2] = new[::2]
+    out["every 2nd frame"] = replay(tok, alpha, **kw, check=check)
     return {k: len(v) for k, v in out.items()} | {"_replay": out["replay"]}
 
 

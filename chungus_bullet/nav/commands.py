@@ -75,6 +75,9 @@ def register(subparsers) -> None:
                    help="chungus / big-chungus feature backbone (auto: DINOv2 if its weights are present, else embedded-geo)")
     p.add_argument("--renderer", default="auto", choices=("auto", "egl", "tiny"), help="camera renderer")
     p.add_argument("--video", action="store_true", help="also write episode.mp4 (camera | prediction | map)")
+    p.add_argument("--record-novelty", action="store_true",
+                   help="chungus: also write novelty.npz (every frame's d_new, tau and class token; "
+                        "tools/diag_novelty.py replays the trigger over it)")
     p.add_argument("--resume", default=None, metavar="DIR",
                    help="continue the labelling session of an earlier run folder (or session folder)")
     p.add_argument("-o", "--out", default=None, metavar="OUT", help="output folder (default: runs/<time>-<world>-<method>-s<seed>)")
@@ -155,14 +158,16 @@ def cmd_run(args: argparse.Namespace) -> int:
                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,
                         aim_unfamiliar=args.aim_unfamiliar, light_weighting=args.light_weighting,
                         shadow_px=args.shadow_px, ask_on_reroute=args.ask_on_reroute, ask_on_step=args.ask_on_step,
-                        ask_on_terrain=args.ask_on_terrain, ask_on_slip=args.ask_on_slip, backbone=args.backbone)
+                        ask_on_terrain=args.ask_on_terrain, ask_on_slip=args.ask_on_slip, backbone=args.backbone,
+                        record_novelty=args.record_novelty)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)
     result = run_episode(spec, cfg, task=task.name, out=out, resume=str(session) if session else None)
     print(result.summary())
     print(f"wrote {Path(out) / 'result.json'}, {Path(out) / 'trajectory.png'}"
-          + (f", {Path(out) / 'episode.mp4'}" if args.video else ""))
+          + (f", {Path(out) / 'episode.mp4'}" if args.video else "")
+          + (f", {Path(out) / 'novelty.npz'}" if args.record_novelty and args.method == "chungus" else ""))
     if result.outcome == "quit":            # the user's choice, not a failure: say how to go on
         again = ["chungus-bullet", "run", "--resume", str(out)]
         if world is not None and world not in PRESETS:

@@ -393,6 +393,11 @@ class HilPredictor:
         self.recent = None                  # slip trigger: deque of the last (tick, frame)s (nav/slip.py)
         self.frames = None                  # record_novelty: a `novelty_row` per frame looked at
 
+    def _known(self, tick: int) -> bool:
+        """This frame is one the session has labelled already (a resumed run sees it again)."""
+        from ..hil.loop import image_id_for
+        return image_id_for(tick) in self.learner.known
+
     def _route(self, frame):
         """((N, 2) pixels, (N,) metres along) of the route ahead in `frame` (NaN where a point is
         out of view or hidden), less the points near an earlier terrain ask; None without a route."""
@@ -447,10 +452,11 @@ class HilPredictor:
         past = self._slip_frame(*target) if target is not None else None
         if past is None:
             return None
+        known = self.frames is not None and self._known(int(past[0]))
         res = self.learner.observe_frame(int(past[0]), past[1], force="slip", target=past[2])
         self.last_result = res
         if self.frames is not None:
-            self.frames.append(novelty_row(int(tick), res))
+            self.frames.append(novelty_row(int(tick), res, known))
         if not res.asked:
             return None
         pred = self.learner.predict(frame.rgb)
@@ -483,10 +489,11 @@ class HilPredictor:
                 force = None                                              # (at the normal perception rate)
         route = self._route(frame) if self.route_fn is not None and force is None else None
         extra = {} if route is None else {"route": route[:2]}
+        known = self.frames is not None and self._known(int(tick))
         res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel, **extra)
         self.last_result = res
         if self.frames is not None:
-            self.frames.append(novelty_row(int(tick), res))
+            self.frames.append(novelty_row(int(tick), res, known))
         if res.asked and res.reason == "terrain" and res.route_index is not None:
             self.terrain_asked.append(tuple(float(v) for v in route[2][res.route_index]))
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
@@ -721,6 +728,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
         frames_seen = None                  # record_novelty: where the robot was for each frame looked at
         if cfg.record_novelty and learner is not None:
             method.predictor.frames, frames_seen = [], []
+            prior_tokens = learner.index.vectors()      # a resumed session's images
         while outcome is None:
             holder["state"] = state
             n_seen = len(frames_seen) if frames_seen is not None else 0
@@ -888,7 +896,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             write_trajectory_png(out_dir / "trajectory.png", method, spec, tsk, result)
             if frames_seen is not None:
                 write_novelty_record(out_dir / "novelty.npz", method.predictor.frames, frames_seen,
-                                     learner.config.alpha)
+                                     learner.config.alpha, prior_tokens)
         if learner is not None and learner.store is not None:
             learner.store.close()
         return result
@@ -900,19 +908,22 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             torch.set_num_threads(threads_before)
 
 
-def novelty_row(tick: int, res) -> tuple:
-    """What novelty.npz keeps of one frame the learner looked at (not the prediction's images)."""
+def novelty_row(tick: int, res, known: bool = False) -> tuple:
+    """What novelty.npz keeps of one frame the learner looked at (not the prediction's images);
+    known: the frame was labelled already (a resumed run: never asked again)."""
     token = None if res.prediction is None else np.asarray(res.prediction.class_token, np.float32).copy()
     return (tick, float(res.distance), float(res.threshold), bool(res.asked),
-            (res.reason or "") if res.asked else "", token)
+            (res.reason or "") if res.asked else "", token, bool(known))
 
 
-def write_novelty_record(path: Path, rows, where, alpha: float) -> Path:
+def write_novelty_record(path: Path, rows, where, alpha: float, prior=None) -> Path:
     """novelty.npz (record_novelty): one row per frame the HiL learner looked at, in order -
     tick (= frame id), t [s of the episode clock's driving], pose (x, y, yaw), d_new, tau (inf:
     fewer than two images), asked, reason ("" when not asked; "novel" or another trigger's name),
-    and the class token the novelty check used. `perception.novelty.replay` re-runs the trigger
-    over it (tools/diag_novelty.py)."""
+    known (labelled already: a resumed run sees its session's frames again, never asks them), and
+    the class token the novelty check used; prior: the tokens the index held before the first
+    frame (a resumed session's images). `perception.novelty.replay` re-runs the trigger over it
+    (tools/diag_novelty.py)."""
     n = len(rows)
     dim = next((len(r[5]) for r in rows if r[5] is not None), 0)
     tokens = np.zeros((n, dim), np.float32)
@@ -926,8 +937,10 @@ def write_novelty_record(path: Path, rows, where, alpha: float) -> Path:
                         d_new=np.array([r[1] for r in rows], np.float64),
                         tau=np.array([r[2] for r in rows], np.float64),
                         asked=np.array([r[3] for r in rows], bool),
+                        known=np.array([r[6] for r in rows], bool),
                         reason=np.array([r[4] for r in rows], dtype="U12"),
-                        token=tokens, alpha=np.float64(alpha))
+                        token=tokens, alpha=np.float64(alpha),
+                        prior=np.zeros((0, dim), np.float32) if prior is None else np.asarray(prior, np.float32))
     os.replace(tmp, path)
     return path
 

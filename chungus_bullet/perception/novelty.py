@@ -119,12 +119,13 @@ class NoveltyIndex:
         return idx
 
 
-def replay(tokens, alpha: float = 1.0, metric: str = "l2", forced=(), check=None) -> list[int]:
+def replay(tokens, alpha: float = 1.0, metric: str = "l2", forced=(), check=None, prior=None) -> list[int]:
     """The novelty trigger over a fixed sequence of class tokens ((N, D), one per camera frame in
     the order the robot saw them): the indices it asks about. Every asked frame's token joins the
     index, as in the HiL loop. forced: indices asked whatever their novelty (an episode's other
     triggers: unfamiliar, reroute, ...); check: (N,) bool, the frames the trigger looks at (None:
-    all; a frame not checked is asked only when forced). Same rule as `NoveltyIndex.is_novel`, so
+    all; a frame not checked is asked only when forced); prior: (M, D) tokens in the index before
+    the first frame (a resumed session's images). Same rule as `NoveltyIndex.is_novel`, so
     with an episode's recorded tokens and its non-novel asks as `forced` this gives back the
     episode's asks - on those frames; it does not know where the robot would have driven instead."""
     x = np.asarray(tokens, dtype=np.float32)
@@ -132,6 +133,8 @@ def replay(tokens, alpha: float = 1.0, metric: str = "l2", forced=(), check=None
         raise ValueError(f"tokens must be (N, D), got shape {x.shape}")
     forced = {int(i) for i in forced}
     idx = NoveltyIndex(metric, x.shape[1])
+    if prior is not None and len(prior):
+        idx.add(prior)
     asked = []
     for i, t in enumerate(x):
         looks = check is None or bool(check[i])

@@ -406,3 +406,20 @@ def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
     bad = subprocess.run([sys.executable, "tools/diag_novelty.py", str(tmp_path / "nope")], capture_output=True,
                          text=True, cwd=Path(__file__).resolve().parents[2])
     assert bad.returncode == 2 and bad.stderr.startswith("error:") and "Traceback" not in bad.stderr
+    # a resumed run records the session's images as the index it starts from
+    again = tmp_path / "again"
+    import shutil
+    shutil.copytree(tmp_path / "session", again / "session")
+    run_episode(corridor_spec(), EpisodeConfig(method="chungus", status=False, seed=3, record_novelty=True),
+                out=again, resume=str(again / "session"), annotator=QuitAfter(2))
+    with np.load(again / "novelty.npz") as z:
+        rec2 = {k: z[k] for k in z.files}
+    assert len(rec2["prior"]) == r.images_annotated
+    asked2 = list(np.flatnonzero(rec2["asked"]))
+    forced2 = [i for i in asked2 if rec2["reason"][i] != "novel"]
+    assert rec2["known"].sum() == r.images_annotated and not (rec2["known"] & rec2["asked"]).any()
+    assert replay(rec2["token"], 1.0, forced=forced2, prior=rec2["prior"], check=~rec2["known"]) == asked2
+    assert replay(rec2["token"], 1.0, forced=forced2, check=~rec2["known"]) != asked2   # without: an empty index
+    out = subprocess.run([sys.executable, "tools/diag_novelty.py", str(again)], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[2])
+    assert out.returncode == 0 and "| yes |" in out.stdout, out.stdout + out.stderr
