@@ -456,7 +456,7 @@ class HilPredictor:
         res = self.learner.observe_frame(int(past[0]), past[1], force="slip", target=past[2])
         self.last_result = res
         if self.frames is not None:
-            self.frames.append(novelty_row(int(tick), res, known))
+            self.frames.append(novelty_row(int(past[0]), res, known))       # the older frame it asked about
         if not res.asked:
             return None
         pred = self.learner.predict(frame.rgb)
@@ -918,7 +918,8 @@ def novelty_row(tick: int, res, known: bool = False) -> tuple:
 
 def write_novelty_record(path: Path, rows, where, alpha: float, prior=None) -> Path:
     """novelty.npz (record_novelty): one row per frame the HiL learner looked at, in order -
-    tick (= frame id), t [s of the episode clock's driving], pose (x, y, yaw), d_new, tau (inf:
+    tick (= frame id; a slip ask's frame is an older one), t [s of the episode clock's driving]
+    and pose (x, y, yaw) when the learner looked at it, d_new, tau (inf:
     fewer than two images), asked, reason ("" when not asked; "novel" or another trigger's name),
     known (labelled already: a resumed run sees its session's frames again, never asks them), and
     the class token the novelty check used; prior: the tokens the index held before the first
