@@ -35,26 +35,24 @@ def load(path: Path) -> dict:
         return {k: z[k] for k in z.files}
 
 
-def variants(rec: dict) -> dict[str, int]:
-    """Images asked on the recorded frames, per variant of the trigger (the other triggers' asks kept)."""
+def variants(rec: dict) -> tuple[list[int], dict[str, int]]:
+    """(the replay's asks as the episode ran, images asked per variant of the trigger) on the
+    recorded frames; the other triggers' asks are kept as they were."""
     tok, alpha = rec["token"], float(rec["alpha"])
     kw = {"forced": [i for i in np.flatnonzero(rec["asked"]) if rec["reason"][i] != "novel"],
           "prior": rec.get("prior")}
     n = len(tok)
     new = ~rec["known"] if "known" in rec else np.ones(n, bool)      # a resumed run's labelled frames
-    out = {"replay": replay(tok, alpha, **kw, check=new)}
-    for a in (1.5, 2.0):
-        if a != alpha:
-            out[f"alpha {a:g}"] = replay(tok, a, **kw, check=new)
-    out["cosine"] = replay(tok, alpha, "cosine", **kw, check=new)
+    counts = {f"alpha {a:g}": len(replay(tok, a, **kw, check=new)) for a in (1.5, 2.0) if a != alpha}
+    counts["cosine"] = len(replay(tok, alpha, "cosine", **kw, check=new))
     for k in SECOND_AT:
         check = new.copy()
         check[1:k] = False
-        out[f"2nd at frame {k}"] = replay(tok, alpha, **kw, check=check)
+        counts[f"2nd at frame {k}"] = len(replay(tok, alpha, **kw, check=check))
     check = np.zeros(n, bool)
     check[::2] = new[::2]
-    out["every 2nd frame"] = replay(tok, alpha, **kw, check=check)
-    return {k: len(v) for k, v in out.items()} | {"_replay": out["replay"]}
+    counts["every 2nd frame"] = len(replay(tok, alpha, **kw, check=check))
+    return replay(tok, alpha, **kw, check=new), counts
 
 
 def main(argv=None) -> int:
@@ -76,37 +74,33 @@ def main(argv=None) -> int:
     if not files:
         print("error: no novelty.npz found (run episodes with --record-novelty)", file=sys.stderr)
         return 2
-    rows, groups, header = [], [], None
-    bad = 0
+    rows, header = [], None                  # (episode, group, frames, asked, novel, same, counts)
     for f in files:
         try:
             rec = load(f)
-            v = variants(rec)
+            asks, counts = variants(rec)
         except (OSError, KeyError, ValueError) as e:
             print(f"error: {f}: not a novelty record ({e})", file=sys.stderr)
             return 2
         asked = list(np.flatnonzero(rec["asked"]))
-        same = v.pop("_replay") == asked
-        bad += not same
         novel = int(sum(rec["reason"][i] == "novel" for i in asked))
-        name = str(f.parent)
-        groups.append(str(f.parent.parent))         # bench_nav's layout: OUT/world-task/method/seedN
-        cells = [name, str(len(rec["token"])), f"{len(asked)} ({novel})", "yes" if same else "**no**"]
-        header = header or ["episode", "frames", "asked (novel)", "replay = episode"] + [k for k in v if k != "replay"]
-        rows.append(cells + [str(v[k]) for k in v if k != "replay"])
-    print("| " + " | ".join(header) + " |")
-    print("|" + "---|" * len(header))
-    for r in rows:
-        print("| " + " | ".join(r) + " |")
+        # bench_nav's layout: OUT/world-task/method/seedN -> medians per OUT/world-task/method
+        rows.append((str(f.parent), str(f.parent.parent), len(rec["token"]), len(asked), novel, asks == asked, counts))
+        header = header or list(counts)
+    print("| episode | frames | asked (novel) | replay = episode | " + " | ".join(header) + " |")
+    print("|" + "---|" * (len(header) + 4))
+    for name, _, frames, asked, novel, same, counts in rows:
+        print(f"| {name} | {frames} | {asked} ({novel}) | {'yes' if same else '**no**'} | "
+              + " | ".join(str(counts[k]) for k in header) + " |")
     if len(rows) > 1:
         print()
-        print("| median over | episodes | asked | " + " | ".join(header[4:]) + " |")
-        print("|" + "---|" * (len(header) - 1))
-        cols = np.array([[float(c.split()[0]) for c in r[2:3] + r[4:]] for r in rows])
-        for g in dict.fromkeys(groups):
-            sel = [i for i, h in enumerate(groups) if h == g]
-            med = np.median(cols[sel], axis=0)
+        print("| median over | episodes | asked | " + " | ".join(header) + " |")
+        print("|" + "---|" * (len(header) + 3))
+        for g in dict.fromkeys(r[1] for r in rows):
+            sel = [r for r in rows if r[1] == g]
+            med = [np.median([r[3] for r in sel])] + [np.median([r[6][k] for r in sel]) for k in header]
             print(f"| {g} | {len(sel)} | " + " | ".join(f"{m:g}" for m in med) + " |")
+    bad = sum(not r[5] for r in rows)
     if bad:
         print(f"warning: {bad} episode(s) replayed to other asks than they made", file=sys.stderr)
     return 1 if bad else 0

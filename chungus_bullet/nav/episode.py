@@ -26,7 +26,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -391,12 +391,19 @@ class HilPredictor:
         self.terrain_asked: list = []       # world (x, y) of the terrain asks so far (never again within
         self.terrain_avoid = 2.0            #     this many metres)
         self.recent = None                  # slip trigger: deque of the last (tick, frame)s (nav/slip.py)
-        self.frames = None                  # record_novelty: a `novelty_row` per frame looked at
+        self.frames = None                  # record_novelty: a NoveltyRow per frame looked at
+        self.at = None                      # ... (t, x, y, yaw) of this tick, set by the runner
 
-    def _known(self, tick: int) -> bool:
-        """This frame is one the session has labelled already (a resumed run sees it again)."""
+    def _observe(self, tick: int, frame, **kw):
+        """learner.observe_frame, and with record_novelty its NoveltyRow (`known`: the session had
+        labelled this frame already - a resumed run sees it again and never asks it)."""
         from ..hil.loop import image_id_for
-        return image_id_for(tick) in self.learner.known
+        known = self.frames is not None and image_id_for(tick) in self.learner.known
+        res = self.learner.observe_frame(tick, frame, **kw)
+        self.last_result = res
+        if self.frames is not None:
+            self.frames.append(NoveltyRow.of(tick, self.at, res, known))
+        return res
 
     def _route(self, frame):
         """((N, 2) pixels, (N,) metres along) of the route ahead in `frame` (NaN where a point is
@@ -452,11 +459,7 @@ class HilPredictor:
         past = self._slip_frame(*target) if target is not None else None
         if past is None:
             return None
-        known = self.frames is not None and self._known(int(past[0]))
-        res = self.learner.observe_frame(int(past[0]), past[1], force="slip", target=past[2])
-        self.last_result = res
-        if self.frames is not None:
-            self.frames.append(novelty_row(int(past[0]), res, known))       # the older frame it asked about
+        res = self._observe(int(past[0]), past[1], force="slip", target=past[2])     # an older frame
         if not res.asked:
             return None
         pred = self.learner.predict(frame.rgb)
@@ -489,11 +492,7 @@ class HilPredictor:
                 force = None                                              # (at the normal perception rate)
         route = self._route(frame) if self.route_fn is not None and force is None else None
         extra = {} if route is None else {"route": route[:2]}
-        known = self.frames is not None and self._known(int(tick))
-        res = self.learner.observe_frame(int(tick), frame, force=force, visible=visible, target=pixel, **extra)
-        self.last_result = res
-        if self.frames is not None:
-            self.frames.append(novelty_row(int(tick), res, known))
+        res = self._observe(int(tick), frame, force=force, visible=visible, target=pixel, **extra)
         if res.asked and res.reason == "terrain" and res.route_index is not None:
             self.terrain_asked.append(tuple(float(v) for v in route[2][res.route_index]))
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
@@ -725,17 +724,15 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             method.predictor.ground = method.map.config.ground_height
             method.predictor.route_fn = lambda: (None if ctrl.guide is None
                                                  else descend(*ctrl.guide, holder["state"].pose[:2], AHEAD[1]))
-        frames_seen = None                  # record_novelty: where the robot was for each frame looked at
-        if cfg.record_novelty and learner is not None:
-            method.predictor.frames, frames_seen = [], []
+        recording = cfg.record_novelty and learner is not None
+        if recording:
+            method.predictor.frames = []
             prior_tokens = learner.index.vectors()      # a resumed session's images
         while outcome is None:
             holder["state"] = state
-            n_seen = len(frames_seen) if frames_seen is not None else 0
-            at = (float(state.t) - t_start, *(float(v) for v in state.pose))
+            if recording:
+                method.predictor.at = (float(state.t) - t_start, *(float(v) for v in state.pose))
             event = method.update(sim, state, tick, timings)
-            if frames_seen is not None:
-                frames_seen += [at] * (len(method.predictor.frames) - n_seen)
             state = holder["state"]                       # braking steps during a pause
             if event is not None:
                 pause_wall += event.annotation_wall_s + event.retrain_s
@@ -894,9 +891,9 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             tmp.write_text(result.to_json())
             os.replace(tmp, out_dir / "result.json")
             write_trajectory_png(out_dir / "trajectory.png", method, spec, tsk, result)
-            if frames_seen is not None:
-                write_novelty_record(out_dir / "novelty.npz", method.predictor.frames, frames_seen,
-                                     learner.config.alpha, prior_tokens)
+            if recording:
+                write_novelty_record(out_dir / "novelty.npz", method.predictor.frames, learner.config.alpha,
+                                     prior_tokens)
         if learner is not None and learner.store is not None:
             learner.store.close()
         return result
@@ -908,38 +905,45 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             torch.set_num_threads(threads_before)
 
 
-def novelty_row(tick: int, res, known: bool = False) -> tuple:
-    """What novelty.npz keeps of one frame the learner looked at (not the prediction's images);
-    known: the frame was labelled already (a resumed run: never asked again)."""
-    token = None if res.prediction is None else np.asarray(res.prediction.class_token, np.float32).copy()
-    return (tick, float(res.distance), float(res.threshold), bool(res.asked),
-            (res.reason or "") if res.asked else "", token, bool(known))
+class NoveltyRow(NamedTuple):
+    """What novelty.npz keeps of one frame the learner looked at (not the prediction's images)."""
+    tick: int                    # the frame's id (a slip ask's frame is an older one)
+    t: float                     # episode driving time [s] when the learner looked at it
+    pose: tuple                  # ... and the robot's (x, y, yaw)
+    d_new: float
+    tau: float                   # inf: fewer than two images
+    asked: bool
+    reason: str                  # "" when not asked; "novel" or another trigger's name
+    known: bool                  # labelled already (a resumed run sees its session's frames again)
+    token: np.ndarray | None     # the class token the novelty check used
+
+    @classmethod
+    def of(cls, tick: int, at, res, known: bool) -> "NoveltyRow":
+        token = None if res.prediction is None else np.asarray(res.prediction.class_token, np.float32).copy()
+        return cls(tick, at[0], tuple(at[1:]), float(res.distance), float(res.threshold), bool(res.asked),
+                   (res.reason or "") if res.asked else "", bool(known), token)
 
 
-def write_novelty_record(path: Path, rows, where, alpha: float, prior=None) -> Path:
-    """novelty.npz (record_novelty): one row per frame the HiL learner looked at, in order -
-    tick (= frame id; a slip ask's frame is an older one), t [s of the episode clock's driving]
-    and pose (x, y, yaw) when the learner looked at it, d_new, tau (inf:
-    fewer than two images), asked, reason ("" when not asked; "novel" or another trigger's name),
-    known (labelled already: a resumed run sees its session's frames again, never asks them), and
-    the class token the novelty check used; prior: the tokens the index held before the first
-    frame (a resumed session's images). `perception.novelty.replay` re-runs the trigger over it
+def write_novelty_record(path: Path, rows: list[NoveltyRow], alpha: float, prior=None) -> Path:
+    """novelty.npz (record_novelty): the NoveltyRow fields as arrays, one row per frame the HiL
+    learner looked at, in order; alpha; prior: the tokens the index held before the first frame (a
+    resumed session's images). `perception.novelty.replay` re-runs the trigger over it
     (tools/diag_novelty.py)."""
     n = len(rows)
-    dim = next((len(r[5]) for r in rows if r[5] is not None), 0)
+    dim = next((len(r.token) for r in rows if r.token is not None), 0)
     tokens = np.zeros((n, dim), np.float32)
     for i, r in enumerate(rows):
-        if r[5] is not None:
-            tokens[i] = r[5]
+        if r.token is not None:
+            tokens[i] = r.token
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, tick=np.array([r[0] for r in rows], np.int64),
-                        t=np.array([w[0] for w in where], np.float64).reshape(n),
-                        pose=np.array([w[1:] for w in where], np.float64).reshape(n, 3),
-                        d_new=np.array([r[1] for r in rows], np.float64),
-                        tau=np.array([r[2] for r in rows], np.float64),
-                        asked=np.array([r[3] for r in rows], bool),
-                        known=np.array([r[6] for r in rows], bool),
-                        reason=np.array([r[4] for r in rows], dtype="U12"),
+    np.savez_compressed(tmp, tick=np.array([r.tick for r in rows], np.int64),
+                        t=np.array([r.t for r in rows], np.float64),
+                        pose=np.array([r.pose for r in rows], np.float64).reshape(n, 3),
+                        d_new=np.array([r.d_new for r in rows], np.float64),
+                        tau=np.array([r.tau for r in rows], np.float64),
+                        asked=np.array([r.asked for r in rows], bool),
+                        known=np.array([r.known for r in rows], bool),
+                        reason=np.array([r.reason for r in rows], dtype="U12"),
                         token=tokens, alpha=np.float64(alpha),
                         prior=np.zeros((0, dim), np.float32) if prior is None else np.asarray(prior, np.float32))
     os.replace(tmp, path)
