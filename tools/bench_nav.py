@@ -47,6 +47,8 @@ def main() -> int:
     ap.add_argument("--seeds", nargs="+", default=["0-9"])
     ap.add_argument("--alpha", type=float, default=1.0)
     ap.add_argument("--selection", default="smart")
+    ap.add_argument("--second-gap", type=int, default=1, metavar="K",
+                    help="chungus: frames looked at from the first image to the second")
     ap.add_argument("--checkpoint", default=None, help="big-chungus checkpoint (default: the cached/trained one)")
     ap.add_argument("--perception-every", type=int, default=3)
     ap.add_argument("--out", default="runs/bench_nav")
@@ -100,6 +102,8 @@ def main() -> int:
     args = ap.parse_args()
     if args.shadow_px < 0:
         ap.error(f"--shadow-px must be >= 0, got {args.shadow_px}")
+    if args.second_gap < 1:
+        ap.error(f"--second-gap must be >= 1, got {args.second_gap}")
 
     from chungus_bullet.nav.episode import EpisodeConfig, preset_tasks, resolve_world, run_episode
 
@@ -146,7 +150,7 @@ def main() -> int:
                                         ask_on_slip=args.ask_on_slip,
                                         light_weighting=args.light_weighting, shadow_px=args.shadow_px,
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
-                                        record_novelty=args.record_novelty,
+                                        record_novelty=args.record_novelty, second_gap=args.second_gap,
                                         project_at_top=not args.project_at_mean,
                                         **({"min_snr": 0.0} if args.use_dark_pixels else {}),
                                         **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))

@@ -9,6 +9,10 @@ map needs). Prints a table per environment and the mean.
     .venv/bin/python tools/diag_fewshot.py /work/data/ds6 --images 15
     .venv/bin/python tools/diag_fewshot.py /work/data/ds6 --images 15 --head '{"steps": 200}'
     .venv/bin/python tools/diag_fewshot.py /work/data/ds6 --images 15 --backbone embedded-geo
+    .venv/bin/python tools/diag_fewshot.py /work/data/ds6 --images 15 --geometry-weights /tmp/geo.pt
+
+With `--geometry-weights` (an embedded-geo weights file from tools/train_geometry.py) it builds both
+caches for that file (cache_train_embedded-geo-<file stem>.npz, ~4 min for 4000 images here).
 
 Reads the feature caches `train` / `eval` write (cache_train_<backbone>.npz, and builds
 cache_val_<backbone>.npz once if it is missing: ~1 min for 858 images here).
@@ -50,6 +54,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--backbone", default="embedded", choices=("embedded", "embedded-geo"),
                     help="whose feature caches to read (`train --backbone B` writes cache_train_B.npz)")
+    ap.add_argument("--geometry-weights", default=None,
+                    help="embedded-geo with this geometry weights file (builds its own feature caches)")
     args = ap.parse_args()
 
     from chungus_bullet.errors import UserError
@@ -58,18 +64,27 @@ def main() -> int:
     from chungus_bullet.perception.metrics import hdr_table
 
     root = Path(args.dataset)
-    tr_path, va_path = root / f"cache_train_{args.backbone}.npz", root / f"cache_val_{args.backbone}.npz"
+    tag = args.backbone
+    if args.geometry_weights is not None:
+        args.backbone, tag = "embedded-geo", f"embedded-geo-{Path(args.geometry_weights).stem}"
+    tr_path, va_path = root / f"cache_train_{tag}.npz", root / f"cache_val_{tag}.npz"
     try:
         cfg = dataclasses.replace(HIL_HEAD_CONFIG, **json.loads(args.head))
     except (ValueError, TypeError) as exc:
         print(f"error: --head {args.head!r}: {exc}", file=sys.stderr)
         return 2
-    if not tr_path.is_file():
+    if not tr_path.is_file() and args.geometry_weights is None:
         print(f"error: {tr_path} missing: run `chungus-bullet train {root} -o CKPT --backbone {args.backbone}` first",
               file=sys.stderr)
         return 2
-    backbone = get_backbone(args.backbone)
-    if not va_path.is_file():
+    try:
+        backbone = get_backbone(args.backbone, weights=args.geometry_weights)
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for split, path in (("val", va_path), ("train", tr_path)):
+        if path.is_file():
+            continue
         from chungus_bullet.perception.commands import build_cache
         from chungus_bullet.perception.dataset import Dataset
         from chungus_bullet.perception.model import TraversabilityModel
@@ -79,7 +94,7 @@ def main() -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         with torch_threads(1):
-            build_cache(ds, "val", TraversabilityModel(backbone, seed=0), va_path)
+            build_cache(ds, split, TraversabilityModel(backbone, seed=0), path)
     basis = backbone.basis
     Xt, Pt, Tt, It, idt = load_cache(tr_path)
     Xv, Pv, Tv, Iv, idv = load_cache(va_path)

@@ -41,18 +41,19 @@ def variants(rec: dict) -> tuple[list[int], dict[str, int]]:
     tok, alpha = rec["token"], float(rec["alpha"])
     kw = {"forced": [i for i in np.flatnonzero(rec["asked"]) if rec["reason"][i] != "novel"],
           "prior": rec.get("prior")}
+    gap = int(rec.get("second_gap", 1))          # records from before second_gap: 1
     n = len(tok)
     new = ~rec["known"] if "known" in rec else np.ones(n, bool)      # a resumed run's labelled frames
-    counts = {f"alpha {a:g}": len(replay(tok, a, **kw, check=new)) for a in (1.5, 2.0) if a != alpha}
-    counts["cosine"] = len(replay(tok, alpha, "cosine", **kw, check=new))
+    counts = {f"alpha {a:g}": len(replay(tok, a, **kw, check=new, second_gap=gap)) for a in (1.5, 2.0) if a != alpha}
+    counts["cosine"] = len(replay(tok, alpha, "cosine", **kw, check=new, second_gap=gap))
     for k in SECOND_AT:
         check = new.copy()
         check[1:k] = False
         counts[f"2nd at frame {k}"] = len(replay(tok, alpha, **kw, check=check))
     check = np.zeros(n, bool)
     check[::2] = new[::2]
-    counts["every 2nd frame"] = len(replay(tok, alpha, **kw, check=check))
-    return replay(tok, alpha, **kw, check=new), counts
+    counts["every 2nd frame"] = len(replay(tok, alpha, **kw, check=check, second_gap=gap))
+    return replay(tok, alpha, **kw, check=new, second_gap=gap), counts
 
 
 def main(argv=None) -> int:

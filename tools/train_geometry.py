@@ -39,7 +39,7 @@ def main() -> int:
 
     from chungus_bullet.perception.backbone import Backbone, EmbeddedBackbone
     from chungus_bullet.perception.dataset import ENVIRONMENTS, DatasetConfig, _plan_world, world_seed
-    from chungus_bullet.perception.geometry import default_weights_path, groundness_target, neighbourhood, train_geometry
+    from chungus_bullet.perception.geometry import default_weights_path, groundness_target, neighbourhood, raisedness_target, train_geometry
     from chungus_bullet.perception.head import torch_threads
     from chungus_bullet.sim.generate import generate_world
     from chungus_bullet.sim.planner import plan_grid
@@ -63,27 +63,30 @@ def main() -> int:
                 H, W = fr.depth.shape
                 yy, xx = np.mgrid[:H, :W]
                 P = pixels_to_world(fr.depth, fr.K, fr.T_world_cam, xx.ravel(), yy.ravel()).reshape(H, W, 3)
-                g = groundness_target(P, np.asarray(fr.sky, bool) | ~np.isfinite(fr.depth))
-                ok = np.isfinite(g)
-                gs = cv2.resize(np.where(ok, g, 0).astype(np.float32), (n, n), interpolation=cv2.INTER_AREA)
+                invalid = np.asarray(fr.sky, bool) | ~np.isfinite(fr.depth)
+                g = groundness_target(P, invalid)
+                r = raisedness_target(P, invalid)
+                ok = np.isfinite(g) & np.isfinite(r)
                 ms = cv2.resize(ok.astype(np.float32), (n, n), interpolation=cv2.INTER_AREA)
                 keep = ms > 0.9                       # cells that are (almost) all surface
+                cells = [cv2.resize(np.where(ok, t, 0).astype(np.float32), (n, n), interpolation=cv2.INTER_AREA)
+                         / np.maximum(ms, 1e-6) for t in (g, r)]
                 ch = bb.channels(Backbone.prepare(fr.rgb))
                 X.append(neighbourhood(ch).reshape(-1, n * n).T[keep.ravel()])
-                Y.append((gs / np.maximum(ms, 1e-6))[keep])
+                Y.append(np.stack([c[keep] for c in cells], 1))
         finally:
             sim.close()
         print(f"{env}: world seed {ws}, {sum(map(len, train))} frames ({time.perf_counter() - t0:.0f} s)", flush=True)
     X, Y = np.concatenate(X), np.concatenate(Y)
-    print(f"{len(Y)} cells, mean groundness {Y.mean():.3f}", flush=True)
+    print(f"{len(Y)} cells, mean groundness {Y[:, 0].mean():.3f}, raisedness {Y[:, 1].mean():.3f}", flush=True)
     with torch_threads(1):
         net, st = train_geometry(X, Y, steps=args.steps, seed=args.seed, log=lambda s: print(s, flush=True))
     out = Path(args.out) if args.out else default_weights_path()
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.save(net.state_dict(), out)
-    r2 = 1.0 - st["val_mse"] / max(st["val_var"], 1e-12)
-    print(f"wrote {out}: held-out mse {st['val_mse']:.5f} (variance {st['val_var']:.4f}, R^2 {r2:.3f}); "
-          f"{time.perf_counter() - t0:.0f} s in all")
+    fits = ", ".join(f"{name} mse {m:.5f} (variance {v:.4f}, R^2 {1.0 - m / max(v, 1e-12):.3f})"
+                     for name, m, v in zip(("groundness", "raisedness"), st["val_mse"], st["val_var"]))
+    print(f"wrote {out}: held-out {fits}; {time.perf_counter() - t0:.0f} s in all")
     return 0
 
 

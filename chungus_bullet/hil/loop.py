@@ -77,6 +77,9 @@ class HilConfig:
                                   # unlike the ground the robot drives onto and the head calls it
                                   # ground (hil/terrain.py; not a paper trigger; opt-in)
     terrain_interval: int = 20    # frames between two terrain asks (6 s at the episode's 3.3 Hz)
+    second_gap: int = 1           # frames looked at from the first image to the second: while the
+                                  # index has one image every frame is novel (DESIGN.md section 3),
+                                  # and 1 asks the very next frame (0.3 s later in an episode)
     seed: int = 0
 
     def __post_init__(self):
@@ -84,6 +87,8 @@ class HilConfig:
             raise UserError(f"--alpha must be a finite number >= 0, got {self.alpha!r}")
         if self.metric not in ("l2", "cosine"):
             raise UserError(f"novelty metric must be l2 or cosine, got {self.metric!r}")
+        if not (isinstance(self.second_gap, int) and self.second_gap >= 1):
+            raise UserError(f"second_gap must be an integer >= 1 (frames), got {self.second_gap!r}")
         if not (isinstance(self.terrain_interval, int) and self.terrain_interval >= 1):
             raise UserError(f"terrain_interval must be an integer >= 1, got {self.terrain_interval!r}")
         if self.unfamiliar_raised is not None and not self.unfamiliar_raised > 0:
@@ -171,6 +176,7 @@ class HilLearner:
         self.retrain_count = 0
         self._last_unfamiliar = -10 ** 9            # frames_seen at the last unfamiliar ask
         self._last_terrain = -10 ** 9               # ... and at the last terrain ask
+        self._first_image_frame = -10 ** 9          # frames_seen when the first image was labelled
         self._terrain_memory = None                 # features of terrain asks answered "equal" (hil/terrain.py)
 
     # -- state --------------------------------------------------------------------------------
@@ -192,7 +198,8 @@ class HilLearner:
         thr = self.threshold
         if len(self.known) < 2 or not math.isfinite(thr):
             d = float(self.index.distance(token)) if len(self.known) >= 1 else math.inf
-            return True, d, thr
+            early = len(self.known) == 1 and self.frames_seen - self._first_image_frame < self.config.second_gap
+            return not early, d, thr
         d = float(self.index.distance(token))
         return d >= thr, d, thr
 
@@ -487,6 +494,8 @@ class HilLearner:
     def _add_labelled(self, image, rgb, valid, gt, feats, token, labels: list[PairLabel]) -> None:
         self.cache.add_image(image, np.asarray(token, dtype=np.float32))
         self.known[image] = _Known(rgb, valid, gt, feats)
+        if len(self.known) == 1:
+            self._first_image_frame = self.frames_seen
         for lab in labels:
             fa = self.known[lab.image_a].feats
             fb = self.known[lab.image_b].feats

@@ -60,6 +60,7 @@ class EpisodeConfig:
     annotator: str = "oracle"           # terminal | oracle | replay (chungus only)
     alpha: float = 1.0                  # novelty threshold tau = mu + alpha * sigma
     selection: str = "smart"            # random | smart | smart-both | manual
+    second_gap: int = 1                 # chungus: frames looked at from the first image to the second (HilConfig)
     seed: int = 0
     renderer: str = "auto"              # auto | egl | tiny
     control_dt: float = 0.1             # [s] 10 Hz
@@ -594,6 +595,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
                                                                         and not cfg.ask_unfamiliar else None),
                                                      aim_unfamiliar=cfg.aim_unfamiliar,
                                                      ask_terrain=cfg.ask_on_terrain,
+                                                     second_gap=cfg.second_gap,
                                                      seed=seeds.int_seed("hil")),
                          store=store, on_pause=on_pause, log=None)   # the runner logs each pause
     if resume:
@@ -893,7 +895,7 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             write_trajectory_png(out_dir / "trajectory.png", method, spec, tsk, result)
             if recording:
                 write_novelty_record(out_dir / "novelty.npz", method.predictor.frames, learner.config.alpha,
-                                     prior_tokens)
+                                     prior_tokens, learner.config.second_gap)
         if learner is not None and learner.store is not None:
             learner.store.close()
         return result
@@ -924,10 +926,10 @@ class NoveltyRow(NamedTuple):
                    (res.reason or "") if res.asked else "", bool(known), token)
 
 
-def write_novelty_record(path: Path, rows: list[NoveltyRow], alpha: float, prior=None) -> Path:
+def write_novelty_record(path: Path, rows: list[NoveltyRow], alpha: float, prior=None, second_gap: int = 1) -> Path:
     """novelty.npz (record_novelty): the NoveltyRow fields as arrays, one row per frame the HiL
-    learner looked at, in order; alpha; prior: the tokens the index held before the first frame (a
-    resumed session's images). `perception.novelty.replay` re-runs the trigger over it
+    learner looked at, in order; alpha and second_gap (HilConfig); prior: the tokens the index held
+    before the first frame (a resumed session's images). `perception.novelty.replay` re-runs the trigger over it
     (tools/diag_novelty.py)."""
     n = len(rows)
     dim = next((len(r.token) for r in rows if r.token is not None), 0)
@@ -944,7 +946,7 @@ def write_novelty_record(path: Path, rows: list[NoveltyRow], alpha: float, prior
                         asked=np.array([r.asked for r in rows], bool),
                         known=np.array([r.known for r in rows], bool),
                         reason=np.array([r.reason for r in rows], dtype="U12"),
-                        token=tokens, alpha=np.float64(alpha),
+                        token=tokens, alpha=np.float64(alpha), second_gap=np.int64(second_gap),
                         prior=np.zeros((0, dim), np.float32) if prior is None else np.asarray(prior, np.float32))
     os.replace(tmp, path)
     return path

@@ -240,14 +240,15 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
     name = "embedded-geo"
 
     def __init__(self, weights: str | None = None):
-        from .geometry import N_CHANNELS, load_geometry
+        from .geometry import load_geometry
 
-        self._n_geo = N_CHANNELS
-        super().__init__()
         self.geometry = load_geometry(weights, n_in=9 * len(EmbeddedBackbone._channel_names()))
+        super().__init__()
 
     def _channel_names(self) -> list[str]:
-        return EmbeddedBackbone._channel_names() + ["ground"] + [f"geo{i}" for i in range(self._n_geo - 1)]
+        outs = ["ground", "raised"][: self.geometry.n_outputs]
+        outs += [f"out{i}" for i in range(len(outs), self.geometry.n_outputs)]
+        return EmbeddedBackbone._channel_names() + outs + [f"geo{i}" for i in range(self.geometry.n_channels - len(outs))]
 
     def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
         rgb224 = self.prepare(rgb224)

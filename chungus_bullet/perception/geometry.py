@@ -40,9 +40,11 @@ from ..errors import UserError
 
 DILATION = 2                 # neighbour offset [cells]
 HIDDEN = (64, 16)
-GROUND_SCALE = 4.0           # weight of the groundness channel among the filter bank's channels
+GROUND_SCALE = 4.0           # weight of each predicted channel (groundness, raisedness) among the filter bank's
 HIDDEN_SCALE = 1.0           # std of each standardised hidden channel
-N_CHANNELS = 1 + HIDDEN[-1]  # channels this module adds
+RAISED_RANGE = 0.3           # [m] raisedness target = clip(height above the ground / RAISED_RANGE, 0, 1)
+N_OUTPUTS = 2                # what the shipped net predicts: groundness and raisedness
+N_CHANNELS = N_OUTPUTS + HIDDEN[-1]  # channels the shipped net adds (a weights file with n outputs adds n + 16)
 
 
 def default_weights_path() -> Path:
@@ -74,12 +76,22 @@ def groundness_target(points_world: np.ndarray, invalid: np.ndarray, blur_sigma:
     return g.astype(np.float32)
 
 
+def raisedness_target(points_world: np.ndarray, invalid: np.ndarray, ground_z: float = 0.0) -> np.ndarray:
+    """Height above the ground plane per pixel, clip((z - ground_z) / RAISED_RANGE, 0, 1), from (H, W, 3)
+    world points; NaN where `invalid`. The worlds' ground is the plane z = 0 the robot's wheels
+    stand on: a curb's or a parking block's flat top is raised (0.4-0.5) where its groundness is 1."""
+    P = np.asarray(points_world, np.float32)
+    r = np.clip((P[..., 2] - ground_z) / RAISED_RANGE, 0.0, 1.0)
+    r[np.asarray(invalid, bool) | ~np.isfinite(P[..., 2])] = np.nan
+    return r.astype(np.float32)
+
+
 class GeometryNet(nn.Module):
-    def __init__(self, n_in: int):
+    def __init__(self, n_in: int, n_out: int = N_OUTPUTS):
         super().__init__()
         self.fc1 = nn.Linear(n_in, HIDDEN[0])
         self.fc2 = nn.Linear(HIDDEN[0], HIDDEN[1])
-        self.out = nn.Linear(HIDDEN[1], 1)
+        self.out = nn.Linear(HIDDEN[1], n_out)
         self.register_buffer("x_mean", torch.zeros(n_in))
         self.register_buffer("x_std", torch.ones(n_in))
         self.register_buffer("h_mean", torch.zeros(HIDDEN[1]))
@@ -89,20 +101,28 @@ class GeometryNet(nn.Module):
         x = (x - self.x_mean) / self.x_std
         return torch.relu(self.fc2(torch.relu(self.fc1(x))))
 
+    @property
+    def n_outputs(self) -> int:
+        return int(self.out.out_features)
+
+    @property
+    def n_channels(self) -> int:
+        return self.n_outputs + HIDDEN[-1]
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, n_in) -> (N,) groundness in [0, 1]."""
-        return torch.sigmoid(self.out(self.hidden(x)))[:, 0]
+        """(N, n_in) -> (N, n_outputs) predictions in [0, 1] (groundness, then raisedness)."""
+        return torch.sigmoid(self.out(self.hidden(x)))
 
     @torch.no_grad()
     def channels(self, ch: np.ndarray) -> np.ndarray:
-        """(d, n, n) filter bank -> (N_CHANNELS, n, n) float32 extra channels."""
+        """(d, n, n) filter bank -> (n_channels, n, n) float32 extra channels."""
         d, h, w = ch.shape
         x = torch.from_numpy(np.ascontiguousarray(neighbourhood(ch).reshape(9 * d, h * w).T))
         hid = self.hidden(x)
-        g = torch.sigmoid(self.out(hid))[:, 0]
+        g = torch.sigmoid(self.out(hid))
         hs = (hid - self.h_mean) / self.h_std * HIDDEN_SCALE
-        out = torch.cat([g[:, None] * GROUND_SCALE, hs], dim=1)
-        return out.T.reshape(N_CHANNELS, h, w).numpy()
+        out = torch.cat([g * GROUND_SCALE, hs], dim=1)
+        return out.T.reshape(self.n_channels, h, w).numpy()
 
 
 def load_geometry(path: str | Path | None = None, n_in: int | None = None) -> GeometryNet:
@@ -111,7 +131,7 @@ def load_geometry(path: str | Path | None = None, n_in: int | None = None) -> Ge
         raise UserError(f"{path}: geometry weights missing (make them with tools/train_geometry.py)")
     try:
         sd = torch.load(path, map_location="cpu", weights_only=True)
-        net = GeometryNet(int(sd["fc1.weight"].shape[1]))
+        net = GeometryNet(int(sd["fc1.weight"].shape[1]), int(sd["out.weight"].shape[0]))
         net.load_state_dict(sd)
     except Exception as exc:      # a file that is not ours: one line, not a traceback
         raise UserError(f"{path}: not a geometry weights file ({type(exc).__name__})") from None
@@ -123,32 +143,42 @@ def load_geometry(path: str | Path | None = None, n_in: int | None = None) -> Ge
 
 def train_geometry(X: np.ndarray, y: np.ndarray, steps: int = 3000, batch: int = 4096, lr: float = 3e-3,
                    seed: int = 0, log=None) -> tuple[GeometryNet, dict]:
-    """Fit the net on (N, 9 d) inputs and (N,) groundness targets (MSE, Adam); 10% held out.
-    Returns the net (with its input and hidden statistics set) and {train_mse, val_mse, val_var}."""
+    """Fit the net on (N, 9 d) inputs and (N,) or (N, k) targets in [0, 1] (MSE, Adam; NaN = no
+    target for that output); 10% held out. Returns the net (with its input and hidden statistics
+    set) and {train_mse, val_mse, val_var} (per output when k > 1)."""
     g = torch.Generator().manual_seed(seed)
     X = torch.from_numpy(np.ascontiguousarray(X, dtype=np.float32))
-    y = torch.from_numpy(np.ascontiguousarray(y, dtype=np.float32))
+    y = np.asarray(y, dtype=np.float32)
+    y = torch.from_numpy(np.ascontiguousarray(y.reshape(len(y), -1)))
+    known = torch.isfinite(y)
+    y = torch.where(known, y, torch.zeros(()))
+    w = known.float()
     n = X.shape[0]
     perm = torch.randperm(n, generator=g)
     va, tr = perm[: n // 10], perm[n // 10:]
     torch.manual_seed(seed)
-    net = GeometryNet(X.shape[1])
+    net = GeometryNet(X.shape[1], y.shape[1])
     net.x_mean.copy_(X[tr].mean(0))
     net.x_std.copy_(X[tr].std(0) + 1e-6)
     opt = torch.optim.Adam(net.parameters(), lr)
     loss = torch.zeros(())
     for step in range(steps):
         b = tr[torch.randint(len(tr), (batch,), generator=g)]
-        loss = ((net(X[b]) - y[b]) ** 2).mean()
+        loss = (((net(X[b]) - y[b]) ** 2) * w[b]).sum() / w[b].sum().clamp_min(1.0)
         opt.zero_grad()
         loss.backward()
         opt.step()
         if log is not None and (step % 500 == 0 or step == steps - 1):
             log(f"step {step}: train mse {loss.item():.5f}")
     with torch.no_grad():
-        val_mse = float(((net(X[va]) - y[va]) ** 2).mean())
+        wv = w[va]
+        val_mse = ((((net(X[va]) - y[va]) ** 2) * wv).sum(0) / wv.sum(0).clamp_min(1.0)).tolist()
+        ym = (y[va] * wv).sum(0) / wv.sum(0).clamp_min(1.0)
+        val_var = ((((y[va] - ym) ** 2) * wv).sum(0) / wv.sum(0).clamp_min(1.0)).tolist()
         H = torch.cat([net.hidden(X[tr[i:i + 65536]]) for i in range(0, len(tr), 65536)])
         net.h_mean.copy_(H.mean(0))
         net.h_std.copy_(H.std(0) + 1e-3)
     net.eval()
-    return net, {"train_mse": float(loss.item()), "val_mse": val_mse, "val_var": float(y[va].var())}
+    one = len(val_mse) == 1
+    return net, {"train_mse": float(loss.item()), "val_mse": val_mse[0] if one else val_mse,
+                 "val_var": val_var[0] if one else val_var}

@@ -119,13 +119,16 @@ class NoveltyIndex:
         return idx
 
 
-def replay(tokens, alpha: float = 1.0, metric: str = "l2", forced=(), check=None, prior=None) -> list[int]:
+def replay(tokens, alpha: float = 1.0, metric: str = "l2", forced=(), check=None, prior=None,
+           second_gap: int = 1) -> list[int]:
     """The novelty trigger over a fixed sequence of class tokens ((N, D), one per camera frame in
     the order the robot saw them): the indices it asks about. Every asked frame's token joins the
     index, as in the HiL loop. forced: indices asked whatever their novelty (an episode's other
     triggers: unfamiliar, reroute, ...); check: (N,) bool, the frames the trigger looks at (None:
     all; a frame not checked is asked only when forced); prior: (M, D) tokens in the index before
-    the first frame (a resumed session's images). Same rule as `NoveltyIndex.is_novel`, so
+    the first frame (a resumed session's images); second_gap: with one image in the index, frames
+    less than this many after it are not novel (HilConfig.second_gap). Same rule as
+    `NoveltyIndex.is_novel` and the HiL loop's, so
     with an episode's recorded tokens and its non-novel asks as `forced` this gives back the
     episode's asks - on those frames; it does not know where the robot would have driven instead."""
     x = np.asarray(tokens, dtype=np.float32)
@@ -136,9 +139,14 @@ def replay(tokens, alpha: float = 1.0, metric: str = "l2", forced=(), check=None
     if prior is not None and len(prior):
         idx.add(prior)
     asked = []
+    first = -10 ** 9                 # the frame whose ask made the index one image
     for i, t in enumerate(x):
         looks = check is None or bool(check[i])
+        if looks and len(idx) == 1 and i - first < second_gap:
+            looks = False
         if i in forced or (looks and idx.is_novel(t, alpha)):
             idx.add(t)
             asked.append(i)
+            if len(idx) == 1:
+                first = i
     return asked
