@@ -47,8 +47,8 @@ def main() -> int:
     ap.add_argument("--seeds", nargs="+", default=["0-9"])
     ap.add_argument("--alpha", type=float, default=1.0)
     ap.add_argument("--selection", default="smart")
-    ap.add_argument("--second-gap", type=int, default=1, metavar="K",
-                    help="chungus: frames looked at from the first image to the second")
+    ap.add_argument("--second-gap", type=int, default=3, metavar="K",
+                    help="chungus: frames looked at from the first image to the second (default 3, HilConfig's; 1: the next)")
     ap.add_argument("--checkpoint", default=None, help="big-chungus checkpoint (default: the cached/trained one)")
     ap.add_argument("--perception-every", type=int, default=3)
     ap.add_argument("--out", default="runs/bench_nav")

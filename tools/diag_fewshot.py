@@ -11,11 +11,11 @@ map needs). Prints a table per environment and the mean.
     .venv/bin/python tools/diag_fewshot.py /work/data/ds6 --images 15 --backbone embedded-geo
     .venv/bin/python tools/diag_fewshot.py /work/data/ds6 --images 15 --geometry-weights /tmp/geo.pt
 
-With `--geometry-weights` (an embedded-geo weights file from tools/train_geometry.py) it builds both
-caches for that file (cache_train_embedded-geo-<file stem>.npz, ~4 min for 4000 images here).
+With `--geometry-weights` (an embedded-geo weights file from tools/train_geometry.py) the features are
+embedded-geo's with that file.
 
-Reads the feature caches `train` / `eval` write (cache_train_<backbone>.npz, and builds
-cache_val_<backbone>.npz once if it is missing: ~1 min for 858 images here).
+Reads the feature caches `train` writes (cache_train_<backbone signature>.npz) and builds what is
+missing once: ~1 min for 858 validation images, ~4 min for 4000 training images here.
 """
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ def main() -> int:
     ap.add_argument("--head", default="{}", help="HeadConfig overrides as JSON (default: HIL_HEAD_CONFIG)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--backbone", default="embedded", choices=("embedded", "embedded-geo"),
-                    help="whose feature caches to read (`train --backbone B` writes cache_train_B.npz)")
+                    help="whose features (`train --backbone B` writes their training cache)")
     ap.add_argument("--geometry-weights", default=None,
                     help="embedded-geo with this geometry weights file (builds its own feature caches)")
     args = ap.parse_args()
@@ -64,28 +64,26 @@ def main() -> int:
     from chungus_bullet.perception.metrics import hdr_table
 
     root = Path(args.dataset)
-    tag = args.backbone
     if args.geometry_weights is not None:
-        args.backbone, tag = "embedded-geo", f"embedded-geo-{Path(args.geometry_weights).stem}"
-    tr_path, va_path = root / f"cache_train_{tag}.npz", root / f"cache_val_{tag}.npz"
+        args.backbone = "embedded-geo"
     try:
         cfg = dataclasses.replace(HIL_HEAD_CONFIG, **json.loads(args.head))
     except (ValueError, TypeError) as exc:
         print(f"error: --head {args.head!r}: {exc}", file=sys.stderr)
         return 2
-    if not tr_path.is_file() and args.geometry_weights is None:
-        print(f"error: {tr_path} missing: run `chungus-bullet train {root} -o CKPT --backbone {args.backbone}` first",
-              file=sys.stderr)
+    if not root.is_dir():
+        print(f"error: {root}: no such dataset folder", file=sys.stderr)
         return 2
     try:
         backbone = get_backbone(args.backbone, weights=args.geometry_weights)
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from chungus_bullet.perception.commands import build_cache, cache_path
+    tr_path, va_path = cache_path(root, "train", backbone), cache_path(root, "val", backbone)
     for split, path in (("val", va_path), ("train", tr_path)):
         if path.is_file():
             continue
-        from chungus_bullet.perception.commands import build_cache
         from chungus_bullet.perception.dataset import Dataset
         from chungus_bullet.perception.model import TraversabilityModel
         try:

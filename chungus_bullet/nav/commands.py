@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
+from ..hil.loop import HilConfig
 from ..perception.backbone import BACKBONES
 from .elevation import MapConfig
 from .methods import METHODS
@@ -39,6 +40,9 @@ def register(subparsers) -> None:
                    help="who answers label requests (default: terminal when stdin is a terminal, else oracle)")
     p.add_argument("--alpha", type=float, default=1.0, help="novelty threshold mu + alpha*sigma (default: 1)")
     p.add_argument("--selection", default="smart", choices=SELECTIONS, help="pixel selection (default: smart)")
+    p.add_argument("--second-gap", type=int, default=HilConfig.second_gap, metavar="K",
+                   help="chungus: the second image is asked K frames after the first (0.3 s each; default: "
+                        f"{HilConfig.second_gap}; 1: the very next frame)")
     p.add_argument("--ask-when-blocked", action="store_true",
                    help="chungus: also ask when every plan runs into the map's obstacles (default: novelty only)")
     p.add_argument("--ask-unfamiliar", action="store_true",
@@ -151,8 +155,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif not args.resume and (Path(out) / "session" / "session.json").exists():
         raise UserError(f"{out}: holds a labelling session already; continue it with --resume {out} "
                         f"or choose another -o")
+    if args.second_gap < 1:
+        raise UserError(f"--second-gap must be an integer >= 1 (frames), got {args.second_gap}")
     cfg = EpisodeConfig(method=args.method, annotator=annotator, alpha=args.alpha, selection=args.selection,
-                        seed=args.seed, renderer=args.renderer, video=args.video, checkpoint=args.checkpoint,
+                        second_gap=args.second_gap, seed=args.seed, renderer=args.renderer, video=args.video, checkpoint=args.checkpoint,
                         replay_file=args.replay_file, label_noise=args.label_noise, timeout_s=args.timeout,
                         perception_every=args.perception_every, status=not args.quiet,
                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,

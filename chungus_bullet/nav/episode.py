@@ -31,6 +31,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from ..errors import UserError
+from ..hil.loop import HilConfig
 from ..perception.visibility import MIN_SNR
 from ..provenance import environment
 from ..seeding import SeedTree
@@ -60,7 +61,7 @@ class EpisodeConfig:
     annotator: str = "oracle"           # terminal | oracle | replay (chungus only)
     alpha: float = 1.0                  # novelty threshold tau = mu + alpha * sigma
     selection: str = "smart"            # random | smart | smart-both | manual
-    second_gap: int = 1                 # chungus: frames looked at from the first image to the second (HilConfig)
+    second_gap: int = HilConfig.second_gap   # chungus: frames looked at from the first image to the second
     seed: int = 0
     renderer: str = "auto"              # auto | egl | tiny
     control_dt: float = 0.1             # [s] 10 Hz

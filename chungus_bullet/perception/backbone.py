@@ -53,6 +53,11 @@ class Backbone:
     def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
         raise NotImplementedError
 
+    @property
+    def signature(self) -> str:
+        """What a head trained on this backbone's features depends on (checkpoints keep it)."""
+        return self.name
+
     @staticmethod
     def prepare(rgb: np.ndarray) -> np.ndarray:
         """Any HxWx3 uint8 image -> the 224x224 network input (area resize)."""
@@ -258,6 +263,18 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
 
     def channels(self, rgb224: np.ndarray) -> np.ndarray:
         return self._with_geometry(EmbeddedBackbone.channels(self, rgb224))
+
+    @property
+    def signature(self) -> str:
+        """The name and a digest of the geometry weights: other weights give other features (and
+        another basis when their channel count differs), so a head trained on one is wrong on the other."""
+        import hashlib
+
+        h = hashlib.sha1()
+        for k, v in sorted(self.geometry.state_dict().items()):
+            h.update(k.encode())
+            h.update(v.detach().cpu().numpy().tobytes())
+        return f"{self.name}:{h.hexdigest()[:12]}"
 
     def _with_geometry(self, base: np.ndarray) -> np.ndarray:
         return np.concatenate([base, self.geometry.channels(base)])

@@ -6,7 +6,7 @@
     chungus-bullet eval novelty --dataset data/big [--alpha 2]
 
 Features of the labelled pixels and the class tokens are cached in the dataset folder per backbone
-(cache_train_<backbone>.npz, tokens_<backbone>.npz); `--no-cache` recomputes them.
+(cache_train_<backbone signature>.npz, tokens_<backbone>.npz); `--no-cache` recomputes them.
 """
 from __future__ import annotations
 
@@ -89,6 +89,12 @@ def _one_torch_thread():
     464 s vs 35 s)."""
     from .head import torch_threads
     return torch_threads(1)
+
+
+def cache_path(root: Path, split: str, backbone) -> Path:
+    """Where a split's feature cache for `backbone` lives: named by its signature, so features made
+    with other geometry weights are never read back as these (embedded-geo: cache_train_embedded-geo-<digest>.npz)."""
+    return Path(root) / f"cache_{split}_{backbone.signature.replace(':', '-')}.npz"
 
 
 def build_cache(ds, split: str, model, path: Path | None = None, use_cache: bool = True):
@@ -217,7 +223,7 @@ def _cmd_train(args) -> int:
         cfg = replace(cfg, lr=args.lr)
     model = TraversabilityModel(_backbone(args), cfg, seed=args.seed)
     t0 = time.perf_counter()
-    cache = build_cache(ds, "train", model, ds.root / f"cache_train_{model.backbone.name}.npz", not args.no_cache)
+    cache = build_cache(ds, "train", model, cache_path(ds.root, "train", model.backbone), not args.no_cache)
     t_feat = time.perf_counter() - t0
     stats = model.retrain(cache)
     out = model.save(args.output)

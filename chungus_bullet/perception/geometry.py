@@ -8,14 +8,18 @@ pretraining we *can* do offline: a small network that predicts, from the filter 
 robot's own RGB-D frames rendered in fresh procedural worlds, with no human labels and no
 ground-truth traversability or class ids.
 
-    target  "groundness" g = |n_z|, the vertical component of the world-frame surface normal
+    targets "groundness" g = |n_z|, the vertical component of the world-frame surface normal
             from the depth image (1: floor, asphalt, a shelf's top; 0: a wall, a rock's flank, a
-            trunk), averaged over each 4x4 cell of the 56x56 grid; sky is ignored
+            trunk), and "raisedness" r = clip(z / RAISED_RANGE, 0, 1), the height of the depth
+            point above the ground plane z = 0 the wheels stand on (0: ground; a 15 cm curb or
+            parking block 0.5 - its flat top has g = 1 like the road, only r tells them apart;
+            walls, trunks, cars 1); each averaged over a 4x4 cell of the 56x56 grid; sky ignored
     input   the 30 filter-bank channels at the cell and its 8 neighbours 2 cells away (270 values,
             standardised with the training set's statistics)
-    net     270 -> 64 -> ReLU -> 16 -> ReLU -> 1 -> sigmoid
-    output  17 extra channels on the 56x56 grid: GROUND_SCALE * g and the 16 hidden units,
-            standardised by their training-set mean and std (HIDDEN_SCALE each)
+    net     270 -> 64 -> ReLU -> 16 -> ReLU -> 2 -> sigmoid
+    output  18 extra channels on the 56x56 grid: GROUND_SCALE * (g, r) and the 16 hidden units,
+            standardised by their training-set mean and std (HIDDEN_SCALE each). A weights file
+            with one output (the groundness-only net shipped before) still loads: 17 channels.
 
 The weights ship as `assets/embedded_geo/geometry.pt` (~80 KB), made by
 `tools/train_geometry.py` (deterministic: one seed).

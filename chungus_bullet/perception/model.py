@@ -346,6 +346,7 @@ class TraversabilityModel:
         return {
             "version": CHECKPOINT_VERSION,
             "backbone": self.backbone.name,
+            "backbone_signature": self.backbone.signature,
             "upsampler": self.upsampler.kind,
             "seed": self.seed,
             "trained": self.trained,
@@ -358,6 +359,10 @@ class TraversabilityModel:
     def load_state_dict(self, sd: dict) -> None:
         if sd.get("backbone") != self.backbone.name:
             raise UserError(f"checkpoint is for backbone {sd.get('backbone')!r}, model has {self.backbone.name!r}")
+        sig = sd.get("backbone_signature")       # None: a checkpoint from before signatures
+        if sig is not None and sig != self.backbone.signature:
+            raise UserError(f"checkpoint was trained on features {sig!r}, this backbone gives {self.backbone.signature!r} "
+                            f"(other geometry weights): train the head again")
         cfg = HeadConfig(**sd["head_config"])
         head = TraversabilityHead(cfg)
         head.load_state_dict(sd["head"])

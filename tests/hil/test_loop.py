@@ -45,11 +45,12 @@ class Spy:
         return self.inner.annotate_image(requests, on_confirm, on_undo)
 
 
-def _learner(selection="smart", store=None, alpha=1.0, **kw):
+def _learner(selection="smart", store=None, alpha=1.0, second_gap=1, **kw):
     ref = []
     spy = Spy(ref, **kw)
     events = []
-    L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy, HilConfig(alpha=alpha, selection=selection, seed=0), store=store,
+    L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy,
+                   HilConfig(alpha=alpha, selection=selection, second_gap=second_gap, seed=0), store=store,
                    on_pause=lambda f: events.append(("pause", f)), on_resume=lambda f: events.append(("resume", f)))
     ref.append(L)
     return L, spy, events
@@ -75,6 +76,21 @@ def test_asks_first_frame_stops_asking_for_known_scenes_and_asks_again_in_the_da
     n = sum(asked)
     assert events == [e for r in res if r.asked for e in (("pause", r.frame_id), ("resume", r.frame_id))]
     assert len(L.pauses) == n and L.retrain_count == n
+
+
+def test_second_gap_asks_the_second_image_that_many_frames_after_the_first(frames):
+    from chungus_bullet.perception.novelty import replay
+
+    for gap in (1, 3):
+        L, _, _ = _learner(second_gap=gap)
+        res = _run(L, frames)
+        asked = [i for i, r in enumerate(res) if r.asked]
+        assert asked[:2] == [0, gap]                       # every frame in between is let through
+        assert not any(r.asked for r in res[1:gap])
+        tokens = np.stack([r.prediction.class_token for r in res])
+        assert replay(tokens, 1.0, second_gap=gap) == asked      # the replay knows the rule
+    with pytest.raises(UserError, match="second_gap"):
+        HilConfig(second_gap=0)
 
 
 def test_time_accounting_charges_the_papers_human_cost(frames):

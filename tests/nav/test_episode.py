@@ -395,7 +395,9 @@ def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
     assert len(asked) == r.images_annotated + 1                 # + the frame the annotator quit on
     assert math.isinf(rec["tau"][0]) and rec["reason"][0] == "novel" and float(rec["alpha"]) == 1.0
     forced = [i for i in asked if rec["reason"][i] != "novel"]
-    assert replay(rec["token"], 1.0, forced=forced) == asked
+    gap = int(rec["second_gap"])
+    assert gap == 3                                             # the shipped default
+    assert replay(rec["token"], 1.0, forced=forced, second_gap=gap) == asked
     # the learner's own numbers: each frame after the second image was novel exactly when d_new >= tau
     late = np.isfinite(rec["tau"])
     assert np.array_equal((rec["d_new"] >= rec["tau"])[late], (rec["reason"] == "novel")[late])
@@ -418,8 +420,8 @@ def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
     asked2 = list(np.flatnonzero(rec2["asked"]))
     forced2 = [i for i in asked2 if rec2["reason"][i] != "novel"]
     assert rec2["known"].sum() == r.images_annotated and not (rec2["known"] & rec2["asked"]).any()
-    assert replay(rec2["token"], 1.0, forced=forced2, prior=rec2["prior"], check=~rec2["known"]) == asked2
-    assert replay(rec2["token"], 1.0, forced=forced2, check=~rec2["known"]) != asked2   # without: an empty index
+    assert replay(rec2["token"], 1.0, forced=forced2, prior=rec2["prior"], check=~rec2["known"], second_gap=gap) == asked2
+    assert replay(rec2["token"], 1.0, forced=forced2, check=~rec2["known"], second_gap=gap) != asked2   # without: an empty index
     out = subprocess.run([sys.executable, "tools/diag_novelty.py", str(again)], capture_output=True, text=True,
                          cwd=Path(__file__).resolve().parents[2])
     assert out.returncode == 0 and "| yes |" in out.stdout, out.stdout + out.stderr
