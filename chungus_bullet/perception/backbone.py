@@ -237,10 +237,11 @@ class EmbeddedBackbone(Backbone):
 
 
 class EmbeddedGeoBackbone(EmbeddedBackbone):
-    """The embedded filter bank plus 17 surface-orientation channels from a small net trained
-    offline, self-supervised from rendered depth (geometry.py: what it predicts, how it was
-    trained). Per-pixel features only: the class token is the embedded backbone's (computed from
-    the same 30 filter-bank channels), so novelty detection is unchanged. RGB in, as every
+    """The embedded filter bank plus 18 geometry channels (groundness, raisedness and 16 hidden
+    units) from a small net trained offline, self-supervised from rendered depth (geometry.py:
+    what it predicts, how it was trained). Per-pixel features only: the class token is the
+    embedded backbone's (computed from the same 30 filter-bank channels), so novelty detection is
+    unchanged. RGB in, as every
     backbone; the depth camera is used only to make the shipped weights."""
     name = "embedded-geo"
 
@@ -248,6 +249,7 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
         from .geometry import load_geometry
 
         self.geometry = load_geometry(weights, n_in=9 * len(EmbeddedBackbone._channel_names()))
+        self._signature = None
         super().__init__()
 
     def _channel_names(self) -> list[str]:
@@ -268,13 +270,15 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
     def signature(self) -> str:
         """The name and a digest of the geometry weights: other weights give other features (and
         another basis when their channel count differs), so a head trained on one is wrong on the other."""
-        import hashlib
+        if self._signature is None:          # the weights are frozen: hash them once
+            import hashlib
 
-        h = hashlib.sha1()
-        for k, v in sorted(self.geometry.state_dict().items()):
-            h.update(k.encode())
-            h.update(v.detach().cpu().numpy().tobytes())
-        return f"{self.name}:{h.hexdigest()[:12]}"
+            h = hashlib.sha1()
+            for k, v in sorted(self.geometry.state_dict().items()):
+                h.update(k.encode())
+                h.update(v.detach().cpu().numpy().tobytes())
+            self._signature = f"{self.name}:{h.hexdigest()[:12]}"
+        return self._signature
 
     def _with_geometry(self, base: np.ndarray) -> np.ndarray:
         return np.concatenate([base, self.geometry.channels(base)])

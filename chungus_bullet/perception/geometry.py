@@ -25,12 +25,12 @@ The weights ship as `assets/embedded_geo/geometry.pt` (~80 KB), made by
 `tools/train_geometry.py` (deterministic: one seed).
 
 Measured (docs/RESULTS_NAV.md): heads trained on HiL-sized label sets (tools/diag_fewshot.py, 15
-images x 2 pairs per environment) disagree with the oracle about half as often (HDR_0.1 0.131 vs
-0.252; unequal pairs' HDR_0.5 0.282 vs 0.586), and Big CHUNGUS's validation HDR_0.1 drops from
-0.083 to 0.064. In navigation CHUNGUS reaches the goal in 40 of the 50 preset episodes with it and
-29 of the same 50 without it, so it is what "auto" takes when no DINOv2 weights are present. A
-prediction costs ~12 ms more (110 vs 98 ms quiet, tools/bench_perception.py; 17 more channels
-through the upsampler).
+images x 2 pairs per environment) disagree with the oracle about half as often as on the filter
+bank alone (groundness-only net: HDR_0.1 0.131 vs 0.252; unequal pairs' HDR_0.5 0.282 vs 0.586);
+the raisedness output cuts the unequal pairs' HDR_0.5 further, 0.274 -> 0.177 (20 images, mean
+of 4 environments x 12 subsets), and Big CHUNGUS's validation HDR_0.5 from 0.053 to 0.044. So it
+is what "auto" takes when no DINOv2 weights are present. A prediction costs ~12 ms more than the
+filter bank alone (110 vs 98 ms quiet, tools/bench_perception.py, measured with 17 channels).
 """
 from __future__ import annotations
 

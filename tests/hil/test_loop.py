@@ -278,7 +278,8 @@ def test_unfamiliar_ask_asks_a_familiar_frame_about_the_thing_ahead(frames):
         ref = []
         spy = Spy(ref)
         L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy,
-                       HilConfig(selection="smart", seed=0, ask_unfamiliar=on, unfamiliar_interval=3))
+                       HilConfig(selection="smart", seed=0, ask_unfamiliar=on, unfamiliar_interval=3,
+                                 second_gap=1))   # (gap 3 would make frame 3, a copy of frame 0, the 2nd image: tau 0)
         ref.append(L)
         _run(L, frames[:6])
         L.model.familiarity = lambda novelty: fam
