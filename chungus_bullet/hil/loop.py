@@ -77,12 +77,13 @@ class HilConfig:
                                   # unlike the ground the robot drives onto and the head calls it
                                   # ground (hil/terrain.py; not a paper trigger; opt-in)
     terrain_interval: int = 20    # frames between two terrain asks (6 s at the episode's 3.3 Hz)
-    second_gap: int = 3           # frames looked at from the first image to the second. While the
+    second_gap: int = 1           # frames looked at from the first image to the second. While the
                                   # index has one image every frame is novel (DESIGN.md section 3);
                                   # 1 asks the very next frame, 0.3 s later in an episode, a view
                                   # ~0.1 m and ~15 deg on whose distance to the first becomes the
                                   # first threshold - the count then hangs on that pair
-                                  # (docs/RESULTS_NAV.md). 3: 0.9 s later
+                                  # (docs/RESULTS_NAV.md). 3 (0.9 s later) asks fewer
+                                  # images but more night runs fail, so 1 stays the default
     seed: int = 0
 
     def __post_init__(self):

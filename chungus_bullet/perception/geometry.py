@@ -47,7 +47,7 @@ HIDDEN = (64, 16)
 GROUND_SCALE = 4.0           # weight of each predicted channel (groundness, raisedness) among the filter bank's
 HIDDEN_SCALE = 1.0           # std of each standardised hidden channel
 RAISED_RANGE = 0.3           # [m] raisedness target = clip(height above the ground / RAISED_RANGE, 0, 1)
-N_OUTPUTS = 2                # what the shipped net predicts: groundness and raisedness
+N_OUTPUTS = 1                # what the shipped net predicts: groundness (train_geometry.py --raised: raisedness too)
 N_CHANNELS = N_OUTPUTS + HIDDEN[-1]  # channels the shipped net adds (a weights file with n outputs adds n + 16)
 
 

@@ -384,7 +384,8 @@ def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
     (the other triggers' asks kept as they were) gives back the frames the robot asked about."""
     from chungus_bullet.perception.novelty import replay
 
-    r = run_episode(corridor_spec(), EpisodeConfig(method="chungus", status=False, seed=3, record_novelty=True),
+    r = run_episode(corridor_spec(), EpisodeConfig(method="chungus", status=False, seed=3, record_novelty=True,
+                                                   second_gap=3),    # not the default: the record must keep it
                     out=tmp_path, annotator=QuitAfter(4))
     with np.load(tmp_path / "novelty.npz") as z:
         rec = {k: z[k] for k in z.files}
@@ -396,7 +397,7 @@ def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
     assert math.isinf(rec["tau"][0]) and rec["reason"][0] == "novel" and float(rec["alpha"]) == 1.0
     forced = [i for i in asked if rec["reason"][i] != "novel"]
     gap = int(rec["second_gap"])
-    assert gap == 3                                             # the shipped default
+    assert gap == 3
     assert replay(rec["token"], 1.0, forced=forced, second_gap=gap) == asked
     # the learner's own numbers: each frame after the second image was novel exactly when d_new >= tau
     late = np.isfinite(rec["tau"])
