@@ -47,8 +47,10 @@ def main() -> int:
     ap.add_argument("--seeds", nargs="+", default=["0-9"])
     ap.add_argument("--alpha", type=float, default=1.0)
     ap.add_argument("--selection", default="smart")
-    ap.add_argument("--second-gap", type=int, default=3, metavar="K",
-                    help="chungus: frames looked at from the first image to the second (default 3, HilConfig's; 1: the next)")
+    from chungus_bullet.hil.loop import HilConfig
+    ap.add_argument("--second-gap", type=int, default=HilConfig.second_gap, metavar="K",
+                    help=f"chungus: frames looked at from the first image to the second (default {HilConfig.second_gap}, "
+                         "HilConfig's; 1: the next)")
     ap.add_argument("--checkpoint", default=None, help="big-chungus checkpoint (default: the cached/trained one)")
     ap.add_argument("--perception-every", type=int, default=3)
     ap.add_argument("--out", default="runs/bench_nav")
@@ -129,7 +131,8 @@ def main() -> int:
                        + ("-step" if args.ask_on_step and method == "chungus" else "")
                        + ("-ter" if args.ask_on_terrain and method == "chungus" else "")
                        + ("-slip" if args.ask_on_slip and method == "chungus" else "")
-                       + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
+                       + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else "")
+                       + (f"-gap{args.second_gap}" if args.second_gap != HilConfig.second_gap and method == "chungus" else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 if (d / "result.json").exists() and not args.fresh:
                     r = json.loads((d / "result.json").read_text())

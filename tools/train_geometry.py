@@ -2,11 +2,13 @@
 
 Renders RGB-D frames along the dataset generator's scripted trajectories in one fresh world per
 environment (world seeds from `--seed`, not the preset worlds), computes the groundness target
-|n_z| from each depth image, and fits the net from the embedded filter bank. No human labels, no
+|n_z| (and with `--raised` the raisedness target, the height above the ground) from each depth
+image, and fits the net from the embedded filter bank. No human labels, no
 ground-truth traversability or class ids are read. Writes the weights file the backbone loads.
 
     .venv/bin/python tools/train_geometry.py                      # -> assets/embedded_geo/geometry.pt
     .venv/bin/python tools/train_geometry.py --frames 50 -o /tmp/geo.pt
+    .venv/bin/python tools/train_geometry.py --raised -o /tmp/geo_raised.pt   # groundness + raisedness
 
 Shipped file: `--frames 100 --steps 3000 --seed 77` (400 frames, 1.1 M cells; ~1.5 min of rendering
 and ~3.5 min of training on 2 cores).
@@ -29,6 +31,9 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=100, help="frames per environment")
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--seed", type=int, default=77)
+    ap.add_argument("--raised", action="store_true",
+                    help="also predict raisedness (height above the ground; 18 channels, not the shipped net: "
+                         "better few-shot HDR, but more night episodes failed with it - docs/RESULTS_NAV.md)")
     args = ap.parse_args()
     if args.frames < 1 or args.steps < 1:
         print("error: --frames and --steps must be positive", file=sys.stderr)
@@ -65,12 +70,12 @@ def main() -> int:
                 P = pixels_to_world(fr.depth, fr.K, fr.T_world_cam, xx.ravel(), yy.ravel()).reshape(H, W, 3)
                 invalid = np.asarray(fr.sky, bool) | ~np.isfinite(fr.depth)
                 g = groundness_target(P, invalid)
-                r = raisedness_target(P, invalid)
-                ok = np.isfinite(g) & np.isfinite(r)
+                targets = (g, raisedness_target(P, invalid)) if args.raised else (g,)
+                ok = np.logical_and.reduce([np.isfinite(t) for t in targets])
                 ms = cv2.resize(ok.astype(np.float32), (n, n), interpolation=cv2.INTER_AREA)
                 keep = ms > 0.9                       # cells that are (almost) all surface
                 cells = [cv2.resize(np.where(ok, t, 0).astype(np.float32), (n, n), interpolation=cv2.INTER_AREA)
-                         / np.maximum(ms, 1e-6) for t in (g, r)]
+                         / np.maximum(ms, 1e-6) for t in targets]
                 ch = bb.channels(Backbone.prepare(fr.rgb))
                 X.append(neighbourhood(ch).reshape(-1, n * n).T[keep.ravel()])
                 Y.append(np.stack([c[keep] for c in cells], 1))
@@ -78,14 +83,18 @@ def main() -> int:
             sim.close()
         print(f"{env}: world seed {ws}, {sum(map(len, train))} frames ({time.perf_counter() - t0:.0f} s)", flush=True)
     X, Y = np.concatenate(X), np.concatenate(Y)
-    print(f"{len(Y)} cells, mean groundness {Y[:, 0].mean():.3f}, raisedness {Y[:, 1].mean():.3f}", flush=True)
+    means = ", ".join(f"{name} {m:.3f}" for name, m in zip(("groundness", "raisedness"), Y.mean(0)))
+    print(f"{len(Y)} cells, mean {means}", flush=True)
+    if not args.raised:
+        Y = Y[:, 0]                           # one output, as the shipped net
     with torch_threads(1):
         net, st = train_geometry(X, Y, steps=args.steps, seed=args.seed, log=lambda s: print(s, flush=True))
     out = Path(args.out) if args.out else default_weights_path()
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.save(net.state_dict(), out)
     fits = ", ".join(f"{name} mse {m:.5f} (variance {v:.4f}, R^2 {1.0 - m / max(v, 1e-12):.3f})"
-                     for name, m, v in zip(("groundness", "raisedness"), st["val_mse"], st["val_var"]))
+                     for name, m, v in zip(("groundness", "raisedness"), np.atleast_1d(st["val_mse"]),
+                                           np.atleast_1d(st["val_var"])))
     print(f"wrote {out}: held-out {fits}; {time.perf_counter() - t0:.0f} s in all")
     return 0
 

@@ -237,9 +237,9 @@ class EmbeddedBackbone(Backbone):
 
 
 class EmbeddedGeoBackbone(EmbeddedBackbone):
-    """The embedded filter bank plus 18 geometry channels (groundness, raisedness and 16 hidden
-    units) from a small net trained offline, self-supervised from rendered depth (geometry.py:
-    what it predicts, how it was trained). Per-pixel features only: the class token is the
+    """The embedded filter bank plus 17 geometry channels (groundness and 16 hidden units; 18 with
+    a weights file that predicts raisedness too) from a small net trained offline, self-supervised
+    from rendered depth (geometry.py: what it predicts, how it was trained). Per-pixel features only: the class token is the
     embedded backbone's (computed from the same 30 filter-bank channels), so novelty detection is
     unchanged. RGB in, as every
     backbone; the depth camera is used only to make the shipped weights."""

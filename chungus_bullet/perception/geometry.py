@@ -8,29 +8,32 @@ pretraining we *can* do offline: a small network that predicts, from the filter 
 robot's own RGB-D frames rendered in fresh procedural worlds, with no human labels and no
 ground-truth traversability or class ids.
 
-    targets "groundness" g = |n_z|, the vertical component of the world-frame surface normal
+    target  "groundness" g = |n_z|, the vertical component of the world-frame surface normal
             from the depth image (1: floor, asphalt, a shelf's top; 0: a wall, a rock's flank, a
-            trunk), and "raisedness" r = clip(z / RAISED_RANGE, 0, 1), the height of the depth
-            point above the ground plane z = 0 the wheels stand on (0: ground; a 15 cm curb or
-            parking block 0.5 - its flat top has g = 1 like the road, only r tells them apart;
-            walls, trunks, cars 1); each averaged over a 4x4 cell of the 56x56 grid; sky ignored
+            trunk), averaged over each 4x4 cell of the 56x56 grid; sky is ignored
+    option  "raisedness" r = clip(z / RAISED_RANGE, 0, 1) as a second output
+            (tools/train_geometry.py --raised): the height of the depth point above the ground
+            plane z = 0 the wheels stand on (0: ground; a 15 cm curb or parking block 0.5 - its
+            flat top has g = 1 like the road, only r tells them apart; walls, trunks, cars 1)
     input   the 30 filter-bank channels at the cell and its 8 neighbours 2 cells away (270 values,
             standardised with the training set's statistics)
-    net     270 -> 64 -> ReLU -> 16 -> ReLU -> 2 -> sigmoid
-    output  18 extra channels on the 56x56 grid: GROUND_SCALE * (g, r) and the 16 hidden units,
-            standardised by their training-set mean and std (HIDDEN_SCALE each). A weights file
-            with one output (the groundness-only net shipped before) still loads: 17 channels.
+    net     270 -> 64 -> ReLU -> 16 -> ReLU -> 1 (2 with raisedness) -> sigmoid
+    output  17 extra channels on the 56x56 grid (18 with raisedness): GROUND_SCALE * each output
+            and the 16 hidden units, standardised by their training-set mean and std
+            (HIDDEN_SCALE each). The backbone reads the output count from the weights file.
 
-The weights ship as `assets/embedded_geo/geometry.pt` (~80 KB), made by
+The weights ship as `assets/embedded_geo/geometry.pt` (~80 KB, groundness only), made by
 `tools/train_geometry.py` (deterministic: one seed).
 
 Measured (docs/RESULTS_NAV.md): heads trained on HiL-sized label sets (tools/diag_fewshot.py, 15
 images x 2 pairs per environment) disagree with the oracle about half as often as on the filter
-bank alone (groundness-only net: HDR_0.1 0.131 vs 0.252; unequal pairs' HDR_0.5 0.282 vs 0.586);
-the raisedness output cuts the unequal pairs' HDR_0.5 further, 0.274 -> 0.177 (20 images, mean
-of 4 environments x 12 subsets), and Big CHUNGUS's validation HDR_0.5 from 0.053 to 0.044. So it
-is what "auto" takes when no DINOv2 weights are present. A prediction costs ~12 ms more than the
-filter bank alone (110 vs 98 ms quiet, tools/bench_perception.py, measured with 17 channels).
+bank alone (HDR_0.1 0.131 vs 0.252; unequal pairs' HDR_0.5 0.282 vs 0.586), so it is what "auto"
+takes when no DINOv2 weights are present. The raisedness output cuts the unequal pairs' HDR_0.5
+further offline (0.274 -> 0.177, 20 images, mean of 4 environments x 12 subsets; Big CHUNGUS's
+validation HDR_0.5 0.053 -> 0.044), but CHUNGUS with it failed more night episodes (night park
+2/4 and dark lot 4/5 on seeds 0-4, against 9/10 and 10/10 on seeds 0-9 without it), so it is not
+shipped. A prediction costs ~12 ms more than the filter bank alone (110 vs 98 ms quiet,
+tools/bench_perception.py).
 """
 from __future__ import annotations
 
@@ -157,6 +160,7 @@ def train_geometry(X: np.ndarray, y: np.ndarray, steps: int = 3000, batch: int =
     known = torch.isfinite(y)
     y = torch.where(known, y, torch.zeros(()))
     w = known.float()
+    full = bool(known.all())          # every target known: the plain mean (as the groundness-only net was fit)
     n = X.shape[0]
     perm = torch.randperm(n, generator=g)
     va, tr = perm[: n // 10], perm[n // 10:]
@@ -168,7 +172,8 @@ def train_geometry(X: np.ndarray, y: np.ndarray, steps: int = 3000, batch: int =
     loss = torch.zeros(())
     for step in range(steps):
         b = tr[torch.randint(len(tr), (batch,), generator=g)]
-        loss = (((net(X[b]) - y[b]) ** 2) * w[b]).sum() / w[b].sum().clamp_min(1.0)
+        err = (net(X[b]) - y[b]) ** 2
+        loss = err.mean() if full else (err * w[b]).sum() / w[b].sum().clamp_min(1.0)
         opt.zero_grad()
         loss.backward()
         opt.step()

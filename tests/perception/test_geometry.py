@@ -73,17 +73,17 @@ def test_two_targets_with_gaps_train_per_output_and_reload(tmp_path):
     y = np.stack([1 / (1 + np.exp(-2 * X[:, 3])), 1 / (1 + np.exp(2 * X[:, 7]))], 1).astype(np.float32)
     y[::3, 1] = np.nan                                   # no target there: left out of that output's loss
     net, st = train_geometry(X, y, steps=400, batch=512, seed=1)
-    assert net.n_outputs == 2 and net.n_channels == N_CHANNELS
+    assert net.n_outputs == 2 and net.n_channels == N_CHANNELS + 1     # the shipped net has one output
     assert len(st["val_mse"]) == 2 and all(m < 0.1 * v for m, v in zip(st["val_mse"], st["val_var"]))
     path = tmp_path / "geo.pt"
     torch.save(net.state_dict(), path)
     again = load_geometry(path, n_in=18)
     ch = rng.normal(size=(2, 8, 8)).astype(np.float32)
     assert np.array_equal(again.channels(ch), net.channels(ch))
-    # a one-output file (the earlier groundness-only net) still loads, one channel fewer
-    old, _ = train_geometry(X, y[:, 0], steps=50, batch=512, seed=1)
-    torch.save(old.state_dict(), path)
-    assert load_geometry(path).channels(ch).shape == (N_CHANNELS - 1, 8, 8)
+    # a one-output file (the shipped groundness-only kind) loads with one channel fewer
+    one, _ = train_geometry(X, y[:, 0], steps=50, batch=512, seed=1)
+    torch.save(one.state_dict(), path)
+    assert load_geometry(path).channels(ch).shape == (N_CHANNELS, 8, 8)
 
 
 def test_missing_or_foreign_weights_are_one_line_errors(tmp_path):
