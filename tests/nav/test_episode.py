@@ -112,6 +112,8 @@ def test_run_command_writes_folder(tmp_path):
     assert rc == 1                                                  # the blind robot crashes
     assert json.loads((out / "result.json").read_text())["outcome"] == "crash"
     assert main(["run", "--world", str(tmp_path / "nope.json"), "--method", "blind"]) == 2
+    assert main(["run", "--world", str(world), "--second-gap", "0", "-o", str(tmp_path / "gap")]) == 2
+    assert not (tmp_path / "gap").exists()                          # refused before anything ran
 
 
 @pytest.mark.slow
