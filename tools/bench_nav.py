@@ -73,6 +73,8 @@ def main() -> int:
                          "--no-ask-unfamiliar-raised: without it)")
     ap.add_argument("--aim-unfamiliar", action="store_true",
                     help="chungus: a novel ask's first pixel goes on the near unfamiliar blob when there is one")
+    ap.add_argument("--repredict-map", action="store_true",
+                    help="chungus: after each retrain every map cell seen so far takes the new head's value")
     ap.add_argument("--light-weighting", action="store_true",
                     help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less")
     from chungus_bullet.nav.elevation import MapConfig
@@ -126,6 +128,7 @@ def main() -> int:
                        + ("-unfr" if args.ask_unfamiliar_raised and not args.ask_unfamiliar and method == "chungus" else "")
                        + ("-aim" if args.aim_unfamiliar and method == "chungus" else "")
                        + ("-light" if args.light_weighting and method not in ("blind", "lidar") else "")
+                       + ("-rp" if args.repredict_map and method == "chungus" else "")
                        + (f"-sh{args.shadow_px}" if args.shadow_px and method not in ("blind", "lidar") else "")
                        + ("-rr" if args.ask_on_reroute and method == "chungus" else "")
                        + ("-step" if args.ask_on_step and method == "chungus" else "")
@@ -152,6 +155,7 @@ def main() -> int:
                                         ask_on_step=args.ask_on_step, ask_on_terrain=args.ask_on_terrain,
                                         ask_on_slip=args.ask_on_slip,
                                         light_weighting=args.light_weighting, shadow_px=args.shadow_px,
+                                        repredict_map=args.repredict_map and method == "chungus",
                                         refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                         record_novelty=args.record_novelty, second_gap=args.second_gap,
                                         project_at_top=not args.project_at_mean,
@@ -186,6 +190,7 @@ def main() -> int:
                     + (" +unfamiliar-raised" if args.ask_unfamiliar_raised and not args.ask_unfamiliar and method == "chungus" else "")
                     + (" +aim" if args.aim_unfamiliar and method == "chungus" else "")
                     + (" +light" if args.light_weighting and method not in ("blind", "lidar") else "")
+                    + (" +repredict" if args.repredict_map and method == "chungus" else "")
                     + (f" +shadow {args.shadow_px} px" if args.shadow_px and method not in ("blind", "lidar") else "")
                     + (" +reroute" if args.ask_on_reroute and method == "chungus" else "")
                     + (" +step" if args.ask_on_step and method == "chungus" else "")

@@ -55,6 +55,9 @@ def register(subparsers) -> None:
     p.add_argument("--aim-unfamiliar", action="store_true",
                    help="chungus: a novel ask's first pixel goes on the near blob the head was never taught about, "
                         "when there is one (default: a random pixel, the paper's)")
+    p.add_argument("--repredict-map", action="store_true",
+                   help="chungus: after each retrain every map cell seen so far takes the new head's value of its "
+                        "fused features, not only the cells in view (embedded / embedded-geo)")
     p.add_argument("--light-weighting", action="store_true",
                    help="vision methods: a map reading from a dimmer pixel than the cell's best-lit view weighs less "
                         "(night; default: every reading 0.7)")
@@ -163,6 +166,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         perception_every=args.perception_every, status=not args.quiet,
                         ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,
                         aim_unfamiliar=args.aim_unfamiliar, light_weighting=args.light_weighting,
+                        repredict_map=args.repredict_map,
                         shadow_px=args.shadow_px, ask_on_reroute=args.ask_on_reroute, ask_on_step=args.ask_on_step,
                         ask_on_terrain=args.ask_on_terrain, ask_on_slip=args.ask_on_slip, backbone=args.backbone,
                         record_novelty=args.record_novelty)

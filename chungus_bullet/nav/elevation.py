@@ -69,6 +69,12 @@ class MapConfig:
                                         #     fixed head it cut phantom obstacles in every preset
                                         #     world and missed ones in all but the dark lot
                                         #     (docs/RESULTS_NAV.md)
+    feature_dim: int = 0                # > 0: a feature layer of this many channels is fused with
+                                        #     the traversability (the same pixels, the same weights;
+                                        #     `fuse_traversability(coefficients=)`), so that after a
+                                        #     retrain every cell seen so far can take the new head's
+                                        #     value (`repredict`) instead of keeping the old one until
+                                        #     it is seen again; 0: no feature layer
     step_check: bool = False            # geometric step check (off: the paper's comparison)
     max_step: float = 0.12              # [m] height step above which a cell is untraversable
 
@@ -86,6 +92,8 @@ class MapConfig:
             raise UserError(f"shadow_px must be >= 0, got {self.shadow_px}")
         if self.depth_stride < 1:
             raise UserError(f"depth_stride must be >= 1, got {self.depth_stride}")
+        if not (isinstance(self.feature_dim, int) and self.feature_dim >= 0):
+            raise UserError(f"feature_dim must be an integer >= 0, got {self.feature_dim!r}")
 
 
 TOP_ABOVE_MEAN = 0.05   # [m] a cell whose highest point is this far above its mean height is read twice
@@ -130,6 +138,8 @@ class ElevationMap:
         self.trav_stale = np.zeros(shape, dtype=bool)     # fused by a model that has changed since
         self.trav_best_range = np.full(shape, np.inf, dtype=np.float32)   # closest view so far [m]
         self.trav_best_conf = np.zeros(shape, dtype=np.float32)   # best-lit view so far (light weighting)
+        # fused per-cell features (feature_dim channels; meaningful where trav_seen)
+        self.features = np.zeros((*shape, c.feature_dim), dtype=np.float32) if c.feature_dim else None
         # cell centres, for projecting cells into the image
         self._cx = (self.origin[0] + (np.arange(self.width) + 0.5) * c.resolution).astype(np.float32)
         self._cy = (self.origin[1] + (np.arange(self.height) + 0.5) * c.resolution).astype(np.float32)
@@ -202,7 +212,8 @@ class ElevationMap:
 
     # ------------------------------------------------------------------ traversability layer
     def fuse_traversability(self, trav: np.ndarray, depth: np.ndarray, K: np.ndarray,
-                            T_world_cam: np.ndarray, confidence: np.ndarray | None = None) -> int:
+                            T_world_cam: np.ndarray, confidence: np.ndarray | None = None,
+                            coefficients: np.ndarray | None = None) -> int:
         """Fuse a per-pixel traversability image into the layer; returns the cells updated.
 
         Every cell within `trav_range` of the camera is projected into the image at its height
@@ -214,6 +225,9 @@ class ElevationMap:
         `confidence` (H, W) in [0, 1], with `trav_light_weighting`: how far each pixel's reading is
         to be trusted (read at the same pixel as the value it weights). With `shadow_px`, pixels
         just beyond an occluding edge (`occlusion_shadow`) are no reading either.
+        `coefficients` (h, w, feature_dim), with a feature layer: the per-pixel features the
+        traversability came from, on any grid covering the image (read at the pixel scaled to it);
+        each cell's features are fused with the same reading and weight as its traversability.
         """
         c = self.config
         trav = np.asarray(trav, dtype=np.float32)
@@ -247,9 +261,15 @@ class ElevationMap:
             conf = np.asarray(confidence, dtype=np.float32)
             if conf.shape != depth.shape:
                 raise UserError(f"confidence image {conf.shape} and depth {depth.shape} differ in shape")
+        coef = None
+        if self.features is not None and coefficients is not None:
+            coef = np.asarray(coefficients, dtype=np.float32)
+            if coef.ndim != 3 or coef.shape[2] != c.feature_dim:
+                raise UserError(f"coefficients must be (h, w, {c.feature_dim}), got {coef.shape}")
         images = (trav,) if conf is None else (trav, conf)      # read at the same pixels, in one projection
         pix, *cpx = self._read(images, depth, K, R, t, X, Y, mean, in_range)
         cpx = cpx[0] if cpx else None
+        fpx = self._read_coefficients(coef, depth.shape, K, R, t, X, Y, mean, pix) if coef is not None else None
         if c.project_at_top:
             top = self.top[r0:r1, q0:q1]
             raised = in_range & known & (top > mean + TOP_ABOVE_MEAN)
@@ -257,9 +277,12 @@ class ElevationMap:
                 # read again at the top; the lower (more cautious) reading wins
                 zt = np.where(raised, top, mean)
                 pt, *ct = self._read(images, depth, K, R, t, X, Y, zt, raised)
+                take = (pt < pix) | (np.isnan(pix) & ~np.isnan(pt))
                 if cpx is not None:
-                    take = (pt < pix) | (np.isnan(pix) & ~np.isnan(pt))
                     cpx = np.where(take, ct[0], cpx)
+                if fpx is not None and take.any():
+                    ft = self._read_coefficients(coef, depth.shape, K, R, t, X, Y, zt, pt)
+                    fpx = np.where(take[..., None], ft, fpx)
                 pix = np.fmin(pix, pt)
         fused = ~np.isnan(pix)
         if not fused.any():
@@ -283,6 +306,15 @@ class ElevationMap:
                                      (cv / np.maximum(best, np.float32(1e-6))) ** 2).astype(np.float32)
             self.trav_best_conf[ii, jj] = np.maximum(best, cv)
         self.traversability[ii, jj] = np.where(seen, (1.0 - w_new) * old + w_new * pix, pix)
+        if fpx is not None:
+            f_new = fpx[fused]
+            ok = np.isfinite(f_new).all(axis=1)
+            # features do not go stale with the head: every reading averages into what was there
+            was = self.trav_seen[ii, jj] & ok
+            f_old = self.features[ii, jj]
+            w = w_new[:, None]
+            self.features[ii[ok], jj[ok]] = np.where(was[ok, None], (1.0 - w[ok]) * f_old[ok] + w[ok] * f_new[ok],
+                                                     f_new[ok])
         self.trav_seen[ii, jj] = True
         self.trav_stale[ii, jj] = False
         return int(ii.size)
@@ -323,6 +355,38 @@ class ElevationMap:
         for img, out in zip(images, outs):
             out[ii[visible], jj[visible]] = np.clip(img[vv[visible], uu[visible]], 0.0, 1.0)
         return outs
+
+    def _read_coefficients(self, coef, shape, K, R, t, X, Y, zs, pix) -> np.ndarray:
+        """(h, w, d) features at the pixels the window cells project to at height zs, where `pix`
+        (their traversability reading) is not NaN; NaN elsewhere. The pixel is scaled onto the
+        coefficients' grid (nearest)."""
+        H, W = shape
+        out = np.full((*zs.shape, coef.shape[2]), np.nan, dtype=np.float32)
+        where = ~np.isnan(pix)
+        if not where.any():
+            return out
+        dx, dy, dz = X[where] - t[0], Y[where] - t[1], zs[where] - t[2]
+        xc = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+        yc = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
+        zc = np.maximum(R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz, 1e-6)
+        u = np.clip(np.rint(K[0, 0] * xc / zc + K[0, 2]), 0, W - 1).astype(np.int64)
+        v = np.clip(np.rint(K[1, 1] * yc / zc + K[1, 2]), 0, H - 1).astype(np.int64)
+        h, w = coef.shape[:2]
+        out[where] = coef[np.minimum((v * h) // H, h - 1), np.minimum((u * w) // W, w - 1)]
+        return out
+
+    def repredict(self, navigate) -> int:
+        """Every cell fused so far takes `navigate((N, feature_dim) features) -> (N,)` (the
+        current head's navigation value of its fused features); returns the cells updated. Used
+        after a retrain instead of `mark_stale`: cells out of view get the new head's value too."""
+        if self.features is None:
+            raise ValueError("repredict needs a feature layer (MapConfig.feature_dim > 0)")
+        ii, jj = np.nonzero(self.trav_seen)
+        if ii.size:
+            val = np.asarray(navigate(self.features[ii, jj]), dtype=np.float32).reshape(-1)
+            self.traversability[ii, jj] = np.clip(val, 0.0, 1.0)
+            self.trav_stale[ii, jj] = False
+        return int(ii.size)
 
     def height_at(self, xy) -> float:
         """Fused height [m] of the cell holding world point `xy` (`ground_height` if never measured

@@ -92,6 +92,10 @@ class EpisodeConfig:
     shadow_px: int = MapConfig.shadow_px   # vision methods: pixels this close to a nearer raised
                                         #     surface in the image (the far side of an occluding
                                         #     edge) are not fused (nav/elevation.py); 0: off
+    repredict_map: bool = False         # chungus: after each retrain every map cell seen so far takes
+                                        #     the new head's value of its fused features (nav/
+                                        #     elevation.py feature layer), not only the cells in view
+                                        #     (opt-in; embedded / embedded-geo backbones)
     familiarity_gate: bool = True       # vision methods: pixels the head's reconstruction marks as
                                         #     unfamiliar cannot vouch for more than risky ground
     ask_when_blocked: bool = False      # chungus: also stop and ask about the current view when the
@@ -160,6 +164,8 @@ class EpisodeConfig:
             raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
         if not (isinstance(self.shadow_px, int) and self.shadow_px >= 0):
             raise UserError(f"--shadow-px must be a non-negative integer, got {self.shadow_px!r}")
+        if self.repredict_map and self.method != "chungus":
+            raise UserError(f"--repredict-map is for --method chungus (its head retrains), not {self.method}")
 
 
 @dataclass
@@ -395,6 +401,22 @@ class HilPredictor:
         self.recent = None                  # slip trigger: deque of the last (tick, frame)s (nav/slip.py)
         self.frames = None                  # record_novelty: a NoveltyRow per frame looked at
         self.at = None                      # ... (t, x, y, yaw) of this tick, set by the runner
+        self.last_coefficients = None       # repredict: the last prediction's per-pixel coefficients
+
+    @property
+    def coefficient_dim(self) -> int:
+        """Channels of the backbone's factored features (0: not factored): what the map's
+        feature layer holds with `repredict` (VisionMethod). Asking for it makes every
+        prediction keep its coefficients."""
+        basis = getattr(self.learner.model.backbone, "basis", None)
+        if basis is None:
+            return 0
+        self.learner.model.keep_coefficients = True
+        return int(basis.shape[1])
+
+    def navigate_coefficients(self, coef):
+        """(N, d) fused features -> (N,) the current head's navigation value (the map's repredict)."""
+        return self.learner.model.navigation_from_coefficients(coef, self.gate)
 
     def _observe(self, tick: int, frame, **kw):
         """learner.observe_frame, and with record_novelty its NoveltyRow (`known`: the session had
@@ -476,6 +498,7 @@ class HilPredictor:
             self.recent.append((int(tick), frame))
         if self.max_images is not None and len(self.learner.known) >= self.max_images:
             pred = self.learner.model.predict(frame.rgb)
+            self.last_coefficients = pred.coefficients
             return self.learner.model.navigation_traversability(pred, self.gate), None
         if force == "slip":
             out = self._ask_slip(frame, tick, target)
@@ -498,6 +521,7 @@ class HilPredictor:
         if res.asked and res.reason == "terrain" and res.route_index is not None:
             self.terrain_asked.append(tuple(float(v) for v in route[2][res.route_index]))
         trav = self.learner.model.navigation_traversability(res.prediction, self.gate)
+        self.last_coefficients = getattr(res.prediction, "coefficients", None)
         if not res.asked:
             return trav, None
         return trav, MethodEvent(res.frame_id, len(res.labels), res.annotation_s, res.annotation_wall_s,
@@ -605,7 +629,7 @@ def make_method(cfg: EpisodeConfig, spec, out_dir: Path | None, log, resume: str
         log(f"resumed {resume}: {n} labelled images, {len(learner.labels)} labels")
     m = VisionMethod("chungus", HilPredictor(learner, cfg.max_labels_images, cfg.familiarity_gate), bounds, cfg.map_resolution,
                      cfg.robot_radius, cfg.perception_every, cfg.trav_prior, refresh_on_retrain=cfg.refresh_on_retrain,
-                     **vision)
+                     repredict=cfg.repredict_map, **vision)
     return m, notes, learner
 
 

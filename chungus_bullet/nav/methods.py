@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import UserError
 from ..perception.visibility import blurred_luminance, frame_visible, light_confidence
 from .elevation import ElevationMap, MapConfig, erode_traversability
 from .occupancy import OccupancyConfig, OccupancyGrid
@@ -130,14 +131,23 @@ class VisionMethod:
     def __init__(self, name: str, predictor, bounds, resolution: float = 0.1, robot_radius: float = 0.3,
                  every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False,
                  refresh_on_retrain: bool = True, project_at_top: bool = True, min_snr: float = 0.0,
-                 light_weighting: bool = False, shadow_px: int = MapConfig.shadow_px):
+                 light_weighting: bool = False, shadow_px: int = MapConfig.shadow_px,
+                 repredict: bool = False):
         self.name = name
         self.min_snr = float(min_snr)     # pixels the camera cannot resolve from its noise: not fused
         self.predictor = predictor
+        # repredict: after a retrain every cell seen so far takes the new head's value of its fused
+        # features (the predictor must give them: `coefficient_dim`, `last_coefficients`,
+        # `navigate_coefficients`), not only the cells in view
+        dim = int(getattr(predictor, "coefficient_dim", 0) or 0) if repredict else 0
+        if repredict and not dim:
+            raise UserError("--repredict-map needs CHUNGUS with a factored backbone (embedded, embedded-geo)")
+        self.repredict = dim > 0
         self.map = ElevationMap(MapConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
                                           trav_prior=trav_prior, step_check=step_check,
                                           project_at_top=project_at_top,
-                                          trav_light_weighting=light_weighting, shadow_px=shadow_px))
+                                          trav_light_weighting=light_weighting, shadow_px=shadow_px,
+                                          feature_dim=dim))
         self.every = max(1, int(every))
         self.robot_radius = robot_radius
         self.refresh_on_retrain = refresh_on_retrain
@@ -159,14 +169,18 @@ class VisionMethod:
         seen = frame_visible(frame, self.min_snr, lum=lum) if self.min_snr > 0 else None
         trav, event = self.predictor(frame, tick, seen)
         t2 = time.perf_counter()
-        if event is not None and event.n_labels and self.refresh_on_retrain:
+        if event is not None and event.n_labels and self.repredict:
+            self.map.repredict(self.predictor.navigate_coefficients)   # every cell: the new head's value
+        elif event is not None and event.n_labels and self.refresh_on_retrain:
             self.map.mark_stale()   # the head was retrained: what the old one said is replaced
         self.map.update_depth(frame.depth, frame.K, frame.T_world_cam)
         fuse = trav
         if seen is not None and not seen.all():
             fuse = np.where(seen, np.asarray(trav, np.float32), np.float32(np.nan))
         conf = light_confidence(frame.rgb, getattr(frame, "noise", (0.0, 0.0)), lum=lum) if light else None
-        self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam, confidence=conf)
+        coef = self.predictor.last_coefficients if self.repredict else None
+        self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam, confidence=conf,
+                                     coefficients=coef)
         self._raw = self.map.traversability_map()
         self._trav = erode_traversability(self._raw, self.robot_radius, self.map.resolution)
         t3 = time.perf_counter()
