@@ -296,3 +296,40 @@ def test_pixel_heights_are_the_world_height_of_each_pixels_point():
     assert not (pixel_heights(sky, K, T)[0, :2] >= 0.05).any()       # no depth: never raised
     with pytest.raises(UserError, match="unfamiliar_raised"):
         HilConfig(unfamiliar_raised=0.0)
+
+
+def test_feature_layer_fuses_like_the_traversability_and_repredicts_every_seen_cell():
+    """feature_dim > 0: a cell's features take the reading and weight of its traversability;
+    repredict gives every cell seen so far - in view or not - the value of its fused features."""
+    m = ElevationMap(MapConfig(bounds=(-5, -5, 10, 5), margin=0.0, feature_dim=2))
+    K, T = camera()
+    depth = render_depth(K, T)
+    # features on a coarser grid than the image (as the upsampler's 224 x 224): read scaled
+    coef = np.zeros((30, 40, 2), np.float32)
+    coef[:, :20, 0] = 1.0                                       # left half of the image: channel 0
+    coef[..., 1] = 2.0
+    m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, coefficients=coef)
+    seen = m.trav_seen.copy()
+    assert seen.sum() > 100
+    f = m.features[seen]
+    assert set(np.unique(f[:, 0])) == {0.0, 1.0}                # both halves of the view
+    assert np.allclose(f[:, 1], 2.0)
+    # a second reading blends with the traversability's weights (0.3 old, 0.7 new)
+    m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, coefficients=coef * 0.0)
+    assert np.allclose(m.features[seen][:, 1], 0.3 * 2.0)
+    # the camera turns away; a retrain: cells out of view take the new value as well
+    K2, T2 = camera(yaw=math.pi)
+    m.fuse_traversability(np.full((H, W), 0.2, np.float32), render_depth(K2, T2), K2, T2,
+                          coefficients=np.full((30, 40, 2), 5.0, np.float32))
+    seen_all = m.trav_seen.copy()
+    n = m.repredict(lambda F: F[:, 1] / 10.0)
+    assert n == seen_all.sum()
+    assert np.allclose(m.traversability[seen], 0.06)            # 0.3 * 2.0 / 10, out of view now
+    assert np.allclose(m.traversability[seen_all & ~seen], 0.5)
+    assert np.allclose(m.traversability[~seen_all], m.config.trav_prior)   # never seen: the prior
+    with pytest.raises(UserError, match="coefficients"):
+        m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, coefficients=np.zeros((30, 40, 3)))
+    with pytest.raises(ValueError, match="feature layer"):
+        ElevationMap(MapConfig(bounds=(-5, -5, 10, 5))).repredict(lambda F: F[:, 0])
+    with pytest.raises(UserError, match="feature_dim"):
+        MapConfig(bounds=(-5, -5, 10, 5), feature_dim=-1)

@@ -134,6 +134,15 @@ def test_chungus_with_oracle_reaches_goal(tmp_path):
     assert sum(r.success for r in results) >= 2, [r.summary() for r in results]
 
 
+@pytest.mark.slow
+def test_chungus_with_a_repredicted_map_reaches_goal():
+    """--repredict-map end to end (the map's feature layer, every retrain re-valued): 2 of 3 seeds."""
+    results = [run_episode(corridor_spec(), EpisodeConfig(method="chungus", annotator="oracle", status=False,
+                                                          seed=seed, repredict_map=True), out=None)
+               for seed in (0, 1, 2)]
+    assert sum(r.success for r in results) >= 2, [r.summary() for r in results]
+
+
 class QuitAfter:
     """Oracle that quits (returns None) once `n` images are labelled."""
 
