@@ -225,7 +225,7 @@ class ElevationMap:
         `confidence` (H, W) in [0, 1], with `trav_light_weighting`: how far each pixel's reading is
         to be trusted (read at the same pixel as the value it weights). With `shadow_px`, pixels
         just beyond an occluding edge (`occlusion_shadow`) are no reading either.
-        `coefficients` (h, w, feature_dim), with a feature layer: the per-pixel features the
+        `coefficients` (feature_dim, h, w), with a feature layer: the per-pixel features the
         traversability came from, on any grid covering the image (read at the pixel scaled to it);
         each cell's features are fused with the same reading and weight as its traversability.
         """
@@ -264,8 +264,8 @@ class ElevationMap:
         coef = None
         if self.features is not None and coefficients is not None:
             coef = np.asarray(coefficients, dtype=np.float32)
-            if coef.ndim != 3 or coef.shape[2] != c.feature_dim:
-                raise UserError(f"coefficients must be (h, w, {c.feature_dim}), got {coef.shape}")
+            if coef.ndim != 3 or coef.shape[0] != c.feature_dim:
+                raise UserError(f"coefficients must be ({c.feature_dim}, h, w), got {coef.shape}")
         images = (trav,) if conf is None else (trav, conf)      # read at the same pixels, in one projection
         pix, *cpx = self._read(images, depth, K, R, t, X, Y, mean, in_range)
         cpx = cpx[0] if cpx else None
@@ -357,11 +357,11 @@ class ElevationMap:
         return outs
 
     def _read_coefficients(self, coef, shape, K, R, t, X, Y, zs, pix) -> np.ndarray:
-        """(h, w, d) features at the pixels the window cells project to at height zs, where `pix`
+        """(h, w, d) features (`coef` (d, h', w')) at the pixels the window cells project to at height zs, where `pix`
         (their traversability reading) is not NaN; NaN elsewhere. The pixel is scaled onto the
         coefficients' grid (nearest)."""
         H, W = shape
-        out = np.full((*zs.shape, coef.shape[2]), np.nan, dtype=np.float32)
+        out = np.full((*zs.shape, coef.shape[0]), np.nan, dtype=np.float32)
         where = ~np.isnan(pix)
         if not where.any():
             return out
@@ -371,8 +371,8 @@ class ElevationMap:
         zc = np.maximum(R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz, 1e-6)
         u = np.clip(np.rint(K[0, 0] * xc / zc + K[0, 2]), 0, W - 1).astype(np.int64)
         v = np.clip(np.rint(K[1, 1] * yc / zc + K[1, 2]), 0, H - 1).astype(np.int64)
-        h, w = coef.shape[:2]
-        out[where] = coef[np.minimum((v * h) // H, h - 1), np.minimum((u * w) // W, w - 1)]
+        h, w = coef.shape[1:]
+        out[where] = coef[:, np.minimum((v * h) // H, h - 1), np.minimum((u * w) // W, w - 1)].T
         return out
 
     def repredict(self, navigate) -> int:

@@ -50,7 +50,7 @@ class Prediction:
     traversability: np.ndarray   # (H, W) float32 in [0, 1]
     novelty: np.ndarray          # (H, W) float32 reconstruction MSE per pixel
     class_token: np.ndarray      # (384,) float32
-    coefficients: np.ndarray | None = None   # (H', W', d) float32: a factored backbone's upsampled
+    coefficients: np.ndarray | None = None   # (d, H', W') float32: a factored backbone's upsampled
                                  # per-pixel coefficients (feature = basis @ c) on the upsampler's
                                  # grid, kept only when asked (`keep_coefficients`); None otherwise
 
@@ -204,7 +204,7 @@ class TraversabilityModel:
             nov = self._novelty_grid(feats).numpy()
         trav = cv2.resize(np.ascontiguousarray(trav, dtype=np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         nov = cv2.resize(np.ascontiguousarray(nov, dtype=np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-        coef = np.ascontiguousarray(keep[0].permute(1, 2, 0).numpy()) if keep else None
+        coef = keep[0].numpy() if keep else None
         return Prediction(np.clip(trav, 0.0, 1.0), np.maximum(nov, 0.0), feats.class_token.astype(np.float32), coef)
 
     def navigation_from_coefficients(self, coef: np.ndarray, familiarity_gate: bool = True) -> np.ndarray:

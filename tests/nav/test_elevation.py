@@ -305,9 +305,9 @@ def test_feature_layer_fuses_like_the_traversability_and_repredicts_every_seen_c
     K, T = camera()
     depth = render_depth(K, T)
     # features on a coarser grid than the image (as the upsampler's 224 x 224): read scaled
-    coef = np.zeros((30, 40, 2), np.float32)
-    coef[:, :20, 0] = 1.0                                       # left half of the image: channel 0
-    coef[..., 1] = 2.0
+    coef = np.zeros((2, 30, 40), np.float32)
+    coef[0, :, :20] = 1.0                                       # left half of the image: channel 0
+    coef[1] = 2.0
     m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, coefficients=coef)
     seen = m.trav_seen.copy()
     assert seen.sum() > 100
@@ -320,7 +320,7 @@ def test_feature_layer_fuses_like_the_traversability_and_repredicts_every_seen_c
     # the camera turns away; a retrain: cells out of view take the new value as well
     K2, T2 = camera(yaw=math.pi)
     m.fuse_traversability(np.full((H, W), 0.2, np.float32), render_depth(K2, T2), K2, T2,
-                          coefficients=np.full((30, 40, 2), 5.0, np.float32))
+                          coefficients=np.full((2, 30, 40), 5.0, np.float32))
     seen_all = m.trav_seen.copy()
     n = m.repredict(lambda F: F[:, 1] / 10.0)
     assert n == seen_all.sum()
@@ -328,7 +328,7 @@ def test_feature_layer_fuses_like_the_traversability_and_repredicts_every_seen_c
     assert np.allclose(m.traversability[seen_all & ~seen], 0.5)
     assert np.allclose(m.traversability[~seen_all], m.config.trav_prior)   # never seen: the prior
     with pytest.raises(UserError, match="coefficients"):
-        m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, coefficients=np.zeros((30, 40, 3)))
+        m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, coefficients=np.zeros((3, 30, 40)))
     with pytest.raises(ValueError, match="feature layer"):
         ElevationMap(MapConfig(bounds=(-5, -5, 10, 5))).repredict(lambda F: F[:, 0])
     with pytest.raises(UserError, match="feature_dim"):

@@ -27,7 +27,7 @@ class _Predictor:
         if self.calls == 2:
             self.value = 0.9
             event = MethodEvent("000002", 2, 3.0, 0.0, 0.1)
-        self.last_coefficients = np.ones((12, 16, 1), np.float32)
+        self.last_coefficients = np.ones((1, 12, 16), np.float32)
         return np.full((H, W), self.value, np.float32), event
 
     def navigate_coefficients(self, coef):

@@ -243,15 +243,15 @@ def test_navigation_from_coefficients_is_the_pixels_navigation_value():
     assert model.predict_features(f).coefficients is None          # not kept unless asked
     model.keep_coefficients = True
     coef = model.predict_features(f).coefficients
-    h, w, d = coef.shape
+    d, h, w = coef.shape
     assert d == model.backbone.basis.shape[1]
     with torch.no_grad():
         raw = model._traversability_grid(f).numpy()
-        x = torch.from_numpy(coef.reshape(-1, d)) @ model.backbone.basis.T
+        x = torch.from_numpy(coef.reshape(d, -1).T.copy()) @ model.backbone.basis.T
         nov = model.head.pixel_mse(x).numpy().reshape(h, w)
     from chungus_bullet.perception.model import Prediction
     want = model.navigation_traversability(Prediction(np.clip(raw, 0, 1), nov, np.zeros(384, np.float32)))
-    got = model.navigation_from_coefficients(coef.reshape(-1, d)).reshape(h, w)
+    got = model.navigation_from_coefficients(coef.reshape(d, -1).T).reshape(h, w)
     assert np.abs(got - want).max() < 1e-5
     assert (want < 0.3).any() and (want > 0.7).any()               # a map with both sides, not a constant
     with pytest.raises(ValueError, match="coefficients must be"):
