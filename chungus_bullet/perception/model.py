@@ -217,17 +217,13 @@ class TraversabilityModel:
         c = torch.as_tensor(np.asarray(coef, dtype=np.float32))
         if c.ndim != 2 or c.shape[1] != basis.shape[1]:
             raise ValueError(f"coefficients must be (N, {basis.shape[1]}), got {tuple(c.shape)}")
-        head = self.head
         with torch.no_grad():
-            # factored, never lifting a row to 384-D: with x = B c and r = Wr h + br,
-            # |r - x|^2 = h'Gh + 2 (Wr'br).h + |br|^2 - 2 h'(Wr'B)c - 2 (B'br).c + c'(B'B)c
-            Wr, br = head.Wr(), head.recon.bias
-            h = torch.relu(torch.addmm(head.fc1.bias, c, (head.W1() @ basis).T))
-            p = torch.sigmoid(h @ head.W2().T + head.fc2.bias)[:, 0]
-            A = Wr.T @ basis                                             # (128, d)
-            sq = (((h @ (Wr.T @ Wr)) + 2.0 * (Wr.T @ br)) * h).sum(1) + (br @ br)
-            sq = sq - 2.0 * ((h @ A + (basis.T @ br)) * c).sum(1) + ((c @ (basis.T @ basis)) * c).sum(1)
-            nov = sq / basis.shape[0]
+            # one pass of the head over the lifted rows (the 2-pass form, forward_pixels then
+            # pixel_mse, gave the same bits at twice the cost; a factored form that never lifts a row
+            # to 384-D is ~4x faster but rounds differently, which changes episodes)
+            x = c @ basis.T
+            p, r = self.head.forward_pixels(x)
+            nov = ((r - x) ** 2).mean(1)
         pred = Prediction(np.clip(p.numpy(), 0.0, 1.0).astype(np.float32), np.maximum(nov.numpy(), 0.0).astype(np.float32),
                           np.zeros(0, np.float32))
         return self.navigation_traversability(pred, familiarity_gate)

@@ -252,7 +252,7 @@ def test_navigation_from_coefficients_is_the_pixels_navigation_value():
     from chungus_bullet.perception.model import Prediction
     want = model.navigation_traversability(Prediction(np.clip(raw, 0, 1), nov, np.zeros(384, np.float32)))
     got = model.navigation_from_coefficients(coef.reshape(d, -1).T).reshape(h, w)
-    assert np.abs(got - want).max() < 1e-4                       # float32 rounding of the factored form
+    assert np.abs(got - want).max() < 1e-5
     assert (want < 0.3).any() and (want > 0.7).any()               # a map with both sides, not a constant
     with pytest.raises(ValueError, match="coefficients must be"):
         model.navigation_from_coefficients(np.zeros((4, d + 1)))
