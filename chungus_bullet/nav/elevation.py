@@ -267,22 +267,21 @@ class ElevationMap:
             if coef.ndim != 3 or coef.shape[0] != c.feature_dim:
                 raise UserError(f"coefficients must be ({c.feature_dim}, h, w), got {coef.shape}")
         images = (trav,) if conf is None else (trav, conf)      # read at the same pixels, in one projection
-        pix, *cpx = self._read(images, depth, K, R, t, X, Y, mean, in_range)
+        pix, *cpx = self._read(images, depth, K, R, t, X, Y, mean, in_range, coef)
+        fpx = cpx.pop() if coef is not None else None
         cpx = cpx[0] if cpx else None
-        fpx = self._read_coefficients(coef, depth.shape, K, R, t, X, Y, mean, pix) if coef is not None else None
         if c.project_at_top:
             top = self.top[r0:r1, q0:q1]
             raised = in_range & known & (top > mean + TOP_ABOVE_MEAN)
             if raised.any():
                 # read again at the top; the lower (more cautious) reading wins
                 zt = np.where(raised, top, mean)
-                pt, *ct = self._read(images, depth, K, R, t, X, Y, zt, raised)
+                pt, *ct = self._read(images, depth, K, R, t, X, Y, zt, raised, coef)
                 take = (pt < pix) | (np.isnan(pix) & ~np.isnan(pt))
+                if fpx is not None:
+                    fpx = np.where(take[..., None], ct.pop(), fpx)
                 if cpx is not None:
                     cpx = np.where(take, ct[0], cpx)
-                if fpx is not None and take.any():
-                    ft = self._read_coefficients(coef, depth.shape, K, R, t, X, Y, zt, pt)
-                    fpx = np.where(take[..., None], ft, fpx)
                 pix = np.fmin(pix, pt)
         fused = ~np.isnan(pix)
         if not fused.any():
@@ -307,21 +306,21 @@ class ElevationMap:
             self.trav_best_conf[ii, jj] = np.maximum(best, cv)
         self.traversability[ii, jj] = np.where(seen, (1.0 - w_new) * old + w_new * pix, pix)
         if fpx is not None:
+            # features do not go stale with the head: every reading averages into what was there
             f_new = fpx[fused]
             ok = np.isfinite(f_new).all(axis=1)
-            # features do not go stale with the head: every reading averages into what was there
-            was = self.trav_seen[ii, jj] & ok
-            f_old = self.features[ii, jj]
-            w = w_new[:, None]
-            self.features[ii[ok], jj[ok]] = np.where(was[ok, None], (1.0 - w[ok]) * f_old[ok] + w[ok] * f_new[ok],
-                                                     f_new[ok])
+            i, j, w, f_new = ii[ok], jj[ok], w_new[ok, None], f_new[ok]
+            self.features[i, j] = np.where(self.trav_seen[i, j][:, None], (1.0 - w) * self.features[i, j] + w * f_new,
+                                           f_new)
         self.trav_seen[ii, jj] = True
         self.trav_stale[ii, jj] = False
         return int(ii.size)
 
-    def _read(self, images, depth, K, R, t, X, Y, zs, where) -> list[np.ndarray]:
+    def _read(self, images, depth, K, R, t, X, Y, zs, where, coef=None) -> list[np.ndarray]:
         """For each (H, W) image in `images`, its value at each window cell projected at height zs
-        (NaN: not in the image, behind the camera, occluded, or not in `where`), clipped to [0, 1]."""
+        (NaN: not in the image, behind the camera, occluded, or not in `where`), clipped to [0, 1].
+        With `coef` (d, h, w) on any grid covering the image, a last (window, d) array of its
+        values at the same pixels (scaled onto its grid, nearest; not clipped)."""
         c = self.config
         H, W = depth.shape
         dx, dy, dz = X - t[0], Y - t[1], zs - t[2]
@@ -330,6 +329,8 @@ class ElevationMap:
         yc = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
         zc = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
         outs = [np.full(zs.shape, np.nan, dtype=np.float32) for _ in images]
+        if coef is not None:
+            outs.append(np.full((*zs.shape, coef.shape[0]), np.nan, dtype=np.float32))
         front = where & (zc > c.min_depth)
         zc_safe = np.where(front, zc, 1.0)
         u = np.rint(K[0, 0] * xc / zc_safe + K[0, 2]).astype(np.int64)
@@ -354,26 +355,10 @@ class ElevationMap:
             visible[hidden[near]] = True
         for img, out in zip(images, outs):
             out[ii[visible], jj[visible]] = np.clip(img[vv[visible], uu[visible]], 0.0, 1.0)
+        if coef is not None:
+            h, w = coef.shape[1:]
+            outs[-1][ii[visible], jj[visible]] = coef[:, (vv[visible] * h) // H, (uu[visible] * w) // W].T
         return outs
-
-    def _read_coefficients(self, coef, shape, K, R, t, X, Y, zs, pix) -> np.ndarray:
-        """(h, w, d) features (`coef` (d, h', w')) at the pixels the window cells project to at height zs, where `pix`
-        (their traversability reading) is not NaN; NaN elsewhere. The pixel is scaled onto the
-        coefficients' grid (nearest)."""
-        H, W = shape
-        out = np.full((*zs.shape, coef.shape[0]), np.nan, dtype=np.float32)
-        where = ~np.isnan(pix)
-        if not where.any():
-            return out
-        dx, dy, dz = X[where] - t[0], Y[where] - t[1], zs[where] - t[2]
-        xc = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
-        yc = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
-        zc = np.maximum(R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz, 1e-6)
-        u = np.clip(np.rint(K[0, 0] * xc / zc + K[0, 2]), 0, W - 1).astype(np.int64)
-        v = np.clip(np.rint(K[1, 1] * yc / zc + K[1, 2]), 0, H - 1).astype(np.int64)
-        h, w = coef.shape[1:]
-        out[where] = coef[:, np.minimum((v * h) // H, h - 1), np.minimum((u * w) // W, w - 1)].T
-        return out
 
     def repredict(self, navigate) -> int:
         """Every cell fused so far takes `navigate((N, feature_dim) features) -> (N,)` (the

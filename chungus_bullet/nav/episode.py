@@ -403,11 +403,9 @@ class HilPredictor:
         self.at = None                      # ... (t, x, y, yaw) of this tick, set by the runner
         self.last_coefficients = None       # repredict: the last prediction's per-pixel coefficients
 
-    @property
-    def coefficient_dim(self) -> int:
-        """Channels of the backbone's factored features (0: not factored): what the map's
-        feature layer holds with `repredict` (VisionMethod). Asking for it makes every
-        prediction keep its coefficients."""
+    def enable_coefficients(self) -> int:
+        """Make every prediction keep its factored coefficients (the map's feature layer with
+        `repredict`, VisionMethod); returns their channels (0: the backbone is not factored)."""
         basis = getattr(self.learner.model.backbone, "basis", None)
         if basis is None:
             return 0

@@ -137,9 +137,10 @@ class VisionMethod:
         self.min_snr = float(min_snr)     # pixels the camera cannot resolve from its noise: not fused
         self.predictor = predictor
         # repredict: after a retrain every cell seen so far takes the new head's value of its fused
-        # features (the predictor must give them: `coefficient_dim`, `last_coefficients`,
+        # features (the predictor must give them: `enable_coefficients`, `last_coefficients`,
         # `navigate_coefficients`), not only the cells in view
-        dim = int(getattr(predictor, "coefficient_dim", 0) or 0) if repredict else 0
+        enable = getattr(predictor, "enable_coefficients", None)
+        dim = int(enable()) if repredict and enable is not None else 0
         if repredict and not dim:
             raise UserError("--repredict-map needs CHUNGUS with a factored backbone (embedded, embedded-geo)")
         self.repredict = dim > 0

@@ -14,8 +14,6 @@ from .test_elevation import H, W, camera, render_depth
 class _Predictor:
     """A head that calls everything 0.1 until it is retrained (the second frame), then 0.9; its
     features are one channel of 1.0 everywhere."""
-    coefficient_dim = 1
-
     def __init__(self):
         self.calls = 0
         self.value = 0.1
@@ -29,6 +27,9 @@ class _Predictor:
             event = MethodEvent("000002", 2, 3.0, 0.0, 0.1)
         self.last_coefficients = np.ones((1, 12, 16), np.float32)
         return np.full((H, W), self.value, np.float32), event
+
+    def enable_coefficients(self):
+        return 1
 
     def navigate_coefficients(self, coef):
         return np.full(len(coef), self.value, np.float32)
