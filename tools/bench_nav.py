@@ -6,7 +6,9 @@
 
 Each episode writes its folder under --out (result.json, trajectory.png); the table is printed
 and saved as <out>/table.md and <out>/results.json (no trajectories). Episodes already done in
---out (result.json present) are reused, so an interrupted bench continues where it stopped.
+--out (result.json present) are reused, so an interrupted bench continues where it stopped. A
+reused episode must have run with the config asked for (EpisodeResult.config; an older result
+on what it recorded): otherwise the bench stops with a one-line error instead of tabulating it.
 """
 from __future__ import annotations
 
@@ -109,7 +111,8 @@ def main() -> int:
     if args.second_gap < 1:
         ap.error(f"--second-gap must be >= 1, got {args.second_gap}")
 
-    from chungus_bullet.nav.episode import EpisodeConfig, preset_tasks, resolve_world, run_episode
+    from chungus_bullet.errors import UserError
+    from chungus_bullet.nav.episode import EpisodeConfig, config_mismatch, preset_tasks, resolve_world, run_episode
 
     tasks = [tuple(t.split(":", 1)) for t in args.tasks] if args.tasks else preset_tasks()
     seeds = parse_seeds(args.seeds)
@@ -136,31 +139,43 @@ def main() -> int:
                        + ("-slip" if args.ask_on_slip and method == "chungus" else "")
                        + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else "")
                        + (f"-gap{args.second_gap}" if args.second_gap != HilConfig.second_gap and method == "chungus" else ""))
+                tag += ((f"-sel{args.selection}" if args.selection != "smart" and method == "chungus" else "")
+                        + (f"-pe{args.perception_every}" if args.perception_every != 3 else "")
+                        + (f"-depth{args.max_label_depth:g}" if args.max_label_depth != 6.0 and method == "chungus" else "")
+                        + ("-nofam" if args.no_familiarity_gate and method not in ("blind", "lidar") else "")
+                        + ("-blk" if args.ask_when_blocked and method == "chungus" else "")
+                        + (f"-r{args.robot_radius:g}" if args.robot_radius is not None else "")
+                        + ("-norefresh" if args.no_refresh and method not in ("blind", "lidar") else "")
+                        + (f"-ckpt-{Path(args.checkpoint).stem}" if args.checkpoint and method == "big-chungus" else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
+                cfg = EpisodeConfig(method=method, annotator="oracle", alpha=args.alpha, selection=args.selection,
+                                    seed=seed, checkpoint=args.checkpoint, status=False,
+                                    perception_every=args.perception_every,
+                                    max_label_depth=args.max_label_depth or None,
+                                    familiarity_gate=not args.no_familiarity_gate,
+                                    ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,
+                                    ask_on_reroute=args.ask_on_reroute, aim_unfamiliar=args.aim_unfamiliar,
+                                    ask_on_step=args.ask_on_step, ask_on_terrain=args.ask_on_terrain,
+                                    ask_on_slip=args.ask_on_slip,
+                                    light_weighting=args.light_weighting, shadow_px=args.shadow_px,
+                                    repredict_map=args.repredict_map and method == "chungus",
+                                    refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
+                                    record_novelty=args.record_novelty, second_gap=args.second_gap,
+                                    project_at_top=not args.project_at_mean,
+                                    **({"min_snr": 0.0} if args.use_dark_pixels else {}),
+                                    **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))
                 if (d / "result.json").exists() and not args.fresh:
                     r = json.loads((d / "result.json").read_text())
+                    diff = config_mismatch(r, cfg)
+                    if diff:
+                        raise UserError(f"{d} holds an episode run with another config ({'; '.join(diff)}): "
+                                        "pass --fresh to rerun it, or use another --out")
                 elif args.report:
                     continue
                 else:
                     if (d / "session").exists():
                         import shutil
                         shutil.rmtree(d / "session")
-                    cfg = EpisodeConfig(method=method, annotator="oracle", alpha=args.alpha, selection=args.selection,
-                                        seed=seed, checkpoint=args.checkpoint, status=False,
-                                        perception_every=args.perception_every,
-                                        max_label_depth=args.max_label_depth or None,
-                                        familiarity_gate=not args.no_familiarity_gate,
-                                        ask_when_blocked=args.ask_when_blocked, ask_unfamiliar=args.ask_unfamiliar, ask_unfamiliar_raised=args.ask_unfamiliar_raised,
-                                        ask_on_reroute=args.ask_on_reroute, aim_unfamiliar=args.aim_unfamiliar,
-                                        ask_on_step=args.ask_on_step, ask_on_terrain=args.ask_on_terrain,
-                                        ask_on_slip=args.ask_on_slip,
-                                        light_weighting=args.light_weighting, shadow_px=args.shadow_px,
-                                        repredict_map=args.repredict_map and method == "chungus",
-                                        refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
-                                        record_novelty=args.record_novelty, second_gap=args.second_gap,
-                                        project_at_top=not args.project_at_mean,
-                                        **({"min_snr": 0.0} if args.use_dark_pixels else {}),
-                                        **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))
                     t0 = time.perf_counter()
                     res = run_episode(specs[world], cfg, task=task, out=d)
                     print(f"[{time.perf_counter() - t0:6.0f} s] {res.summary()}", flush=True)
@@ -229,4 +244,9 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from chungus_bullet.errors import UserError as _UserError
+    try:
+        sys.exit(main())
+    except _UserError as e:
+        print(f"bench_nav: error: {e}", file=sys.stderr)
+        sys.exit(2)

@@ -213,6 +213,9 @@ class EpisodeResult:
                                          #     episodes are deterministic within one, not across them
     shortest_path_m: float | None = None  # shortest feasible route on the ground truth (sets the timeout)
     timeout_s: float | None = None       # [s] of driving this episode was allowed
+    config: dict | None = None           # the EpisodeConfig that ran it (config_record: the fields
+                                         #     that can change an episode), so a cached result can be
+                                         #     checked against the config asked for (tools/bench_nav.py)
 
     def summary(self) -> str:
         s = (f"{self.world}/{self.task} {self.method} seed {self.seed}: {self.outcome}"
@@ -235,6 +238,36 @@ def _json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     return str(o)
+
+
+# EpisodeConfig fields that cannot change what an episode does (display, threads, recording)
+_CONFIG_NOT_OUTCOME = ("status", "torch_threads", "video", "record_novelty")
+
+
+def config_record(cfg: EpisodeConfig) -> dict:
+    """The config fields that can change an episode, as JSON values (EpisodeResult.config)."""
+    d = {k: v for k, v in asdict(cfg).items() if k not in _CONFIG_NOT_OUTCOME}
+    return json.loads(json.dumps(d, default=_json_default))
+
+
+def config_mismatch(result: dict, cfg: EpisodeConfig) -> list[str]:
+    """What differs between a stored result (its JSON dict) and `cfg`: ["selection: smart, not smart-both", ...].
+
+    Results written before EpisodeResult.config existed are checked on what they recorded
+    (method, seed, alpha, selection, shadow_px)."""
+    want = config_record(cfg)
+    have = result.get("config")
+    if have is None:
+        have = {"method": result.get("method"), "seed": result.get("seed")}
+        if result.get("method") == "chungus":
+            have.update(alpha=result.get("alpha"), selection=result.get("selection"))
+        if result.get("shadow_px") is not None:
+            have["shadow_px"] = result["shadow_px"]
+    out = []
+    for k, v in want.items():
+        if k in have and have[k] != v:
+            out.append(f"{k}: {have[k]!r}, not {v!r}")
+    return out
 
 
 # ----------------------------------------------------------------------------- worlds
@@ -908,7 +941,8 @@ def run_episode(spec, config: EpisodeConfig = EpisodeConfig(), task: str | None 
             annotator=cfg.annotator if cfg.method == "chungus" else None,
             backbone=_backbone_name(method),
             shadow_px=method.map.config.shadow_px if isinstance(method, VisionMethod) else None,
-            notes=notes, out_dir=str(out_dir) if out_dir is not None else None, environment=environment())
+            notes=notes, out_dir=str(out_dir) if out_dir is not None else None, environment=environment(),
+            config=config_record(cfg))
         if video is not None:
             video.close()
         if out_dir is not None:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from chungus_bullet.errors import UserError
-from chungus_bullet.nav.episode import EpisodeConfig, run_episode
+from chungus_bullet.nav.episode import EpisodeConfig, config_mismatch, config_record, run_episode
 
 from .worlds import corridor_spec, corridor_world
 
@@ -27,6 +27,8 @@ def check_folder(out, result):
     assert "numpy " + np.__version__ in data["environment"] and "pybullet" in data["environment"]
     # the map's occlusion-shadow setting, where there is a camera map
     assert data["shadow_px"] == (None if data["method"] in ("blind", "lidar") else EpisodeConfig().shadow_px)
+    # the config that ran it, which a cached result is checked against
+    assert data["config"]["method"] == data["method"] and data["config"]["seed"] == data["seed"]
 
 
 def test_blind_drives_straight_into_the_low_block(tmp_path):
@@ -100,6 +102,38 @@ def test_bad_method_is_a_user_error():
         EpisodeConfig(method="wvn")
     with pytest.raises(UserError, match="shadow-px"):
         EpisodeConfig(shadow_px=-1)
+
+
+def test_a_stored_result_is_checked_against_the_config_asked_for():
+    cfg = EpisodeConfig(method="chungus", selection="smart-both", second_gap=3, status=False)
+    rec = config_record(cfg)
+    assert rec["selection"] == "smart-both" and rec["second_gap"] == 3
+    assert "status" not in rec and "record_novelty" not in rec       # they cannot change an episode
+    stored = {"method": "chungus", "seed": 0, "config": rec}
+    assert config_mismatch(stored, cfg) == []
+    assert config_mismatch(stored, EpisodeConfig(method="chungus", selection="smart-both", second_gap=3,
+                                                 record_novelty=True)) == []
+    diff = config_mismatch(stored, EpisodeConfig(method="chungus", status=False))
+    assert diff == ["selection: 'smart-both', not 'smart'", "second_gap: 3, not 1"]
+    # a result written before the config was recorded: checked on what it did record
+    old = {"method": "chungus", "seed": 2, "alpha": 1.0, "selection": "smart", "shadow_px": 8}
+    assert config_mismatch(old, EpisodeConfig(method="chungus", seed=2)) == []
+    assert config_mismatch(old, EpisodeConfig(method="chungus", seed=2, alpha=2.0)) == ["alpha: 1.0, not 2.0"]
+
+
+def test_bench_nav_refuses_a_cached_episode_from_another_config(tmp_path):
+    """An --out folder whose episode ran with another selection is not tabulated as this one."""
+    bench = Path(__file__).resolve().parents[2] / "tools" / "bench_nav.py"
+    d = tmp_path / "forest-forest" / "chungusa1-unfr-sh8-rr" / "seed0"
+    d.mkdir(parents=True)
+    rec = config_record(EpisodeConfig(method="chungus", selection="random"))
+    (d / "result.json").write_text(json.dumps({"world": "forest", "task": "forest", "method": "chungus",
+                                               "seed": 0, "config": rec}))
+    p = subprocess.run([sys.executable, str(bench), "--tasks", "forest:forest", "--methods", "chungus",
+                        "--seeds", "0", "--out", str(tmp_path), "--report"], capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "another config (selection: 'random', not 'smart')" in p.stderr and "--fresh" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
 
 
 def test_run_command_writes_folder(tmp_path):
