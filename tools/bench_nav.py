@@ -61,6 +61,8 @@ def main() -> int:
                     help="only tabulate the episodes already in --out (run nothing; missing ones are left out)")
     ap.add_argument("--max-label-depth", type=float, default=6.0, help="HiL label pixels within this depth [m]; 0: any")
     ap.add_argument("--no-familiarity-gate", action="store_true", help="ablation: fuse calibrated values uncapped")
+    ap.add_argument("--max-images", type=int, default=None, metavar="N",
+                    help="chungus: ask at most N images, then drive on what it learned (default: no cap)")
     ap.add_argument("--ask-when-blocked", action="store_true",
                     help="chungus also asks when every plan runs into the map's obstacles (default: novelty only, the paper's trigger)")
     ap.add_argument("--robot-radius", type=float, default=None,
@@ -144,6 +146,7 @@ def main() -> int:
                         + (f"-depth{args.max_label_depth:g}" if args.max_label_depth != 6.0 and method == "chungus" else "")
                         + ("-nofam" if args.no_familiarity_gate and method not in ("blind", "lidar") else "")
                         + ("-blk" if args.ask_when_blocked and method == "chungus" else "")
+                        + (f"-max{args.max_images}" if args.max_images is not None and method == "chungus" else "")
                         + (f"-r{args.robot_radius:g}" if args.robot_radius is not None else "")
                         + ("-norefresh" if args.no_refresh and method not in ("blind", "lidar") else "")
                         + (f"-ckpt-{Path(args.checkpoint).stem}" if args.checkpoint and method == "big-chungus" else ""))
@@ -162,6 +165,7 @@ def main() -> int:
                                     refresh_on_retrain=not args.no_refresh, backbone=args.backbone,
                                     record_novelty=args.record_novelty, second_gap=args.second_gap,
                                     project_at_top=not args.project_at_mean,
+                                    max_labels_images=args.max_images if method == "chungus" else None,
                                     **({"min_snr": 0.0} if args.use_dark_pixels else {}),
                                     **({} if args.robot_radius is None else {"robot_radius": args.robot_radius}))
                 if (d / "result.json").exists() and not args.fresh:

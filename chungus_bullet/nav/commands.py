@@ -43,6 +43,9 @@ def register(subparsers) -> None:
     p.add_argument("--second-gap", type=int, default=HilConfig.second_gap, metavar="K",
                    help="chungus: the second image is asked K frames after the first (0.3 s each; default: "
                         f"{HilConfig.second_gap}; 1: the very next frame)")
+    p.add_argument("--max-images", type=int, default=None, metavar="N",
+                   help="chungus: ask at most N images; after that the robot drives on what it has learned "
+                        "(default: no cap, as the novelty says)")
     p.add_argument("--ask-when-blocked", action="store_true",
                    help="chungus: also ask when every plan runs into the map's obstacles (default: novelty only)")
     p.add_argument("--ask-unfamiliar", action="store_true",
@@ -169,7 +172,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         repredict_map=args.repredict_map,
                         shadow_px=args.shadow_px, ask_on_reroute=args.ask_on_reroute, ask_on_step=args.ask_on_step,
                         ask_on_terrain=args.ask_on_terrain, ask_on_slip=args.ask_on_slip, backbone=args.backbone,
-                        record_novelty=args.record_novelty)
+                        record_novelty=args.record_novelty, max_labels_images=args.max_images)
     who = f", annotator {annotator}, alpha {args.alpha:g}, selection {args.selection}" if args.method == "chungus" else ""
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {args.method}{who}, seed {args.seed} -> {out}", file=sys.stderr)

@@ -164,6 +164,9 @@ class EpisodeConfig:
             raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
         if not (isinstance(self.shadow_px, int) and self.shadow_px >= 0):
             raise UserError(f"--shadow-px must be a non-negative integer, got {self.shadow_px!r}")
+        if self.max_labels_images is not None and not (isinstance(self.max_labels_images, int)
+                                                       and self.max_labels_images >= 1):
+            raise UserError(f"--max-images must be an integer >= 1, got {self.max_labels_images!r}")
         if self.repredict_map and self.method != "chungus":
             raise UserError(f"--repredict-map is for --method chungus (its head retrains), not {self.method}")
 
