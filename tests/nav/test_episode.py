@@ -471,3 +471,15 @@ def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
     out = subprocess.run([sys.executable, "tools/diag_novelty.py", str(again)], capture_output=True, text=True,
                          cwd=Path(__file__).resolve().parents[2])
     assert out.returncode == 0 and "| yes |" in out.stdout, out.stdout + out.stderr
+
+
+def test_max_images_caps_the_images_asked(tmp_path):
+    """--max-images N: the learner stops asking after N images; the robot drives on that head."""
+    cfg = EpisodeConfig(method="chungus", status=False, seed=3, timeout_s=8.0, max_labels_images=2)
+    r = run_episode(corridor_spec(), cfg, out=tmp_path)
+    assert r.images_annotated == 2 and r.labels >= 3                 # uncapped, these 8 s ask 6
+    assert r.ticks >= 40                                            # it drove on after the cap
+    assert json.loads((tmp_path / "result.json").read_text())["config"]["max_labels_images"] == 2
+    for bad in (0, -1, 2.5):
+        with pytest.raises(UserError, match="--max-images must be an integer >= 1"):
+            EpisodeConfig(max_labels_images=bad)
