@@ -102,7 +102,9 @@ def lookup(grid: np.ndarray, origin, resolution: float, x: np.ndarray, y: np.nda
     row = np.floor((y - origin[1]) * (1.0 / resolution)).astype(np.int64)
     h, w = grid.shape
     inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-    vals = grid[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)]
+    # np.minimum / np.maximum, not np.clip: the same integers without np.clip's per-call overhead
+    # (this runs ~60 times per MPPI solve)
+    vals = grid[np.minimum(np.maximum(row, 0), h - 1), np.minimum(np.maximum(col, 0), w - 1)]
     return np.where(inside, vals, outside)
 
 
@@ -200,38 +202,71 @@ def mppi_weights(costs: np.ndarray, temperature: float) -> np.ndarray:
     return z / z.sum()
 
 
+def _pool(a: np.ndarray, f: int, op) -> np.ndarray:
+    """(H, W) -> (H // f, W // f) by `op` (np.minimum / np.maximum) over f x f blocks; the same
+    values as a.reshape(hc, f, wc, f).min(axis=(1, 3)) at a fraction of the cost."""
+    hc, wc = a.shape[0] // f, a.shape[1] // f
+    out = a[0: hc * f: f, 0: wc * f: f].copy()
+    for i in range(f):
+        for j in range(f):
+            if i or j:
+                op(out, a[i: hc * f: f, j: wc * f: f], out=out)
+    return out
+
+
+_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
+_GRAPH_CACHE: dict = {}
+
+
+def _grid_graph(hc: int, wc: int):
+    """The 8-connected grid's edges (each once) for an (hc, wc) grid, cached per shape: the edge
+    ends a, b (per neighbour offset) and the CSR structure (indices, indptr) with, for each CSR
+    entry, which edge it holds - so a new map only fills in the edge costs."""
+    key = (hc, wc)
+    if key not in _GRAPH_CACHE:
+        from scipy.sparse import coo_matrix
+
+        idx = np.arange(hc * wc).reshape(hc, wc)
+        ends = []
+        for dr, dc in _NEIGHBOURS:
+            a = idx[max(0, -dr): hc - max(0, dr), max(0, -dc): wc - max(0, dc)].reshape(-1)
+            b = idx[max(0, dr): hc + min(0, dr) or None, max(0, dc): wc + min(0, dc) or None].reshape(-1)
+            ends.append((a, b))
+        rows = np.concatenate([a for a, _ in ends])
+        cols = np.concatenate([b for _, b in ends])
+        ids = np.arange(1, len(rows) + 1, dtype=np.float64)      # 1-based: no explicit zero to drop
+        g = coo_matrix((ids, (rows, cols)), shape=(hc * wc, hc * wc)).tocsr()
+        order = g.data.astype(np.int64) - 1
+        if len(_GRAPH_CACHE) > 8:
+            _GRAPH_CACHE.clear()
+        _GRAPH_CACHE[key] = (ends, g.indices.copy(), g.indptr.copy(), order)
+    return _GRAPH_CACHE[key]
+
+
 def cost_to_go(trav_map: np.ndarray, origin, resolution: float, goal, cfg: MPPIConfig
                ) -> tuple[np.ndarray, np.ndarray, float]:
     """Dijkstra cost-to-go [m-equivalent] from `goal` over the map, on a grid downsampled by
     `cfg.guide_downsample` (min-pooled, so thin obstacles survive). Returns (field, origin, res)."""
-    from scipy.sparse import coo_matrix
+    from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
 
     f = cfg.guide_downsample
     h, w = trav_map.shape
     hc, wc = h // f, w // f
-    coarse = trav_map[: hc * f, : wc * f].reshape(hc, f, wc, f).min(axis=(1, 3))
+    coarse = _pool(trav_map, f, np.minimum)
     res = resolution * f
     cell = np.where(coarse < cfg.lethal_threshold, cfg.lethal_cost,
                     1.0 + cfg.guide_trav_weight * (1.0 - coarse)
                     + cfg.guide_risk_cost * trav_risk(coarse, cfg)).astype(np.float64)
     if cfg.clearance > 0 and cfg.guide_clearance_cost > 0:
         # the clearance band costs extra, so the guide prefers gaps the controller fits through
-        band = clearance_band(trav_map, resolution, cfg)[: hc * f, : wc * f].reshape(hc, f, wc, f).max(axis=(1, 3))
+        band = _pool(clearance_band(trav_map, resolution, cfg), f, np.maximum)
         cell = cell + cfg.guide_clearance_cost * band
-    idx = np.arange(hc * wc).reshape(hc, wc)
-    rows, cols, data = [], [], []
-    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = idx[max(0, -dr) : hc - max(0, dr), max(0, -dc) : wc - max(0, dc)]
-        b = idx[max(0, dr) : hc + min(0, dr) or None, max(0, dc) : wc + min(0, dc) or None]
-        ca = cell.reshape(-1)[a.reshape(-1)]
-        cb = cell.reshape(-1)[b.reshape(-1)]
-        length = res * math.hypot(dr, dc)
-        rows.append(a.reshape(-1))
-        cols.append(b.reshape(-1))
-        data.append(0.5 * (ca + cb) * length)
-    graph = coo_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(hc * wc, hc * wc)).tocsr()
+    ends, indices, indptr, order = _grid_graph(hc, wc)
+    flat = cell.reshape(-1)
+    data = np.concatenate([0.5 * (flat[a] + flat[b]) * (res * math.hypot(dr, dc))
+                           for (a, b), (dr, dc) in zip(ends, _NEIGHBOURS)])
+    graph = csr_matrix((data[order], indices, indptr), shape=(hc * wc, hc * wc))
     gc = int(np.clip(np.floor((goal[0] - origin[0]) / res), 0, wc - 1))
     gr = int(np.clip(np.floor((goal[1] - origin[1]) / res), 0, hc - 1))
     dist = dijkstra(graph, directed=False, indices=gr * wc + gc).reshape(hc, wc)

@@ -396,6 +396,12 @@ class TerrainMap:
 
     def class_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Class id of the terrain under world points (any shape); outside the bounds: the edge cell."""
+        if isinstance(x, (float, int)) and isinstance(y, (float, int)):   # Python floats, np.float64
+            fx, fy = (float(x) - self.xmin) / self.resolution, (float(y) - self.ymin) / self.resolution
+            if math.isfinite(fx) and math.isfinite(fy):     # one point (traction, every physics step):
+                j = min(max(int(fx), 0), self.width - 1)     # int() truncates like astype(int64)
+                i = min(max(int(fy), 0), self.height - 1)
+                return self.class_ids[i, j]
         j = np.clip(((np.asarray(x) - self.xmin) / self.resolution).astype(np.int64), 0, self.width - 1)
         i = np.clip(((np.asarray(y) - self.ymin) / self.resolution).astype(np.int64), 0, self.height - 1)
         return self.class_ids[i, j]

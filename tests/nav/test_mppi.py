@@ -149,3 +149,51 @@ def test_mppi_backs_out_of_a_dead_end_and_flags_a_blocked_plan():
     assert ctrl.info.blocked and ctrl.info.lethal_ahead >= ctrl.config.block_lethal
     ctrl.solve((0.0, 0.0, 0.0), (3.0, 0.0), open_map(), ORIGIN, RES)
     assert not ctrl.info.blocked and ctrl.info.lethal_ahead == 0
+
+
+def test_cost_to_go_pooling_and_cached_graph_match_the_direct_construction():
+    """cost_to_go pools with strided minima and reuses the grid graph's structure per shape; the
+    field must be what the direct construction (reshape-min pooling, a fresh COO graph) gives."""
+    import math
+
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from chungus_bullet.nav.mppi import MPPIConfig, clearance_band, cost_to_go, trav_risk
+
+    rng = np.random.default_rng(5)
+    for h, w, f in ((61, 83, 2), (40, 40, 1), (50, 71, 3)):
+        trav = np.clip(rng.random((h, w)).astype(np.float32) * 1.2, 0, 1)
+        cfg = MPPIConfig(guide_downsample=f)
+        origin, res, goal = np.array([-2.0, -1.0]), 0.1, (1.5, 2.0)
+        field, _, r = cost_to_go(trav, origin, res, goal, cfg)
+        field2, _, _ = cost_to_go(trav[::-1].copy(), origin, res, goal, cfg)     # same shape, cache reused
+        hc, wc = h // f, w // f
+        for t, got in ((trav, field), (trav[::-1].copy(), field2)):
+            coarse = t[: hc * f, : wc * f].reshape(hc, f, wc, f).min(axis=(1, 3))
+            cell = np.where(coarse < cfg.lethal_threshold, cfg.lethal_cost,
+                            1.0 + cfg.guide_trav_weight * (1.0 - coarse)
+                            + cfg.guide_risk_cost * trav_risk(coarse, cfg)).astype(np.float64)
+            band = clearance_band(t, res, cfg)[: hc * f, : wc * f].reshape(hc, f, wc, f).max(axis=(1, 3))
+            cell = (cell + cfg.guide_clearance_cost * band).reshape(-1)
+            idx = np.arange(hc * wc).reshape(hc, wc)
+            rows, cols, data = [], [], []
+            for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+                a = idx[max(0, -dr): hc - max(0, dr), max(0, -dc): wc - max(0, dc)].reshape(-1)
+                b = idx[max(0, dr): hc + min(0, dr) or None, max(0, dc): wc + min(0, dc) or None].reshape(-1)
+                length = (res * f) * math.hypot(dr, dc)
+                rows.append(a)
+                cols.append(b)
+                data.append(0.5 * (cell[a] + cell[b]) * length)
+            g = coo_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
+                           shape=(hc * wc, hc * wc)).tocsr()
+            gc = int(np.clip(np.floor((goal[0] - origin[0]) / (res * f)), 0, wc - 1))
+            gr = int(np.clip(np.floor((goal[1] - origin[1]) / (res * f)), 0, hc - 1))
+            want = dijkstra(g, directed=False, indices=gr * wc + gc).reshape(hc, wc)
+            rf = res * f
+            centre = np.array([origin[0] + (gc + 0.5) * rf, origin[1] + (gr + 0.5) * rf])
+            want = want + float(np.hypot(*(centre - np.asarray(goal))))
+            fin = np.isfinite(want)
+            want[~fin] = want[fin].max() + 1.0
+            assert np.array_equal(got, want)
+        assert r == res * f

@@ -162,3 +162,21 @@ def test_a_mesh_file_from_the_world_folder_is_built(client, tmp_path):
     (uid,) = h.object_uids
     assert h.body_class[uid] == "rock" and uid in h.solid_uids
     assert _ray(client, (1.0, 0.1, 0.1), (3.0, 0.1, 0.1)) == uid
+
+
+def test_class_at_one_point_is_the_array_lookup():
+    """class_at has a fast path for one (x, y) (the traction lookup of every physics step); it must
+    give the array path's class everywhere, off the bounds (the edge cell) and on cell edges."""
+    from chungus_bullet.sim.worldspec import TerrainMap
+
+    terrain = TerrainMap(load_world(Path(__file__).resolve().parents[2] / "worlds" / "lot.json"))
+    rng = np.random.default_rng(0)
+    xs = rng.uniform(terrain.xmin - 3, terrain.xmax + 3, 3000)
+    ys = rng.uniform(terrain.ymin - 3, terrain.ymax + 3, 3000)
+    r = terrain.resolution
+    xs = np.concatenate([xs, terrain.xmin + r * np.arange(-2, 5), [terrain.xmax, terrain.xmin - 1e-12]])
+    ys = np.concatenate([ys, terrain.ymin + r * np.arange(-2, 5), [terrain.ymax, 0.0]])
+    want = terrain.class_at(xs, ys)
+    got = np.array([terrain.class_at(float(x), float(y)) for x, y in zip(xs, ys)])
+    assert np.array_equal(got, want)
+    assert terrain.class_at(np.float64(xs[0]), ys[0]) == want[0]
