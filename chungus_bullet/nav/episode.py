@@ -167,6 +167,8 @@ class EpisodeConfig:
         if self.max_labels_images is not None and not (isinstance(self.max_labels_images, int)
                                                        and self.max_labels_images >= 1):
             raise UserError(f"--max-images must be an integer >= 1, got {self.max_labels_images!r}")
+        if self.max_labels_images is not None and self.method != "chungus":
+            raise UserError(f"--max-images caps the images CHUNGUS asks; {self.method} asks none")
         if self.repredict_map and self.method != "chungus":
             raise UserError(f"--repredict-map is for --method chungus (its head retrains), not {self.method}")
 

@@ -483,3 +483,5 @@ def test_max_images_caps_the_images_asked(tmp_path):
     for bad in (0, -1, 2.5):
         with pytest.raises(UserError, match="--max-images must be an integer >= 1"):
             EpisodeConfig(max_labels_images=bad)
+    with pytest.raises(UserError, match="--max-images caps the images CHUNGUS asks; lidar asks none"):
+        EpisodeConfig(method="lidar", max_labels_images=5)
