@@ -42,6 +42,41 @@ def median(xs):
     return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
 
 
+def option_names(args, method: str) -> list[tuple[str, str]]:
+    """(folder tag, table label) of each non-default option that applies to `method`, in the
+    order the run folders have always been named (alpha and backbone apart: see main)."""
+    chungus, vision = method == "chungus", method not in ("blind", "lidar")
+    from chungus_bullet.hil.loop import HilConfig
+
+    opts = [
+        (args.project_at_mean and vision, "-mean", " at-mean"),
+        (args.ask_unfamiliar and chungus, "-unf", " +unfamiliar"),
+        (args.ask_unfamiliar_raised and not args.ask_unfamiliar and chungus, "-unfr", " +unfamiliar-raised"),
+        (args.aim_unfamiliar and chungus, "-aim", " +aim"),
+        (args.light_weighting and vision, "-light", " +light"),
+        (args.repredict_map and chungus, "-rp", " +repredict"),
+        (args.shadow_px and vision, f"-sh{args.shadow_px}", f" +shadow {args.shadow_px} px"),
+        (args.ask_on_reroute and chungus, "-rr", " +reroute"),
+        (args.ask_on_step and chungus, "-step", " +step"),
+        (args.ask_on_terrain and chungus, "-ter", " +terrain"),
+        (args.ask_on_slip and chungus, "-slip", " +slip"),
+        (args.use_dark_pixels and vision, "-dark", " +dark pixels"),
+        (args.second_gap != HilConfig.second_gap and chungus, f"-gap{args.second_gap}", f" 2nd image at frame {args.second_gap}"),
+        (args.selection != "smart" and chungus, f"-sel{args.selection}", f" {args.selection}"),
+        (args.perception_every != 3, f"-pe{args.perception_every}", f" perception every {args.perception_every}"),
+        (args.max_label_depth != 6.0 and chungus, f"-depth{args.max_label_depth:g}",
+         f" labels within {args.max_label_depth:g} m"),
+        (args.no_familiarity_gate and vision, "-nofam", " no familiarity gate"),
+        (args.ask_when_blocked and chungus, "-blk", " +blocked"),
+        (args.max_images is not None and chungus, f"-max{args.max_images}", f" at most {args.max_images} images"),
+        (args.robot_radius is not None, f"-r{args.robot_radius or 0:g}", f" radius {args.robot_radius or 0:g} m"),
+        (args.no_refresh and vision, "-norefresh", " no refresh"),
+        (bool(args.checkpoint) and method == "big-chungus", f"-ckpt-{Path(args.checkpoint or '').stem}",
+         f" {args.checkpoint}"),
+    ]
+    return [(tag, label) for on, tag, label in opts if on]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--methods", nargs="+", default=["blind", "lidar", "chungus", "big-chungus"])
@@ -125,31 +160,10 @@ def main() -> int:
     for world, task in tasks:
         specs.setdefault(world, resolve_world(world))
         for method in args.methods:
+            tag = ((f"a{args.alpha:g}" if method == "chungus" else "")
+                   + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}")
+                   + "".join(t for t, _ in option_names(args, method)))
             for seed in seeds:
-                tag = ((f"a{args.alpha:g}" if method == "chungus" else "")
-                       + ("" if args.backbone == "auto" or method not in ("chungus", "big-chungus") else f"-{args.backbone}")
-                       + ("-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
-                       + ("-unf" if args.ask_unfamiliar and method == "chungus" else "")
-                       + ("-unfr" if args.ask_unfamiliar_raised and not args.ask_unfamiliar and method == "chungus" else "")
-                       + ("-aim" if args.aim_unfamiliar and method == "chungus" else "")
-                       + ("-light" if args.light_weighting and method not in ("blind", "lidar") else "")
-                       + ("-rp" if args.repredict_map and method == "chungus" else "")
-                       + (f"-sh{args.shadow_px}" if args.shadow_px and method not in ("blind", "lidar") else "")
-                       + ("-rr" if args.ask_on_reroute and method == "chungus" else "")
-                       + ("-step" if args.ask_on_step and method == "chungus" else "")
-                       + ("-ter" if args.ask_on_terrain and method == "chungus" else "")
-                       + ("-slip" if args.ask_on_slip and method == "chungus" else "")
-                       + ("-dark" if args.use_dark_pixels and method not in ("blind", "lidar") else "")
-                       + (f"-gap{args.second_gap}" if args.second_gap != HilConfig.second_gap and method == "chungus" else ""))
-                tag += ((f"-sel{args.selection}" if args.selection != "smart" and method == "chungus" else "")
-                        + (f"-pe{args.perception_every}" if args.perception_every != 3 else "")
-                        + (f"-depth{args.max_label_depth:g}" if args.max_label_depth != 6.0 and method == "chungus" else "")
-                        + ("-nofam" if args.no_familiarity_gate and method not in ("blind", "lidar") else "")
-                        + ("-blk" if args.ask_when_blocked and method == "chungus" else "")
-                        + (f"-max{args.max_images}" if args.max_images is not None and method == "chungus" else "")
-                        + (f"-r{args.robot_radius:g}" if args.robot_radius is not None else "")
-                        + ("-norefresh" if args.no_refresh and method not in ("blind", "lidar") else "")
-                        + (f"-ckpt-{Path(args.checkpoint).stem}" if args.checkpoint and method == "big-chungus" else ""))
                 d = out / f"{world}-{task}" / f"{method}{tag}" / f"seed{seed}"
                 cfg = EpisodeConfig(method=method, annotator="oracle", alpha=args.alpha, selection=args.selection,
                                     seed=seed, checkpoint=args.checkpoint, status=False,
@@ -204,18 +218,7 @@ def main() -> int:
                     + ("" if method not in ("chungus", "big-chungus") else
                        f" {args.backbone}" if args.backbone != "auto" else
                        " (auto: " + ", ".join(sorted({str(r.get("backbone")) for r in rs})) + ")")
-                    + (" at-mean" if args.project_at_mean and method not in ("blind", "lidar") else "")
-                    + (" +unfamiliar" if args.ask_unfamiliar and method == "chungus" else "")
-                    + (" +unfamiliar-raised" if args.ask_unfamiliar_raised and not args.ask_unfamiliar and method == "chungus" else "")
-                    + (" +aim" if args.aim_unfamiliar and method == "chungus" else "")
-                    + (" +light" if args.light_weighting and method not in ("blind", "lidar") else "")
-                    + (" +repredict" if args.repredict_map and method == "chungus" else "")
-                    + (f" +shadow {args.shadow_px} px" if args.shadow_px and method not in ("blind", "lidar") else "")
-                    + (" +reroute" if args.ask_on_reroute and method == "chungus" else "")
-                    + (" +step" if args.ask_on_step and method == "chungus" else "")
-                    + (" +terrain" if args.ask_on_terrain and method == "chungus" else "")
-                    + (" +slip" if args.ask_on_slip and method == "chungus" else "")
-                    + (" +dark pixels" if args.use_dark_pixels and method not in ("blind", "lidar") else ""))
+                    + "".join(label for _, label in option_names(args, method)))
             lines.append(
                 f"| {task} | {name} | {len(ok)}/{len(rs)} | {median([r['elapsed_s'] for r in ok]):.1f} | "
                 + (f"{median([r['labelling_time_s'] for r in ok]):.1f} | {median([r['images_annotated'] for r in rs]):.0f}"
