@@ -16,7 +16,7 @@ COMMAND_MODULES = (
     "chungus_bullet.sim.drive",            # drive
     "chungus_bullet.perception.commands",  # dataset make, train, eval hdr | novelty
     "chungus_bullet.hil.commands",         # label
-    "chungus_bullet.nav.commands",         # run
+    "chungus_bullet.run.commands",         # run
 )
 
 

@@ -62,10 +62,8 @@ class PairRequest:
     gt_map_a: np.ndarray | None = None   # (H, W) ground truth (oracle in manual mode)
     gt_map_b: np.ndarray | None = None
     frame_id: str | None = None          # the novel frame this pair belongs to
-    reason: str = "novel"                # why the robot asked: novel | blocked (the controller found no
-                                         #     plan clear of the map's obstacles) | unfamiliar | reroute
-                                         #     (pixel a closed the way the robot was taking) | step |
-                                         #     terrain | slip (pixel a: ground the robot slipped on)
+    reason: str = "novel"                # why the robot asked (hil.asks.Reason's value): novel |
+                                         #     unfamiliar | reroute (pixel a closed the robot's way)
 
     @property
     def intra(self) -> bool:

@@ -1,15 +1,15 @@
-"""The human-in-the-loop learner (DESIGN.md sections 3-4; paper Sec. III-B, III-C).
+"""The human-in-the-loop learner (paper Sec. III-B, III-C; docs/ARCHITECTURE.md, "Asks").
 
     learner = HilLearner(model, OracleAnnotator(seed=0), HilConfig(alpha=1.0), store=None)
     for frame_id, frame in frames:
-        res = learner.observe_frame(frame_id, frame)      # or observe(frame_id, rgb, gt=, sky=, segments=)
-        if res.asked:      # the robot was stopped for res.pause_s seconds of episode time
-            ...
-        trav = res.prediction.traversability
+        a = learner.assess_frame(frame_id, frame)     # predict + decide; nothing asked yet
+        if a.reason is not None:                      # stop the robot here, then
+            res = learner.ask(a)                      # label, retrain, predict again
+        # or both in one: res = learner.observe_frame(frame_id, frame)
 
 Per frame: the class token is checked against the novelty index (tau = mu + alpha * sigma). If the
-frame is novel the learner *pauses* (``paused`` is True and ``on_pause`` is called: the caller
-commands zero twist; nothing else moves the robot), asks the annotator for the intra-image pair
+frame is novel (or a trigger's AskRequest or the unfamiliar trigger says so, hil/asks.py) the
+caller stops the robot (``observe`` calls ``on_pause`` for it), and ``ask`` asks the annotator for the intra-image pair
 and, once any image is labelled, a cross-image pair against a random labelled image, retrains the
 head from scratch on every label, recomputes the threshold, then resumes (``on_resume``).
 
@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, ClassVar
 
 import numpy as np
 
@@ -38,69 +38,87 @@ from ..perception.visibility import frame_visible
 from ..seeding import SeedTree
 from ..sim.pixels import pixel_heights
 from .annotators import PairRequest
-from .selection import (UNFAMILIAR_BELOW, UNFAMILIAR_VOUCHED, SelectionConfig, segment_map, select_blocked,
-                        select_cross, select_intra, select_target, select_unfamiliar, snap_pixel,
+from .asks import AskRequest, Reason
+from .selection import (SelectionConfig, segment_map, select_cross, select_intra, select_target, select_unfamiliar,
                         unfamiliar_blob, valid_mask)
-from .terrain import MEMORY as TERRAIN_MEMORY
-from .terrain import patch_features, terrain_change
 
 
 MIN_NEAR_PIXELS = 2000           # fewer near pixels than this: the far ones stay pickable
+UNFAMILIAR_RAISED = 0.05         # [m] a pixel this far above the ground stands up (the unfamiliar
+                                 #     trigger's "raised"; as the map's SHADOW_RAISED)
+ANNOTATORS = ("auto", "terminal", "oracle", "replay")
+
+
+@dataclass(frozen=True)
+class Triggers:
+    """The asks that are ours, not the paper's (hil/asks.py); `unfamiliar = "off"` and
+    `reroute = false` leave the paper's novelty trigger alone (configs/paper.toml)."""
+    unfamiliar: str = "raised"    # off | raised: also ask when a blob within 3 m that is unlike every
+                                  # labelled pixel, that the head would call ground and that stands up
+                                  # from the ground (depth: a rock, a log, a block - not a lit patch of
+                                  # asphalt) is in view, however familiar the image (selection.
+                                  # unfamiliar_blob; forest 11/15 -> 14/15, docs/RESULTS.md)
+    unfamiliar_interval: int = 10  # frames between two unfamiliar asks
+    reroute: bool = True          # also ask when a new view made the guide's route much longer, about
+                                  # the map cell that closed the way (nav/reroute.py; seeds 0-9
+                                  # 43/50 -> 46/50, docs/RESULTS.md)
+    reroute_interval_s: float = 10.0   # [s] of driving between two re-route asks
+
+    def __post_init__(self):
+        if self.unfamiliar not in ("off", "raised"):
+            raise UserError(f"unfamiliar must be off or raised, got {self.unfamiliar!r}")
+        if not (isinstance(self.unfamiliar_interval, int) and self.unfamiliar_interval >= 1):
+            raise UserError(f"unfamiliar_interval must be an integer >= 1 (frames), got {self.unfamiliar_interval!r}")
+        if not self.reroute_interval_s > 0:
+            raise UserError(f"reroute_interval_s must be positive, got {self.reroute_interval_s!r}")
 
 
 @dataclass(frozen=True)
 class HilConfig:
     alpha: float = 1.0            # novelty threshold tau = mu + alpha * sigma (paper: 1, 2, 3)
-    selection: str = "smart"      # random | smart | smart-both | manual
+    selection: str = "smart"      # random | smart | smart-both | manual (paper Table III)
     metric: str = "l2"            # novelty index metric: l2 | cosine
     margin: int = 16              # [px] never pick pixels closer to the border
     min_distance: float = 40.0    # [px] minimum distance of an intra pair's pixels
     max_label_depth: float | None = 6.0   # [m] simulator frames: pixels farther than this (beyond
                                   # the map's traversability range) are not picked - a label on
                                   # the far background never reaches the map; None: any depth
-    min_snr: float = 0.0          # simulator frames: pixels whose brightness is under this many of
-                                  # the camera's noise std (perception/visibility.py) are not picked
-                                  # - nobody can say what a black pixel is; 0: any pixel
-    ask_unfamiliar: bool = False  # also ask when a near blob the head has not been taught about
-                                  # (selection.unfamiliar_blob) is in view, however familiar the
-                                  # image as a whole (not a paper trigger; opt-in)
-    unfamiliar_interval: int = 10  # frames between two unfamiliar asks
-    unfamiliar_raised: float | None = None   # [m] simulator frames: the unfamiliar trigger counts
-                                  # only pixels whose 3-D point (depth) stands at least this far
-                                  # above the ground (z = 0): a rock, a log, a block - not a lit
-                                  # patch of asphalt; the map's values still come from the head
-                                  # alone (not a paper trigger; opt-in); None: every pixel
-    aim_unfamiliar: bool = False  # a novel ask's intra pair goes on the near blob the head has not
-                                  # been taught about (selection.unfamiliar_blob) when there is one,
-                                  # instead of a random pixel (not the paper's; opt-in: on the lot it did worse)
-    ask_terrain: bool = False     # also ask when the route ahead (observe's `route`) crosses ground
-                                  # unlike the ground the robot drives onto and the head calls it
-                                  # ground (hil/terrain.py; not a paper trigger; opt-in)
-    terrain_interval: int = 20    # frames between two terrain asks (6 s at the episode's 3.3 Hz)
     second_gap: int = 1           # frames looked at from the first image to the second. While the
-                                  # index has one image every frame is novel (DESIGN.md section 3);
-                                  # 1 asks the very next frame, 0.3 s later in an episode, a view
-                                  # ~0.1 m and ~15 deg on whose distance to the first becomes the
-                                  # first threshold - the count then hangs on that pair
-                                  # (docs/RESULTS_NAV.md). 3 (0.9 s later) asks fewer
-                                  # images but more night runs fail, so 1 stays the default
-    seed: int = 0
+                                  # index has one image every frame is novel; 1 asks the very next
+                                  # frame (0.3 s later in an episode), whose distance to the first
+                                  # becomes the first threshold (3: fewer images, more night
+                                  # failures, docs/RESULTS.md)
+    max_images: int | None = None  # ask at most this many images, then drive on what was learned
+                                  # (a label budget; None: as the triggers say)
+    triggers: Triggers = Triggers()
+    annotator: str = "auto"       # run: who answers - terminal | oracle | replay; auto: terminal when
+                                  # stdin and stdout are terminals, else oracle (and says so)
+    label_noise: float = 0.0      # oracle: probability of a wrong answer
+    replay_file: str | None = None  # replay annotator: the labels to replay (a session folder or file)
+    min_snr: float = 0.0          # (from perception.min_snr) simulator frames: pixels whose brightness
+                                  # is under this many of the camera's noise std (perception/
+                                  # visibility.py) are not picked - nobody can say what a black pixel is
+    seed: int = 0                 # (from the run's seed)
+
+    DERIVED: ClassVar[tuple[str, ...]] = ("min_snr", "seed")   # set by the run, not in its config file
 
     def __post_init__(self):
         if not (isinstance(self.alpha, (int, float)) and math.isfinite(self.alpha) and self.alpha >= 0):
-            raise UserError(f"--alpha must be a finite number >= 0, got {self.alpha!r}")
+            raise UserError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
         if self.metric not in ("l2", "cosine"):
             raise UserError(f"novelty metric must be l2 or cosine, got {self.metric!r}")
         if not (isinstance(self.second_gap, int) and self.second_gap >= 1):
             raise UserError(f"second_gap must be an integer >= 1 (frames), got {self.second_gap!r}")
-        if not (isinstance(self.terrain_interval, int) and self.terrain_interval >= 1):
-            raise UserError(f"terrain_interval must be an integer >= 1, got {self.terrain_interval!r}")
-        if self.unfamiliar_raised is not None and not self.unfamiliar_raised > 0:
-            raise UserError(f"unfamiliar_raised must be a positive height [m] or None, got {self.unfamiliar_raised!r}")
         if not self.min_snr >= 0:
             raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
         if self.max_label_depth is not None and not self.max_label_depth > 0:
             raise UserError(f"max label depth must be positive, got {self.max_label_depth!r}")
+        if self.max_images is not None and not (isinstance(self.max_images, int) and self.max_images >= 1):
+            raise UserError(f"max_images must be an integer >= 1, got {self.max_images!r}")
+        if self.annotator not in ANNOTATORS:
+            raise UserError(f"annotator must be one of {', '.join(ANNOTATORS)}, got {self.annotator!r}")
+        if not 0.0 <= self.label_noise <= 1.0:
+            raise UserError(f"label_noise must be a probability in [0, 1], got {self.label_noise!r}")
         SelectionConfig(self.selection, self.margin, self.min_distance)   # validates
 
 
@@ -128,14 +146,36 @@ class ObserveResult:
     retrain_s: float = 0.0
     prediction: object = None            # perception Prediction for this frame (after retraining)
     quit: bool = False                   # the annotator quit (labels so far are saved)
-    reason: str | None = None            # why it asked: "novel" | "blocked" | "unfamiliar" | "reroute" |
-                                         #     "step" | "terrain" | "slip" (None: not asked)
-    route_index: int | None = None       # "terrain": the index of the route point asked about
+    reason: str | None = None            # why it asked (Reason's value; None: not asked)
 
     @property
     def pause_s(self) -> float:
         """Episode time the robot stands still for this frame."""
         return self.annotation_s + self.retrain_s
+
+
+@dataclass
+class Assessment:
+    """What the learner made of one image before asking (`HilLearner.assess`): its prediction,
+    its novelty and why to ask about it (None: nothing to ask). `HilLearner.ask` takes it."""
+    image: str
+    rgb: np.ndarray
+    gt: np.ndarray | None
+    sky: np.ndarray | None               # never picked (sky, and where they apply far and dark pixels)
+    segments: np.ndarray | None
+    feats: object
+    prediction: object
+    depth: np.ndarray | None
+    novel: bool
+    distance: float
+    threshold: float
+    reason: Reason | None
+    target: tuple | None = None          # pixel (x, y) the intra pair starts on (a re-route ask)
+    unfamiliar: tuple | None = None      # (blob mask, familiarity map) of an unfamiliar ask
+
+    def result(self) -> "ObserveResult":
+        """The ObserveResult of a frame that was not asked about."""
+        return ObserveResult(self.image, False, False, self.distance, self.threshold, prediction=self.prediction)
 
 
 def image_id_for(frame_id) -> str:
@@ -179,9 +219,7 @@ class HilLearner:
         self.frames_seen = 0
         self.retrain_count = 0
         self._last_unfamiliar = -10 ** 9            # frames_seen at the last unfamiliar ask
-        self._last_terrain = -10 ** 9               # ... and at the last terrain ask
         self._first_image_frame = -10 ** 9          # frames_seen when the first image was labelled
-        self._terrain_memory = None                 # features of terrain asks answered "equal" (hil/terrain.py)
 
     # -- state --------------------------------------------------------------------------------
     @property
@@ -208,17 +246,40 @@ class HilLearner:
         return d >= thr, d, thr
 
     # -- main entry ---------------------------------------------------------------------------
-    def observe_frame(self, frame_id, frame, feats=None, force: str | None = None,
-                      visible: np.ndarray | None = None, target=None, route=None) -> ObserveResult:
-        """Convenience for simulator CameraFrames (rgb, traversability, sky, depth, segmentation,
+    def observe_frame(self, frame_id, frame, feats=None, request: AskRequest | None = None,
+                      visible: np.ndarray | None = None, target=None) -> ObserveResult:
+        """`assess_frame`, then (if it says so) `on_pause` and `ask`: one simulator frame end to end."""
+        return self._observe(self.assess_frame(frame_id, frame, feats, request, visible, target))
+
+    def observe(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
+                segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,
+                request: AskRequest | None = None, target=None, raised: np.ndarray | None = None) -> ObserveResult:
+        """`assess`, then (if it says so) `on_pause` and `ask`: one image end to end."""
+        return self._observe(self.assess(frame_id, rgb, gt, sky, segments, feats, depth, request, target, raised))
+
+    def _observe(self, a: "Assessment") -> ObserveResult:
+        if a.reason is None:
+            return a.result()
+        self.paused = True
+        if self.on_pause:
+            self.on_pause(a.image)
+        try:
+            return self.ask(a)
+        finally:
+            self.paused = False
+            if self.on_resume:
+                self.on_resume(a.image)
+
+    def assess_frame(self, frame_id, frame, feats=None, request: AskRequest | None = None,
+                     visible: np.ndarray | None = None, target=None) -> "Assessment":
+        """`assess` for a simulator CameraFrame (rgb, traversability, sky, depth, segmentation,
         class_ids). Pixels beyond `max_label_depth` join the sky as never picked (they are stored
         with it, so a resumed session picks the same pixels), unless that leaves fewer than
         MIN_NEAR_PIXELS to choose from (facing open space) or only one region (at night on an
         empty lot: an intra pair of two asphalt pixels says nothing about what to avoid). With
         `min_snr`, pixels too dark to show anything (perception/visibility.py) join them;
         the first of sky + far + dark, sky + far, sky that leaves enough to pick from is used
-        (`visible`: the caller's visibility mask of this frame, saves computing it again).
-        `force="blocked"` / `"reroute"`: ask even if the frame is not novel (see `observe`)."""
+        (`visible`: the caller's visibility mask of this frame, saves computing it again)."""
         sky = getattr(frame, "sky", None)
         depth = getattr(frame, "depth", None)
         segments = segment_map(getattr(frame, "segmentation", None), getattr(frame, "class_ids", None))
@@ -242,93 +303,50 @@ class HilLearner:
                     sky = unlabelable
                     break
         raised = None
-        if (self.config.ask_unfamiliar and self.config.unfamiliar_raised is not None and depth is not None
+        if (self.config.triggers.unfamiliar == "raised" and depth is not None
                 and getattr(frame, "K", None) is not None and getattr(frame, "T_world_cam", None) is not None):
-            raised = pixel_heights(np.asarray(depth), frame.K, frame.T_world_cam) >= self.config.unfamiliar_raised
-        return self.observe(frame_id, frame.rgb, gt=getattr(frame, "traversability", None),
-                            sky=sky, segments=segments, feats=feats, depth=depth, force=force, target=target,
-                            raised=raised, route=route)
+            raised = pixel_heights(np.asarray(depth), frame.K, frame.T_world_cam) >= UNFAMILIAR_RAISED
+        return self.assess(frame_id, frame.rgb, gt=getattr(frame, "traversability", None), sky=sky,
+                           segments=segments, feats=feats, depth=depth, request=request, target=target,
+                           raised=raised)
 
-    def observe(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
-                segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,
-                force: str | None = None, target=None, raised: np.ndarray | None = None,
-                route=None) -> ObserveResult:
-        """One camera frame. gt: ground-truth traversability (oracle only); sky: (H, W) bool, never
-        picked; segments: region ids (selection avoids two pixels of one region); feats: the
-        model's ImageFeatures of `rgb` when the caller already has them (saves a backbone pass);
-        depth: metres per pixel (blocked asks prefer near pixels).
+    def assess(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
+               segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,
+               request: AskRequest | None = None, target=None, raised: np.ndarray | None = None) -> "Assessment":
+        """Predict one image and decide whether to ask about it; nothing is asked yet (`ask` does,
+        after the caller has stopped the robot). gt: ground-truth traversability (oracle only);
+        sky: (H, W) bool, never picked; segments: region ids (selection avoids two pixels of one
+        region); feats: the model's ImageFeatures of `rgb` when the caller already has them (saves
+        a backbone pass); depth: metres per pixel.
 
-        force="blocked": the navigation found no plan that avoids the map's obstacles; ask about
-        this frame even if it is not novel (an image already labelled is not asked again), with
-        the intra pair on a near blocker vs a near free pixel (`selection.select_blocked`).
-        force="reroute" with `target` (x, y): the pixel of what just closed the robot's way
-        (nav/reroute.py) is one end of the intra pair (`selection.select_target`).
-        force="step" with `target`: the pixel of a step on the route ahead that the map calls
-        passable (nav/stepask.py); asked as "reroute" is, but only when the head cannot vouch for
-        that pixel (`vouches_for`): else nothing is asked. force="slip" with `target`: the pixel
-        of the ground the robot is losing traction on (nav/slip.py; in a frame from before it got
-        there), or (xa, ya, xb, yb) with the pixel of the ground it gripped before as the second:
-        the intra pair (snapped to valid pixels; else as "reroute" is), novel or not. raised: (H, W) bool, the pixels that
-        stand up from the ground (`unfamiliar_raised`); the unfamiliar trigger looks only at them.
-        route: ((N, 2) pixels, (N,) metres along) of the controller's route ahead in this image
-        (NaN: not in view), for the terrain trigger (`ask_terrain`, hil/terrain.py)."""
-        if force not in (None, "blocked", "unfamiliar", "reroute", "step", "slip"):
-            raise ValueError(f"unknown ask reason {force!r}")
+        The novelty trigger (paper Sec. III-C) asks when the class token is at least tau from every
+        labelled image's. `request`: a trigger's AskRequest (a re-route ask) - ask about this frame
+        even if it is not novel, with `target` (x, y), the pixel of what closed the robot's way
+        (nav/reroute.py), as one end of the intra pair (`selection.select_target`); a novel frame
+        is asked as novel. raised: (H, W) bool, the pixels that stand up from the ground; the
+        unfamiliar trigger (`triggers.unfamiliar = "raised"`) looks only at them (None: it is off)."""
+        if request is not None and not isinstance(request, AskRequest):
+            raise ValueError(f"request must be an AskRequest, got {request!r}")
         image = image_id_for(frame_id)
         self.frames_seen += 1
         if feats is None:
             feats = self.model.features(rgb)
         pred = self._predict(rgb, feats)
         novel, dist, thr = self._is_novel(pred.class_token)
+        forced = request.reason if request is not None else None
         unfamiliar = None               # (blob mask, familiarity map) when the unfamiliar trigger fires
-        if (not novel and force is None and self.config.ask_unfamiliar and self.known
-                and self.frames_seen - self._last_unfamiliar >= self.config.unfamiliar_interval):
+        if (not novel and forced is None and raised is not None and self.known
+                and self.frames_seen - self._last_unfamiliar >= self.config.triggers.unfamiliar_interval):
             valid = valid_mask(rgb.shape[:2], sky, self.config.margin)
-            unfamiliar = self._unfamiliar(pred, valid if raised is None else valid & raised, depth)
+            unfamiliar = self._unfamiliar(pred, valid & raised, depth)
             if unfamiliar is not None:
-                force = "unfamiliar"
+                forced = Reason.UNFAMILIAR
                 self._last_unfamiliar = self.frames_seen
-        if force == "step" and (target is None or self.vouches_for(pred, target)):
-            force = None
-        terrain = None                  # (route index, intra pair) when the terrain trigger fires
-        if (not novel and force is None and self.config.ask_terrain and route is not None and self.known
-                and self.frames_seen - self._last_terrain >= self.config.terrain_interval):
-            valid = valid_mask(rgb.shape[:2], sky, self.config.margin)
-            terrain = terrain_change(lambda pts: self.model.features_at(feats, pts), route[0], route[1], valid,
-                                     self._calibrated(pred), memory=self._terrain_memory)
-            if terrain is not None:
-                force = "terrain"
-                self._last_terrain = self.frames_seen
         if image in self.known:
-            novel = force = False   # a frame id seen again (resume): already labelled
-        if not (novel or force):
-            return ObserveResult(image, False, False, dist, thr, prediction=pred)
-        # a step the head cannot vouch for, or ground the robot slipped on, is what this frame
-        # must teach, novel or not
-        reason = force if force in ("step", "slip") else "novel" if novel else force
-
-        self.paused = True
-        if self.on_pause:
-            self.on_pause(image)
-        try:
-            res = self._ask(image, rgb, feats, pred, gt, sky, segments, dist, thr, depth, reason, novel, unfamiliar,
-                            terrain[1] if reason == "terrain" else target)
-            if reason == "terrain":
-                res.route_index = terrain[0]
-                if res.labels and res.labels[0].t == 0:
-                    self._remember_terrain(feats, terrain[1][:2], valid)
-            return res
-        finally:
-            self.paused = False
-            if self.on_resume:
-                self.on_resume(image)
-
-    def _remember_terrain(self, feats, pixel, valid) -> None:
-        """A terrain ask answered "equal": the asked patch's features count as the ground from now on."""
-        f = patch_features(lambda pts: self.model.features_at(feats, pts), pixel, valid)
-        if f.size:
-            m = f if self._terrain_memory is None else np.concatenate([self._terrain_memory, f])
-            self._terrain_memory = m[-TERRAIN_MEMORY:]
+            novel, forced = False, None   # a frame id seen again (resume): already labelled
+        reason = Reason.NOVEL if novel else forced
+        return Assessment(image, rgb, gt, sky, segments, feats, pred, depth, novel, dist, thr, reason,
+                          target, unfamiliar)
 
     def _familiarity(self, pred):
         """The head's per-pixel familiarity of `pred` (model.familiarity), or None (a model without
@@ -350,21 +368,6 @@ class HilLearner:
         blob = unfamiliar_blob(fam, self._calibrated(pred), valid, depth)
         return None if blob is None else (blob, fam)
 
-    def vouches_for(self, pred, pixel) -> bool:
-        """Whether the head can vouch for what it predicts at `pixel` (x, y): it was taught about
-        something like it (familiarity at least UNFAMILIAR_BELOW), or it calls it no better than
-        UNFAMILIAR_VOUCHED (calibrated) - it does not claim ground there. Without a familiarity
-        (an untrained head) it cannot."""
-        fam = self._familiarity(pred)
-        if fam is None:
-            return False
-        h, w = fam.shape
-        x = int(np.clip(round(float(pixel[0])), 0, w - 1))
-        y = int(np.clip(round(float(pixel[1])), 0, h - 1))
-        if float(fam[y, x]) >= UNFAMILIAR_BELOW:
-            return True
-        return float(self._calibrated(pred)[y, x]) <= UNFAMILIAR_VOUCHED
-
     def predict(self, rgb: np.ndarray):
         """The current head's Prediction of an image (nothing is asked or counted)."""
         return self._predict(rgb, self.model.features(rgb))
@@ -375,36 +378,20 @@ class HilLearner:
             return fn(feats)
         return self.model.predict(rgb)
 
-    def _requests(self, image, rgb, pred, gt, valid, segments, depth=None, reason="novel",
+    def _requests(self, image, rgb, pred, gt, valid, segments, depth=None, reason: Reason = Reason.NOVEL,
                   unfamiliar=None, target=None) -> list[PairRequest]:
         cfg = self.config
         rng = self.rngs.generator(f"hil/select/{image}")
         novelty = np.asarray(pred.novelty)
         trav = np.asarray(pred.traversability)
         pair = None
-
-        def nav_map():                              # what the map fuses (the raw head without it)
-            nav = getattr(self.model, "navigation_traversability", None)
-            return nav(pred) if nav is not None else trav
-
-        if reason == "blocked":
-            pair = select_blocked(rng, valid, nav_map(), depth, cfg.min_distance)
-        elif reason == "unfamiliar" and unfamiliar is not None:
+        if reason == Reason.UNFAMILIAR and unfamiliar is not None:
             pair = select_unfamiliar(rng, valid, *unfamiliar, depth, cfg.min_distance)
-        elif reason == "terrain" and target is not None:
-            pair = tuple(target)                    # the new terrain vs the ground right ahead
-        elif reason == "slip" and target is not None and len(target) == 4:
-            # the ground the wheels slipped on vs the ground they gripped just before (nav/slip.py)
-            a, b = snap_pixel(valid, target[:2]), snap_pixel(valid, target[2:])
-            pair = (*a, *b) if a is not None and b is not None and a != b else None
-            target = target[:2]                     # else: as a re-route ask about the slip pixel
-        if pair is None and reason in ("reroute", "step", "slip") and target is not None:
-            pair = select_target(rng, valid, nav_map(), target, depth, cfg.min_distance)
-        shown = reason if pair is not None else "novel"     # what the UI says about the intra pair
-        if pair is None and cfg.aim_unfamiliar and self.known:
-            blob = self._unfamiliar(pred, valid, depth)
-            if blob is not None:
-                pair = select_unfamiliar(rng, valid, *blob, depth, cfg.min_distance)
+        elif reason == Reason.REROUTE and target is not None:
+            nav = getattr(self.model, "navigation_traversability", None)   # what the map fuses
+            pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target, depth,
+                                 cfg.min_distance)
+        shown = reason.value if pair is not None else Reason.NOVEL.value   # what the UI says of the intra pair
         if pair is None:
             pair = select_intra(cfg.selection, rng, valid, novelty=novelty, segments=segments,
                                 min_distance=cfg.min_distance)
@@ -432,16 +419,22 @@ class HilLearner:
                                     valid_b=k.valid, gt_map_a=gt, gt_map_b=k.gt, frame_id=image))
         return reqs
 
-    def _ask(self, image, rgb, feats, pred, gt, sky, segments, dist, thr, depth=None, reason="novel",
-             novel=True, unfamiliar=None, target=None) -> ObserveResult:
+    def ask(self, a: "Assessment") -> ObserveResult:
+        """Ask the annotator about an assessed frame (`assess` said why), add its labels, retrain the
+        head from scratch on every label (paper Sec. III-B) and predict the frame again. The caller
+        has stopped the robot; the annotator's time is charged to the episode clock."""
+        if a.reason is None:
+            return a.result()
         cfg = self.config
+        image, rgb, feats, pred, gt, sky = a.image, a.rgb, a.feats, a.prediction, a.gt, a.sky
+        dist, thr, novel, reason = a.distance, a.threshold, a.novel, a.reason.value
         valid = valid_mask(rgb.shape[:2], sky, cfg.margin)
         if not valid.any():
             self.log(f"frame {image}: nothing to label (all sky or border); not asked")
             return ObserveResult(image, False, novel, dist, thr, prediction=pred)
         if self.store is not None:
             self.store.save_image(image, rgb, sky=sky, gt=gt)
-        reqs = self._requests(image, rgb, pred, gt, valid, segments, depth, reason, unfamiliar, target)
+        reqs = self._requests(image, rgb, pred, gt, valid, a.segments, a.depth, a.reason, a.unfamiliar, a.target)
 
         # pairs of this image already confirmed (a resumed session) are not asked again
         have: dict[int, PairLabel] = {}

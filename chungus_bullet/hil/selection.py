@@ -20,11 +20,9 @@ Degenerate pairs (both pixels on one object or region, which teach the ranking l
   is searched among pixels far enough from the highest one).
 Cross pairs compare two different images, so they cannot be degenerate in this sense.
 
-Blocked asks (the navigation's "stop and ask when every plan runs into an obstacle", not a paper
-trigger): ``select_blocked`` replaces the intra pair of any strategy by the question the robot
-needs answered - one of the closest pixels predicted untraversable (what blocks it) against a
-near pixel predicted traversable. If the blocker is real the label confirms it; if it is a
-phantom (a stain, paint) the annotator says "equal" and the retrained head stops seeing it.
+Targeted asks (ours, not the paper's: docs/ARCHITECTURE.md, "Asks"): ``select_target`` puts the
+intra pair's first pixel on what closed the robot's way (a re-route ask), ``select_unfamiliar``
+on a near blob the head was never taught about.
 """
 from __future__ import annotations
 
@@ -148,41 +146,17 @@ def select_cross(strategy: str, rng: np.random.Generator, mask_new: np.ndarray, 
     return xn, yn, xo, yo
 
 
-BLOCKER_BELOW = 0.3         # predicted traversability of a blocking pixel
-FREE_ABOVE = 0.6            # ... and of the free pixel it is compared with
-BLOCKED_NEAR = 4.0          # [m] both pixels within this depth (when a depth image is known)
+FREE_ABOVE = 0.6            # predicted traversability of the free pixel a target is compared with
+NEAR = 4.0                  # [m] ... within this depth (when a depth image is known)
 
 
 def _near_pixels(mask: np.ndarray, depth: np.ndarray | None) -> np.ndarray:
-    """`mask` within BLOCKED_NEAR metres when a depth image is known and any pixel is that close."""
+    """`mask` within NEAR metres when a depth image is known and any pixel is that close."""
     if depth is not None:
-        close = mask & (np.asarray(depth) <= BLOCKED_NEAR)
+        close = mask & (np.asarray(depth) <= NEAR)
         if close.any():
             return close
     return mask
-
-
-def select_blocked(rng: np.random.Generator, mask: np.ndarray, trav: np.ndarray,
-                   depth: np.ndarray | None = None, min_distance: float = 40.0
-                   ) -> tuple[int, int, int, int] | None:
-    """Intra pair (xa, ya, xb, yb) for a blocked ask: a blocker among the closest 20% of the
-    near pixels predicted below BLOCKER_BELOW, and a random near pixel predicted above FREE_ABOVE
-    at least `min_distance` away. None when the prediction has no such two pixels (the block
-    came from the map's memory, not this view): the caller falls back to its strategy."""
-    near = _near_pixels(mask, depth)
-    low = near & (trav < BLOCKER_BELOW)
-    if not low.any():
-        return None
-    if depth is not None:
-        d = np.where(low, np.asarray(depth, float), np.inf)
-        cut = np.percentile(d[low], 20.0)
-        low = low & (d <= cut)
-    xa, ya = _random_pixel(rng, low)
-    high = _far_mask(near & (trav > FREE_ABOVE), xa, ya, min_distance)
-    if not high.any():
-        return None
-    xb, yb = _random_pixel(rng, high)
-    return xa, ya, xb, yb
 
 
 def snap_pixel(mask: np.ndarray, target, snap: float = 8.0) -> tuple[int, int] | None:
@@ -267,7 +241,7 @@ def select_unfamiliar(rng: np.random.Generator, mask: np.ndarray, blob: np.ndarr
     ya, xa = int(ys[k]), int(xs[k])
     fam = mask & (np.asarray(familiarity) >= 0.9) & ~blob
     if depth is not None:
-        close = fam & (np.asarray(depth) <= BLOCKED_NEAR)
+        close = fam & (np.asarray(depth) <= NEAR)
         if close.any():
             fam = close
     far = _far_mask(fam, xa, ya, min_distance)

@@ -37,6 +37,7 @@ from prompt_toolkit.styles import Style
 
 from ..errors import UserError
 from ..labels import PairLabel, relation_from_values
+from .asks import Reason
 from .termimage import (LABEL_COLOURS, ROLE_CHARS, Crosshair, annotate_png, fit_cells, grid_fragments,
                         overlay_prediction, render_cells, roles)
 
@@ -96,15 +97,9 @@ def _fmt_elapsed(s: float) -> str:
     return f"{int(m):02d}:{s:04.1f}"
 
 
-# why the robot asked (PairRequest.reason) -> (the status line's words, a short form for narrow terminals)
-ASK_REASONS = {
-    "blocked": ("blocked: is this an obstacle?", "blocked"),
-    "unfamiliar": ("unfamiliar: what is this?", "unfamiliar"),
-    "reroute": ("re-routed: is this really an obstacle?", "re-routed"),
-    "step": ("a step ahead: can the robot drive here?", "step ahead"),
-    "terrain": ("new ground ahead: how good is it?", "new ground"),
-    "slip": ("the wheels slipped here (an earlier view): how good is this ground?", "slipped here (earlier view)"),
-}
+# why the robot asked (PairRequest.reason) -> (the status line's words, a short form for narrow
+# terminals); a novel image, the paper's trigger, needs no words
+ASK_REASONS = {r.value: (r.words, r.short) for r in Reason if r is not Reason.NOVEL}
 
 
 class LabelUI:

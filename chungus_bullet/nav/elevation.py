@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -27,7 +28,8 @@ from ..sim.pixels import pixel_heights
 
 @dataclass(frozen=True)
 class MapConfig:
-    bounds: tuple[float, float, float, float]   # [m] xmin, ymin, xmax, ymax of the world
+    bounds: tuple[float, float, float, float] | None = None   # [m] xmin, ymin, xmax, ymax of the
+                                        #     world (from the world file)
     resolution: float = 0.1             # [m] cell size
     margin: float = 2.0                 # [m] extra map around the bounds
     noise_factor: float = 0.05          # per-point height variance = noise_factor * depth^2 [m^2]
@@ -46,14 +48,6 @@ class MapConfig:
     occluder_radius: float = 0.3        # [m] an occluded cell takes the pixel of what hides it
                                         #     when that lies this close (the cell's own obstacle)
     ground_height: float = 0.0          # [m] height assumed for cells the depth never hit
-    trav_near_weighting: bool = False   # a view farther than the cell's closest one so far gets
-                                        #     its weight scaled by (closest / distance)^2, so far
-                                        #     glancing views don't wash out close observations
-    trav_light_weighting: bool = False  # with a per-pixel confidence image (how well lit: perception/
-                                        #     visibility.light_confidence), a reading less confident
-                                        #     than the cell's best so far gets its weight scaled by
-                                        #     (confidence / best)^2, so a dim view at the flashlight
-                                        #     cone's edge does not wash out a lit one
     project_at_top: bool = True         # a cell is also read at the highest point measured in it
                                         #     (<= max_height) and the lower reading is fused: a
                                         #     wall's mean height lands on the camera's horizon at
@@ -68,19 +62,17 @@ class MapConfig:
                                         #     one feature cell across at the 424x240 camera; with a
                                         #     fixed head it cut phantom obstacles in every preset
                                         #     world and missed ones in all but the dark lot
-                                        #     (docs/RESULTS_NAV.md)
-    feature_dim: int = 0                # > 0: a feature layer of this many channels is fused with
-                                        #     the traversability (the same pixels, the same weights;
-                                        #     `fuse_traversability(coefficients=)`), so that after a
-                                        #     retrain every cell seen so far can take the new head's
-                                        #     value (`repredict`) instead of keeping the old one until
-                                        #     it is seen again; 0: no feature layer
-    step_check: bool = False            # geometric step check (off: the paper's comparison)
-    max_step: float = 0.12              # [m] height step above which a cell is untraversable
+                                        #     (ours; docs/RESULTS.md)
+    robot_radius: float = 0.35          # [m] the footprint the map is eroded by (the controller treats
+                                        #     the robot as a point) and the LiDAR grid inflated by;
+                                        #     the Jackal's half diagonal is 0.33 m
+    refresh_on_retrain: bool = True     # after a HiL retrain, a cell seen again takes the new head's
+                                        #     value outright (no blend with what the old head said)
+
+    DERIVED: ClassVar[tuple[str, ...]] = ("bounds",)    # set by the run from the world
 
     def __post_init__(self):
-        xmin, ymin, xmax, ymax = self.bounds
-        if not (xmax > xmin and ymax > ymin):
+        if self.bounds is not None and not (self.bounds[2] > self.bounds[0] and self.bounds[3] > self.bounds[1]):
             raise UserError(f"map bounds must be [xmin, ymin, xmax, ymax] with max > min, got {self.bounds}")
         if not self.resolution > 0:
             raise UserError(f"map resolution must be positive, got {self.resolution}")
@@ -92,8 +84,8 @@ class MapConfig:
             raise UserError(f"shadow_px must be >= 0, got {self.shadow_px}")
         if self.depth_stride < 1:
             raise UserError(f"depth_stride must be >= 1, got {self.depth_stride}")
-        if not (isinstance(self.feature_dim, int) and self.feature_dim >= 0):
-            raise UserError(f"feature_dim must be an integer >= 0, got {self.feature_dim!r}")
+        if not self.robot_radius >= 0:
+            raise UserError(f"robot_radius must be >= 0, got {self.robot_radius}")
 
 
 TOP_ABOVE_MEAN = 0.05   # [m] a cell whose highest point is this far above its mean height is read twice
@@ -124,6 +116,8 @@ class ElevationMap:
 
     def __init__(self, config: MapConfig):
         self.config = c = config
+        if c.bounds is None:
+            raise ValueError("ElevationMap needs MapConfig.bounds (the world's)")
         xmin, ymin, xmax, ymax = c.bounds
         self.resolution = float(c.resolution)
         self.origin = np.array([xmin - c.margin, ymin - c.margin], dtype=float)
@@ -136,10 +130,6 @@ class ElevationMap:
         self.traversability = np.full(shape, c.trav_prior, dtype=np.float32)
         self.trav_seen = np.zeros(shape, dtype=bool)
         self.trav_stale = np.zeros(shape, dtype=bool)     # fused by a model that has changed since
-        self.trav_best_range = np.full(shape, np.inf, dtype=np.float32)   # closest view so far [m]
-        self.trav_best_conf = np.zeros(shape, dtype=np.float32)   # best-lit view so far (light weighting)
-        # fused per-cell features (feature_dim channels; meaningful where trav_seen)
-        self.features = np.zeros((*shape, c.feature_dim), dtype=np.float32) if c.feature_dim else None
         # cell centres, for projecting cells into the image
         self._cx = (self.origin[0] + (np.arange(self.width) + 0.5) * c.resolution).astype(np.float32)
         self._cy = (self.origin[1] + (np.arange(self.height) + 0.5) * c.resolution).astype(np.float32)
@@ -212,8 +202,7 @@ class ElevationMap:
 
     # ------------------------------------------------------------------ traversability layer
     def fuse_traversability(self, trav: np.ndarray, depth: np.ndarray, K: np.ndarray,
-                            T_world_cam: np.ndarray, confidence: np.ndarray | None = None,
-                            coefficients: np.ndarray | None = None) -> int:
+                            T_world_cam: np.ndarray) -> int:
         """Fuse a per-pixel traversability image into the layer; returns the cells updated.
 
         Every cell within `trav_range` of the camera is projected into the image at its height
@@ -222,12 +211,8 @@ class ElevationMap:
         A reading counts only when the cell lands in the image in front of the camera and is not
         occluded (its camera depth is at most the depth image's value there plus a tolerance).
         A NaN pixel is no reading (a pixel too dark to show anything, perception/visibility.py).
-        `confidence` (H, W) in [0, 1], with `trav_light_weighting`: how far each pixel's reading is
-        to be trusted (read at the same pixel as the value it weights). With `shadow_px`, pixels
-        just beyond an occluding edge (`occlusion_shadow`) are no reading either.
-        `coefficients` (feature_dim, h, w), with a feature layer: the per-pixel features the
-        traversability came from, on any grid covering the image (read at the pixel scaled to it);
-        each cell's features are fused with the same reading and weight as its traversability.
+        With `shadow_px`, pixels just beyond an occluding edge (`occlusion_shadow`) are no reading
+        either.
         """
         c = self.config
         trav = np.asarray(trav, dtype=np.float32)
@@ -256,33 +241,14 @@ class ElevationMap:
         t = T_world_cam[:3, 3].astype(np.float32)
         dx, dy = X - t[0], Y - t[1]
         in_range = dx * dx + dy * dy <= c.trav_range ** 2
-        conf = None
-        if c.trav_light_weighting and confidence is not None:
-            conf = np.asarray(confidence, dtype=np.float32)
-            if conf.shape != depth.shape:
-                raise UserError(f"confidence image {conf.shape} and depth {depth.shape} differ in shape")
-        coef = None
-        if self.features is not None and coefficients is not None:
-            coef = np.asarray(coefficients, dtype=np.float32)
-            if coef.ndim != 3 or coef.shape[0] != c.feature_dim:
-                raise UserError(f"coefficients must be ({c.feature_dim}, h, w), got {coef.shape}")
-        images = (trav,) if conf is None else (trav, conf)      # read at the same pixels, in one projection
-        pix, *cpx = self._read(images, depth, K, R, t, X, Y, mean, in_range, coef)
-        fpx = cpx.pop() if coef is not None else None
-        cpx = cpx[0] if cpx else None
+        pix = self._read(trav, depth, K, R, t, X, Y, mean, in_range)
         if c.project_at_top:
             top = self.top[r0:r1, q0:q1]
             raised = in_range & known & (top > mean + TOP_ABOVE_MEAN)
             if raised.any():
                 # read again at the top; the lower (more cautious) reading wins
                 zt = np.where(raised, top, mean)
-                pt, *ct = self._read(images, depth, K, R, t, X, Y, zt, raised, coef)
-                take = (pt < pix) | (np.isnan(pix) & ~np.isnan(pt))
-                if fpx is not None:
-                    fpx = np.where(take[..., None], ct.pop(), fpx)
-                if cpx is not None:
-                    cpx = np.where(take, ct[0], cpx)
-                pix = np.fmin(pix, pt)
+                pix = np.fmin(pix, self._read(trav, depth, K, R, t, X, Y, zt, raised))
         fused = ~np.isnan(pix)
         if not fused.any():
             return 0
@@ -293,34 +259,14 @@ class ElevationMap:
         seen = self.trav_seen[ii, jj] & ~self.trav_stale[ii, jj]
         a = c.trav_old_weight
         w_new = np.full(ii.size, 1.0 - a, dtype=np.float32)
-        if c.trav_near_weighting:
-            rng = np.sqrt(dx * dx + dy * dy)[fused].astype(np.float32)
-            best = self.trav_best_range[ii, jj]
-            w_new = w_new * np.minimum(1.0, (best / np.maximum(rng, 1e-3)) ** 2)
-            self.trav_best_range[ii, jj] = np.minimum(best, rng)
-        if cpx is not None:
-            cv = np.nan_to_num(cpx[fused], nan=0.0)
-            best = np.where(seen, self.trav_best_conf[ii, jj], np.float32(0.0))
-            w_new = w_new * np.where(cv >= best, np.float32(1.0),
-                                     (cv / np.maximum(best, np.float32(1e-6))) ** 2).astype(np.float32)
-            self.trav_best_conf[ii, jj] = np.maximum(best, cv)
         self.traversability[ii, jj] = np.where(seen, (1.0 - w_new) * old + w_new * pix, pix)
-        if fpx is not None:
-            # features do not go stale with the head: every reading averages into what was there
-            f_new = fpx[fused]
-            ok = np.isfinite(f_new).all(axis=1)
-            i, j, w, f_new = ii[ok], jj[ok], w_new[ok, None], f_new[ok]
-            self.features[i, j] = np.where(self.trav_seen[i, j][:, None], (1.0 - w) * self.features[i, j] + w * f_new,
-                                           f_new)
         self.trav_seen[ii, jj] = True
         self.trav_stale[ii, jj] = False
         return int(ii.size)
 
-    def _read(self, images, depth, K, R, t, X, Y, zs, where, coef=None) -> list[np.ndarray]:
-        """For each (H, W) image in `images`, its value at each window cell projected at height zs
-        (NaN: not in the image, behind the camera, occluded, or not in `where`), clipped to [0, 1].
-        With `coef` (d, h, w) on any grid covering the image, a last (window, d) array of its
-        values at the same pixels (scaled onto its grid, nearest; not clipped)."""
+    def _read(self, image, depth, K, R, t, X, Y, zs, where) -> np.ndarray:
+        """The (H, W) image's value at each window cell projected at height zs (NaN: not in the
+        image, behind the camera, occluded, or not in `where`), clipped to [0, 1]."""
         c = self.config
         H, W = depth.shape
         dx, dy, dz = X - t[0], Y - t[1], zs - t[2]
@@ -328,16 +274,14 @@ class ElevationMap:
         xc = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
         yc = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
         zc = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
-        outs = [np.full(zs.shape, np.nan, dtype=np.float32) for _ in images]
-        if coef is not None:
-            outs.append(np.full((*zs.shape, coef.shape[0]), np.nan, dtype=np.float32))
+        out = np.full(zs.shape, np.nan, dtype=np.float32)
         front = where & (zc > c.min_depth)
         zc_safe = np.where(front, zc, 1.0)
         u = np.rint(K[0, 0] * xc / zc_safe + K[0, 2]).astype(np.int64)
         v = np.rint(K[1, 1] * yc / zc_safe + K[1, 2]).astype(np.int64)
         ok = front & (u >= 0) & (u < W) & (v >= 0) & (v < H)
         if not ok.any():
-            return outs
+            return out
         ii, jj = np.nonzero(ok)
         uu, vv = u[ok], v[ok]
         z_img = depth[vv, uu]
@@ -353,25 +297,8 @@ class ElevationMap:
             pw = R[:2].astype(np.float64) @ ray + t[:2, None]
             near = np.hypot(pw[0] - X[ok][hidden], pw[1] - Y[ok][hidden]) <= c.occluder_radius
             visible[hidden[near]] = True
-        for img, out in zip(images, outs):
-            out[ii[visible], jj[visible]] = np.clip(img[vv[visible], uu[visible]], 0.0, 1.0)
-        if coef is not None:
-            h, w = coef.shape[1:]
-            outs[-1][ii[visible], jj[visible]] = coef[:, (vv[visible] * h) // H, (uu[visible] * w) // W].T
-        return outs
-
-    def repredict(self, navigate) -> int:
-        """Every cell fused so far takes `navigate((N, feature_dim) features) -> (N,)` (the
-        current head's navigation value of its fused features); returns the cells updated. Used
-        after a retrain instead of `mark_stale`: cells out of view get the new head's value too."""
-        if self.features is None:
-            raise ValueError("repredict needs a feature layer (MapConfig.feature_dim > 0)")
-        ii, jj = np.nonzero(self.trav_seen)
-        if ii.size:
-            val = np.asarray(navigate(self.features[ii, jj]), dtype=np.float32).reshape(-1)
-            self.traversability[ii, jj] = np.clip(val, 0.0, 1.0)
-            self.trav_stale[ii, jj] = False
-        return int(ii.size)
+        out[ii[visible], jj[visible]] = np.clip(image[vv[visible], uu[visible]], 0.0, 1.0)
+        return out
 
     def height_at(self, xy) -> float:
         """Fused height [m] of the cell holding world point `xy` (`ground_height` if never measured
@@ -391,21 +318,7 @@ class ElevationMap:
     # ------------------------------------------------------------------ outputs
     def traversability_map(self) -> np.ndarray:
         """(H, W) float32 in [0, 1]: the BEV traversability map (unknown cells = prior)."""
-        m = self.traversability.copy()
-        if self.config.step_check:
-            m[self.step_mask()] = 0.0
-        return m
-
-    def step_mask(self) -> np.ndarray:
-        """Cells whose measured height differs from a measured 8-neighbour by more than max_step."""
-        import cv2
-
-        known = np.isfinite(self.variance)
-        e = np.where(known, self.elevation, np.float32(self.config.ground_height)).astype(np.float32)
-        kernel = np.ones((3, 3), np.uint8)
-        hi = cv2.dilate(e, kernel)
-        lo = cv2.erode(e, kernel)
-        return known & ((hi - e > self.config.max_step) | (e - lo > self.config.max_step))
+        return self.traversability.copy()
 
     def known_mask(self) -> np.ndarray:
         return np.isfinite(self.variance)

@@ -5,10 +5,12 @@
     chungus      elevation map + traversability layer fused from the HiL-trained head's prediction
     big-chungus  the same, from a head trained offline (a checkpoint)
 
-Every method exposes `update(sim, state, tick, timings) -> MethodEvent | None` (called once per
+Every method exposes `update(sim, state, tick, timings) -> pending ask | None` (called once per
 control tick; sensors run at their own rate), `bev() -> (trav, origin, resolution)`, the map the
 one shared controller reads, and `traction()`, the same grid before the footprint growth (the
-model's mu). The vision methods' map is the elevation map's traversability layer
+model's mu). A method whose predictor learns from a person (CHUNGUS) may return a pending ask
+from `update`: the runner stops the robot, then calls `answer(pending, timings) -> MethodEvent`,
+which asks, retrains and fuses the frame (docs/ARCHITECTURE.md, "Asks"). The vision methods' map is the elevation map's traversability layer
 min-filtered by the robot's radius (the controller treats the robot as a point); the LiDAR grid is
 already inflated by it. Nothing here knows about the controller or the episode's bookkeeping.
 """
@@ -16,12 +18,11 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..errors import UserError
-from ..perception.visibility import blurred_luminance, frame_visible, light_confidence
+from ..perception.visibility import frame_visible
 from .elevation import ElevationMap, MapConfig, erode_traversability
 from .occupancy import OccupancyConfig, OccupancyGrid
 
@@ -39,7 +40,7 @@ class MethodEvent:
     annotation_wall_s: float
     retrain_s: float
     quit: bool = False
-    reason: str = "novel"      # novel | blocked
+    reason: str = "novel"      # hil.asks.Reason's value
 
 
 @dataclass
@@ -64,9 +65,8 @@ class Timings:
 class BlindMethod:
     name = "blind"
 
-    def __init__(self, bounds, resolution: float = 0.1, margin: float = 2.0):
-        self.map = ElevationMap(MapConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
-                                          trav_prior=1.0))
+    def __init__(self, map_config: MapConfig):
+        self.map = ElevationMap(replace(map_config, trav_prior=1.0))
         self._trav = np.ones(self.map.shape, np.float32)
         self.last_frame = None
         self.last_prediction = None
@@ -87,10 +87,10 @@ class BlindMethod:
 class LidarMethod:
     name = "lidar"
 
-    def __init__(self, bounds, resolution: float = 0.1, robot_radius: float = 0.3, every: int = 1,
-                 max_range: float = 12.0, margin: float = 2.0):
-        self.grid = OccupancyGrid(OccupancyConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
-                                                  inflation_radius=robot_radius, max_range=max_range))
+    def __init__(self, map_config: MapConfig, every: int = 1, max_range: float = 12.0):
+        c = map_config
+        self.grid = OccupancyGrid(OccupancyConfig(bounds=tuple(c.bounds), resolution=c.resolution, margin=c.margin,
+                                                  inflation_radius=c.robot_radius, max_range=max_range))
         self.every = max(1, int(every))
         self._trav = self.grid.traversability_map()
         self._raw = self._trav
@@ -123,76 +123,83 @@ class LidarMethod:
         return self.grid.seen
 
 
-class VisionMethod:
-    """Camera -> per-pixel traversability -> elevation map layer. `predictor(frame, frame_id,
-    visible)` returns (traversability (H, W), MethodEvent | None); `visible` is the frame's
-    visibility mask (perception/visibility.py) or None when every pixel counts."""
+class FixedPredictor:
+    """A predictor that never asks: `fn(frame) -> (H, W) traversability`."""
 
-    def __init__(self, name: str, predictor, bounds, resolution: float = 0.1, robot_radius: float = 0.3,
-                 every: int = 3, trav_prior: float = 0.5, margin: float = 2.0, step_check: bool = False,
-                 refresh_on_retrain: bool = True, project_at_top: bool = True, min_snr: float = 0.0,
-                 light_weighting: bool = False, shadow_px: int = MapConfig.shadow_px,
-                 repredict: bool = False):
+    def __init__(self, fn):
+        self.fn = fn
+
+    def assess(self, frame, tick, visible=None):
+        return self.fn(frame), None
+
+
+class VisionMethod:
+    """Camera -> per-pixel traversability -> elevation map layer. `predictor.assess(frame, tick,
+    visible)` returns (traversability (H, W), None), or (None, pending) when it wants to ask about
+    the frame first; `predictor.ask(pending)` then returns (traversability, MethodEvent).
+    `visible` is the frame's visibility mask (perception/visibility.py) or None when every pixel
+    counts."""
+
+    def __init__(self, name: str, predictor, map_config: MapConfig, every: int = 3, min_snr: float = 0.0):
         self.name = name
         self.min_snr = float(min_snr)     # pixels the camera cannot resolve from its noise: not fused
         self.predictor = predictor
-        # repredict: after a retrain every cell seen so far takes the new head's value of its fused
-        # features (the predictor must give them: `enable_coefficients`, `last_coefficients`,
-        # `navigate_coefficients`), not only the cells in view
-        enable = getattr(predictor, "enable_coefficients", None)
-        dim = int(enable()) if repredict and enable is not None else 0
-        if repredict and not dim:
-            raise UserError("--repredict-map needs CHUNGUS with a factored backbone (embedded, embedded-geo)")
-        self.repredict = dim > 0
-        self.map = ElevationMap(MapConfig(bounds=tuple(bounds), resolution=resolution, margin=margin,
-                                          trav_prior=trav_prior, step_check=step_check,
-                                          project_at_top=project_at_top,
-                                          trav_light_weighting=light_weighting, shadow_px=shadow_px,
-                                          feature_dim=dim))
+        self.map = ElevationMap(map_config)
         self.every = max(1, int(every))
-        self.robot_radius = robot_radius
-        self.refresh_on_retrain = refresh_on_retrain
+        self.robot_radius = map_config.robot_radius
+        self.refresh_on_retrain = map_config.refresh_on_retrain
         self._raw = self.map.traversability_map()
-        self._trav = erode_traversability(self._raw, robot_radius, resolution)
+        self._trav = erode_traversability(self._raw, self.robot_radius, self.map.resolution)
+        self._held = None                 # (frame, visible, render s, perception s) of a pending ask
         self.last_frame = None
         self.last_prediction = None
 
     def update(self, sim, state, tick, timings: Timings):
-        if tick % self.every and not getattr(self.predictor, "needs_frame", False):
-            return None             # (the predictor may ask for a frame now: HilPredictor.needs_frame)
+        if tick % self.every:
+            return None
         t0 = time.perf_counter()
         frame = sim.camera()
         t1 = time.perf_counter()
         # pixels that show nothing (night, outside every light) say nothing about the ground:
         # not fused (their cells keep what they had) and not asked about (perception/visibility.py)
-        light = self.map.config.trav_light_weighting
-        lum = blurred_luminance(frame.rgb) if light and self.min_snr > 0 else None   # one blur for both
-        seen = frame_visible(frame, self.min_snr, lum=lum) if self.min_snr > 0 else None
-        trav, event = self.predictor(frame, tick, seen)
+        seen = frame_visible(frame, self.min_snr) if self.min_snr > 0 else None
+        trav, pending = self.predictor.assess(frame, tick, seen)
         t2 = time.perf_counter()
-        if event is not None and event.n_labels and self.repredict:
-            self.map.repredict(self.predictor.navigate_coefficients)   # every cell: the new head's value
-        elif event is not None and event.n_labels and self.refresh_on_retrain:
+        timings.add("render", t1 - t0)
+        if pending is not None:           # the runner stops the robot, then calls answer()
+            self._held = (frame, seen, t2 - t1)
+            return pending
+        timings.add("perception", t2 - t1)
+        self._fuse(frame, seen, trav, None, timings)
+        return None
+
+    def answer(self, pending, timings: Timings) -> MethodEvent | None:
+        """Ask about the frame `update` held back (the robot stands still), then fuse it; None
+        when nothing could be asked after all (no pixel to label)."""
+        frame, seen, assess_s = self._held
+        self._held = None
+        t0 = time.perf_counter()
+        trav, event = self.predictor.ask(pending)
+        # a labelling pause is not perception time: take it out of the stage
+        pause = (event.annotation_wall_s + event.retrain_s) if event is not None else 0.0
+        timings.add("perception", assess_s + max(0.0, time.perf_counter() - t0 - pause))
+        if event is not None and event.n_labels and self.refresh_on_retrain:
             self.map.mark_stale()   # the head was retrained: what the old one said is replaced
+        self._fuse(frame, seen, trav, event, timings)
+        return event
+
+    def _fuse(self, frame, seen, trav, event, timings: Timings) -> None:
+        t0 = time.perf_counter()
         self.map.update_depth(frame.depth, frame.K, frame.T_world_cam)
         fuse = trav
         if seen is not None and not seen.all():
             fuse = np.where(seen, np.asarray(trav, np.float32), np.float32(np.nan))
-        conf = light_confidence(frame.rgb, getattr(frame, "noise", (0.0, 0.0)), lum=lum) if light else None
-        coef = self.predictor.last_coefficients if self.repredict else None
-        self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam, confidence=conf,
-                                     coefficients=coef)
+        self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam)
         self._raw = self.map.traversability_map()
         self._trav = erode_traversability(self._raw, self.robot_radius, self.map.resolution)
-        t3 = time.perf_counter()
-        timings.add("render", t1 - t0)
-        # a labelling pause is not perception time: take it out of the stage
-        pause_wall = (event.annotation_wall_s + event.retrain_s) if event is not None else 0.0
-        timings.add("perception", max(0.0, (t2 - t1) - pause_wall))
-        timings.add("mapping", t3 - t2)
+        timings.add("mapping", time.perf_counter() - t0)
         self.last_frame = frame
         self.last_prediction = trav
-        return event
 
     def bev(self):
         return self._trav, self.map.origin, self.map.resolution

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -77,6 +78,8 @@ class MPPIConfig:
     lethal_cost: float = 1000.0         # per metre through a lethal cell (only if no other way)
     guide_clearance_cost: float = 8.0   # per metre through the clearance band
     seed: int = 0
+
+    DERIVED: ClassVar[tuple[str, ...]] = ("v_max", "w_max", "dt", "seed")   # a run sets them from sim and seed
 
     def __post_init__(self):
         if self.num_samples < 2 or self.horizon < 1:

@@ -1,5 +1,5 @@
 """Big CHUNGUS without a given checkpoint: generate a labelled dataset from the preset worlds and
-train the head offline on all of it (DESIGN.md section 7: "trained offline on labelled images
+train the head offline on all of it (paper Sec. IV: "trained offline on labelled images
 from all worlds"; the paper used 4858 images, here a CPU-sized set).
 
     path = train_big_chungus("~/.cache/chungus-bullet/big_chungus.pt", log=print)
@@ -78,11 +78,11 @@ def train_big_chungus(path, worlds=("forest", "warehouse", "lot", "dark_lot"), i
                       renderer: str = "auto", steps: int = 1500, log: Callable[[str], None] = print,
                       backbone: str = "auto") -> Path:
     """Generate the dataset, train the head, save the checkpoint at `path`; returns the path."""
-    from ..perception.backbone import get_backbone
-    from ..perception.head import HeadConfig
-    from ..perception.model import FeatureCache, TraversabilityModel
+    from ..sim.presets import resolve_world
     from ..sim.simulator import SimConfig, Simulator
-    from .episode import resolve_world
+    from .backbone import get_backbone
+    from .head import HeadConfig
+    from .model import FeatureCache, TraversabilityModel
 
     t0 = time.perf_counter()
     seeds = SeedTree(seed)

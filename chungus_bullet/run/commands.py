@@ -1,0 +1,161 @@
+"""`chungus-bullet run`: one navigation episode, the project's main command.
+
+    chungus-bullet run                                  # lot task, CHUNGUS, terminal annotator (oracle when
+                                                        # stdin is not a terminal), output in runs/<time>-...
+    chungus-bullet run --method lidar --world forest --seed 3 -o out/forest-lidar
+    chungus-bullet run --config configs/paper.toml --set hil.alpha=2 --set mppi.num_samples=2048
+    chungus-bullet run --print-config                   # the resolved config tree as TOML
+    chungus-bullet run --resume runs/20261212-201500-lot-chungus-s0   # continue a labelling session
+
+Every setting is in the config tree (run/config.py); the flags below are the everyday ones and
+override `--config`; `--set key=value` overrides both.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from ..errors import UserError
+from ..hil.loop import ANNOTATORS
+from ..hil.selection import STRATEGIES
+from ..nav.methods import METHODS
+from .config import BACKBONE_CHOICES, load_config, to_toml
+
+# everyday flag -> config key
+FLAG_KEYS = {"world": "world", "task": "task", "method": "method", "annotator": "hil.annotator",
+             "alpha": "hil.alpha", "selection": "hil.selection", "seed": "seed",
+             "backbone": "perception.backbone", "video": "output.video", "out": "output.dir"}
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "run", help="run one navigation episode (default: the lot task with CHUNGUS)",
+        description="Drive the Jackal through a world's task with one method and write result.json and "
+                    "trajectory.png (episode.mp4 with --video) to the output folder. Every setting is a key "
+                    "of the config tree: see --print-config, set them with --config FILE and --set KEY=VALUE.")
+    p.add_argument("--world", default=None,
+                   help="preset (forest | warehouse | lot | dark_lot) or a world .json file (default: lot)")
+    p.add_argument("--task", default=None,
+                   help="task name in the world (default: its first task); without --world, the preset that has it")
+    p.add_argument("--method", default=None, choices=METHODS, help="perception method (default: chungus)")
+    p.add_argument("--annotator", default=None, choices=ANNOTATORS,
+                   help="who answers label requests (default auto: terminal when stdin is a terminal, else oracle)")
+    p.add_argument("--alpha", type=float, default=None, help="novelty threshold mu + alpha*sigma (default: 1)")
+    p.add_argument("--selection", default=None, choices=STRATEGIES, help="pixel selection (default: smart)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the episode (default: 0)")
+    p.add_argument("--backbone", default=None, choices=BACKBONE_CHOICES,
+                   help="feature backbone (default auto: DINOv2 if its weights are present, else embedded-geo)")
+    p.add_argument("--video", action="store_true", default=None, help="also write episode.mp4")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the labelling session of an earlier run folder (or session folder)")
+    p.add_argument("-o", "--out", default=None, metavar="OUT",
+                   help="output folder (default: runs/<time>-<world>-<method>-s<seed>)")
+    p.add_argument("--config", default=None, metavar="FILE", help="a TOML config (configs/default.toml, configs/paper.toml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="set one config key, e.g. --set hil.alpha=2 --set limits.timeout_s=120 (repeatable)")
+    p.add_argument("--print-config", action="store_true", help="print the resolved config as TOML and exit")
+    p.set_defaults(func=cmd_run)
+
+
+def _resume_paths(resume: str) -> tuple[Path, Path]:
+    """(run folder, session folder) of --resume DIR."""
+    d = Path(resume)
+    if (d / "session.json").exists():
+        return d.parent if d.name == "session" else d, d
+    if (d / "session" / "session.json").exists():
+        return d, d / "session"
+    raise UserError(f"--resume {resume}: not a run folder with a session (no session.json)")
+
+
+def resolve_args(args: argparse.Namespace):
+    """(RunConfig, session folder or None) from the flags, the config file and the overrides."""
+    flags = [(key, getattr(args, name)) for name, key in FLAG_KEYS.items() if getattr(args, name) is not None]
+    cfg = load_config(args.config, [*flags, *args.overrides])
+    session = None
+    if args.resume:
+        from ..sim.presets import PRESETS
+
+        if cfg.method != "chungus":
+            raise UserError("--resume continues a CHUNGUS labelling session; use it with --method chungus")
+        run_dir, session = _resume_paths(args.resume)
+        meta = json.loads((session / "session.json").read_text()).get("config", {})
+        for key, val in (("seed", cfg.seed), ("alpha", cfg.hil.alpha), ("selection", cfg.hil.selection)):
+            if key in meta and meta[key] != val:
+                raise UserError(f"--resume {args.resume}: the session used {key} {meta[key]}, not {val}")
+        extra = {"output.dir": cfg.output.dir or str(run_dir)}
+        if args.world is None and args.task is None and meta.get("world") in PRESETS:
+            extra["world"] = meta["world"]       # the session's own world and task, unless given
+        if args.task is None and (run_dir / "result.json").is_file():
+            try:
+                extra["task"] = json.loads((run_dir / "result.json").read_text()).get("task")
+            except (OSError, ValueError):
+                pass
+        cfg = cfg.updated(extra)
+        if meta.get("world") not in (None, cfg.world) and not cfg.world.endswith(".json"):
+            raise UserError(f"--resume {args.resume}: the session was recorded in world {meta['world']}, "
+                            f"not {cfg.world}; pass the world it ran in with --world")
+    elif args.world is None and cfg.task is not None and cfg.world == "lot":
+        from ..sim.presets import preset_for_task
+
+        found = preset_for_task(cfg.task)              # `--task dark_lot_star`: the preset that has it
+        if found is not None:
+            cfg = cfg.updated({"world": found})
+    return cfg, session
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from ..sim.presets import PRESETS, resolve_world
+    from .episode import check_output_dir, resolve_annotator, run_episode
+
+    cfg, session = resolve_args(args)
+    if args.print_config:
+        sys.stdout.write(to_toml(cfg))
+        return 0
+    spec = resolve_world(cfg.world)
+    task = spec.task(cfg.task)
+    if session is not None and (json.loads((session / "session.json").read_text()).get("config", {})
+                                .get("world") not in (None, spec.name)):
+        raise UserError(f"--resume {args.resume}: the session was recorded in another world than {spec.name}; "
+                        f"pass the world it ran in with --world")
+    if cfg.method == "chungus" and cfg.hil.annotator == "auto":
+        who = resolve_annotator("auto")
+        if who == "oracle":
+            print("stdin is not a terminal: using the scripted oracle annotator "
+                  "(--annotator terminal to label by hand)", file=sys.stderr)
+        cfg = cfg.updated({"hil.annotator": who})
+    out = cfg.output.dir
+    if out is None:
+        out = str(Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{spec.name}-{cfg.method}-s{cfg.seed}")
+        cfg = cfg.updated({"output.dir": out})
+    check_output_dir(out, resume=session is not None)
+    who = (f", annotator {cfg.hil.annotator}, alpha {cfg.hil.alpha:g}, selection {cfg.hil.selection}"
+           if cfg.method == "chungus" else "")
+    print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
+          f"method {cfg.method}{who}, seed {cfg.seed} -> {out}", file=sys.stderr)
+    result = run_episode(cfg, spec, resume=str(session) if session else None)
+    print(result.summary())
+    wrote = [Path(out) / "result.json", Path(out) / "trajectory.png"]
+    if cfg.output.video:
+        wrote.append(Path(out) / "episode.mp4")
+    if cfg.output.record_novelty and cfg.method == "chungus":
+        wrote.append(Path(out) / "novelty.npz")
+    print("wrote " + ", ".join(str(p) for p in wrote))
+    if result.outcome == "quit":            # the user's choice, not a failure: say how to go on
+        again = ["chungus-bullet", "run", "--resume", str(out)]
+        if cfg.world not in PRESETS:
+            again += ["--world", str(cfg.world)]
+        if args.config:
+            again += ["--config", args.config]
+        for item in args.overrides:
+            again += ["--set", item]
+        for flag, val, default in (("--seed", cfg.seed, 0), ("--alpha", cfg.hil.alpha, 1.0),
+                                   ("--selection", cfg.hil.selection, "smart")):
+            if val != default:
+                again += [flag, f"{val:g}" if isinstance(val, float) else str(val)]
+        print(f"every label so far is saved in {Path(out) / 'session'}; continue with: {shlex.join(again)}")
+        return 0
+    return 0 if result.success else 1

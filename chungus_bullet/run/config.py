@@ -1,0 +1,415 @@
+"""The run's config tree: one frozen dataclass per section, the paper's values as defaults unless a
+field says it is ours (docs/ARCHITECTURE.md, "The config tree"; docs/RESULTS.md: what each buys).
+
+    cfg = load_config("my.toml", ["hil.alpha=2", "mppi.num_samples=2048"])   # file + overrides
+    cfg = RunConfig().updated({"method": "lidar", "output.dir": "out/x"})      # from Python
+    print(to_toml(cfg))                                                       # `run --print-config`
+
+Sections: `sim` and `perception`, `limits` and `output` are declared here; `hil` (HilConfig,
+hil/loop.py), `map` (MapConfig, nav/elevation.py) and `mppi` (MPPIConfig, nav/mppi.py) are the
+stages' own configs, each field documented once, where it is used. A stage config's DERIVED
+fields are set by the run from other settings (the map's bounds from the world, MPPI's speed
+limits from `sim`, every seed from `seed`) and are not in a config file.
+
+A config file is TOML with the same tree (configs/default.toml, configs/paper.toml); a key it
+leaves out keeps its default; `"none"` stands for an unset value (e.g. `limits.timeout_s = "none"`).
+Unknown keys, wrong types and bad values raise UserError naming the key, before anything runs.
+"""
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import json
+import math
+import re
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, fields, is_dataclass
+from pathlib import Path
+
+from ..errors import UserError
+from ..hil.loop import HilConfig
+from ..nav.elevation import MapConfig
+from ..nav.methods import METHODS
+from ..nav.mppi import MPPIConfig
+from ..perception.visibility import MIN_SNR
+
+NONE = "none"                    # how a config file writes an unset (None) value
+BACKBONE_CHOICES = ("auto", "embedded", "embedded-geo", "dinov2-vits14")
+
+
+@dataclass(frozen=True)
+class SimSection:
+    renderer: str = "auto"          # auto | egl | tiny (EGL renders through Mesa on the CPU; tiny:
+                                    # pybullet's TinyRenderer, the fallback)
+    control_dt: float = 0.1         # [s] control period (10 Hz)
+    max_speed: float = 0.8          # [m/s] the robot's and the controller's speed limit (the paper's
+                                    # runs average ~0.8 m/s)
+    max_yaw_rate: float = 1.5       # [rad/s]
+    perception_every: int = 3       # camera + prediction + map fusion every n control ticks (3.3 Hz)
+    lidar_every: int = 1            # LiDAR scan every n control ticks
+
+    def __post_init__(self):
+        if self.renderer not in ("auto", "egl", "tiny"):
+            raise UserError(f"renderer must be auto, egl or tiny, got {self.renderer!r}")
+        if not self.control_dt > 0 or not self.max_speed > 0 or not self.max_yaw_rate > 0:
+            raise UserError("control_dt, max_speed and max_yaw_rate must be positive")
+        if self.perception_every < 1 or self.lidar_every < 1:
+            raise UserError("perception_every and lidar_every must be >= 1")
+
+
+@dataclass(frozen=True)
+class PerceptionSection:
+    backbone: str = "auto"          # auto | embedded | embedded-geo | dinov2-vits14; auto: DINOv2 when
+                                    # its weights are on this machine, else embedded-geo (ours: the
+                                    # filter bank plus a self-supervised surface-orientation net)
+    checkpoint: str | None = None   # big-chungus: the head checkpoint (none: the one shipped for the
+                                    # backbone, else one trained on a generated dataset, and says so)
+    familiarity_gate: bool = True   # ours: a pixel the head's reconstruction marks as unlike anything
+                                    # labelled cannot vouch for more than risky ground on the map
+    min_snr: float = MIN_SNR        # ours: pixels darker than this many of the camera's noise std are
+                                    # neither fused into the map nor asked about (perception/
+                                    # visibility.py; only night worlds have any); 0: every pixel
+    torch_threads: int | None = 1   # torch intra-op threads during the episode (none: leave torch's
+                                    # choice); 1 is far faster on 2 shared cores
+
+    def __post_init__(self):
+        if self.backbone not in BACKBONE_CHOICES:
+            raise UserError(f"backbone must be one of {', '.join(BACKBONE_CHOICES)}, got {self.backbone!r}")
+        if not self.min_snr >= 0:
+            raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
+        if self.torch_threads is not None and self.torch_threads < 1:
+            raise UserError(f"torch_threads must be >= 1 or none, got {self.torch_threads!r}")
+
+
+@dataclass(frozen=True)
+class LimitsSection:
+    timeout_s: float | None = None  # [s] of driving; none: 60 + 3 x the shortest feasible route at
+                                    # max_speed (the ground-truth planner's, cost-blind)
+    stuck_time: float = 20.0        # [s] of driving that ends within stuck_radius of where it began
+    stuck_radius: float = 1.0       # [m]
+
+    def __post_init__(self):
+        if self.timeout_s is not None and not self.timeout_s > 0:
+            raise UserError(f"timeout_s must be positive or none, got {self.timeout_s!r}")
+        if not self.stuck_time > 0 or not self.stuck_radius > 0:
+            raise UserError("stuck_time and stuck_radius must be positive")
+
+
+@dataclass(frozen=True)
+class OutputSection:
+    dir: str | None = None          # the episode folder (none: write nothing; `run` names one
+                                    # runs/<time>-<world>-<method>-s<seed>)
+    video: bool = False             # also write episode.mp4 (camera | prediction | map)
+    record_novelty: bool = False    # chungus: also write novelty.npz (every frame's d_new, tau and
+                                    # class token; tools/diag_novelty.py replays the trigger over it)
+    status: bool = True             # a live status line on stderr
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    world: str = "lot"              # a preset (forest | warehouse | lot | dark_lot) or a world .json
+    task: str | None = None         # a task of the world (none: its first)
+    method: str = "chungus"         # blind | lidar | chungus | big-chungus | gt-vision (ground-truth
+                                    # pixels: an upper bound of the mapping and control, not a method)
+    seed: int = 0                   # every random stream of the run is split from it (seeding.py)
+    sim: SimSection = SimSection()
+    perception: PerceptionSection = PerceptionSection()
+    hil: HilConfig = HilConfig()
+    map: MapConfig = MapConfig()
+    mppi: MPPIConfig = MPPIConfig()
+    limits: LimitsSection = LimitsSection()
+    output: OutputSection = OutputSection()
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise UserError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if not (isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0):
+            raise UserError(f"seed must be a non-negative integer, got {self.seed!r}")
+
+    def updated(self, values: dict) -> "RunConfig":
+        """A copy with dotted keys set ({"hil.alpha": 2, "output.dir": "out"}), validated."""
+        tree = to_dict(self)
+        for key, value in values.items():
+            _set(tree, key, value)
+        return from_dict(tree)
+
+
+# settings that cannot change what an episode does: left out when results are compared
+NOT_OUTCOME = ("output.", "perception.torch_threads")
+
+
+# ----------------------------------------------------------------------------- dict <-> tree
+
+def _public_fields(cls) -> list[dataclasses.Field]:
+    derived = getattr(cls, "DERIVED", ())
+    return [f for f in fields(cls) if f.name not in derived]
+
+
+def to_dict(cfg, none=NONE) -> dict:
+    """The tree as plain values (tuples as lists; None as `none`: "none" for TOML, None for JSON)."""
+    out = {}
+    for f in _public_fields(type(cfg)):
+        v = getattr(cfg, f.name)
+        if is_dataclass(v):
+            out[f.name] = to_dict(v, none)
+        elif isinstance(v, tuple):
+            out[f.name] = list(v)
+        else:
+            out[f.name] = none if v is None else v
+    return out
+
+
+def from_dict(data: dict, cls=RunConfig, path: str = ""):
+    """Build (and validate) `cls` from a nested dict; missing keys keep their defaults."""
+    if not isinstance(data, dict):
+        raise UserError(f"config: {path.rstrip('.') or 'the file'} must be a table, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    known = {f.name: f for f in _public_fields(cls)}
+    for k in data:
+        if k not in known:
+            raise UserError(f"config: unknown key {path}{k}" + _did_you_mean(k, known, path))
+    kw = {k: _coerce(v, hints[k], f"{path}{k}") for k, v in data.items()}
+    try:
+        return cls(**kw)
+    except UserError as exc:
+        where = path.rstrip(".") or "run"
+        raise UserError(f"config [{where}]: {exc}") from None
+
+
+def _did_you_mean(k: str, known: dict, path: str) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(k, list(known), n=1)
+    if close:
+        return f" (did you mean {path}{close[0]}?)"
+    return f" (known: {', '.join(path + n for n in known)})"
+
+
+def _coerce(v, tp, key: str):
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if v is None or v == NONE:
+            return None
+        return _coerce(v, args[0], key)
+    if is_dataclass(tp):
+        return from_dict(v, tp, key + ".")
+    if tp is bool:
+        if isinstance(v, bool):
+            return v
+        raise UserError(f"config: {key} must be true or false, got {v!r}")
+    if tp is int:
+        if isinstance(v, int) and not isinstance(v, bool):
+            return v
+        raise UserError(f"config: {key} must be an integer, got {v!r}")
+    if tp is float:
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+            return float(v)
+        raise UserError(f"config: {key} must be a finite number, got {v!r}")
+    if tp is str:
+        if isinstance(v, str):
+            return v
+        raise UserError(f"config: {key} must be a string, got {v!r}")
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if isinstance(v, (list, tuple)) and len(v) == len(args):
+            return tuple(_coerce(x, a, f"{key}[{i}]") for i, (x, a) in enumerate(zip(v, args)))
+        raise UserError(f"config: {key} must be a list of {len(args)} values, got {v!r}")
+    raise UserError(f"config: {key} has a type the config files cannot set ({tp})")
+
+
+def _set(tree: dict, key: str, value) -> None:
+    parts = key.split(".")
+    node, cls, path = tree, RunConfig, ""
+    for p in parts[:-1]:
+        known = {f.name: f for f in _public_fields(cls)}
+        if p not in known or not is_dataclass(typing.get_type_hints(cls)[p]):
+            raise UserError(f"config: unknown section {path}{p}" + _did_you_mean(p, {k: f for k, f in known.items()
+                                                                                  if is_dataclass(typing.get_type_hints(cls)[k])}, path))
+        cls = typing.get_type_hints(cls)[p]
+        node = node.setdefault(p, {})
+        path += p + "."
+    name = parts[-1]
+    known = {f.name for f in _public_fields(cls)}
+    if name not in known:
+        raise UserError(f"config: unknown key {key}" + _did_you_mean(name, dict.fromkeys(known), path))
+    if is_dataclass(typing.get_type_hints(cls)[name]):
+        raise UserError(f"config: {key} is a section; set one of its keys ({key}.<key>=...)")
+    node[name] = value
+
+
+def _merge(base: dict, new: dict) -> dict:
+    out = dict(base)
+    for k, v in new.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+# ----------------------------------------------------------------------------- files and overrides
+
+def parse_override(item: str) -> tuple[str, object]:
+    """`key=value` -> (key, value): the value read as TOML (2, 0.5, true, "x", [1, 2]), else as
+    a bare string (`--set world=forest`)."""
+    if "=" not in item:
+        raise UserError(f"--set {item}: expected key=value (e.g. --set hil.alpha=2)")
+    key, raw = (s.strip() for s in item.split("=", 1))
+    if not key:
+        raise UserError(f"--set {item}: no key before '='")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def read_toml(path: str | Path) -> dict:
+    p = Path(path)
+    if not p.is_file():
+        raise UserError(f"--config {path}: no such file")
+    try:
+        return tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"--config {path}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise UserError(f"--config {path}: not a text file") from None
+
+
+def load_config(path: str | Path | None = None, overrides=(), base: dict | None = None) -> RunConfig:
+    """Defaults <- `base` (a dict, e.g. from command-line flags) <- the TOML file <- `overrides`
+    ("key=value" strings or (key, value) pairs), validated."""
+    tree = to_dict(RunConfig())
+    if base:
+        tree = _merge(tree, base)
+    if path is not None:
+        data = read_toml(path)
+        from_dict(_merge(to_dict(RunConfig()), data))         # names a bad key of the file itself
+        tree = _merge(tree, data)
+    for item in overrides:
+        key, value = parse_override(item) if isinstance(item, str) else item
+        _set(tree, key, value)
+    return from_dict(tree)
+
+
+def flatten(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in tree.items():
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def diff(cfg: RunConfig, against: RunConfig | None = None) -> dict:
+    """Dotted keys whose values differ from `against` (default: the defaults), in tree order."""
+    a, b = flatten(to_dict(cfg)), flatten(to_dict(against or RunConfig()))
+    return {k: v for k, v in a.items() if b.get(k) != v}
+
+
+def outcome_record(cfg: RunConfig) -> dict:
+    """The resolved tree as JSON values (result.json's `config`)."""
+    return to_dict(cfg, none=None)
+
+
+def mismatch(stored: dict | None, cfg: RunConfig) -> list[str]:
+    """What differs between a stored result's `config` and `cfg`, on the settings that can change
+    an episode: ["hil.selection: 'smart-both', not 'smart'", ...]."""
+    if not isinstance(stored, dict) or "sim" not in stored:
+        return ["it was run before configs were recorded in full"]
+    have, want = flatten(stored), flatten(outcome_record(cfg))
+    out = []
+    for k, v in want.items():
+        if k.startswith(NOT_OUTCOME[0]) or k in NOT_OUTCOME[1:]:
+            continue
+        if k in have and have[k] != v:
+            out.append(f"{k}: {have[k]!r}, not {v!r}")
+        elif k not in have:
+            out.append(f"{k}: not recorded, not {v!r}")
+    return out
+
+
+def tag(cfg: RunConfig, skip=("world", "task", "method", "seed")) -> str:
+    """A folder-name tag of the settings that differ from the defaults and can change an episode:
+    "hil.alpha=2,hil.selection=smart-both" ("" for the defaults)."""
+    parts = []
+    for k, v in diff(cfg).items():
+        if k in skip or k.startswith(NOT_OUTCOME[0]) or k in NOT_OUTCOME[1:]:
+            continue
+        text = f"{v:g}" if isinstance(v, float) else json.dumps(v) if isinstance(v, list) else str(v)
+        parts.append(f"{k}={re.sub(r'[^A-Za-z0-9._+-]', '_', text)}")
+    return ",".join(parts)
+
+
+# ----------------------------------------------------------------------------- TOML out
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf" if v < 0 else "nan")
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def field_docs(cls) -> dict[str, str]:
+    """Each field's comment in the class source (the one place a setting is documented)."""
+    try:
+        lines = inspect.getsource(cls).splitlines()
+    except (OSError, TypeError):
+        return {}
+    docs, current = {}, None
+    pat = re.compile(r"^\s{4}(\w+)\s*:[^#]*?(?:#\s?(.*))?$")
+    for line in lines[1:]:
+        m = pat.match(line)
+        if m and not line.strip().startswith("#"):
+            current = m.group(1)
+            docs[current] = (m.group(2) or "").strip()
+        elif current and line.strip().startswith("#"):
+            docs[current] = (docs[current] + " " + line.strip().lstrip("#").strip()).strip()
+        else:
+            current = None
+    return docs
+
+
+def to_toml(cfg: RunConfig, comments: bool = True) -> str:
+    """The tree as TOML, each key with its documentation as a comment."""
+    out: list[str] = []
+
+    def section(obj, name: str | None):
+        cls = type(obj)
+        docs = field_docs(cls) if comments else {}
+        data = to_dict(obj)
+        subs = []
+        if name is not None:
+            out.extend(["", f"[{name}]"])
+        for f in _public_fields(cls):
+            v = getattr(obj, f.name)
+            if is_dataclass(v):
+                subs.append((v, f.name if name is None else f"{name}.{f.name}"))
+                continue
+            if docs.get(f.name):
+                out.append(f"# {docs[f.name]}")
+            out.append(f"{f.name} = {_toml_value(data[f.name])}")
+        for v, n in subs:
+            section(v, n)
+
+    section(cfg, None)
+    return "\n".join(out).lstrip("\n") + "\n"
+
+
+def save_toml(cfg: RunConfig, path: str | Path) -> Path:
+    p = Path(path)
+    p.write_text(to_toml(cfg))
+    return p
+
+
+__all__ = ["RunConfig", "SimSection", "PerceptionSection", "LimitsSection", "OutputSection", "HilConfig",
+           "MapConfig", "MPPIConfig", "load_config", "to_toml", "save_toml", "to_dict", "from_dict", "diff",
+           "tag", "mismatch", "outcome_record", "parse_override"]

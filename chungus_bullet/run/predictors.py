@@ -1,0 +1,110 @@
+"""What feeds a camera map its per-pixel traversability: a fixed head (Big CHUNGUS) or the HiL
+learner (CHUNGUS), behind `VisionMethod`'s predictor protocol (nav/methods.py):
+
+    trav, pending = predictor.assess(frame, tick, visible)   # pending: ask first (the runner brakes)
+    trav, event = predictor.ask(pending)                     # label, retrain, predict again
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..hil.asks import AskRequest
+from ..hil.loop import image_id_for
+from ..nav.methods import MethodEvent
+from .observers import NoveltyRow
+
+
+class ModelPredictor:
+    """Big CHUNGUS: a fixed head, no labels asked."""
+
+    def __init__(self, model, familiarity_gate: bool = True):
+        self.model = model
+        self.gate = familiarity_gate
+
+    def assess(self, frame, tick, visible=None):
+        return self.model.navigation_traversability(self.model.predict(frame.rgb), self.gate), None
+
+
+def project_point(xyz, frame, tolerance: float = 0.3) -> tuple[float, float] | None:
+    """Pixel (x, y) of world point `xyz` in a CameraFrame (K, T_world_cam, depth), or None when it
+    is behind the camera, outside the image or hidden (the depth there is `tolerance` + 5% nearer)."""
+    T = np.asarray(frame.T_world_cam, float)
+    p = T[:3, :3].T @ (np.asarray(xyz, float) - T[:3, 3])
+    if p[2] <= 0.2:
+        return None
+    K = np.asarray(frame.K, float)
+    u, v = K[0, 0] * p[0] / p[2] + K[0, 2], K[1, 1] * p[1] / p[2] + K[1, 2]
+    h, w = np.asarray(frame.depth).shape
+    ui, vi = int(round(u)), int(round(v))
+    if not (0 <= ui < w and 0 <= vi < h):
+        return None
+    if float(frame.depth[vi, ui]) < p[2] - tolerance - 0.05 * p[2]:
+        return None
+    return float(u), float(v)
+
+
+class HilPredictor:
+    """CHUNGUS: the HiL learner assesses every frame; a trigger outside it (the runner's re-route
+    detector) hands it at most one AskRequest at a time (`request`), asked about in the first
+    frame that shows its target, up to the request's `until` tick."""
+
+    def __init__(self, learner, max_images: int | None = None, familiarity_gate: bool = True):
+        self.learner = learner
+        self.max_images = max_images
+        self.gate = familiarity_gate
+        self.pending: AskRequest | None = None   # the one pending request
+        self.last_result = None                  # the last frame's ObserveResult (the log's threshold)
+        self.frames: list[NoveltyRow] | None = None   # record_novelty: a row per frame looked at
+        self.at = None                           # ... (t, x, y, yaw) of this tick, set by the runner
+        self._known = False                      # the frame being assessed was labelled already
+        self._tick = 0                           # ... and its tick
+
+    @property
+    def capped(self) -> bool:
+        """The label budget is spent: no more asks."""
+        return self.max_images is not None and len(self.learner.known) >= self.max_images
+
+    @property
+    def can_request(self) -> bool:
+        return self.pending is None and not self.capped
+
+    def request(self, req: AskRequest) -> None:
+        self.pending = req
+
+    def _nav(self, pred):
+        return self.learner.model.navigation_traversability(pred, self.gate)
+
+    def assess(self, frame, tick, visible=None):
+        if self.capped:
+            self.pending = None
+            return self._nav(self.learner.model.predict(frame.rgb)), None
+        req, pixel = self.pending, None
+        if req is not None and req.until is not None and tick >= req.until:
+            req = self.pending = None                       # its target never came into view
+        if req is not None:
+            pixel = project_point(req.target, frame) if req.target is not None else None
+            if req.target is not None and pixel is None:
+                req = None                                  # out of this view: look again next frame
+            else:
+                self.pending = None
+        self._known = self.frames is not None and image_id_for(tick) in self.learner.known
+        a = self.learner.assess_frame(int(tick), frame, request=req, visible=visible, target=pixel)
+        if a.reason is None:
+            return self._nav(a.prediction), self._done(int(tick), a.result())
+        self._tick = int(tick)
+        return None, a
+
+    def _done(self, tick: int, res):
+        self.last_result = res
+        if self.frames is not None:
+            self.frames.append(NoveltyRow.of(tick, self.at, res, self._known))
+        return None
+
+    def ask(self, a):
+        res = self.learner.ask(a)
+        self._done(self._tick, res)
+        trav = self._nav(res.prediction)
+        if not res.asked:
+            return trav, None
+        return trav, MethodEvent(res.frame_id, len(res.labels), res.annotation_s, res.annotation_wall_s,
+                                 res.retrain_s, quit=res.quit, reason=res.reason)
