@@ -56,8 +56,8 @@ class Triggers:
     unfamiliar: str = "raised"    # off | raised: also ask when a blob within 3 m that is unlike every
                                   # labelled pixel, that the head would call ground and that stands up
                                   # from the ground (depth: a rock, a log, a block - not a lit patch of
-                                  # asphalt) is in view, however familiar the image (selection.
-                                  # unfamiliar_blob; forest 11/15 -> 14/15, docs/RESULTS.md)
+                                  # asphalt) is in view, however familiar the image
+                                  # (selection.unfamiliar_blob; forest 11/15 -> 14/15, docs/RESULTS.md)
     unfamiliar_interval: int = 10  # frames between two unfamiliar asks
     reroute: bool = True          # also ask when a new view made the guide's route much longer, about
                                   # the map cell that closed the way (nav/reroute.py; seeds 0-9
@@ -82,14 +82,14 @@ class HilConfig:
     min_distance: float = 40.0    # [px] minimum distance of an intra pair's pixels
     max_label_depth: float | None = 6.0   # [m] simulator frames: pixels farther than this (beyond
                                   # the map's traversability range) are not picked - a label on
-                                  # the far background never reaches the map; None: any depth
+                                  # the far background never reaches the map; none: any depth
     second_gap: int = 1           # frames looked at from the first image to the second. While the
                                   # index has one image every frame is novel; 1 asks the very next
                                   # frame (0.3 s later in an episode), whose distance to the first
                                   # becomes the first threshold (3: fewer images, more night
                                   # failures, docs/RESULTS.md)
     max_images: int | None = None  # ask at most this many images, then drive on what was learned
-                                  # (a label budget; None: as the triggers say)
+                                  # (a label budget; none: as the triggers say)
     triggers: Triggers = Triggers()
     annotator: str = "auto"       # run: who answers - terminal | oracle | replay; auto: terminal when
                                   # stdin and stdout are terminals, else oracle (and says so)

@@ -23,7 +23,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from ..errors import UserError
-from .backbone import FEATURE_DIM, INPUT_SIZE, Backbone, CoarseFeatures
+from .base import FEATURE_DIM, INPUT_SIZE, Backbone, CoarseFeatures
 
 WEIGHTS_FILE = "dinov2_vits14_pretrain.pth"
 WEIGHTS_URL = "https://dl.fbaipublicfiles.com/dinov2/dinov2_vits14/dinov2_vits14_pretrain.pth"

@@ -50,9 +50,6 @@ class Prediction:
     traversability: np.ndarray   # (H, W) float32 in [0, 1]
     novelty: np.ndarray          # (H, W) float32 reconstruction MSE per pixel
     class_token: np.ndarray      # (384,) float32
-    coefficients: np.ndarray | None = None   # (d, H', W') float32: a factored backbone's upsampled
-                                 # per-pixel coefficients (feature = basis @ c) on the upsampler's
-                                 # grid, kept only when asked (`keep_coefficients`); None otherwise
 
 
 @dataclass
@@ -168,18 +165,15 @@ class TraversabilityModel:
         run_all([partial(pixels, p0, p1) for p0, p1 in split(h * w, n_workers())])
         return out.reshape(h, w)
 
-    def _traversability_grid(self, feats: ImageFeatures, keep: list | None = None) -> torch.Tensor:
+    def _traversability_grid(self, feats: ImageFeatures) -> torch.Tensor:
         """The head's traversability on the upsampler's output grid, (H', W'). For a factored
         backbone the pixels are shared among the perception workers (workers.py): each share
-        runs the same first layer, ReLU and output layer on its columns (bit-identical).
-        `keep`: a list the upsampled coefficients (d, H', W') are appended to (factored only)."""
+        runs the same first layer, ReLU and output layer on its columns (bit-identical)."""
         head, cf = self.head, feats.coarse
         W1, b1 = head.W1(), head.fc1.bias
         if not (cf.basis is not None and cf.grid.shape[0] < W1.shape[0]):
             return head.traversability_from_hidden_pre(self._hidden_pre(feats))
         up = self.upsampler.apply(feats.plan, cf.grid)                  # (d, H', W')
-        if keep is not None:
-            keep.append(up)
         d, H, W = up.shape
         W1b, flat = W1 @ cf.basis, up.reshape(d, H * W)
         out = torch.empty(H, W)
@@ -194,39 +188,14 @@ class TraversabilityModel:
         run_all([partial(rows, r0, r1) for r0, r1 in split(H, n_workers())])
         return out
 
-    keep_coefficients = False    # Prediction.coefficients wanted (the map's feature layer, nav/elevation.py)
-
     def predict_features(self, feats: ImageFeatures) -> Prediction:
         H, W = feats.image_size
-        keep = [] if self.keep_coefficients else None
         with torch.no_grad():
-            trav = self._traversability_grid(feats, keep).numpy()
+            trav = self._traversability_grid(feats).numpy()
             nov = self._novelty_grid(feats).numpy()
         trav = cv2.resize(np.ascontiguousarray(trav, dtype=np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         nov = cv2.resize(np.ascontiguousarray(nov, dtype=np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-        coef = keep[0].numpy() if keep else None
-        return Prediction(np.clip(trav, 0.0, 1.0), np.maximum(nov, 0.0), feats.class_token.astype(np.float32), coef)
-
-    def navigation_from_coefficients(self, coef: np.ndarray, familiarity_gate: bool = True) -> np.ndarray:
-        """(N, d) factored coefficients (Prediction.coefficients' rows, or a map's fused ones) ->
-        (N,) what `navigation_traversability` gives a pixel with those features: the head, its
-        calibration and the familiarity cap, per row."""
-        basis = getattr(self.backbone, "basis", None)
-        if basis is None:
-            raise ValueError("coefficients need a factored backbone (embedded, embedded-geo)")
-        c = torch.as_tensor(np.asarray(coef, dtype=np.float32))
-        if c.ndim != 2 or c.shape[1] != basis.shape[1]:
-            raise ValueError(f"coefficients must be (N, {basis.shape[1]}), got {tuple(c.shape)}")
-        with torch.no_grad():
-            # one pass of the head over the lifted rows (the 2-pass form, forward_pixels then
-            # pixel_mse, gave the same bits at twice the cost; a factored form that never lifts a row
-            # to 384-D is ~4x faster but rounds differently, which changes episodes)
-            x = c @ basis.T
-            p, r = self.head.forward_pixels(x)
-            nov = ((r - x) ** 2).mean(1)
-        pred = Prediction(np.clip(p.numpy(), 0.0, 1.0).astype(np.float32), np.maximum(nov.numpy(), 0.0).astype(np.float32),
-                          np.zeros(0, np.float32))
-        return self.navigation_traversability(pred, familiarity_gate)
+        return Prediction(np.clip(trav, 0.0, 1.0), np.maximum(nov, 0.0), feats.class_token.astype(np.float32))
 
     def predict(self, rgb) -> Prediction:
         return self.predict_features(self.features(rgb))

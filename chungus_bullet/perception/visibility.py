@@ -78,24 +78,6 @@ def visible_mask(rgb: np.ndarray, noise=(0.0, 0.0), min_snr: float = MIN_SNR, fl
     return (blurred_luminance(rgb, window) if lum is None else lum) >= np.float32(thr)
 
 
-LIGHT_FULL_SNR = 3.0     # SNR from which a pixel is fully lit for the map's light weighting
-
-
-def light_confidence(rgb: np.ndarray, noise=(0.0, 0.0), full_snr: float = LIGHT_FULL_SNR,
-                     window: int = WINDOW, lum: np.ndarray | None = None) -> np.ndarray | None:
-    """(H, W) float32 in [0, 1]: how well lit each pixel is, SNR / full_snr clipped (the SNR of
-    the module docstring, on the box-blurred luminance). None without a noise model (every pixel
-    is fully lit). By day it is all ones (no pixel within 6.5 m of 30 views per preset day world
-    is below 1); at night it falls from 1 in the flashlight cone to 0 outside it. `lum`: as in
-    `visible_mask`."""
-    shot, read = (max(float(v), 0.0) for v in noise)
-    if shot == 0.0 and read == 0.0:
-        return None
-    lum = blurred_luminance(rgb, window) if lum is None else lum
-    snr = lum / np.sqrt(np.maximum(np.float32(shot) * lum + np.float32(read * read), np.float32(1e-12)))
-    return np.clip(snr / np.float32(full_snr), 0.0, 1.0).astype(np.float32)
-
-
 def frame_visible(frame, min_snr: float = MIN_SNR, lum: np.ndarray | None = None) -> np.ndarray:
     """visible_mask of a camera frame with its own noise model (`frame.noise`, if it has one)."""
     return visible_mask(frame.rgb, getattr(frame, "noise", (0.0, 0.0)), min_snr, lum=lum)

@@ -22,6 +22,7 @@ import inspect
 import json
 import math
 import re
+import textwrap
 import tomllib
 import types
 import typing
@@ -69,8 +70,8 @@ class PerceptionSection:
     familiarity_gate: bool = True   # ours: a pixel the head's reconstruction marks as unlike anything
                                     # labelled cannot vouch for more than risky ground on the map
     min_snr: float = MIN_SNR        # ours: pixels darker than this many of the camera's noise std are
-                                    # neither fused into the map nor asked about (perception/
-                                    # visibility.py; only night worlds have any); 0: every pixel
+                                    # neither fused into the map nor asked about (the visibility
+                                    # rule, perception/visibility.py; only night worlds have any); 0: off
     torch_threads: int | None = 1   # torch intra-op threads during the episode (none: leave torch's
                                     # choice); 1 is far faster on 2 shared cores
 
@@ -136,6 +137,10 @@ class RunConfig:
         return from_dict(tree)
 
 
+# the stage configs' DERIVED fields and what a run sets them from
+DERIVED_FROM = {"map.bounds": "the world's bounds", "mppi.v_max": "sim.max_speed", "mppi.w_max": "sim.max_yaw_rate",
+                "mppi.dt": "sim.control_dt", "mppi.seed": "seed", "hil.seed": "seed",
+                "hil.min_snr": "perception.min_snr"}
 # settings that cannot change what an episode does: left out when results are compared
 NOT_OUTCOME = ("output.", "perception.torch_threads")
 
@@ -168,6 +173,8 @@ def from_dict(data: dict, cls=RunConfig, path: str = ""):
     hints = typing.get_type_hints(cls)
     known = {f.name: f for f in _public_fields(cls)}
     for k in data:
+        if f"{path}{k}" in DERIVED_FROM:
+            raise UserError(f"config: {path}{k} is set from {DERIVED_FROM[path + k]}, not in a config")
         if k not in known:
             raise UserError(f"config: unknown key {path}{k}" + _did_you_mean(k, known, path))
     kw = {k: _coerce(v, hints[k], f"{path}{k}") for k, v in data.items()}
@@ -232,7 +239,9 @@ def _set(tree: dict, key: str, value) -> None:
         node = node.setdefault(p, {})
         path += p + "."
     name = parts[-1]
-    known = {f.name for f in _public_fields(cls)}
+    known = [f.name for f in _public_fields(cls)]
+    if key in DERIVED_FROM:
+        raise UserError(f"config: {key} is set from {DERIVED_FROM[key]}, not in a config")
     if name not in known:
         raise UserError(f"config: unknown key {key}" + _did_you_mean(name, dict.fromkeys(known), path))
     if is_dataclass(typing.get_type_hints(cls)[name]):
@@ -395,7 +404,7 @@ def to_toml(cfg: RunConfig, comments: bool = True) -> str:
                 subs.append((v, f.name if name is None else f"{name}.{f.name}"))
                 continue
             if docs.get(f.name):
-                out.append(f"# {docs[f.name]}")
+                out.extend(textwrap.wrap(docs[f.name], 100, initial_indent="# ", subsequent_indent="#   "))
             out.append(f"{f.name} = {_toml_value(data[f.name])}")
         for v, n in subs:
             section(v, n)
