@@ -35,14 +35,15 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     from chungus_bullet.hil.annotators import OracleAnnotator
     from chungus_bullet.hil.commands import load_world_arg, world_frames
-    from chungus_bullet.hil.loop import HilConfig, HilLearner
+    from chungus_bullet.hil.loop import HilConfig, HilLearner, Triggers
     from chungus_bullet.perception.head import HIL_HEAD_CONFIG
     from chungus_bullet.perception.model import TraversabilityModel
 
     spec = load_world_arg(args.world, args.seed)
     night = load_world_arg("dark_lot", args.seed) if args.night_from is not None else None
     learners = {a: HilLearner(TraversabilityModel(head_config=HIL_HEAD_CONFIG, seed=args.seed), OracleAnnotator(seed=args.seed),
-                              HilConfig(alpha=a, selection=args.selection, seed=args.seed)) for a in args.alphas}
+                              HilConfig(alpha=a, selection=args.selection, seed=args.seed,
+                                        triggers=Triggers(unfamiliar="off", reroute=False))) for a in args.alphas}
     feature_model = next(iter(learners.values())).model      # the backbone is frozen: features are shared
     asked = {a: [] for a in args.alphas}
     t0 = time.monotonic()

@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     import torch
 
     from chungus_bullet.errors import UserError
-    from chungus_bullet.nav.episode import episode_head
+    from chungus_bullet.perception.checkpoints import episode_head
     from chungus_bullet.perception.visibility import MIN_SNR, frame_visible
     from chungus_bullet.sim.classes import _TABLE
     from chungus_bullet.sim.simulator import Simulator

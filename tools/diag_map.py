@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     from chungus_bullet.errors import UserError
     from chungus_bullet.hil.commands import load_world_arg, world_frames
     from chungus_bullet.nav.elevation import ElevationMap, MapConfig
-    from chungus_bullet.nav.episode import ground_truth_on
+    from chungus_bullet.run.observers import ground_truth_on
     from chungus_bullet.perception.backbone import get_backbone
     from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
     from chungus_bullet.sim.classes import CLASSES_BY_ID

@@ -58,7 +58,8 @@ def main(argv=None) -> int:
 
     from chungus_bullet.errors import UserError
     from chungus_bullet.nav.elevation import ElevationMap, MapConfig
-    from chungus_bullet.nav.episode import _colour_map, episode_head, ground_truth_on
+    from chungus_bullet.perception.checkpoints import episode_head
+    from chungus_bullet.run.observers import colour_map, ground_truth_on
     from chungus_bullet.perception.visibility import MIN_SNR, frame_visible
     from chungus_bullet.sim.simulator import Simulator
 
@@ -100,7 +101,7 @@ def main(argv=None) -> int:
                 return a[max(i0 - h, 0): i0 + h, max(j0 - h, 0): j0 + h][::-1]
 
             px = 320 / (2 * h)
-            tiles = [_colour_map(crop(gt), None)] + [_colour_map(crop(maps[k].traversability_map()), crop(maps[k].trav_seen))
+            tiles = [colour_map(crop(gt), None)] + [colour_map(crop(maps[k].traversability_map()), crop(maps[k].trav_seen))
                                                      for k in ("gt", "head")]
             img = np.concatenate([cv2.resize(t, (320, 320), interpolation=cv2.INTER_NEAREST) for t in tiles], 1)
             for row in sel:
@@ -116,9 +117,9 @@ def main(argv=None) -> int:
             fr = sim.camera_at(pose)
             pred = model.predict(fr.rgb)
             tiles = [cv2.cvtColor(fr.rgb, cv2.COLOR_RGB2BGR),
-                     _colour_map(model.navigation_traversability(pred, False), None)[::-1],
-                     _colour_map(model.navigation_traversability(pred, True), None)[::-1],
-                     _colour_map(fr.traversability.astype(np.float32), None)[::-1]]
+                     colour_map(model.navigation_traversability(pred, False), None)[::-1],
+                     colour_map(model.navigation_traversability(pred, True), None)[::-1],
+                     colour_map(fr.traversability.astype(np.float32), None)[::-1]]
             h_, w_ = fr.rgb.shape[:2]
             row = np.concatenate([cv2.resize(t, (w_, h_)) for t in tiles], 1)
             rows.append(cv2.resize(row, (960, int(960 * h_ / row.shape[1]))))

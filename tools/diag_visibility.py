@@ -29,7 +29,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
-    from chungus_bullet.nav.episode import resolve_world
+    from chungus_bullet.sim.presets import resolve_world
     from chungus_bullet.perception.visibility import brightness_threshold, frame_visible
     from chungus_bullet.sim.classes import CLASSES
     from chungus_bullet.sim.simulator import Simulator

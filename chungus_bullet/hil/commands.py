@@ -190,9 +190,11 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
         if source is None:
             raise UserError("label needs a world or an image folder (or --resume DIR)")
     from ..perception.visibility import MIN_SNR
-    from .loop import HilConfig
-    # pixels too dark to see are never picked (perception/visibility.py; only night frames have any)
-    hil_cfg = HilConfig(alpha=float(alpha), selection=selection, metric=metric, min_snr=MIN_SNR, seed=int(seed))
+    from .loop import HilConfig, Triggers
+    # pixels too dark to see are never picked (perception/visibility.py; only night frames have any);
+    # the novelty trigger alone (the others need a robot that drives and a map)
+    hil_cfg = HilConfig(alpha=float(alpha), selection=selection, metric=metric, min_snr=MIN_SNR, seed=int(seed),
+                        triggers=Triggers(unfamiliar="off", reroute=False))
     if annotator not in ANNOTATORS:
         raise UserError(f"unknown annotator {annotator!r}; choose one of {', '.join(ANNOTATORS)}")
     src_path = Path(source)

@@ -341,10 +341,12 @@ def mismatch(stored: dict | None, cfg: RunConfig) -> list[str]:
 
 def tag(cfg: RunConfig, skip=("world", "task", "method", "seed")) -> str:
     """A folder-name tag of the settings that differ from the defaults and can change an episode:
-    "hil.alpha=2,hil.selection=smart-both" ("" for the defaults)."""
+    "hil.alpha=2,hil.selection=smart-both" ("" for the defaults). `skip`: keys, or prefixes ending
+    in "." (whole sections), left out."""
     parts = []
     for k, v in diff(cfg).items():
-        if k in skip or k.startswith(NOT_OUTCOME[0]) or k in NOT_OUTCOME[1:]:
+        if any(k == s or (s.endswith(".") and k.startswith(s)) for s in skip) \
+                or k.startswith(NOT_OUTCOME[0]) or k in NOT_OUTCOME[1:]:
             continue
         text = f"{v:g}" if isinstance(v, float) else json.dumps(v) if isinstance(v, list) else str(v)
         parts.append(f"{k}={re.sub(r'[^A-Za-z0-9._+-]', '_', text)}")

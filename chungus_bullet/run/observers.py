@@ -121,7 +121,7 @@ def write_novelty_record(path: Path, rows: list[NoveltyRow], alpha: float, prior
 
 # ----------------------------------------------------------------------------- pictures
 
-def _colour_map(trav: np.ndarray, known: np.ndarray | None) -> np.ndarray:
+def colour_map(trav: np.ndarray, known: np.ndarray | None) -> np.ndarray:
     """Traversability (H, W) -> BGR image, red 0 -> yellow -> green 1, unknown darkened; y up."""
     t = np.clip(trav, 0, 1)
     b = np.zeros_like(t)
@@ -145,7 +145,7 @@ def write_trajectory_png(path: Path, method, spec, task, result) -> Path:
     for m, k in ((trav, known), gt or (None, None)):
         if m is None:
             continue
-        panels.append(cv2.resize(_colour_map(m, k), (W * scale, H * scale), interpolation=cv2.INTER_NEAREST))
+        panels.append(cv2.resize(colour_map(m, k), (W * scale, H * scale), interpolation=cv2.INTER_NEAREST))
 
     def px(x, y):
         return (int(round((x - origin[0]) / res * scale)), int(round((H - (y - origin[1]) / res) * scale)))
@@ -226,14 +226,14 @@ class Video(Observer):
         h, w = rgb.shape[:2]
         cam = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
         pred = method.last_prediction
-        pred_img = _colour_map(np.asarray(pred), None)[::-1] if pred is not None else np.zeros_like(cam)
+        pred_img = colour_map(np.asarray(pred), None)[::-1] if pred is not None else np.zeros_like(cam)
         pred_img = cv2.resize(pred_img, (w, h))
         trav, origin, res = method.bev()
         known = method.known() if hasattr(method, "known") else None
         half = int(6.0 / res)
         ci = int((state.pose[1] - origin[1]) / res)
         cj = int((state.pose[0] - origin[0]) / res)
-        pad = np.pad(_colour_map(trav, known)[::-1], ((half, half), (half, half), (0, 0)))
+        pad = np.pad(colour_map(trav, known)[::-1], ((half, half), (half, half), (0, 0)))
         crop = pad[ci : ci + 2 * half, cj : cj + 2 * half][::-1]
         crop = cv2.resize(np.ascontiguousarray(crop), (h, h), interpolation=cv2.INTER_NEAREST)
         s = h / (2 * half)

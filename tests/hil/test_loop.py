@@ -5,7 +5,8 @@ import torch
 
 from chungus_bullet.errors import UserError
 from chungus_bullet.hil.annotators import HUMAN_COST_MANUAL_S, HUMAN_COST_S, OracleAnnotator, ReplayAnnotator
-from chungus_bullet.hil.loop import HilConfig, HilLearner
+from chungus_bullet.hil.asks import AskRequest, Reason
+from chungus_bullet.hil.loop import HilConfig, HilLearner, Triggers
 from chungus_bullet.hil.selection import valid_mask
 from chungus_bullet.hil.session import SessionStore
 from chungus_bullet.perception.head import HeadConfig
@@ -184,7 +185,8 @@ def test_world_drive_asks_first_then_less_then_again_when_the_lot_goes_dark():
     again right after the scene changes."""
     from chungus_bullet.hil.commands import load_world_arg, world_frames
     lot, dark = load_world_arg("lot"), load_world_arg("dark_lot")
-    L = HilLearner(TraversabilityModel(seed=0), OracleAnnotator(seed=0), HilConfig(alpha=1.0, seed=0))
+    L = HilLearner(TraversabilityModel(seed=0), OracleAnnotator(seed=0),
+                   HilConfig(alpha=1.0, seed=0, triggers=Triggers(unfamiliar="off", reroute=False)))   # novelty alone
     asked = []
     night_from = 24
     for i, frame in world_frames(lot, frames=32, frame_every=5, night_spec=dark, night_from=night_from):
@@ -235,59 +237,53 @@ def test_far_pixels_stay_pickable_when_the_near_ones_are_one_region(frames):
     assert r.asked and any(req.ya < 200 or req.yb < 200 for req in r.labels)
 
 
-def test_blocked_ask_asks_a_familiar_frame_about_its_blocker(frames):
-    """force="blocked" asks even when the frame is not novel, with the intra pair on a near pixel
-    the head calls untraversable vs one it calls traversable; an image is never asked twice."""
+def _rock_frame(frames, flat=False):
+    """frames[0] seen by a level camera 0.5 m up, with an unfamiliar blob that is a rock face 2 m
+    ahead (or, `flat`, a patch of the ground), and that blob's familiarity map."""
     from types import SimpleNamespace
-    from chungus_bullet.hil.selection import BLOCKER_BELOW, FREE_ABOVE
-    L, spy, _ = _learner("smart")
-    _run(L, frames[:6])
     rgb, gt, sky, seg = frames[0]
-    depth = np.full(gt.shape, 3.0, np.float32)
-    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
-    r = L.observe_frame(100, frame)
-    assert not r.asked                                         # a scene it knows: not novel
-    # what the map would fuse: free on the left, a blocker on the right (set here: this tiny
-    # synthetic session's head has no reliable scale of its own)
-    before = np.full(gt.shape, 0.9, np.float32)
-    before[:, 250:] = 0.05
-    L.model.navigation_traversability = lambda pred, gate=True: before
-    r = L.observe_frame(101, frame, force="blocked")
-    assert r.asked and r.reason == "blocked" and not r.novel and len(r.labels) == 2
-    intra = spy.requests[-1][0]
-    assert intra.image_a == intra.image_b == "000101" and intra.reason == "blocked"
-    assert spy.requests[-1][1].reason == "novel"               # the cross pair is the strategy's
-    assert before[intra.ya, intra.xa] < BLOCKER_BELOW and before[intra.yb, intra.xb] > FREE_ABOVE
-    n = len(spy.requests)
-    assert not L.observe_frame(101, frame, force="blocked").asked and len(spy.requests) == n
-    with pytest.raises(ValueError):
-        L.observe_frame(103, frame, force="bored")
+    H, W = gt.shape
+    K = np.array([[300.0, 0, (W - 1) / 2], [0, 300.0, (H - 1) / 2], [0, 0, 1]])
+    T = np.eye(4)                                   # level camera 0.5 m up, looking along +x
+    T[:3, :3] = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], float)
+    T[2, 3] = 0.5
+    rows = np.arange(H, dtype=np.float64)[:, None] - K[1, 2]
+    with np.errstate(divide="ignore"):
+        depth = np.where(rows > 0, 0.5 * K[1, 1] / rows, 50.0) * np.ones((1, W))   # flat ground
+    if not flat:
+        depth[150:200, 100:200] = 2.0               # a face 2 m ahead: up to ~0.3 m above the ground
+    fam = np.ones(gt.shape, np.float32)
+    fam[150:200, 100:200] = 0.0                     # something never labelled
+    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth.astype(np.float32),
+                            segmentation=None, class_ids=None, K=K, T_world_cam=T)
+    return frame, fam
+
+
+def _unfamiliar_learner(frames, fam, unfamiliar="raised", interval=10):
+    ref = []
+    spy = Spy(ref)
+    L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy,
+                   HilConfig(selection="smart", seed=0, max_label_depth=None, second_gap=1,
+                             triggers=Triggers(unfamiliar=unfamiliar, unfamiliar_interval=interval)))
+    ref.append(L)
+    _run(L, frames[:6])
+    L.model.familiarity = lambda novelty: fam
+    L.model.calibrated = lambda trav: np.full(fam.shape, 0.9, np.float32)
+    L._last_unfamiliar = -10 ** 9          # (the warm-up frames may have used the interval)
+    return L, spy
 
 
 def test_unfamiliar_ask_asks_a_familiar_frame_about_the_thing_ahead(frames):
-    """ask_unfamiliar: a frame that is not novel as a whole, with a near blob the head cannot
-    vouch for but calls ground, is asked about - intra pair on the blob's inside vs a familiar
-    pixel; then not again for `unfamiliar_interval` frames. Off (the paper's trigger): not asked."""
-    from types import SimpleNamespace
-    rgb, gt, sky, seg = frames[0]
-    depth = np.full(gt.shape, 2.0, np.float32)
-    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
-    fam = np.ones(gt.shape, np.float32)
-    fam[150:200, 100:200] = 0.0                                # something never labelled, 2 m ahead
-    for on in (False, True):
-        ref = []
-        spy = Spy(ref)
-        L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy,
-                       HilConfig(selection="smart", seed=0, ask_unfamiliar=on, unfamiliar_interval=3,
-                                 second_gap=1))   # (gap 3 would make frame 3, a copy of frame 0, the 2nd image: tau 0)
-        ref.append(L)
-        _run(L, frames[:6])
-        L.model.familiarity = lambda novelty: fam
-        L.model.calibrated = lambda trav: np.full(gt.shape, 0.9, np.float32)
-        L._last_unfamiliar = -10 ** 9          # (the warm-up frames may have used the interval)
+    """triggers.unfamiliar = "raised": a frame that is not novel as a whole, with a near raised blob
+    the head cannot vouch for but calls ground, is asked about - intra pair on the blob's inside vs
+    a familiar pixel; then not again for `unfamiliar_interval` frames. Off (the paper's trigger):
+    not asked."""
+    frame, fam = _rock_frame(frames)
+    for on in ("off", "raised"):
+        L, spy = _unfamiliar_learner(frames, fam, on, interval=3)
         r = L.observe_frame(100, frame)
-        assert r.asked == on and not r.novel
-        if not on:
+        assert r.asked == (on == "raised") and not r.novel
+        if on == "off":
             continue
         assert r.reason == "unfamiliar" and len(r.labels) == 2
         intra = spy.requests[-1][0]
@@ -299,69 +295,28 @@ def test_unfamiliar_ask_asks_a_familiar_frame_about_the_thing_ahead(frames):
 
 
 def test_unfamiliar_raised_asks_about_what_stands_up_not_about_flat_ground(frames):
-    """unfamiliar_raised: the same unfamiliar blob is asked about when the depth puts it above the
-    ground (a rock 2 m ahead) and not when it lies flat on it (a patch of new ground)."""
-    from types import SimpleNamespace
-    rgb, gt, sky, seg = frames[0]
-    H, W = gt.shape
-    K = np.array([[300.0, 0, (W - 1) / 2], [0, 300.0, (H - 1) / 2], [0, 0, 1]])
-    T = np.eye(4)                                   # level camera 0.5 m up, looking along +x
-    T[:3, :3] = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], float)
-    T[2, 3] = 0.5
-    rows = np.arange(H, dtype=np.float64)[:, None] - K[1, 2]
-    with np.errstate(divide="ignore"):
-        ground = np.where(rows > 0, 0.5 * K[1, 1] / rows, 50.0) * np.ones((1, W))   # flat ground
-    rock = ground.copy()
-    rock[150:200, 100:200] = 2.0                    # a face 2 m ahead: up to ~0.3 m above the ground
-    fam = np.ones(gt.shape, np.float32)
-    fam[150:200, 100:200] = 0.0
+    """The same unfamiliar blob is asked about when the depth puts it above the ground (a rock 2 m
+    ahead) and not when it lies flat on it (a patch of new ground)."""
     asked = {}
-    for name, depth in (("rock", rock), ("flat", ground)):
-        ref = []
-        L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), Spy(ref),
-                       HilConfig(selection="smart", seed=0, ask_unfamiliar=True, unfamiliar_raised=0.05,
-                                 max_label_depth=None))
-        ref.append(L)
-        _run(L, frames[:6])
-        L.model.familiarity = lambda novelty: fam
-        L.model.calibrated = lambda trav: np.full(gt.shape, 0.9, np.float32)
-        L._last_unfamiliar = -10 ** 9
-        frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth.astype(np.float32),
-                                segmentation=None, class_ids=None, K=K, T_world_cam=T)
+    for name in ("rock", "flat"):
+        frame, fam = _rock_frame(frames, flat=name == "flat")
+        L, _ = _unfamiliar_learner(frames, fam)
         r = L.observe_frame(100, frame)
         asked[name] = r.asked and r.reason == "unfamiliar"
     assert asked == {"rock": True, "flat": False}
 
 
-def test_aim_unfamiliar_puts_a_novel_asks_intra_pair_on_the_unfamiliar_blob(frames):
-    """aim_unfamiliar: a novel frame with a near blob the head cannot vouch for but calls ground
-    has its intra pair's first pixel inside the blob (not a random pixel); off, the paper's random
-    pixel, which here lands outside the blob. The reason stays "novel"."""
-    from types import SimpleNamespace
-    rgb, gt, sky, seg = frames[6]                               # a dark frame: novel after the day ones
-    depth = np.full(gt.shape, 2.0, np.float32)
-    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
-    fam = np.ones(gt.shape, np.float32)
-    fam[150:200, 100:200] = 0.0
-    inside = []
-    for on in (False, True):
-        ref = []
-        spy = Spy(ref)
-        L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy,
-                       HilConfig(selection="smart", seed=0, aim_unfamiliar=on))
-        ref.append(L)
-        _run(L, frames[:6])
-        L.model.familiarity = lambda novelty: fam
-        L.model.calibrated = lambda trav: np.full(gt.shape, 0.9, np.float32)
-        L.config = HilConfig(selection="smart", seed=0, aim_unfamiliar=on, alpha=0.0)   # a low threshold: this frame is novel
-        r = L.observe_frame(100, frame)
-        assert r.asked and r.novel and r.reason == "novel"
-        intra = spy.requests[-1][0]
-        assert intra.reason == "novel"
-        inside.append(bool(fam[intra.ya, intra.xa] == 0.0))
-        if on:
-            assert fam[intra.yb, intra.xb] == 1.0
-    assert inside == [False, True]
+def test_assess_decides_and_ask_asks_with_nothing_in_between(frames):
+    """assess predicts and says why it would ask, without asking; ask then asks exactly that (the
+    episode runner stops the robot in between)."""
+    L, spy, events = _learner("smart")
+    rgb, gt, sky, seg = frames[0]
+    a = L.assess(0, rgb, gt=gt, sky=sky, segments=seg)
+    assert a.reason is Reason.NOVEL and not spy.requests and not events and not L.known
+    r = L.ask(a)
+    assert r.asked and r.reason == "novel" and len(spy.requests) == 1 and "000000" in L.known
+    with pytest.raises(ValueError):
+        L.assess(1, rgb, gt=gt, sky=sky, request="reroute")
 
 
 def test_pixels_too_dark_to_see_are_never_asked_about(frames):
@@ -393,7 +348,7 @@ def test_pixels_too_dark_to_see_are_never_asked_about(frames):
 
 
 def test_reroute_ask_asks_about_the_target_pixel(frames):
-    """force="reroute" with a target asks a frame that is not novel, with the intra pair's first
+    """A re-route AskRequest with a target pixel asks a frame that is not novel, with the intra pair's first
     pixel on the target (what closed the robot's way) and the second on free ground."""
     from types import SimpleNamespace
     from chungus_bullet.hil.selection import FREE_ABOVE
@@ -406,103 +361,8 @@ def test_reroute_ask_asks_about_the_target_pixel(frames):
     nav = np.full(gt.shape, 0.9, np.float32)
     nav[150:170, 200:220] = 0.1
     L.model.navigation_traversability = lambda pred, gate=True: nav
-    r = L.observe_frame(101, frame, force="reroute", target=(210.4, 160.2))
+    r = L.observe_frame(101, frame, request=AskRequest(Reason.REROUTE), target=(210.4, 160.2))
     assert r.asked and r.reason == "reroute" and not r.novel and len(r.labels) == 2
     intra = spy.requests[-1][0]
     assert intra.reason == "reroute" and (intra.xa, intra.ya) == (210, 160)
     assert nav[intra.yb, intra.xb] > FREE_ABOVE
-
-
-def test_slip_ask_puts_the_target_pixel_in_the_intra_pair_even_in_a_novel_frame(frames):
-    """force="slip" with a target (ground the wheels slipped on, nav/slip.py): asked with the
-    intra pair's first pixel on the target whether or not the frame is novel (a novel ask would
-    otherwise pick its own pair), and the frame's reason says so."""
-    from types import SimpleNamespace
-    L, spy, _ = _learner("smart")
-    _run(L, frames[:2])
-    rgb, gt, sky, seg = frames[5]
-    depth = np.full(gt.shape, 2.0, np.float32)
-    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
-    r = L.observe_frame(200, frame, force="slip", target=(120.2, 150.4))
-    assert r.asked and r.reason == "slip" and len(r.labels) == 2
-    intra = spy.requests[-1][0]
-    assert intra.reason == "slip" and (intra.xa, intra.ya) == (120, 150)
-    assert L.predict(rgb).traversability.shape == gt.shape     # a prediction without an ask
-    assert L.frames_seen == 3                                   # ... not counted as a frame seen
-    # with the gripping ground's pixel: that is the pair's second pixel (snapped to a valid one)
-    r = L.observe_frame(201, frame, force="slip", target=(120.0, 150.0, 300.3, 180.2))
-    intra = spy.requests[-1][0]
-    assert r.reason == "slip" and (intra.xa, intra.ya, intra.xb, intra.yb) == (120, 150, 300, 180)
-
-
-def test_step_ask_only_where_the_head_cannot_vouch_for_the_target(frames):
-    """force="step" with a target (a step on the route the map calls passable, nav/stepask.py):
-    asked - intra pair on the target - only when the target pixel is unfamiliar to the head and
-    the head calls it ground; where it is familiar, or the head already calls it an obstacle,
-    nothing is asked (a step the head was taught about, tall grass, is not asked again)."""
-    from types import SimpleNamespace
-    L, spy, _ = _learner("smart")
-    _run(L, frames[:6])
-    rgb, gt, sky, seg = frames[0]
-    depth = np.full(gt.shape, 2.0, np.float32)
-    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
-    fam = np.ones(gt.shape, np.float32)
-    fam[150:170, 200:220] = 0.0                               # the step's pixels: never taught about
-    cal = np.full(gt.shape, 0.9, np.float32)
-    L.model.familiarity = lambda novelty: fam
-    L.model.calibrated = lambda trav: cal
-    n = len(spy.requests)
-    assert not L.observe_frame(100, frame, force="step", target=(100.0, 100.0)).asked     # familiar there
-    assert not L.observe_frame(101, frame, force="step", target=None).asked               # not in view
-    cal[150:170, 200:220] = 0.1
-    assert not L.observe_frame(102, frame, force="step", target=(210.0, 160.0)).asked     # called an obstacle
-    assert len(spy.requests) == n
-    cal[150:170, 200:220] = 0.9
-    r = L.observe_frame(103, frame, force="step", target=(210.4, 160.2))
-    assert r.asked and r.reason == "step" and not r.novel and len(r.labels) == 2
-    intra = spy.requests[-1][0]
-    assert intra.reason == "step" and (intra.xa, intra.ya) == (210, 160)
-
-
-def test_terrain_ask_asks_a_familiar_frame_about_new_ground_on_the_route(frames):
-    """ask_terrain with a route in view: a familiar frame whose route crosses ground with other
-    features than the ground right ahead, which the head calls ground, is asked about - intra pair
-    the new ground vs the ground ahead, reason "terrain", the route point's index returned -
-    once per terrain_interval frames; without a route, nothing is asked."""
-    from types import SimpleNamespace
-
-    from chungus_bullet.hil.terrain import REF
-    rgb, gt, sky, seg = frames[0]
-    H, W = gt.shape
-    depth = np.full(gt.shape, 2.0, np.float32)
-    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
-    along = np.linspace(0.0, 4.0, 41)
-    y = np.where(along >= 0.6, H - 20 - (along - 0.6) * 30.0, np.nan)
-    route = (np.stack([np.full(along.shape, W / 2.0), y], 1), along)
-    ref = []
-    spy = Spy(ref)
-    L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), spy,
-                   HilConfig(selection="smart", seed=0, ask_terrain=True, terrain_interval=5, max_label_depth=None))
-    ref.append(L)
-    _run(L, frames[:6])
-    kind = np.zeros((H, W), int)
-    kind[130:170] = 1                                        # a puddle across the route, ~2.1-3.4 m along
-    eye = np.eye(384, dtype=np.float32)                     # the features' width (the cache checks it)
-    L.model.features_at = lambda feats, pts: eye[kind[np.clip(np.rint(pts[:, 1]).astype(int), 0, H - 1),
-                                                      np.clip(np.rint(pts[:, 0]).astype(int), 0, W - 1)]]
-    L.model.calibrated = lambda trav: np.full(gt.shape, 0.9, np.float32)
-    n = len(spy.requests)
-    assert not L.observe_frame(100, frame).asked                          # no route: nothing
-    assert len(spy.requests) == n
-    r = L.observe_frame(101, frame, route=route)
-    assert r.asked and r.reason == "terrain" and not r.novel and len(r.labels) == 2
-    intra = spy.requests[-1][0]
-    assert 130 <= intra.ya < 170 and intra.yb >= 170                       # the puddle vs the ground ahead
-    assert REF[0] <= along[np.nanargmin(np.abs(route[0][:, 1] - intra.yb))] < REF[1]
-    assert 130 <= route[0][r.route_index, 1] < 170
-    # an "equal" answer makes the asked patch count as the ground from then on
-    assert (L._terrain_memory is not None) == (r.labels[0].t == 0)
-    assert not L.observe_frame(102, frame, route=route).asked             # within terrain_interval
-    L._terrain_memory = L.model.features_at(None, np.array([[W / 2.0, 150.0]]))   # the puddle, "equal"
-    L._last_terrain = -10 ** 9
-    assert not L.observe_frame(103, frame, route=route).asked             # ... is not asked about again

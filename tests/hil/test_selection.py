@@ -89,25 +89,6 @@ def test_segment_map_splits_ground_by_class():
     assert s[0, 0] != s[0, 3] and s[0, 0] == s[1, 1]
 
 
-def test_blocked_pair_is_a_near_blocker_against_a_near_free_pixel():
-    from chungus_bullet.hil.selection import BLOCKED_NEAR, select_blocked
-    h, w = 120, 200
-    mask = valid_mask((h, w), None, 8)
-    trav = np.full((h, w), 0.9, np.float32)
-    trav[:, 120:] = 0.05                                       # a blocker on the right
-    depth = np.tile(np.linspace(10.0, 1.0, h, dtype=np.float32)[:, None], (1, w))
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        xa, ya, xb, yb = select_blocked(rng, mask, trav, depth, 40.0)
-        assert trav[ya, xa] < 0.3 and trav[yb, xb] > 0.6
-        assert depth[ya, xa] <= BLOCKED_NEAR and depth[yb, xb] <= BLOCKED_NEAR
-        near_low = depth[(trav < 0.3) & mask & (depth <= BLOCKED_NEAR)]
-        assert depth[ya, xa] <= np.percentile(near_low, 20.0) + 1e-6   # among the closest
-        assert (xa - xb) ** 2 + (ya - yb) ** 2 >= 40.0 ** 2
-    assert select_blocked(rng, mask, np.full((h, w), 0.9, np.float32), depth) is None   # nothing blocks
-    assert select_blocked(rng, mask, np.full((h, w), 0.1, np.float32), depth) is None   # nothing free
-
-
 def test_unfamiliar_blob_and_pair():
     """A near blob the head cannot vouch for but calls ground triggers the ask; the pair is its
     innermost pixel against a familiar near pixel. Far, small or already-obstacle blobs do not."""

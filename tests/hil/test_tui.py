@@ -185,23 +185,15 @@ def test_not_a_terminal_names_saved_image_mode_and_scripted_annotators(tmp_path)
     assert "--show-image" in msg and "oracle" in msg and "replay" in msg and "\n" not in msg
 
 
-def test_status_line_says_when_the_robot_asks_because_it_is_blocked():
+def test_status_line_says_why_the_robot_asks_in_plain_words():
     import dataclasses
     reqs = _requests()
-    reqs[0] = dataclasses.replace(reqs[0], reason="blocked")
+    reqs[0] = dataclasses.replace(reqs[0], reason="reroute")
     _, _, _, ui = _run("q", requests=reqs)
-    assert "blocked: is this an obstacle?" in ui.status_text(200)
-    _, _, _, ui = _run("q")
-    assert "blocked" not in ui.status_text(200)
+    assert "re-routed: is this really an obstacle?" in ui.status_text(200)
+    reqs[0] = dataclasses.replace(reqs[0], reason="unfamiliar")
+    _, _, _, ui = _run("q", requests=reqs)
+    assert "unfamiliar: what is this?" in ui.status_text(200)
+    _, _, _, ui = _run("q")                                           # a novel image: no words needed
+    assert "re-routed" not in ui.status_text(200) and "unfamiliar" not in ui.status_text(200)
 
-
-def test_status_line_says_a_slip_ask_shows_an_earlier_view():
-    import dataclasses
-    reqs = _requests()
-    reqs[0] = dataclasses.replace(reqs[0], reason="slip")
-    _, _, _, ui = _run("q", requests=reqs)
-    assert "the wheels slipped here (an earlier view)" in ui.status_text(200)
-    assert "slipped here (earlier view)" in ui.status_text(120)      # a narrower terminal keeps the gist
-    reqs[0] = dataclasses.replace(reqs[0], reason="terrain")
-    _, _, _, ui = _run("q", requests=reqs)
-    assert "new ground ahead" in ui.status_text(200)

@@ -114,18 +114,6 @@ def test_traversability_fusion_is_occlusion_aware():
     assert m.trav_seen[r[2], c[2] - 2 : c[2] + 1].all()          # its front cells take its pixels
 
 
-def test_step_check_off_by_default_and_on_marks_box():
-    cfg = MapConfig(bounds=(-2, -5, 12, 5), margin=0.0)
-    K, T = camera(pitch=0.15)
-    depth = render_depth(K, T, (3.0, 3.5, -1.0, 1.0, 0.8))
-    off = ElevationMap(cfg)
-    off.update_depth(depth, K, T)
-    assert (off.traversability_map() == cfg.trav_prior).all()
-    on = ElevationMap(MapConfig(bounds=cfg.bounds, margin=0.0, step_check=True))
-    on.update_depth(depth, K, T)
-    assert (on.traversability_map() == 0).sum() > 5
-
-
 def test_erode_and_bad_config():
     t = np.ones((21, 21), np.float32)
     t[10, 10] = 0.0
@@ -197,47 +185,6 @@ def test_nan_pixels_are_not_fused():
     assert np.allclose(m.traversability[~seen], 0.5)
 
 
-def test_light_weighting_keeps_a_lit_reading_against_a_dim_one():
-    """trav_light_weighting: a lit obstacle reading (confidence 1) is barely moved by a dim ground
-    reading (0.3: weight 0.7 * 0.3^2); a reading as well lit as the best so far blends as usual,
-    and a stale cell (retrained head) takes the new value outright. Off: the dim view overwrites."""
-    K, T = camera()
-    depth = render_depth(K, T)
-    lit, dim = np.ones((H, W), np.float32), np.full((H, W), 0.3, np.float32)
-    out = {}
-    for on in (False, True):
-        m = ElevationMap(MapConfig(bounds=(-5, -5, 10, 5), margin=0.0, trav_light_weighting=on))
-        m.fuse_traversability(np.zeros((H, W), np.float32), depth, K, T, confidence=lit)
-        seen = m.trav_seen.copy()
-        m.fuse_traversability(np.ones((H, W), np.float32), depth, K, T, confidence=dim)
-        out[on] = m.traversability[seen]
-        if on:
-            assert np.allclose(out[on], 0.7 * 0.09)
-            m.fuse_traversability(np.ones((H, W), np.float32), depth, K, T, confidence=lit)
-            assert np.allclose(m.traversability[seen], 0.3 * 0.7 * 0.09 + 0.7)
-            m.mark_stale()
-            m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, confidence=dim)
-            assert np.allclose(m.traversability[seen], 0.2)             # outright, and the best resets
-            m.fuse_traversability(np.ones((H, W), np.float32), depth, K, T, confidence=dim)
-            assert np.allclose(m.traversability[seen], 0.3 * 0.2 + 0.7)
-    assert np.allclose(out[False], 0.7)
-    with pytest.raises(UserError):
-        ElevationMap(MapConfig(bounds=(-5, -5, 10, 5), trav_light_weighting=True)).fuse_traversability(
-            np.ones((H, W), np.float32), depth, K, T, confidence=np.ones((H, W + 1), np.float32))
-
-
-def test_light_confidence_is_one_in_daylight_and_falls_in_the_dark():
-    from chungus_bullet.perception.visibility import light_confidence
-    rgb = np.full((40, 60, 3), 20, np.uint8)                 # L = 0.078: a deep daylight shadow
-    assert light_confidence(rgb, (0.0, 0.0)) is None
-    assert np.allclose(light_confidence(rgb, (0.004, 0.004)), 1.0)
-    c = light_confidence(rgb, (0.04, 0.03))                  # the dark lot's sensor
-    assert np.all((c > 0.2) & (c < 0.6))
-    rgb[:, 30:] = 200
-    c = light_confidence(rgb, (0.04, 0.03))
-    assert c[:, -1].min() == 1.0 and c[:, 0].max() < 0.6
-
-
 def test_occlusion_shadow_is_the_far_ground_just_beyond_a_raised_edge():
     from chungus_bullet.nav.elevation import occlusion_shadow
 
@@ -279,7 +226,7 @@ def test_shadow_px_keeps_the_edges_far_side_out_of_the_layer():
 
 
 def test_pixel_heights_are_the_world_height_of_each_pixels_point():
-    from chungus_bullet.hil.loop import HilConfig
+    from chungus_bullet.hil.loop import Triggers
     from chungus_bullet.sim.pixels import pixel_heights
 
     K, T = camera(pitch=0.15)
@@ -294,42 +241,5 @@ def test_pixel_heights_are_the_world_height_of_each_pixels_point():
     sky = depth.astype(np.float32).copy()
     sky[0, 0], sky[0, 1] = np.inf, 0.0
     assert not (pixel_heights(sky, K, T)[0, :2] >= 0.05).any()       # no depth: never raised
-    with pytest.raises(UserError, match="unfamiliar_raised"):
-        HilConfig(unfamiliar_raised=0.0)
-
-
-def test_feature_layer_fuses_like_the_traversability_and_repredicts_every_seen_cell():
-    """feature_dim > 0: a cell's features take the reading and weight of its traversability;
-    repredict gives every cell seen so far - in view or not - the value of its fused features."""
-    m = ElevationMap(MapConfig(bounds=(-5, -5, 10, 5), margin=0.0, feature_dim=2))
-    K, T = camera()
-    depth = render_depth(K, T)
-    # features on a coarser grid than the image (as the upsampler's 224 x 224): read scaled
-    coef = np.zeros((2, 30, 40), np.float32)
-    coef[0, :, :20] = 1.0                                       # left half of the image: channel 0
-    coef[1] = 2.0
-    m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, coefficients=coef)
-    seen = m.trav_seen.copy()
-    assert seen.sum() > 100
-    f = m.features[seen]
-    assert set(np.unique(f[:, 0])) == {0.0, 1.0}                # both halves of the view
-    assert np.allclose(f[:, 1], 2.0)
-    # a second reading blends with the traversability's weights (0.3 old, 0.7 new)
-    m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, coefficients=coef * 0.0)
-    assert np.allclose(m.features[seen][:, 1], 0.3 * 2.0)
-    # the camera turns away; a retrain: cells out of view take the new value as well
-    K2, T2 = camera(yaw=math.pi)
-    m.fuse_traversability(np.full((H, W), 0.2, np.float32), render_depth(K2, T2), K2, T2,
-                          coefficients=np.full((2, 30, 40), 5.0, np.float32))
-    seen_all = m.trav_seen.copy()
-    n = m.repredict(lambda F: F[:, 1] / 10.0)
-    assert n == seen_all.sum()
-    assert np.allclose(m.traversability[seen], 0.06)            # 0.3 * 2.0 / 10, out of view now
-    assert np.allclose(m.traversability[seen_all & ~seen], 0.5)
-    assert np.allclose(m.traversability[~seen_all], m.config.trav_prior)   # never seen: the prior
-    with pytest.raises(UserError, match="coefficients"):
-        m.fuse_traversability(np.full((H, W), 0.2, np.float32), depth, K, T, coefficients=np.zeros((3, 30, 40)))
-    with pytest.raises(ValueError, match="feature layer"):
-        ElevationMap(MapConfig(bounds=(-5, -5, 10, 5))).repredict(lambda F: F[:, 0])
-    with pytest.raises(UserError, match="feature_dim"):
-        MapConfig(bounds=(-5, -5, 10, 5), feature_dim=-1)
+    with pytest.raises(UserError, match="unfamiliar must be off or raised"):
+        Triggers(unfamiliar="flat")

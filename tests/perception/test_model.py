@@ -230,29 +230,3 @@ def test_a_collapsed_fit_is_refit_at_half_the_learning_rate():
     direct, _ = train_head(X, ia, ib, t, HIL_HEAD_CONFIG, seed=0, basis=m.backbone.basis)
     assert stats.retries == 0
     assert all(torch.equal(a, b) for a, b in zip(m.head.state_dict().values(), direct.state_dict().values()))
-
-
-def test_navigation_from_coefficients_is_the_pixels_navigation_value():
-    """A pixel's upsampled coefficients (Prediction.coefficients) give, through the trained head,
-    its calibration and the familiarity cap, what the head gives the pixel itself on its grid."""
-    model = TraversabilityModel(EmbeddedBackbone(), seed=0)
-    model.retrain(_label_scenes(model, range(100, 106), 6, np.random.default_rng(0)))
-    assert model.calibration is not None and model.familiar_error is not None
-    rgb, _, _ = scene(7)
-    f = model.features(rgb)
-    assert model.predict_features(f).coefficients is None          # not kept unless asked
-    model.keep_coefficients = True
-    coef = model.predict_features(f).coefficients
-    d, h, w = coef.shape
-    assert d == model.backbone.basis.shape[1]
-    with torch.no_grad():
-        raw = model._traversability_grid(f).numpy()
-        x = torch.from_numpy(coef.reshape(d, -1).T.copy()) @ model.backbone.basis.T
-        nov = model.head.pixel_mse(x).numpy().reshape(h, w)
-    from chungus_bullet.perception.model import Prediction
-    want = model.navigation_traversability(Prediction(np.clip(raw, 0, 1), nov, np.zeros(384, np.float32)))
-    got = model.navigation_from_coefficients(coef.reshape(d, -1).T).reshape(h, w)
-    assert np.abs(got - want).max() < 1e-5
-    assert (want < 0.3).any() and (want > 0.7).any()               # a map with both sides, not a constant
-    with pytest.raises(ValueError, match="coefficients must be"):
-        model.navigation_from_coefficients(np.zeros((4, d + 1)))
