@@ -35,7 +35,8 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     from chungus_bullet.hil.annotators import OracleAnnotator
     from chungus_bullet.hil.commands import load_world_arg, world_frames
-    from chungus_bullet.hil.loop import HilConfig, HilLearner, Triggers
+    from chungus_bullet.hil.config import HilConfig, Triggers
+    from chungus_bullet.hil.loop import HilLearner
     from chungus_bullet.perception.head import HIL_HEAD_CONFIG
     from chungus_bullet.perception.model import TraversabilityModel
 

@@ -190,7 +190,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
         if source is None:
             raise UserError("label needs a world or an image folder (or --resume DIR)")
     from ..perception.visibility import MIN_SNR
-    from .loop import HilConfig, Triggers
+    from .config import HilConfig, Triggers
     # pixels too dark to see are never picked (perception/visibility.py; only night frames have any);
     # the novelty trigger alone (the others need a robot that drives and a map)
     hil_cfg = HilConfig(alpha=float(alpha), selection=selection, metric=metric, min_snr=MIN_SNR, seed=int(seed),

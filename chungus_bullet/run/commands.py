@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
-from ..hil.loop import ANNOTATORS
+from ..hil.config import ANNOTATORS
 from ..hil.selection import STRATEGIES
 from ..nav.methods import METHODS
 from .config import BACKBONE_CHOICES, load_config, to_toml

@@ -30,7 +30,7 @@ from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
 
 from ..errors import UserError
-from ..hil.loop import HilConfig
+from ..hil.config import HilConfig
 from ..nav.elevation import MapConfig
 from ..nav.methods import METHODS
 from ..nav.mppi import MPPIConfig

@@ -6,7 +6,8 @@ import torch
 from chungus_bullet.errors import UserError
 from chungus_bullet.hil.annotators import HUMAN_COST_MANUAL_S, HUMAN_COST_S, OracleAnnotator, ReplayAnnotator
 from chungus_bullet.hil.asks import AskRequest, Reason
-from chungus_bullet.hil.loop import HilConfig, HilLearner, Triggers
+from chungus_bullet.hil.config import HilConfig, Triggers
+from chungus_bullet.hil.loop import HilLearner
 from chungus_bullet.hil.selection import valid_mask
 from chungus_bullet.hil.session import SessionStore
 from chungus_bullet.perception.head import HeadConfig

@@ -226,7 +226,7 @@ def test_shadow_px_keeps_the_edges_far_side_out_of_the_layer():
 
 
 def test_pixel_heights_are_the_world_height_of_each_pixels_point():
-    from chungus_bullet.hil.loop import Triggers
+    from chungus_bullet.hil.config import Triggers
     from chungus_bullet.sim.pixels import pixel_heights
 
     K, T = camera(pitch=0.15)
