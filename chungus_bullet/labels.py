@@ -5,7 +5,7 @@ A `PairLabel` compares pixel a = (xa, ya) of image `image_a` with pixel b = (xb,
   t = +1: b is more traversable; t = -1: a is more traversable; t = 0: equally traversable.
 Intra-image labels have image_a == image_b.
 
-Reference CSV format (W-RIZZ; DESIGN.md section 7): rows `imageA,imageB,width,height,labels`,
+Reference CSV format (W-RIZZ; paper Sec. IV): rows `imageA,imageB,width,height,labels`,
 `labels` a ';'-separated list of `(i1,x1,y1,i2,x2,y2,t)` where i = 0 names image A, 1 image B.
 """
 from __future__ import annotations

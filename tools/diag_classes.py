@@ -17,7 +17,7 @@ it by labels on the head's features).
     .venv/bin/python tools/diag_classes.py runs/forest14                     # the last 6 s
     .venv/bin/python tools/diag_classes.py runs/dark_lot_star12 --from 0 --every 20
 
-What it found (docs/RESULTS_NAV.md): forest rocks and logs are unfamiliar (capped at 0.4, "risky")
+What it found (docs/RESULTS.md): forest rocks and logs are unfamiliar (capped at 0.4, "risky")
 but the head calls them ground; night water is told apart by the features from the lawn around it
 (90-93 % water 1-NN) and still mapped at 0.70-1.00: its nearest labelled pixels are lit asphalt and
 lawn (ground truth 1.0) at a cosine distance of 0.02-0.03, as close as labelled pixels are to

@@ -11,7 +11,7 @@ raw head value | with the familiarity gate | ground truth.
     .venv/bin/python tools/diag_replay.py runs/lot4 --from 200 --to 225 --at 9.0 15.2 -o gap.png
     .venv/bin/python tools/diag_replay.py runs/lot4 --view 7.0,15.2,0 --view 7.5,12.5,1.0 -o views.png
 
-What it found (docs/RESULTS_NAV.md): in lot seed 4 the map from the ground-truth images shows
+What it found (docs/RESULTS.md): in lot seed 4 the map from the ground-truth images shows
 the curb's gap open; the head's map closes it with an arc where the dirt footpath meets the
 sidewalk just beyond the gap - the young head calls the footpath's edge an obstacle.
 """

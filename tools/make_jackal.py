@@ -2,7 +2,7 @@
 
     .venv/bin/python tools/make_jackal.py [--out assets/jackal]
 
-Built from the Jackal's published numbers (DESIGN.md section 5): overall 0.508 x 0.430 x
+Built from the Jackal's published numbers (paper Sec. III-D): overall 0.508 x 0.430 x
 0.250 m, ~17 kg, wheel radius 0.098 m, wheelbase 0.262 m, track ~0.37 m. The link frame
 `base_link` sits on the wheel axles' plane (0.098 m above the ground when resting), x forward,
 y left, z up. Sensors (the D435 and the 2D LiDAR) are visual-only fixed links: their mount

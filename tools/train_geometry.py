@@ -33,7 +33,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=77)
     ap.add_argument("--raised", action="store_true",
                     help="also predict raisedness (height above the ground; 18 channels, not the shipped net: "
-                         "better few-shot HDR, but more night episodes failed with it - docs/RESULTS_NAV.md)")
+                         "better few-shot HDR, but more night episodes failed with it - docs/RESULTS.md)")
     args = ap.parse_args()
     if args.frames < 1 or args.steps < 1:
         print("error: --frames and --steps must be positive", file=sys.stderr)

@@ -1,3 +1,3 @@
-"""Human in the loop (DESIGN.md section 4): pixel selection, annotators, the terminal labelling
+"""Human in the loop (paper Sec. III-C): pixel selection, annotators, the terminal labelling
 app, the crash-safe session store and the loop (`HilLearner`) that the `label` command and the
 navigation episode runner share. Submodules import lazily; nothing here pulls in torch."""

@@ -1,4 +1,4 @@
-"""Annotators: who answers a pair request (DESIGN.md section 4; HiL API in docs/ARCHITECTURE.md).
+"""Annotators: who answers a pair request (paper Sec. III-C; HiL API in docs/ARCHITECTURE.md).
 
 One interface, three implementations:
 - ``TerminalAnnotator``: a person, in the prompt_toolkit labelling app (``hil/tui.py``);

@@ -1,4 +1,4 @@
-"""Pixel selection for HiL pair labels (DESIGN.md section 4; paper Sec. III-C and Table III).
+"""Pixel selection for HiL pair labels (paper Sec. III-C; paper Sec. III-C and Table III).
 
 Strategies:
 - ``random``: every pixel uniformly random among the valid pixels.

@@ -1,6 +1,6 @@
 """2.5D elevation map with a traversability layer: the BEV map the controller reads.
 
-DESIGN.md section 5 (after elevation_mapping_cupy):
+paper Sec. III-D (after elevation_mapping_cupy):
 - height layer, updated from the depth camera: each point's height z carries the variance
   s2 = 0.05 * d^2 (d = its depth); a cell (height h, variance v) fuses it Kalman-style
       h' = (h * v + z * s2) / (s2 + v),     v' = s2 * v / (s2 + v);

@@ -1,4 +1,4 @@
-"""MPPI on the BEV traversability map (DESIGN.md section 5; Williams et al. 2017).
+"""MPPI on the BEV traversability map (paper Sec. III-D; Williams et al. 2017).
 
 Kinodynamic model (Gasparino et al., WayFAST), a unicycle with traction:
     x' = mu * v * cos(theta),   y' = mu * v * sin(theta),   theta' = nu * omega,

@@ -1,6 +1,6 @@
 """Backbones: RGB image -> coarse 384-D feature grid + 384-D global descriptor (class token).
 
-Every backbone takes the network input (224x224 RGB uint8, DESIGN.md section 2) and returns a
+Every backbone takes the network input (224x224 RGB uint8, paper Sec. III-A) and returns a
 `CoarseFeatures`: a feature grid on its own coarse lattice (DINOv2: 16x16 patches) and the class
 token. The model upsamples the grid to the image (upsample.py) to get per-pixel features.
 
@@ -12,7 +12,7 @@ result is identical because the upsampler is linear.
 Registry: `get_backbone("auto" | "embedded" | "embedded-geo" | "dinov2-vits14", weights=None)`.
 "auto" is DINOv2 when its weights are present locally (an explicit file or the torch hub cache),
 else "embedded-geo" (the embedded filter bank plus surface-orientation channels, geometry.py:
-40/50 vs 29/50 preset navigation episodes against the plain filter bank, docs/RESULTS_NAV.md).
+40/50 vs 29/50 preset navigation episodes against the plain filter bank, docs/RESULTS.md).
 "embedded" (the filter bank alone, ~12 ms cheaper per prediction) is chosen by name.
 """
 from __future__ import annotations

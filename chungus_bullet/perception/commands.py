@@ -1,4 +1,4 @@
-"""CLI: `dataset make`, `train`, `eval hdr`, `eval novelty` (DESIGN.md sections 2, 3, 7).
+"""CLI: `dataset make`, `train`, `eval hdr`, `eval novelty` (paper Sec. III-A, III-B, IV).
 
     chungus-bullet dataset make -o data/big [--images 4858] [--seed 0]
     chungus-bullet train data/big -o big_chungus.pt [--backbone auto|embedded|embedded-geo|dinov2-vits14]

@@ -13,7 +13,7 @@ same world is dropped, so validation frames are not near-duplicates of training 
 `images` in all, `val_images` of them validation (the paper's 4000 / 858 by default), split
 evenly over the environments.
 
-Labels (DESIGN.md section 7, reference CSV via labels.write_csv): per image `pixels_per_image`
+Labels (paper Sec. IV, reference CSV via labels.write_csv): per image `pixels_per_image`
 random labelled pixels (never sky, never the robot itself); intra-image pairs between all of them
 and `cross_pairs` cross-image pairs with a labelled pixel of a random other image of the same
 split; t from the ground truth, equal when within labels.EQUAL_TOLERANCE.

@@ -1,6 +1,6 @@
 """DINOv2 ViT-S/14 written against the official `dinov2_vits14_pretrain.pth` key layout.
 
-No timm / torchvision (DESIGN.md section 2). The state dict matches the official checkpoint key for
+No timm / torchvision (paper Sec. III-A). The state dict matches the official checkpoint key for
 key and shape for shape: cls_token [1,1,384], pos_embed [1,1370,384] (37x37 grid + class),
 mask_token [1,384], patch_embed.proj.{weight [384,3,14,14], bias}, blocks.{0..11}.{norm1,
 attn.qkv, attn.proj, ls1.gamma, norm2, mlp.fc1, mlp.fc2, ls2.gamma}, norm. LayerNorm eps 1e-6,

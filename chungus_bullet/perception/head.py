@@ -1,4 +1,4 @@
-"""Traversability head, its loss and from-scratch training (DESIGN.md section 2).
+"""Traversability head, its loss and from-scratch training (paper Sec. III-A).
 
 Head (1x1 convolutions): 384 -> 128, ReLU -> 1, sigmoid = traversability p_t; branch from the
 128-D hidden: 128 -> 384 = reconstruction p_r. Per-pixel novelty = MSE(p_r, x) over the 384 dims.

@@ -1,4 +1,4 @@
-"""Evaluation metrics (DESIGN.md section 7).
+"""Evaluation metrics (paper Sec. IV).
 
 HDR_delta (Human Disagreement Rate): d = p_b - p_a; predicted relation +1 if d > delta, -1 if
 d < -delta, else 0; a disagreement when it differs from the label t; HDR = disagreements / pairs,

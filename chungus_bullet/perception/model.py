@@ -9,7 +9,7 @@
     model.retrain(cache)                       # from scratch, seeded, deterministic
     model.save(path); TraversabilityModel.load(path)
 
-The network runs at 224x224 (DESIGN.md section 2); the outputs are resized back to the image.
+The network runs at 224x224 (paper Sec. III-A); the outputs are resized back to the image.
 Speed: the head's first layer is linear and the upsampler is a normalised linear combination of
 source features, so the 384 -> 128 layer is applied on the coarse grid (or, for a factored
 backbone, its d coefficient channels are upsampled and the layer applied after) - identical to

@@ -1,4 +1,4 @@
-"""Image-level novelty detection on class tokens (DESIGN.md section 3).
+"""Image-level novelty detection on class tokens (paper Sec. III-B).
 
 A faiss flat index holds the class token of every image the head was trained on. A new image's
 distance d_new is the (Euclidean) distance to its nearest entry; it is novel when d_new >= tau,

@@ -1,4 +1,4 @@
-"""Feature upsampling guided by the image (DESIGN.md section 2).
+"""Feature upsampling guided by the image (paper Sec. III-A).
 
 `JBU`: FeatUp's joint bilateral upsampler with a fixed (non-learned) range kernel on the guidance
 colour. Each stage doubles the resolution:

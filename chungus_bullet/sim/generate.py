@@ -1,4 +1,4 @@
-"""Procedural world generators: forest, warehouse, lot, dark_lot (DESIGN.md section 6).
+"""Procedural world generators: forest, warehouse, lot, dark_lot (paper Sec. III-E).
 
     spec = generate_world("lot", seed=0)          # a checked WorldSpec (save it with save_world)
 

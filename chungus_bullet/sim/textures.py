@@ -275,7 +275,7 @@ def _water(s, rng):
 def _water_night(s, rng):
     # still water at night: a flat mirror of the black sky. The flashlight's glare reflects away
     # from the camera at these grazing angles, so little of it comes back; the diffuse day texture
-    # came back like lit asphalt (docs/RESULTS_NAV.md). About a quarter of the day's brightness,
+    # came back like lit asphalt (docs/RESULTS.md). About a quarter of the day's brightness,
     # with brighter glints.
     n = _band((s, s), rng, 60)
     img = _tint((16, 21, 27), 0.12 * n, 1.0)
