@@ -77,7 +77,8 @@ def main(argv=None) -> int:
         torch.set_num_threads(args.threads)
     from chungus_bullet.perception.backbone import EmbeddedBackbone, EmbeddedGeoBackbone
     from chungus_bullet.perception.dinov2 import DinoV2Backbone
-    from chungus_bullet.perception.head import HIL_HEAD_CONFIG, HeadConfig, train_head
+    from chungus_bullet.perception.head import HIL_HEAD_CONFIG, HeadConfig
+    from chungus_bullet.perception.train import train_head
     from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
     from chungus_bullet.perception.novelty import NoveltyIndex
 

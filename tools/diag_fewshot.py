@@ -60,7 +60,8 @@ def main() -> int:
 
     from chungus_bullet.errors import UserError
     from chungus_bullet.perception.backbone import get_backbone
-    from chungus_bullet.perception.head import HIL_HEAD_CONFIG, torch_threads, train_head
+    from chungus_bullet.perception.head import HIL_HEAD_CONFIG
+    from chungus_bullet.perception.train import torch_threads, train_head
     from chungus_bullet.perception.metrics import hdr_table
 
     root = Path(args.dataset)

@@ -429,7 +429,7 @@ class HilLearner:
         """Retrain the head from scratch on the whole cache, on one thread: the problem is tiny
         (a few hundred 384-D rows), and on a busy machine OpenMP's worker threads made the same
         retrain 10-30x slower (0.6 s vs 6-22 s measured on 2 shared cores)."""
-        from ..perception.head import torch_threads
+        from ..perception.train import torch_threads
         with torch_threads(1):
             self.model.retrain(self.cache)
         self.retrain_count += 1

@@ -87,7 +87,7 @@ def _one_torch_thread():
     """Per-image feature extraction runs single-threaded: the work per call is small, and with
     two OpenMP threads on two shared cores a busy neighbour made it 13x slower (500 images in
     464 s vs 35 s)."""
-    from .head import torch_threads
+    from .train import torch_threads
     return torch_threads(1)
 
 

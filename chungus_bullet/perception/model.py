@@ -34,7 +34,8 @@ from ..errors import UserError
 from ..labels import PairLabel
 from ..seeding import SeedTree
 from .backbone import FEATURE_DIM, Backbone, CoarseFeatures, get_backbone
-from .head import HeadConfig, TrainStats, TraversabilityHead, train_head
+from .head import HeadConfig, TrainStats, TraversabilityHead
+from .train import train_head
 from .upsample import JBU, Bilinear, Upsampler, UpsamplePlan, make_upsampler, sample_points
 from .workers import n_workers, run_all, split
 

@@ -13,10 +13,7 @@ renders reliably, instanced by many bodies).
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -24,278 +21,9 @@ import trimesh
 
 from . import textures
 
-ATLAS_CELL = 128         # texels per material cell in a mesh's atlas
-MATERIAL_VARIANTS = 3    # distinct seeds per object material
+from .meshparts import ATLAS_CELL, CollisionPiece, MeshAsset, Parts, blob, box, frustum, param, rotate
+
 ROCK_MAX_HEIGHT = 0.36   # [m] rocks stay under the 2D LiDAR's scan plane (~0.40 m)
-
-
-# ----------------------------------------------------------------------------- data
-
-@dataclass
-class CollisionPiece:
-    """One collision shape in the mesh frame.
-
-    kind: "box" (half_extents, pos, yaw) | "cylinder" (radius, height, pos; axis z) |
-          "hull" (vertices) | "concave" (vertices, faces; static bodies only)."""
-    kind: str
-    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    yaw: float = 0.0
-    half_extents: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    radius: float = 0.0
-    height: float = 0.0
-    vertices: np.ndarray | None = None
-    faces: np.ndarray | None = None
-
-    def points(self) -> np.ndarray:
-        """Points spanning the piece (for footprints and bounds), mesh frame."""
-        if self.kind in ("hull", "concave"):
-            return np.asarray(self.vertices, float)
-        if self.kind == "box":
-            hx, hy, hz = self.half_extents
-            c, s = math.cos(self.yaw), math.sin(self.yaw)
-            pts = np.array([[x, y, z] for x in (-hx, hx) for y in (-hy, hy) for z in (-hz, hz)])
-            rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-            return pts @ rot.T + np.asarray(self.pos)
-        a = np.linspace(0, 2 * math.pi, 16, endpoint=False)
-        ring = np.stack([self.radius * np.cos(a), self.radius * np.sin(a)], -1)
-        lo = np.c_[ring, np.full(16, -self.height / 2)]
-        hi = np.c_[ring, np.full(16, self.height / 2)]
-        return np.vstack([lo, hi]) + np.asarray(self.pos)
-
-
-@dataclass
-class MeshAsset:
-    name: str                           # procedural kind
-    mesh: trimesh.Trimesh               # visual mesh, with `mesh.visual.uv`
-    uv: np.ndarray                      # (V, 2) texture coordinates into `texture` (v up, OBJ style)
-    paint: Callable[[], np.ndarray]     # makes the (H, W, 3) uint8 RGB atlas (lazy: see `texture`)
-    collision: list[CollisionPiece] = field(default_factory=list)
-    passable: bool = False              # grass: visible, hit by rays, not a crash
-    _texture: np.ndarray | None = None
-
-    @property
-    def texture(self) -> np.ndarray:
-        """(H, W, 3) uint8 RGB atlas the UVs point into (painted on first use)."""
-        if self._texture is None:
-            self._texture = self.paint()
-        return self._texture
-
-    def footprint(self, max_z: float = 0.6) -> np.ndarray:
-        """Convex footprint (N, 2) of collision points below `max_z` (plus the pieces that reach
-        below it), for planners and maps; empty (0, 2) without collision."""
-        pts = []
-        for piece in self.collision:
-            p = piece.points()
-            if p[:, 2].min() <= max_z:
-                pts.append(p[:, :2])
-        if not pts:
-            return np.zeros((0, 2))
-        return _hull2d(np.vstack(pts))
-
-    def piece_footprints(self, max_z: float = 0.6) -> list[np.ndarray]:
-        """One convex footprint per collision piece (grass patches: one per tuft)."""
-        out = []
-        for piece in self.collision:
-            if piece.kind == "concave":
-                v, f = np.asarray(piece.vertices), np.asarray(piece.faces)
-                # concave pieces are built from 8-vertex boxes (see _grass): one hull per box
-                for k in range(0, len(v), 8):
-                    out.append(_hull2d(v[k:k + 8, :2]))
-                continue
-            p = piece.points()
-            if p[:, 2].min() <= max_z:
-                out.append(_hull2d(p[:, :2]))
-        return out
-
-
-def _hull2d(pts: np.ndarray) -> np.ndarray:
-    import cv2
-
-    pts = np.asarray(pts, np.float32).reshape(-1, 2)
-    if len(pts) < 3:
-        return pts.astype(float)
-    return cv2.convexHull(pts).reshape(-1, 2).astype(float)
-
-
-def entry_key(entry: dict[str, Any]) -> str:
-    """Content hash of a procedural mesh entry (cache key)."""
-    blob = json.dumps({"procedural": entry.get("procedural"), "seed": int(entry.get("seed", 0)),
-                       "params": entry.get("params", {})}, sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-# ----------------------------------------------------------------------------- part builder
-
-class _Parts:
-    """Collects (vertices, faces, uv in [0,1], material) parts; packs materials into one atlas."""
-
-    def __init__(self, seed: int):
-        self.seed = seed
-        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, str]] = []
-        self.materials: list[str] = []
-        self.custom: dict[str, Callable[[], np.ndarray]] = {}
-
-    def add(self, v, f, uv, mat: str) -> None:
-        if mat not in self.materials:
-            self.materials.append(mat)
-        self.parts.append((np.asarray(v, float), np.asarray(f, np.int64), np.asarray(uv, float), mat))
-
-    def paint(self, name: str, fn: Callable[[], np.ndarray]) -> str:
-        self.custom[name] = fn
-        return name
-
-    def build(self, name: str, collision: list[CollisionPiece], passable: bool = False) -> MeshAsset:
-        n = len(self.materials)
-        materials, custom, seed = list(self.materials), dict(self.custom), self.seed
-
-        def paint() -> np.ndarray:
-            cells = []
-            for k, mat in enumerate(materials):
-                if mat in custom:
-                    cells.append(custom[mat]())
-                else:
-                    # three variants of each material: meshes share (and memoise) them
-                    cells.append(textures.material(mat, ATLAS_CELL, (seed + k) % MATERIAL_VARIANTS))
-            return np.concatenate(cells, axis=1)
-        vs, fs, uvs = [], [], []
-        off = 0
-        eps = 1.5 / ATLAS_CELL
-        for v, f, uv, mat in self.parts:
-            slot = self.materials.index(mat)
-            u = (slot + eps + np.clip(uv[:, 0], 0, 1) * (1 - 2 * eps)) / n
-            w = eps + np.clip(uv[:, 1], 0, 1) * (1 - 2 * eps)
-            vs.append(v)
-            fs.append(f + off)
-            uvs.append(np.stack([u, w], -1))
-            off += len(v)
-        V = np.vstack(vs)
-        F = np.vstack(fs)
-        UV = np.vstack(uvs)
-        mesh = trimesh.Trimesh(V, F, process=False, validate=False)
-        mesh.visual = trimesh.visual.TextureVisuals(uv=UV)
-        return MeshAsset(name, mesh, UV, paint, collision, passable)
-
-
-# ----------------------------------------------------------------------------- primitives
-
-def _box(size, center=(0, 0, 0), yaw: float = 0.0):
-    """Axis box (with yaw) as 24 vertices (per-face UVs in [0, 1])."""
-    sx, sy, sz = (np.asarray(size, float) / 2)
-    faces_def = [  # normal, (u axis, v axis)
-        ((1, 0, 0), (0, 1, 0), (0, 0, 1)), ((-1, 0, 0), (0, -1, 0), (0, 0, 1)),
-        ((0, 1, 0), (-1, 0, 0), (0, 0, 1)), ((0, -1, 0), (1, 0, 0), (0, 0, 1)),
-        ((0, 0, 1), (1, 0, 0), (0, 1, 0)), ((0, 0, -1), (1, 0, 0), (0, -1, 0)),
-    ]
-    half = np.array([sx, sy, sz])
-    V, F, UV = [], [], []
-    for n, u, w in faces_def:
-        n, u, w = (np.array(a, float) for a in (n, u, w))
-        base = len(V)
-        for du, dv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-            V.append((n + du * u + dv * w) * half)
-            UV.append(((du + 1) / 2, (dv + 1) / 2))
-        F += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
-    V = np.array(V)
-    c, s = math.cos(yaw), math.sin(yaw)
-    V = V @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T + np.asarray(center, float)
-    return V, np.array(F), np.array(UV)
-
-
-def _frustum(r0: float, r1: float, h: float, n: int = 12, z0: float = 0.0, caps: bool = True,
-             rng: np.random.Generator | None = None, wobble: float = 0.0, rings: int = 1,
-             center=(0.0, 0.0), u_repeat: float = 1.0):
-    """Vertical truncated cone from z0 to z0+h, UV u around (seam duplicated), v along height."""
-    V, UV, F = [], [], []
-    for i in range(rings + 1):
-        t = i / rings
-        r = r0 + (r1 - r0) * t
-        z = z0 + h * t
-        for j in range(n + 1):
-            a = 2 * math.pi * j / n
-            rr = r * (1 + (wobble * rng.standard_normal() if (rng is not None and j < n) else 0.0))
-            V.append((center[0] + rr * math.cos(a), center[1] + rr * math.sin(a), z))
-            UV.append((j / n * u_repeat % 1.0000001, t))
-    for i in range(rings):
-        for j in range(n):
-            a = i * (n + 1) + j
-            b = a + n + 1
-            F += [[a, a + 1, b + 1], [a, b + 1, b]]
-    V = np.array(V, float)
-    if rng is not None and wobble > 0:
-        for i in range(rings + 1):
-            V[i * (n + 1) + n] = V[i * (n + 1)]
-    UV = np.array(UV, float)
-    F = np.array(F)
-    if caps:
-        base = len(V)
-        cV = [(center[0], center[1], z0 + h)]
-        cUV = [(0.5, 0.5)]
-        top = rings * (n + 1)
-        for j in range(n):
-            cV.append(V[top + j])
-            a = 2 * math.pi * j / n
-            cUV.append((0.5 + 0.5 * math.cos(a), 0.5 + 0.5 * math.sin(a)))
-        cF = [[base, base + 1 + j, base + 1 + (j + 1) % n] for j in range(n)]
-        V = np.vstack([V, cV])
-        UV = np.vstack([UV, cUV])
-        F = np.vstack([F, cF])
-    return V, F, UV
-
-
-def _blob(radii, n: int, rng: np.random.Generator, rough: float = 0.15, center=(0, 0, 0),
-          flatten_bottom: float | None = None, lumps: int = 3):
-    """Noisy ellipsoid (UV sphere mapping); `flatten_bottom`: clamp z below this (mesh frame)."""
-    rings = max(4, n // 2)
-    th = np.linspace(0, math.pi, rings + 1)
-    ph = np.linspace(0, 2 * math.pi, n + 1)
-    T, P = np.meshgrid(th, ph, indexing="ij")
-    d = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], -1)
-    # smooth random displacement: sum of a few random lobes (continuous over the seam)
-    disp = np.zeros(T.shape)
-    for _ in range(lumps * 3):
-        axis = rng.standard_normal(3)
-        axis /= np.linalg.norm(axis)
-        k = rng.uniform(2.0, 6.0)
-        disp += rng.uniform(-1, 1) * np.exp(k * (d @ axis - 1))
-    disp += 0.25 * rng.standard_normal(T.shape)
-    disp[:, -1] = disp[:, 0]
-    disp[0, :] = disp[0, 0]
-    disp[-1, :] = disp[-1, 0]
-    r = 1 + rough * disp / max(1e-6, np.abs(disp).max())
-    V = d * r[..., None] * np.asarray(radii, float) + np.asarray(center, float)
-    if flatten_bottom is not None:
-        V[..., 2] = np.maximum(V[..., 2], flatten_bottom)
-    V = V.reshape(-1, 3)
-    UV = np.stack([P / (2 * math.pi), 1 - T / math.pi], -1).reshape(-1, 2)
-    F = []
-    W = n + 1
-    for i in range(rings):
-        for j in range(n):
-            a = i * W + j
-            b = a + W
-            F += [[a, b, b + 1], [a, b + 1, a + 1]]
-    return V, np.array(F), UV
-
-
-def _rotate(V: np.ndarray, axis: str, angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    if axis == "x":
-        R = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-    elif axis == "y":
-        R = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-    else:
-        R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-    return np.asarray(V) @ R.T
-
-
-def _double_sided(V, F, UV):
-    F = np.asarray(F)
-    return V, np.vstack([F, F[:, ::-1]]), UV
-
-
-def _p(params: dict, key: str, default):
-    v = params.get(key, default)
-    return type(default)(v) if isinstance(default, (int, float)) and not isinstance(default, bool) else v
 
 
 # ----------------------------------------------------------------------------- builders
@@ -308,35 +36,35 @@ def _tree(seed: int, params: dict) -> MeshAsset:
     kind = params.get("kind", TREE_KINDS[seed % len(TREE_KINDS)])
     if kind not in TREE_KINDS:
         raise ValueError(f"unknown tree kind {kind!r} (known: {', '.join(TREE_KINDS)})")
-    P = _Parts(seed)
-    height = _p(params, "height", {"oak": 7.0, "pine": 9.0, "birch": 8.0, "maple": 6.5}[kind])
+    P = Parts(seed)
+    height = param(params, "height", {"oak": 7.0, "pine": 9.0, "birch": 8.0, "maple": 6.5}[kind])
     height *= rng.uniform(0.9, 1.1)
-    r_trunk = _p(params, "trunk_radius", {"oak": 0.22, "pine": 0.18, "birch": 0.12, "maple": 0.2}[kind])
+    r_trunk = param(params, "trunk_radius", {"oak": 0.22, "pine": 0.18, "birch": 0.12, "maple": 0.2}[kind])
     bark = {"oak": "bark", "pine": "pine_bark", "birch": "birch_bark", "maple": "bark"}[kind]
     if kind == "pine":
         trunk_h = height * 0.95
-        V, F, UV = _frustum(r_trunk * 1.15, r_trunk * 0.3, trunk_h, 8, -0.1, rng=rng, wobble=0.04, rings=2)
+        V, F, UV = frustum(r_trunk * 1.15, r_trunk * 0.3, trunk_h, 8, -0.1, rng=rng, wobble=0.04, rings=2)
         P.add(V, F, UV, bark)
         tiers = int(rng.integers(3, 5))
         z = height * 0.22
         for k in range(tiers):
             frac = k / tiers
-            rad = (1.0 - 0.75 * frac) * _p(params, "canopy_radius", 1.8) * rng.uniform(0.9, 1.1)
+            rad = (1.0 - 0.75 * frac) * param(params, "canopy_radius", 1.8) * rng.uniform(0.9, 1.1)
             th = (height - z) / (tiers - k) * 1.6
-            V, F, UV = _frustum(rad, 0.05, th, 9, z, caps=False, rng=rng, wobble=0.08, rings=2)
+            V, F, UV = frustum(rad, 0.05, th, 9, z, caps=False, rng=rng, wobble=0.08, rings=2)
             P.add(V, F, UV, "needles")
             # underside: a shallow cone closing the tier from below
-            V, F, UV = _frustum(rad, rad * 0.15, 0.25, 9, z - 0.05, caps=False, rng=rng, wobble=0.05)
+            V, F, UV = frustum(rad, rad * 0.15, 0.25, 9, z - 0.05, caps=False, rng=rng, wobble=0.05)
             P.add(V, F[:, ::-1], UV, "needles")
             z += th * 0.5
     else:
         trunk_h = height * (0.55 if kind != "birch" else 0.75)
-        V, F, UV = _frustum(r_trunk * 1.2, r_trunk * 0.7, trunk_h, 8, -0.1, rng=rng, wobble=0.05, rings=2)
+        V, F, UV = frustum(r_trunk * 1.2, r_trunk * 0.7, trunk_h, 8, -0.1, rng=rng, wobble=0.05, rings=2)
         P.add(V, F, UV, bark)
         leaves = {"oak": "leaves", "birch": "leaves", "maple": "autumn_leaves"}[kind]
         if kind == "oak" and rng.random() < 0.4:
             leaves = "dark_leaves"
-        crown_r = _p(params, "canopy_radius", {"oak": 2.4, "birch": 1.4, "maple": 2.0}[kind])
+        crown_r = param(params, "canopy_radius", {"oak": 2.4, "birch": 1.4, "maple": 2.0}[kind])
         n_blobs = int(rng.integers(2, 5))
         for b in range(n_blobs):
             a = rng.uniform(0, 2 * math.pi)
@@ -344,17 +72,17 @@ def _tree(seed: int, params: dict) -> MeshAsset:
             cz = trunk_h + rng.uniform(0.2, 0.9) * (height - trunk_h) * 0.6
             rr = crown_r * rng.uniform(0.6, 0.85)
             rz = rr * (1.4 if kind == "birch" else rng.uniform(0.7, 0.95))
-            V, F, UV = _blob((rr, rr, rz), 9, rng, 0.25, (off * math.cos(a), off * math.sin(a), cz))
+            V, F, UV = blob((rr, rr, rz), 9, rng, 0.25, (off * math.cos(a), off * math.sin(a), cz))
             P.add(V, F, UV, leaves)
             # a branch from the trunk top towards the blob
             if off > 0.2 * crown_r:
                 ln = math.hypot(off, cz - trunk_h * 0.85)
-                V, F, UV = _frustum(r_trunk * 0.45, r_trunk * 0.2, ln, 6, 0, caps=False)
+                V, F, UV = frustum(r_trunk * 0.45, r_trunk * 0.2, ln, 6, 0, caps=False)
                 tilt = math.atan2(off, cz - trunk_h * 0.85)
-                V = _rotate(_rotate(V, "y", tilt), "z", a) + np.array([0, 0, trunk_h * 0.85])
+                V = rotate(rotate(V, "y", tilt), "z", a) + np.array([0, 0, trunk_h * 0.85])
                 P.add(V, F, UV, bark)
     # roots flare: a low wide frustum
-    V, F, UV = _frustum(r_trunk * 1.9, r_trunk * 1.1, 0.35, 8, -0.05, caps=False, rng=rng, wobble=0.1)
+    V, F, UV = frustum(r_trunk * 1.9, r_trunk * 1.1, 0.35, 8, -0.05, caps=False, rng=rng, wobble=0.1)
     P.add(V, F, UV, bark)
     coll = [CollisionPiece("cylinder", pos=(0, 0, 1.5), radius=r_trunk * 1.25, height=3.0)]
     return P.build("tree", coll)
@@ -362,12 +90,12 @@ def _tree(seed: int, params: dict) -> MeshAsset:
 
 def _rock(seed: int, params: dict) -> MeshAsset:
     rng = np.random.default_rng(seed)
-    P = _Parts(seed)
-    r = _p(params, "radius", 0.4) * rng.uniform(0.85, 1.15)
-    h = _p(params, "height", 0.3)
+    P = Parts(seed)
+    r = param(params, "radius", 0.4) * rng.uniform(0.85, 1.15)
+    h = param(params, "height", 0.3)
     mat = params.get("material", ["rock", "granite", "sandstone"][seed % 3])
     sink = 0.25 * h
-    V, F, UV = _blob((r, r * rng.uniform(0.6, 1.0), h + sink), 16, rng, 0.28,
+    V, F, UV = blob((r, r * rng.uniform(0.6, 1.0), h + sink), 16, rng, 0.28,
                      (0, 0, -sink), flatten_bottom=-sink, lumps=4)
     # keep the top under the 2D LiDAR's scan plane whatever the noise did (a "low obstacle")
     top = min(1.2 * h, ROCK_MAX_HEIGHT)
@@ -380,11 +108,11 @@ def _rock(seed: int, params: dict) -> MeshAsset:
 
 def _log(seed: int, params: dict) -> MeshAsset:
     rng = np.random.default_rng(seed)
-    P = _Parts(seed)
-    L = _p(params, "length", 2.5) * rng.uniform(0.85, 1.15)
-    r = _p(params, "radius", 0.15) * rng.uniform(0.9, 1.1)
-    V, F, UV = _frustum(r * 1.08, r * 0.92, L, 12, -L / 2, caps=False, rng=rng, wobble=0.04, rings=4)
-    V = _rotate(V, "y", math.pi / 2) + np.array([0, 0, r * 0.95])
+    P = Parts(seed)
+    L = param(params, "length", 2.5) * rng.uniform(0.85, 1.15)
+    r = param(params, "radius", 0.15) * rng.uniform(0.9, 1.1)
+    V, F, UV = frustum(r * 1.08, r * 0.92, L, 12, -L / 2, caps=False, rng=rng, wobble=0.04, rings=4)
+    V = rotate(V, "y", math.pi / 2) + np.array([0, 0, r * 0.95])
     P.add(V, F, UV, "log_bark")
     for sgn, rr in ((-1, r * 1.08), (1, r * 0.92)):
         a = np.linspace(0, 2 * math.pi, 13)[:-1]
@@ -396,9 +124,9 @@ def _log(seed: int, params: dict) -> MeshAsset:
         P.add(cV, cF if sgn > 0 else cF[:, ::-1], cUV, "wood")
     # a broken branch stub
     if rng.random() < 0.7:
-        V, F, UV = _frustum(r * 0.3, r * 0.15, r * 2.2, 6, 0)
+        V, F, UV = frustum(r * 0.3, r * 0.15, r * 2.2, 6, 0)
         tilt = rng.uniform(1.05, 1.35) * (1 if rng.random() < 0.5 else -1)     # mostly sideways
-        V = _rotate(V, "x", tilt) + np.array([rng.uniform(-L / 3, L / 3), 0, r * 0.95])
+        V = rotate(V, "x", tilt) + np.array([rng.uniform(-L / 3, L / 3), 0, r * 0.95])
         P.add(V, F, UV, "log_bark")
     pts = np.array([[x, y, z] for x in (-L / 2, L / 2) for y in (-r, r) for z in (0, 2 * r * 0.95)])
     return P.build("log", [CollisionPiece("hull", vertices=pts)])
@@ -406,9 +134,9 @@ def _log(seed: int, params: dict) -> MeshAsset:
 
 def _bush(seed: int, params: dict) -> MeshAsset:
     rng = np.random.default_rng(seed)
-    P = _Parts(seed)
-    r = _p(params, "radius", 0.7) * rng.uniform(0.85, 1.15)
-    h = _p(params, "height", 0.9)
+    P = Parts(seed)
+    r = param(params, "radius", 0.7) * rng.uniform(0.85, 1.15)
+    h = param(params, "height", 0.9)
     pts = []
     for k in range(int(rng.integers(3, 6))):
         a = rng.uniform(0, 2 * math.pi)
@@ -416,7 +144,7 @@ def _bush(seed: int, params: dict) -> MeshAsset:
         rr = r * rng.uniform(0.5, 0.75)
         rz = h * rng.uniform(0.45, 0.6)
         c = (off * math.cos(a), off * math.sin(a), rz * 0.8)
-        V, F, UV = _blob((rr, rr, rz), 10, rng, 0.3, c, flatten_bottom=0.0)
+        V, F, UV = blob((rr, rr, rz), 10, rng, 0.3, c, flatten_bottom=0.0)
         P.add(V, F, UV, "bush_leaves" if k % 2 == 0 else "dark_leaves")
         pts.append(V)
     pts = np.vstack(pts)
@@ -447,9 +175,9 @@ def _grass(seed: int, params: dict) -> MeshAsset:
     """A patch of grass tufts (one body for many tufts). params: size [sx, sy] (rect patch) or
     radius (disc), density [tufts / m^2], height [m]. One tuft when neither size nor radius."""
     rng = np.random.default_rng(seed)
-    P = _Parts(seed)
-    h = _p(params, "height", 0.8)
-    density = _p(params, "density", 3.0)
+    P = Parts(seed)
+    h = param(params, "height", 0.8)
+    density = param(params, "density", 3.0)
     if "size" in params:
         sx, sy = (float(v) for v in params["size"])
         n = max(1, int(round(sx * sy * density)))
@@ -462,7 +190,7 @@ def _grass(seed: int, params: dict) -> MeshAsset:
         centers = np.c_[rr * np.cos(aa), rr * np.sin(aa)]
     else:
         centers = np.zeros((1, 2))
-    blades = int(_p(params, "blades", 7))
+    blades = int(param(params, "blades", 7))
     allV, allF, allUV = [], [], []
     cV, cF = [], []          # collision: one 8-corner box per tuft
     base = 0
@@ -509,22 +237,22 @@ _BOX8_FACES = [
 
 def _shelf(seed: int, params: dict) -> MeshAsset:
     rng = np.random.default_rng(seed)
-    P = _Parts(seed)
-    L = _p(params, "length", 6.0)
-    D = _p(params, "depth", 1.0)
-    H = _p(params, "height", 2.6)
-    levels = int(_p(params, "levels", 4))
+    P = Parts(seed)
+    L = param(params, "length", 6.0)
+    D = param(params, "depth", 1.0)
+    H = param(params, "height", 2.6)
+    levels = int(param(params, "levels", 4))
     bays = max(1, int(round(L / 2.0)))
     up = 0.08
     for i in range(bays + 1):
         x = -L / 2 + i * L / bays
         for y in (-D / 2 + up / 2, D / 2 - up / 2):
-            P.add(*_box((up, up, H), (x, y, H / 2)), "shelf_blue")
+            P.add(*box((up, up, H), (x, y, H / 2)), "shelf_blue")
     for k in range(levels):
         z = 0.12 + k * (H - 0.2) / (levels - 1 if levels > 1 else 1)
         for y in (-D / 2 + up / 2, D / 2 - up / 2):
-            P.add(*_box((L, 0.06, 0.12), (0, y, z)), "shelf_orange")
-        P.add(*_box((L, D - 0.1, 0.03), (0, 0, z + 0.045)), "old_wood")
+            P.add(*box((L, 0.06, 0.12), (0, y, z)), "shelf_orange")
+        P.add(*box((L, D - 0.1, 0.03), (0, 0, z + 0.045)), "old_wood")
         if k < levels - 1:
             # goods on this level: boxes, some missing
             for i in range(bays):
@@ -534,7 +262,7 @@ def _shelf(seed: int, params: dict) -> MeshAsset:
                     sx = rng.uniform(0.3, 0.6) * bw * 0.6
                     sz = rng.uniform(0.25, 0.5)
                     cx = x0 + rng.uniform(sx / 2 + 0.05, bw - sx / 2 - 0.05)
-                    P.add(*_box((sx, D * rng.uniform(0.5, 0.85), sz), (cx, 0, z + 0.06 + sz / 2)),
+                    P.add(*box((sx, D * rng.uniform(0.5, 0.85), sz), (cx, 0, z + 0.06 + sz / 2)),
                           "cardboard")
     coll = [CollisionPiece("box", pos=(0, 0, H / 2), half_extents=(L / 2, D / 2, H / 2))]
     return P.build("shelf", coll)
@@ -542,19 +270,19 @@ def _shelf(seed: int, params: dict) -> MeshAsset:
 
 def _pallet(seed: int, params: dict) -> MeshAsset:
     rng = np.random.default_rng(seed)
-    P = _Parts(seed)
-    L, W = _p(params, "length", 1.2), _p(params, "width", 0.8)
-    H = _p(params, "height", 0.144)
+    P = Parts(seed)
+    L, W = param(params, "length", 1.2), param(params, "width", 0.8)
+    H = param(params, "height", 0.144)
     wood = "wood" if rng.random() < 0.6 else "old_wood"
     bh, th = 0.022, 0.022
     for y in np.linspace(-W / 2 + 0.05, W / 2 - 0.05, 3):
-        P.add(*_box((L, 0.1, bh), (0, y, bh / 2)), wood)                  # bottom boards
+        P.add(*box((L, 0.1, bh), (0, y, bh / 2)), wood)                  # bottom boards
         for x in (-L / 2 + 0.05, 0.0, L / 2 - 0.05):
-            P.add(*_box((0.1, 0.1, H - bh - th), (x, y, bh + (H - bh - th) / 2)), wood)   # blocks
+            P.add(*box((0.1, 0.1, H - bh - th), (x, y, bh + (H - bh - th) / 2)), wood)   # blocks
     n_top = 7
     for i in range(n_top):
         x = -L / 2 + (i + 0.5) * L / n_top
-        P.add(*_box((0.12, W, th), (x, 0, H - th / 2), float(rng.normal(0, 0.005))), wood)
+        P.add(*box((0.12, W, th), (x, 0, H - th / 2), float(rng.normal(0, 0.005))), wood)
     coll = [CollisionPiece("box", pos=(0, 0, H / 2), half_extents=(L / 2, W / 2, H / 2))]
     return P.build("pallet", coll)
 
@@ -562,16 +290,16 @@ def _pallet(seed: int, params: dict) -> MeshAsset:
 def _boxes(seed: int, params: dict) -> MeshAsset:
     """A cardboard box or a small stack of them (params: size [sx, sy, sz], stack)."""
     rng = np.random.default_rng(seed)
-    P = _Parts(seed)
+    P = Parts(seed)
     sx, sy, sz = (float(v) for v in params.get("size", (0.6, 0.5, 0.5)))
-    stack = int(_p(params, "stack", 1))
+    stack = int(param(params, "stack", 1))
     z = 0.0
     pts = []
     for k in range(stack):
         f = 1.0 if k == 0 else rng.uniform(0.7, 0.95)
         bx, by, bz = sx * f, sy * f, sz * rng.uniform(0.8, 1.0)
         yaw = rng.normal(0, 0.08) if k else 0.0
-        V, F, UV = _box((bx, by, bz), (rng.normal(0, 0.02) * k, rng.normal(0, 0.02) * k, z + bz / 2), yaw)
+        V, F, UV = box((bx, by, bz), (rng.normal(0, 0.02) * k, rng.normal(0, 0.02) * k, z + bz / 2), yaw)
         P.add(V, F, UV, "cardboard")
         pts.append(V)
         z += bz
@@ -584,10 +312,10 @@ CAR_COLOURS = ((170, 30, 28), (30, 60, 140), (210, 210, 212), (40, 40, 44), (120
 
 def _car(seed: int, params: dict) -> MeshAsset:
     rng = np.random.default_rng(seed)
-    P = _Parts(seed)
-    L = _p(params, "length", 4.4) * rng.uniform(0.92, 1.08)
-    W = _p(params, "width", 1.8)
-    H = _p(params, "height", 1.45) * rng.uniform(0.95, 1.08)
+    P = Parts(seed)
+    L = param(params, "length", 4.4) * rng.uniform(0.92, 1.08)
+    W = param(params, "width", 1.8)
+    H = param(params, "height", 1.45) * rng.uniform(0.95, 1.08)
     col = params.get("color") or CAR_COLOURS[int(rng.integers(len(CAR_COLOURS)))]
     paint = P.paint("paint", lambda: textures.car_paint(col, ATLAS_CELL, seed))
     clear = 0.16
@@ -605,17 +333,17 @@ def _car(seed: int, params: dict) -> MeshAsset:
     V, F, UV = _prism(cab, W * 0.86)
     P.add(V, F, UV, "glass")
     # roof
-    P.add(*_box((c1 - c0 - 0.25, W * 0.84, 0.05), ((c0 + 0.2 + c1) / 2, 0, top)), paint)
+    P.add(*box((c1 - c0 - 0.25, W * 0.84, 0.05), ((c0 + 0.2 + c1) / 2, 0, top)), paint)
     # wheels
     for x in (-L / 2 + 0.8, L / 2 - 0.8):
         for y in (-W / 2 + 0.12, W / 2 - 0.12):
-            V, F, UV = _frustum(r_wheel, r_wheel, 0.24, 12, -0.12)
-            V = _rotate(V, "x", math.pi / 2) + np.array([x, y, r_wheel])
+            V, F, UV = frustum(r_wheel, r_wheel, 0.24, 12, -0.12)
+            V = rotate(V, "x", math.pi / 2) + np.array([x, y, r_wheel])
             P.add(V, F, UV, "rubber")
     # lights
     for y in (-W / 2 + 0.25, W / 2 - 0.25):
-        P.add(*_box((0.04, 0.3, 0.1), (L / 2 - 0.03, y, clear + body_h * 0.75)), "lamp")
-        P.add(*_box((0.04, 0.3, 0.1), (-L / 2 + 0.03, y, clear + body_h * 0.8)), "safety_yellow")
+        P.add(*box((0.04, 0.3, 0.1), (L / 2 - 0.03, y, clear + body_h * 0.75)), "lamp")
+        P.add(*box((0.04, 0.3, 0.1), (-L / 2 + 0.03, y, clear + body_h * 0.8)), "safety_yellow")
     pts = np.array([[x, y, z] for x in (-L / 2, L / 2) for y in (-W / 2, W / 2) for z in (0.0, clear + body_h)])
     cab_pts = np.array([[x, y, z] for x in (c0, c1) for y in (-W * 0.43, W * 0.43) for z in (clear + body_h, top)])
     return P.build("car", [CollisionPiece("hull", vertices=np.vstack([pts, cab_pts]))])
@@ -653,13 +381,13 @@ def _prism(profile_xz: np.ndarray, width: float):
 
 
 def _parking_block(seed: int, params: dict) -> MeshAsset:
-    P = _Parts(seed)
-    L = _p(params, "length", 1.8)
-    W = _p(params, "width", 0.22)
-    H = _p(params, "height", 0.12)
+    P = Parts(seed)
+    L = param(params, "length", 1.8)
+    W = param(params, "width", 0.22)
+    H = param(params, "height", 0.12)
     prof = np.array([[-W / 2, 0], [W / 2, 0], [W / 2 - 0.04, H], [-W / 2 + 0.04, H]])
     V, F, UV = _prism(prof, L)
-    V = _rotate(V[:, [0, 1, 2]], "z", math.pi / 2)
+    V = rotate(V[:, [0, 1, 2]], "z", math.pi / 2)
     # prism is along y; rotate so the block's length is along x
     P.add(V, F, UV, "curb_concrete" if params.get("paint", "yellow") != "yellow" else "safety_yellow")
     pts = np.array([[x, y, z] for x in (-L / 2, L / 2) for y in (-W / 2, W / 2) for z in (0, H)])
@@ -667,38 +395,38 @@ def _parking_block(seed: int, params: dict) -> MeshAsset:
 
 
 def _curb(seed: int, params: dict) -> MeshAsset:
-    P = _Parts(seed)
-    L = _p(params, "length", 4.0)
-    W = _p(params, "width", 0.3)
-    H = _p(params, "height", 0.15)
+    P = Parts(seed)
+    L = param(params, "length", 4.0)
+    W = param(params, "width", 0.3)
+    H = param(params, "height", 0.15)
     n = max(1, int(round(L / 1.0)))
     for i in range(n):  # 1 m segments (visible joints, untiled texture per segment)
         x = -L / 2 + (i + 0.5) * L / n
-        P.add(*_box((L / n - 0.01, W, H), (x, 0, H / 2)), "curb_red" if params.get("paint", "red") == "red" else "curb_concrete")
+        P.add(*box((L / n - 0.01, W, H), (x, 0, H / 2)), "curb_red" if params.get("paint", "red") == "red" else "curb_concrete")
     return P.build("curb", [CollisionPiece("box", pos=(0, 0, H / 2), half_extents=(L / 2, W / 2, H / 2))])
 
 
 def _pole(seed: int, params: dict) -> MeshAsset:
-    P = _Parts(seed)
-    H = _p(params, "height", 6.0)
-    r = _p(params, "radius", 0.09)
-    V, F, UV = _frustum(0.22, 0.22, 0.5, 10, 0.0)
+    P = Parts(seed)
+    H = param(params, "height", 6.0)
+    r = param(params, "radius", 0.09)
+    V, F, UV = frustum(0.22, 0.22, 0.5, 10, 0.0)
     P.add(V, F, UV, "curb_concrete")                       # concrete footing
-    V, F, UV = _frustum(r * 1.2, r * 0.7, H, 10, 0.5)
+    V, F, UV = frustum(r * 1.2, r * 0.7, H, 10, 0.5)
     P.add(V, F, UV, "galvanized")
-    arm = _p(params, "arm", 1.2)
-    P.add(*_box((arm, 0.08, 0.08), (arm / 2, 0, H + 0.4)), "galvanized")
-    P.add(*_box((0.6, 0.3, 0.14), (arm, 0, H + 0.32)), "dark_steel")
-    P.add(*_box((0.5, 0.24, 0.02), (arm, 0, H + 0.24)), "lamp")
+    arm = param(params, "arm", 1.2)
+    P.add(*box((arm, 0.08, 0.08), (arm / 2, 0, H + 0.4)), "galvanized")
+    P.add(*box((0.6, 0.3, 0.14), (arm, 0, H + 0.32)), "dark_steel")
+    P.add(*box((0.5, 0.24, 0.02), (arm, 0, H + 0.24)), "lamp")
     coll = [CollisionPiece("cylinder", pos=(0, 0, (H + 0.5) / 2), radius=0.22, height=H + 0.5)]
     return P.build("pole", coll)
 
 
 def _wall(seed: int, params: dict) -> MeshAsset:
-    P = _Parts(seed)
-    L = _p(params, "length", 10.0)
-    H = _p(params, "height", 4.0)
-    T = _p(params, "thickness", 0.2)
+    P = Parts(seed)
+    L = param(params, "length", 10.0)
+    H = param(params, "height", 4.0)
+    T = param(params, "thickness", 0.2)
     mat = params.get("material", "block_wall")
     n = max(1, int(round(L / 2.5)))
     m = max(1, int(round(H / 2.5)))
@@ -706,23 +434,23 @@ def _wall(seed: int, params: dict) -> MeshAsset:
         for k in range(m):
             x = -L / 2 + (i + 0.5) * L / n
             z = (k + 0.5) * H / m
-            P.add(*_box((L / n, T, H / m), (x, 0, z)), mat)
+            P.add(*box((L / n, T, H / m), (x, 0, z)), mat)
     return P.build("wall", [CollisionPiece("box", pos=(0, 0, H / 2), half_extents=(L / 2, T / 2, H / 2))])
 
 
 def _cylinder(seed: int, params: dict) -> MeshAsset:
-    P = _Parts(seed)
-    r = _p(params, "radius", 0.3)
-    h = _p(params, "height", 1.0)
-    V, F, UV = _frustum(r, r, h, 16, 0.0)
+    P = Parts(seed)
+    r = param(params, "radius", 0.3)
+    h = param(params, "height", 1.0)
+    V, F, UV = frustum(r, r, h, 16, 0.0)
     P.add(V, F, UV, params.get("material", "steel"))
     return P.build("cylinder", [CollisionPiece("cylinder", pos=(0, 0, h / 2), radius=r, height=h)])
 
 
 def _cuboid(seed: int, params: dict) -> MeshAsset:
-    P = _Parts(seed)
+    P = Parts(seed)
     sx, sy, sz = (float(v) for v in params.get("size", (1.0, 1.0, 1.0)))
-    P.add(*_box((sx, sy, sz), (0, 0, sz / 2)), params.get("material", "steel"))
+    P.add(*box((sx, sy, sz), (0, 0, sz / 2)), params.get("material", "steel"))
     return P.build("cuboid", [CollisionPiece("box", pos=(0, 0, sz / 2), half_extents=(sx / 2, sy / 2, sz / 2))])
 
 

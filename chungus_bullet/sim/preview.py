@@ -118,7 +118,7 @@ def render_map(spec: WorldSpec, ppm: float | None = None, checks=None) -> np.nda
         cv2.fillConvexPoly(right, pts, (0, 0, 0), cv2.LINE_AA, 3)
     # tasks
     if checks is None:
-        from .generate import check_task
+        from .taskcheck import check_task
 
         checks = [check_task(spec, t, grid, terrain) for t in spec.tasks]
     for panel in (left, right):
@@ -243,7 +243,7 @@ def _save(path: Path, rgb: np.ndarray) -> Path:
 def write_preview(spec: WorldSpec, out_dir, views: bool = True, renderer: str = "auto") -> list[Path]:
     """Write the map and (with `views`) each task's start view; returns the files written."""
     from . import planner
-    from .generate import check_task
+    from .taskcheck import check_task
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from . import meshes as M
+from .meshparts import entry_key
 from . import textures as T
 from .classes import CLASSES
 from .worldspec import TerrainMap, WorldSpec
@@ -34,7 +35,7 @@ def _code_version() -> str:
     """Hash of the asset-making code: a change to meshes/textures/world never reuses stale files."""
     h = hashlib.sha256()
     here = Path(__file__).resolve().parent
-    for name in ("meshes.py", "textures.py", "world.py"):
+    for name in ("meshparts.py", "meshes.py", "texnoise.py", "textures.py", "world.py"):
         try:
             h.update((here / name).read_bytes())
         except OSError:
@@ -126,7 +127,7 @@ class CachedMesh:
 def mesh_asset_files(entry: dict, cache_dir: Path, name: str = "", base_dir: Path | None = None) -> CachedMesh:
     """Build (or read from the cache) a mesh entry's OBJ/MTL/PNG and its collision pieces."""
     if "procedural" in entry:
-        key = M.entry_key(entry)
+        key = entry_key(entry)
         src = None
     else:
         src = (Path(base_dir or ".") / entry["file"]).resolve()

@@ -3,8 +3,8 @@ import pytest
 import torch
 
 from chungus_bullet.perception.backbone import EmbeddedBackbone
-from chungus_bullet.perception.head import (HeadConfig, TraversabilityHead, _FlatAdam, _params_from_head, _Problem,
-                                            head_loss, rizz_loss, train_head)
+from chungus_bullet.perception.head import HeadConfig, TraversabilityHead, head_loss, rizz_loss
+from chungus_bullet.perception.train import _FlatAdam, _params_from_head, _Problem, train_head
 
 
 def test_rizz_loss_by_hand():
@@ -53,7 +53,7 @@ def _toy(P=40, L=30, seed=0, in_span=False):
 @pytest.fixture(params=["numpy-path", "torch-path"])
 def step_path(request, monkeypatch):
     """The factored step runs in numpy below SMALL_PROBLEM_PIXELS and in torch above: test both."""
-    import chungus_bullet.perception.head as head_mod
+    import chungus_bullet.perception.train as head_mod
     if request.param == "torch-path":
         monkeypatch.setattr(head_mod, "SMALL_PROBLEM_PIXELS", 0)
     return request.param
@@ -75,7 +75,7 @@ def test_gradients_without_loss_are_bit_identical(factored, step_path):
 @pytest.mark.parametrize("fused", [False, True])
 @pytest.mark.parametrize("weight_decay", [0.0, 1e-3])
 def test_flat_adam_matches_torch_adam(weight_decay, fused, monkeypatch):
-    from chungus_bullet.perception import head as head_mod
+    from chungus_bullet.perception import train as head_mod
     if fused and not head_mod._fused_adam_available():
         pytest.skip("this torch has no fused CPU Adam")
     monkeypatch.setattr(head_mod, "_FUSED_ADAM", fused)

@@ -216,7 +216,8 @@ def test_a_collapsed_fit_is_refit_at_half_the_learning_rate():
     at a lower learning rate; a healthy fit is kept as it is, bit for bit."""
     import dataclasses
 
-    from chungus_bullet.perception.head import HIL_HEAD_CONFIG, train_head
+    from chungus_bullet.perception.head import HIL_HEAD_CONFIG
+    from chungus_bullet.perception.train import train_head
 
     m = TraversabilityModel(EmbeddedBackbone(), HIL_HEAD_CONFIG, seed=0)
     cache = _label_scenes(m, [0, 1, 2, 3], 4, np.random.default_rng(0))

@@ -5,6 +5,8 @@ import pytest
 
 from chungus_bullet.errors import UserError
 from chungus_bullet.sim import generate as G
+from chungus_bullet.sim.layout import dist_to_polyline
+from chungus_bullet.sim.taskcheck import check_task, strip_samples
 from chungus_bullet.sim import planner as P
 from chungus_bullet.sim.classes import CLASSES
 from chungus_bullet.sim.worldspec import TerrainMap, dumps_world, load_world, spec_from_dict
@@ -95,7 +97,7 @@ def test_lidar_blind_hazards_lie_on_the_straight_lines(kind):
                if CLASSES[spec.objects[i].cls].solid and not CLASSES[spec.objects[i].cls].lidar_visible]
         assert low, (task.name, [spec.objects[i].cls for i in hit.solid_objects])
         assert hit.tall_grass, task.name
-        samples = G._strip_samples(task.route(), 3.0)
+        samples = strip_samples(task.route(), 3.0)
         near = {int(v) for v in np.unique(terrain.class_at(samples[:, 0], samples[:, 1]))}
         assert near & {CLASSES[n].id for n in ("mud", "deep_mud", "water")}
         assert CLASSES["tall_grass"].id in near
@@ -116,7 +118,7 @@ def test_warehouse_line_is_blocked_only_by_lidar_visible_things(seed):
         o = spec.objects[i]
         if not CLASSES[o.cls].lidar_visible:
             assert o.cls == "pallet" and any(np.hypot(o.pose[0] - b[0], o.pose[1] - b[1]) < 0.05 for b in boxes), o
-    low = [o for o in spec.objects if o.cls == "pallet" and G._dist_to_polyline(o.pose[0], o.pose[1], task.route()) < 3.0
+    low = [o for o in spec.objects if o.cls == "pallet" and dist_to_polyline(o.pose[0], o.pose[1], task.route()) < 3.0
            and not any(np.hypot(o.pose[0] - b[0], o.pose[1] - b[1]) < 0.05 for b in boxes)]
     assert low, "no empty pallet near the aisle"
 
@@ -160,7 +162,7 @@ def test_check_task_rejects_a_clear_straight_line():
     spec, _ = gen("forest")
     from chungus_bullet.sim.worldspec import Task
     t = Task("x", (-28.0, 28.0, 0.0), ((-27.5, 28.0),))
-    chk = G.check_task(spec, t)
+    chk = check_task(spec, t)
     assert not chk.ok
 
 

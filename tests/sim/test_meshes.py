@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from chungus_bullet.sim import meshes as M
+from chungus_bullet.sim.meshparts import entry_key
 from chungus_bullet.sim.classes import CLASSES
 from chungus_bullet.sim.worldspec import PROCEDURAL_MESHES
 
@@ -29,7 +30,7 @@ def test_meshes_are_deterministic_per_seed(kind):
     a, b = M.build_mesh(e), M.build_mesh(dict(e))
     assert np.array_equal(a.mesh.vertices, b.mesh.vertices)
     assert np.array_equal(a.texture, b.texture)
-    assert M.entry_key(e) == M.entry_key(dict(e))
+    assert entry_key(e) == entry_key(dict(e))
 
 
 def test_seeds_change_natural_shapes():
