@@ -1,6 +1,6 @@
 """Replay the novelty trigger over recorded episodes: how many images would it have asked?
 
-An episode run with `record_novelty` (`tools/bench_nav.py --record-novelty`) writes novelty.npz:
+An episode run with `output.record_novelty` (`run` or `tools/bench_nav.py --set output.record_novelty=true`) writes novelty.npz:
 every frame the HiL learner looked at, with the class token its novelty check used. This tool
 re-runs the trigger (`perception.novelty.replay`) over those exact token sequences:
 
@@ -12,7 +12,7 @@ re-runs the trigger (`perception.novelty.replay`) over those exact token sequenc
 A replay keeps the frames fixed: it cannot say where the robot would have driven, or whether it
 would still have reached the goal, with fewer labels. It tells how sensitive the count is.
 
-    .venv/bin/python tools/bench_nav.py --methods chungus --tasks lot:lot --seeds 0-3 --record-novelty --out runs/nov
+    .venv/bin/python tools/bench_nav.py --methods chungus --tasks lot:lot --seeds 0-3 --set output.record_novelty=true --out runs/nov
     .venv/bin/python tools/diag_novelty.py runs/nov
 """
 from __future__ import annotations
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
             print(f"error: {r}: no such file or folder", file=sys.stderr)
             return 2
     if not files:
-        print("error: no novelty.npz found (run episodes with --record-novelty)", file=sys.stderr)
+        print("error: no novelty.npz found (run episodes with --set output.record_novelty=true)", file=sys.stderr)
         return 2
     rows, header = [], None                  # (episode, group, frames, asked, novel, same, counts)
     for f in files:
