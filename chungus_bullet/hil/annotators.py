@@ -1,13 +1,16 @@
-"""Annotators: who answers a pair request (paper Sec. III-C; HiL API in docs/ARCHITECTURE.md).
+"""Annotators: who answers a pair request (paper Sec. III-C; docs/ARCHITECTURE.md, "Annotators").
 
-One interface, three implementations:
+One interface, three built-in implementations, and any class of yours (`load_annotator`,
+`run --annotator mypkg.module:MyAnnotator`; examples/ has two):
 - ``TerminalAnnotator``: a person, in the prompt_toolkit labelling app (``hil/tui.py``);
 - ``OracleAnnotator``: answers from the ground-truth traversability (equal within 0.1), with
   optional seeded label noise;
 - ``ReplayAnnotator``: answers from a recorded label file (a session's ``labels.jsonl`` or a
   reference CSV), for regression tests.
 
-``annotate(request) -> PairLabel | None`` answers one pair (None = the user quit).
+``annotate(request)`` answers one pair: a PairLabel (``request.label(t)``, or with other pixels in
+manual mode), or just ``t`` (-1: pixel a is more traversable, 0: equal, 1: pixel b is), ``SKIP``
+(no label for this pair: cannot tell) or None (quit: every label confirmed so far is kept).
 ``annotate_image(requests, on_confirm, on_undo)`` answers all pairs of one novel image; the loop
 calls this one. Scripted annotators answer the pairs in turn; the terminal app shows them in one
 session so ``u`` can undo the last confirmed pair of the image. ``on_confirm(request, label,
@@ -38,8 +41,25 @@ HUMAN_COST_MANUAL_S = 3.3   # [s] per label when the annotator also chooses the 
 ANNOTATORS = ("terminal", "oracle", "replay")
 
 
+class _Skip:
+    def __repr__(self) -> str:
+        return "SKIP"
+
+
+SKIP = _Skip()              # an answer that gives no label for a pair ("can't tell")
+
+
+class AnnotatorError(UserError):
+    """An annotator failed or answered something that is not an answer (one line)."""
+
+
 @dataclass
 class PairRequest:
+    """One question: how do pixel a (xa, ya) of image a and pixel b of image b compare?
+
+    An intra pair has both pixels in the new image, a cross pair compares the new image's pixel a
+    with pixel b of an image labelled earlier. With strategy "manual" the annotator chooses the
+    pixels (the given ones are starting points). `reason` says why the robot asked."""
     image_a: str
     rgb_a: np.ndarray
     xa: int
@@ -61,6 +81,8 @@ class PairRequest:
     valid_b: np.ndarray | None = None
     gt_map_a: np.ndarray | None = None   # (H, W) ground truth (oracle in manual mode)
     gt_map_b: np.ndarray | None = None
+    depth_a: np.ndarray | None = None    # (H, W) metres along the optical axis (None: not known)
+    depth_b: np.ndarray | None = None
     frame_id: str | None = None          # the novel frame this pair belongs to
     reason: str = "novel"                # why the robot asked (hil.asks.Reason's value): novel |
                                          #     unfamiliar | reroute (pixel a closed the robot's way)
@@ -92,30 +114,48 @@ class Annotator(Protocol):
                        on_undo: OnUndo | None = None) -> list[PairLabel] | None: ...
 
 
-class _Scripted:
-    """Shared annotate_image for annotators that answer without a person."""
+def as_answer(answer, request: PairRequest, who: str = "the annotator"):
+    """A PairLabel, SKIP or None from what `annotate` returned (a PairLabel, -1 / 0 / 1, SKIP or
+    None); anything else is an AnnotatorError."""
+    if answer is None or answer is SKIP:
+        return answer
+    if isinstance(answer, PairLabel):
+        if answer.t not in (-1, 0, 1):
+            raise AnnotatorError(f"{who} answered t = {answer.t!r} for pair {request.index + 1} of image "
+                                 f"{request.image_a}; a label's t is -1, 0 or 1")
+        return answer
+    if isinstance(answer, (int, np.integer)) and not isinstance(answer, bool) and int(answer) in (-1, 0, 1):
+        return request.label(int(answer))
+    raise AnnotatorError(f"{who} answered {answer!r} for pair {request.index + 1} of image {request.image_a}; "
+                         "expected a PairLabel, -1 / 0 / 1, SKIP or None")
+
+
+class ScriptedAnnotator:
+    """Base class of annotators that answer without a person: implement `annotate(request)`
+    (see the module docstring for what it may return). Each label is charged the paper's human
+    cost to the episode clock (1.5 s; 3.3 s when the annotator chose the pixels: manual)."""
 
     cost_per_label: float | None = HUMAN_COST_S
 
     def charged_cost(self, request: PairRequest) -> float:
         return HUMAN_COST_MANUAL_S if request.manual else HUMAN_COST_S
 
-    def annotate(self, request: PairRequest) -> PairLabel | None:  # pragma: no cover - abstract
+    def annotate(self, request: PairRequest):  # pragma: no cover - abstract
         raise NotImplementedError
 
     def annotate_image(self, requests, on_confirm=None, on_undo=None):
         out = []
         for req in requests:
-            lab = self.annotate(req)
+            lab = as_answer(self.annotate(req), req, getattr(self, "name", type(self).__name__))
             if lab is None:
                 return None
-            if on_confirm is not None:
+            if lab is not SKIP and on_confirm is not None:
                 on_confirm(req, lab, self.charged_cost(req))
             out.append(lab)
         return out
 
 
-class OracleAnnotator(_Scripted):
+class OracleAnnotator(ScriptedAnnotator):
     """Answers from the ground truth: t = relation_from_values(gt_a, gt_b, 0.1).
 
     label_noise: probability that an answer is replaced by one of the two other relations,
@@ -162,7 +202,7 @@ class OracleAnnotator(_Scripted):
         return int(xs[i]), int(ys[i]), float(gmap[ys[i], xs[i]])
 
 
-class ReplayAnnotator(_Scripted):
+class ReplayAnnotator(ScriptedAnnotator):
     """Answers from a recorded label file: a session's labels.jsonl (undo records applied) or a
     reference CSV. A request is matched by its exact pixels; failing that (manual sessions, where
     the person moved the crosshairs) by (image_a, image_b, pair index) from a labels.jsonl."""
@@ -232,8 +272,58 @@ class TerminalAnnotator:
         return None if out is None else out[0]
 
 
+def load_annotator(spec: str, seed: int = 0) -> "Annotator":
+    """A user's annotator from "package.module:ClassName": the class is made with `seed=` when its
+    constructor takes one, else with no arguments. A class with only `annotate` gets the scripted
+    annotators' `annotate_image`. Anything wrong is one UserError line."""
+    import importlib
+    import inspect
+
+    mod_name, _, cls_name = spec.partition(":")
+    if not mod_name or not cls_name:
+        raise UserError(f"annotator {spec!r}: expected terminal, oracle, replay or package.module:ClassName")
+    try:
+        try:
+            module = importlib.import_module(mod_name)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod_name.split(".")[0] or os.getcwd() in sys.path:
+                raise
+            sys.path.insert(0, os.getcwd())          # a module in the current folder, as `python -m` finds it
+            module = importlib.import_module(mod_name)
+    except Exception as exc:  # noqa: BLE001 - any import failure is the user's module
+        raise UserError(f"annotator {spec}: cannot import {mod_name} ({type(exc).__name__}: {exc})") from None
+    cls = getattr(module, cls_name, None)
+    if cls is None or not callable(cls):
+        raise UserError(f"annotator {spec}: {mod_name} has no class {cls_name}")
+    try:
+        params = inspect.signature(cls).parameters
+        obj = cls(seed=seed) if "seed" in params else cls()
+    except Exception as exc:  # noqa: BLE001
+        raise UserError(f"annotator {spec}: {cls_name}() failed ({type(exc).__name__}: {exc})") from None
+    if not callable(getattr(obj, "annotate_image", None)):
+        if not callable(getattr(obj, "annotate", None)):
+            raise UserError(f"annotator {spec}: {cls_name} has neither annotate(request) nor annotate_image(requests)")
+        return _Wrapped(obj, cls_name)
+    if not hasattr(obj, "cost_per_label"):
+        obj.cost_per_label = HUMAN_COST_S
+    return obj
+
+
+class _Wrapped(ScriptedAnnotator):
+    """A user's object with only `annotate(request)`, as a scripted annotator."""
+
+    def __init__(self, obj, name: str):
+        self.obj, self.name = obj, name
+        self.cost_per_label = getattr(obj, "cost_per_label", HUMAN_COST_S)
+
+    def annotate(self, request: PairRequest):
+        return self.obj.annotate(request)
+
+
 def make_annotator(name: str, *, label_noise: float = 0.0, seed: int = 0, replay_file=None,
                    mode: str = "auto", show_image=None) -> "Annotator":
+    if ":" in name:
+        return load_annotator(name, seed)
     if name == "oracle":
         return OracleAnnotator(label_noise=label_noise, seed=seed)
     if name == "replay":
@@ -242,5 +332,5 @@ def make_annotator(name: str, *, label_noise: float = 0.0, seed: int = 0, replay
         return ReplayAnnotator(replay_file)
     if name == "terminal":
         return TerminalAnnotator(mode=mode, show_image=show_image)
-    raise UserError(f"unknown annotator {name!r}; choose one of {', '.join(ANNOTATORS)}")
+    raise UserError(f"unknown annotator {name!r}; choose one of {', '.join(ANNOTATORS)} or package.module:ClassName")
 

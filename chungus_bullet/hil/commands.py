@@ -195,8 +195,9 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
     # the novelty trigger alone (the others need a robot that drives and a map)
     hil_cfg = HilConfig(alpha=float(alpha), selection=selection, metric=metric, min_snr=MIN_SNR, seed=int(seed),
                         triggers=Triggers(unfamiliar="off", reroute=False))
-    if annotator not in ANNOTATORS:
-        raise UserError(f"unknown annotator {annotator!r}; choose one of {', '.join(ANNOTATORS)}")
+    if annotator not in ANNOTATORS and ":" not in annotator:
+        raise UserError(f"unknown annotator {annotator!r}; choose one of {', '.join(ANNOTATORS)} "
+                        "or package.module:ClassName")
     src_path = Path(source)
     is_folder = src_path.is_dir()
     spec = None
@@ -277,7 +278,8 @@ def register(subparsers) -> None:
                                description=__doc__.split("\n\n")[0])
     ap.add_argument("source", nargs="?", metavar="DIR_OR_WORLD",
                     help="image folder, world .json, or world kind (forest|warehouse|lot|dark_lot)")
-    ap.add_argument("--annotator", choices=ANNOTATORS, default="terminal", help="who answers (default: terminal)")
+    ap.add_argument("--annotator", default="terminal", metavar="WHO",
+                    help="who answers: terminal | oracle | replay | package.module:ClassName (default: terminal)")
     ap.add_argument("--selection", choices=STRATEGIES, default="smart", help="pixel selection (default: smart)")
     ap.add_argument("--alpha", type=float, default=1.0, help="novelty threshold mu + alpha*sigma (default: 1)")
     ap.add_argument("--metric", choices=("l2", "cosine"), default="l2", help="novelty index metric (default: l2)")

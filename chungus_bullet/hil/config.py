@@ -59,8 +59,9 @@ class HilConfig:
     max_images: int | None = None  # ask at most this many images, then drive on what was learned
                                   # (a label budget; none: as the triggers say)
     triggers: Triggers = Triggers()
-    annotator: str = "auto"       # run: who answers - terminal | oracle | replay; auto: terminal when
-                                  # stdin and stdout are terminals, else oracle (and says so)
+    annotator: str = "auto"       # run: who answers - terminal | oracle | replay | package.module:Class
+                                  # (your own, hil/annotators.py); auto: terminal when stdin and stdout
+                                  # are terminals, else oracle (and says so)
     label_noise: float = 0.0      # oracle: probability of a wrong answer
     replay_file: str | None = None  # replay annotator: the labels to replay (a session folder or file)
     min_snr: float = 0.0          # (from perception.min_snr) simulator frames: pixels whose brightness
@@ -83,8 +84,15 @@ class HilConfig:
             raise UserError(f"max label depth must be positive, got {self.max_label_depth!r}")
         if self.max_images is not None and not (isinstance(self.max_images, int) and self.max_images >= 1):
             raise UserError(f"max_images must be an integer >= 1, got {self.max_images!r}")
-        if self.annotator not in ANNOTATORS:
-            raise UserError(f"annotator must be one of {', '.join(ANNOTATORS)}, got {self.annotator!r}")
+        if self.annotator not in ANNOTATORS and not _is_class_path(self.annotator):
+            raise UserError(f"annotator must be one of {', '.join(ANNOTATORS)} or package.module:ClassName, "
+                            f"got {self.annotator!r}")
         if not 0.0 <= self.label_noise <= 1.0:
             raise UserError(f"label_noise must be a probability in [0, 1], got {self.label_noise!r}")
         SelectionConfig(self.selection, self.margin, self.min_distance)   # validates
+
+
+def _is_class_path(text: str) -> bool:
+    """"package.module:ClassName" (a user's annotator, loaded when the run starts)."""
+    mod, sep, cls = text.partition(":")
+    return bool(sep) and all(p.isidentifier() for p in mod.split(".")) and cls.isidentifier()

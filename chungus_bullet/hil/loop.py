@@ -37,7 +37,7 @@ from ..labels import EQUAL_TOLERANCE, PairLabel, relation_from_values
 from ..perception.visibility import frame_visible
 from ..seeding import SeedTree
 from ..sim.pixels import pixel_heights
-from .annotators import PairRequest
+from .annotators import SKIP, AnnotatorError, PairRequest, as_answer
 from .asks import AskRequest, Reason
 from .config import UNFAMILIAR_RAISED, HilConfig
 from .selection import (segment_map, select_cross, select_intra, select_target, select_unfamiliar,
@@ -117,6 +117,7 @@ class _Known:
     valid: np.ndarray
     gt: np.ndarray | None
     feats: object
+    depth: np.ndarray | None = None
 
 
 class HilLearner:
@@ -325,7 +326,7 @@ class HilLearner:
                             predicted_t=relation_from_values(float(trav[ya, xa]), float(trav[yb, xb]), EQUAL_TOLERANCE),
                             index=0, total=total, strategy=cfg.selection, gt_a=g(gt, xa, ya), gt_b=g(gt, xb, yb),
                             pred_a=trav, pred_b=trav, valid_a=valid, valid_b=valid, gt_map_a=gt, gt_map_b=gt,
-                            frame_id=image, reason=shown)]
+                            depth_a=depth, depth_b=depth, frame_id=image, reason=shown)]
         if self.known:
             names = list(self.known)
             old = names[int(rng.integers(len(names)))]
@@ -339,7 +340,8 @@ class HilLearner:
                                                                      EQUAL_TOLERANCE),
                                     index=1, total=total, strategy=cfg.selection, gt_a=g(gt, xn, yn),
                                     gt_b=g(k.gt, xo, yo), pred_a=trav, pred_b=otrav, valid_a=valid,
-                                    valid_b=k.valid, gt_map_a=gt, gt_map_b=k.gt, frame_id=image))
+                                    valid_b=k.valid, gt_map_a=gt, gt_map_b=k.gt, depth_a=depth, depth_b=k.depth,
+                                    frame_id=image))
         return reqs
 
     def ask(self, a: "Assessment") -> ObserveResult:
@@ -380,7 +382,7 @@ class HilLearner:
                 self.store.undo_last(image)
 
         t0 = time.perf_counter()
-        answers = self.annotator.annotate_image(pending, on_confirm=on_confirm, on_undo=on_undo) if pending else []
+        answers = self._annotate(image, pending, on_confirm, on_undo) if pending else []
         wall = time.perf_counter() - t0
         cost = getattr(self.annotator, "cost_per_label", None)
         annotation_s = wall if cost is None else charged
@@ -389,16 +391,18 @@ class HilLearner:
             return ObserveResult(image, True, novel, dist, thr, annotation_s=annotation_s, annotation_wall_s=wall,
                                  prediction=pred, quit=True, reason=reason)
         for req, lab in zip(pending, answers):
-            have[req.index] = lab
+            if lab is not SKIP:                     # "can't tell": no label for this pair
+                have[req.index] = lab
         labels = [have[i] for i in sorted(have)]
 
         # add the image and its labels to the training set, retrain from scratch
-        self._add_labelled(image, rgb, valid, gt, feats, pred.class_token, labels)
+        self._add_labelled(image, rgb, valid, gt, feats, pred.class_token, labels, a.depth)
         if self.store is not None:
             self.store.mark_done(image, image)
         self.log(f"frame {image}: retraining the head on {len(self.labels)} label(s)...")
         t1 = time.perf_counter()
-        self._retrain()
+        if self.labels:                             # (every answer so far "can't tell": nothing to learn)
+            self._retrain()
         retrain_s = time.perf_counter() - t1
         if self.store is not None:
             self.store.save_head(self.model, self.labels)
@@ -411,9 +415,32 @@ class HilLearner:
         return ObserveResult(image, True, novel, dist, thr, labels, annotation_s, wall, retrain_s, pred_after,
                              reason=reason)
 
-    def _add_labelled(self, image, rgb, valid, gt, feats, token, labels: list[PairLabel]) -> None:
+    def _annotate(self, image: str, requests, on_confirm, on_undo):
+        """The annotator's answers to one image's requests (a PairLabel or SKIP each, or None: it
+        quit). An annotator that fails or answers something else is one AnnotatorError line; the
+        labels it confirmed before that are in the store already."""
+        who = getattr(self.annotator, "name", type(self.annotator).__name__)
+        saved = (f"; every label confirmed so far is saved in {self.store.root}" if self.store is not None
+                 else "")
+        try:
+            answers = self.annotator.annotate_image(requests, on_confirm=on_confirm, on_undo=on_undo)
+            if answers is None:
+                return None
+            if not isinstance(answers, (list, tuple)) or len(answers) != len(requests):
+                raise AnnotatorError(f"{who}.annotate_image returned {answers!r} for {len(requests)} request(s) "
+                                     "of image " + image + "; expected one answer per request or None")
+            return [as_answer(x, r, who) for x, r in zip(answers, requests)]
+        except AnnotatorError as exc:
+            raise AnnotatorError(f"{exc}{saved}") from None
+        except UserError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a user's annotator may raise anything
+            raise AnnotatorError(f"the annotator {who} failed on image {image} ({type(exc).__name__}: {exc})"
+                                 f"{saved}") from exc
+
+    def _add_labelled(self, image, rgb, valid, gt, feats, token, labels: list[PairLabel], depth=None) -> None:
         self.cache.add_image(image, np.asarray(token, dtype=np.float32))
-        self.known[image] = _Known(rgb, valid, gt, feats)
+        self.known[image] = _Known(rgb, valid, gt, feats, depth)
         if len(self.known) == 1:
             self._first_image_frame = self.frames_seen
         for lab in labels:

@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
-from ..hil.config import ANNOTATORS
 from ..hil.selection import STRATEGIES
 from ..nav.methods import METHODS
 from .config import BACKBONE_CHOICES, load_config, to_toml
@@ -42,8 +41,9 @@ def register(subparsers) -> None:
     p.add_argument("--task", default=None,
                    help="task name in the world (default: its first task); without --world, the preset that has it")
     p.add_argument("--method", default=None, choices=METHODS, help="perception method (default: chungus)")
-    p.add_argument("--annotator", default=None, choices=ANNOTATORS,
-                   help="who answers label requests (default auto: terminal when stdin is a terminal, else oracle)")
+    p.add_argument("--annotator", default=None, metavar="WHO",
+                   help="who answers label requests: terminal | oracle | replay | package.module:ClassName (your "
+                        "own class); default auto: terminal when stdin is a terminal, else oracle")
     p.add_argument("--alpha", type=float, default=None, help="novelty threshold mu + alpha*sigma (default: 1)")
     p.add_argument("--selection", default=None, choices=STRATEGIES, help="pixel selection (default: smart)")
     p.add_argument("--seed", type=int, default=None, help="seed of the episode (default: 0)")
@@ -132,11 +132,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         out = str(Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{spec.name}-{cfg.method}-s{cfg.seed}")
         cfg = cfg.updated({"output.dir": out})
     check_output_dir(out, resume=session is not None)
+    annotator = None
+    if cfg.method == "chungus" and ":" in cfg.hil.annotator:      # a user's class: loaded before anything runs
+        from ..hil.annotators import load_annotator
+        from ..seeding import SeedTree
+
+        annotator = load_annotator(cfg.hil.annotator, SeedTree(cfg.seed).int_seed("annotator"))
     who = (f", annotator {cfg.hil.annotator}, alpha {cfg.hil.alpha:g}, selection {cfg.hil.selection}"
            if cfg.method == "chungus" else "")
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {cfg.method}{who}, seed {cfg.seed} -> {out}", file=sys.stderr)
-    result = run_episode(cfg, spec, resume=str(session) if session else None)
+    result = run_episode(cfg, spec, resume=str(session) if session else None, annotator=annotator)
     print(result.summary())
     wrote = [Path(out) / "result.json", Path(out) / "trajectory.png"]
     if cfg.output.video:
@@ -144,7 +150,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if cfg.output.record_novelty and cfg.method == "chungus":
         wrote.append(Path(out) / "novelty.npz")
     print("wrote " + ", ".join(str(p) for p in wrote))
-    if result.outcome == "quit":            # the user's choice, not a failure: say how to go on
+    if result.outcome in ("quit", "error"):   # quit: the user's choice, not a failure; say how to go on
         again = ["chungus-bullet", "run", "--resume", str(out)]
         if cfg.world not in PRESETS:
             again += ["--world", str(cfg.world)]
@@ -157,5 +163,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             if val != default:
                 again += [flag, f"{val:g}" if isinstance(val, float) else str(val)]
         print(f"every label so far is saved in {Path(out) / 'session'}; continue with: {shlex.join(again)}")
+        if result.outcome == "error":
+            print(f"error: {result.failure_reason}", file=sys.stderr)
+            return 2
         return 0
     return 0 if result.success else 1

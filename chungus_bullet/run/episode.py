@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from ..hil.annotators import AnnotatorError
 from ..hil.asks import AskRequest, Reason
 from ..nav.methods import BlindMethod, FixedPredictor, LidarMethod, Timings, VisionMethod
 from ..nav.mppi import MPPI, WaypointFollower
@@ -251,7 +252,11 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
             event = None
             if pending is not None:                      # the learner asks: stop, then ask
                 state = brake(state)
-                event = method.answer(pending, timings)
+                try:
+                    event = method.answer(pending, timings)
+                except AnnotatorError as exc:            # its confirmed labels are in the session
+                    outcome, reason = "error", str(exc)
+                    break
             if event is not None:
                 pause_wall += event.annotation_wall_s + event.retrain_s
                 labelling += event.annotation_s

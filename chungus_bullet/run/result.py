@@ -15,7 +15,7 @@ class EpisodeResult:
     method: str
     seed: int
     success: bool
-    outcome: str                         # success | crash | stuck | timeout | quit
+    outcome: str                         # success | crash | stuck | timeout | quit | error (the annotator failed)
     failure_reason: str | None
     waypoints_reached: int
     waypoints_total: int

@@ -398,3 +398,12 @@ def test_max_images_caps_the_images_asked(tmp_path):
     for bad in (0, -1, 2.5):
         with pytest.raises(UserError, match="max_images must be an integer"):
             cfg("chungus", hil__max_images=bad)
+
+
+def test_the_python_api_runs_an_episode_and_returns_what_result_json_holds(tmp_path):
+    from chungus_bullet import EpisodeResult, RunConfig as TopConfig, run_episode as top_run
+
+    cfg = TopConfig(method="lidar").updated({"output.status": False, "output.dir": str(tmp_path)})
+    r = top_run(cfg, corridor_spec())
+    assert isinstance(r, EpisodeResult) and r.outcome == "crash"
+    assert EpisodeResult.load(tmp_path) == r

@@ -1,0 +1,135 @@
+"""chungus_bullet/JackalNav-v0 and the TraversabilityMap wrapper, on the small corridor world."""
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import chungus_bullet  # noqa: F401  (registers the env)
+from chungus_bullet.envs import JackalNavEnv, TraversabilityMap
+from chungus_bullet.envs.jackal_nav import CRASH_PENALTY, REACH_BONUS
+from chungus_bullet.run.config import RunConfig
+
+from ..nav.worlds import corridor_world
+
+
+@pytest.fixture(scope="module")
+def corridor(tmp_path_factory):
+    p = tmp_path_factory.mktemp("world") / "corridor.json"
+    p.write_text(json.dumps(corridor_world()))
+    return str(p)
+
+
+def test_the_env_is_registered_and_passes_gymnasiums_checker(corridor):
+    env = gym.make("chungus_bullet/JackalNav-v0", world=corridor, render_mode="rgb_array")
+    try:
+        check_env(env.unwrapped)
+        obs, info = env.reset(seed=0)
+        assert env.observation_space.contains(obs)
+        assert env.render().shape == obs["rgb"].shape and info["world"] == "test_corridor"
+    finally:
+        env.close()
+
+
+def test_the_same_seed_gives_the_same_observations(corridor):
+    env = JackalNavEnv(world=corridor)
+    try:
+        runs = []
+        for _ in range(2):
+            obs, _ = env.reset(seed=5)
+            seq = [obs]
+            for a in ([0.5, 0.0], [0.5, 0.3], [0.2, -0.4]):
+                seq.append(env.step(np.array(a, np.float32))[0])
+            runs.append(seq)
+        for a, b in zip(*runs):
+            assert all(np.array_equal(a[k], b[k]) for k in a)
+    finally:
+        env.close()
+
+
+def test_driving_straight_into_the_block_is_a_crash_with_a_penalty(corridor):
+    env = JackalNavEnv(world=corridor)
+    try:
+        obs, info = env.reset(seed=0)
+        d0, total = info["distance"], 0.0
+        for _ in range(200):
+            obs, r, terminated, truncated, info = env.step(np.array([0.8, 0.0], np.float32))
+            total += r
+            if terminated or truncated:
+                break
+        assert terminated and not truncated and info["crashed"] and "parking_block" in info["crash_with"]
+        progress = d0 - info["distance"]
+        assert total == pytest.approx(progress - CRASH_PENALTY, abs=1e-6) and 2.5 < progress < 4.5
+        assert obs["pose"][0] == pytest.approx(env.state.pose[0], abs=1e-5)
+    finally:
+        env.close()
+
+
+def test_the_time_limit_truncates_and_a_reached_goal_terminates_with_the_bonus(corridor):
+    env = JackalNavEnv(world=corridor, config=RunConfig().updated({"limits.timeout_s": 1.0}))
+    try:
+        env.reset(seed=0)
+        steps = [env.step(np.zeros(2, np.float32)) for _ in range(10)]
+        assert [s[3] for s in steps] == [False] * 9 + [True] and not any(s[2] for s in steps)
+        env.reset(seed=0, options={"task": "corridor"})
+        env.state = env.sim.reset((9.5, 0.0, 0.0))                   # next to the goal (tolerance 0.8 m)
+        env.dist = env._distance()
+        obs, r, terminated, truncated, info = env.step(np.array([0.8, 0.0], np.float32))
+        assert terminated and info["waypoint"] == 1 and r > REACH_BONUS
+    finally:
+        env.close()
+
+
+def test_bad_reset_options_and_render_modes_are_refused(corridor):
+    with pytest.raises(ValueError, match="render_mode"):
+        JackalNavEnv(world=corridor, render_mode="human")
+    env = JackalNavEnv(world=corridor)
+    try:
+        with pytest.raises(ValueError, match="unknown reset options"):
+            env.reset(seed=0, options={"wrold": "lot"})
+    finally:
+        env.close()
+
+
+def test_the_wrapper_adds_the_learned_map_and_asks_between_steps(corridor):
+    env = TraversabilityMap(JackalNavEnv(world=corridor), method="chungus", annotator="oracle", size=64)
+    try:
+        obs, info = env.reset(seed=0)
+        assert env.observation_space.contains(obs) and obs["map"].shape == (64, 64)
+        assert info["asked"] is not None and info["asked"].n_labels >= 1      # the first image is always novel
+        asks = 1
+        for _ in range(12):
+            obs, r, term, trunc, info = env.step(np.array([0.5, 0.0], np.float32))
+            asks += info["asked"] is not None
+        assert env.observation_space.contains(obs)
+        assert asks >= 2 and len(env.learner.labels) >= 3
+        seen = obs["map"] != 0.5
+        assert seen.sum() > 100                                              # the camera's cells ahead
+    finally:
+        env.close()
+
+
+def test_two_copies_run_in_an_async_vector_env(corridor):
+    import functools
+    envs = gym.vector.AsyncVectorEnv([functools.partial(JackalNavEnv, world=corridor)] * 2, context="spawn")
+    try:
+        obs, info = envs.reset(seed=[3, 3])
+        assert obs["rgb"].shape == (2, 240, 424, 3) and np.array_equal(obs["rgb"][0], obs["rgb"][1])
+        for _ in range(5):
+            obs, r, term, trunc, info = envs.step(np.tile(np.array([0.5, 0.2], np.float32), (2, 1)))
+        assert np.array_equal(obs["pose"][0], obs["pose"][1]) and r.shape == (2,)
+    finally:
+        envs.close()
+
+
+def test_the_random_agent_example_runs_and_reports_its_speed(corridor):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    p = subprocess.run([sys.executable, "examples/random_agent.py", "--world", corridor, "--steps", "20"],
+                       capture_output=True, text=True, cwd=repo)
+    assert p.returncode == 0, p.stderr
+    assert "20 env steps in" in p.stdout and "steps/s" in p.stdout
