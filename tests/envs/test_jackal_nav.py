@@ -133,3 +133,18 @@ def test_the_random_agent_example_runs_and_reports_its_speed(corridor):
                        capture_output=True, text=True, cwd=repo)
     assert p.returncode == 0, p.stderr
     assert "20 env steps in" in p.stdout and "steps/s" in p.stdout
+
+
+@pytest.mark.slow
+def test_a_generator_kind_makes_a_new_world_per_seed():
+    env = JackalNavEnv(kind="lot")
+    try:
+        a, info_a = env.reset(seed=1)
+        b, _ = env.reset(seed=1)
+        assert np.array_equal(a["rgb"], b["rgb"]) and info_a["world"].startswith("lot")
+        c, _ = env.reset(seed=2)
+        assert not np.array_equal(a["rgb"], c["rgb"])                        # another seed: another lot
+        env.reset(seed=0, options={"world": "lot", "kind": None})            # back to the preset
+        assert env.world_spec.name == "lot"
+    finally:
+        env.close()
