@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "chungus_bullet.perception.commands",  # dataset make, train, eval hdr | novelty
     "chungus_bullet.hil.commands",         # label
     "chungus_bullet.run.commands",         # run
+    "chungus_bullet.campaign.commands",    # campaign
 )
 
 

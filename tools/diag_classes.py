@@ -1,6 +1,6 @@
 """What an episode's head makes of each ground-truth class near the robot, over a time window.
 
-Takes an episode folder (`run` / `bench_nav.py` output: result.json and session/), retrains the
+Takes an episode folder (`run` or `campaign` output: result.json and session/), retrains the
 session's head from its feature cache (all its labels: the head the robot had at the end),
 renders the camera at the robot's poses over `--from`..`--to` (default: the last `--last` s),
 and prints, per ground-truth class of the visible pixels within `--near` m, their medians of:

@@ -2,7 +2,7 @@
 traversability layer along a world's ground-truth route, match the ground truth.
 
     .venv/bin/python tools/diag_map.py lot --checkpoint assets/big_chungus/big_chungus_embedded.pt
-    .venv/bin/python tools/diag_map.py warehouse --session runs/bench_nav/warehouse-warehouse/chungusa1/seed0/session
+    .venv/bin/python tools/diag_map.py warehouse --session runs/table1/episodes/warehouse-warehouse/chungus-a-1-<key>/seed0/session
     .venv/bin/python tools/diag_map.py forest --gt --ranges 4 6 8        # ground-truth pixels: the mapping's own error
 
 Prints, per map range, the share of free cells (ground truth >= 0.6) fused below 0.45 (phantom

@@ -1,6 +1,6 @@
 """Replay the novelty trigger over recorded episodes: how many images would it have asked?
 
-An episode run with `output.record_novelty` (`run` or `tools/bench_nav.py --set output.record_novelty=true`) writes novelty.npz:
+An episode run with `output.record_novelty` (`run` or `campaign ... --set output.record_novelty=true`) writes novelty.npz:
 every frame the HiL learner looked at, with the class token its novelty check used. This tool
 re-runs the trigger (`perception.novelty.replay`) over those exact token sequences:
 
@@ -12,7 +12,7 @@ re-runs the trigger (`perception.novelty.replay`) over those exact token sequenc
 A replay keeps the frames fixed: it cannot say where the robot would have driven, or whether it
 would still have reached the goal, with fewer labels. It tells how sensitive the count is.
 
-    .venv/bin/python tools/bench_nav.py --methods chungus --tasks lot:lot --seeds 0-3 --set output.record_novelty=true --out runs/nov
+    .venv/bin/chungus-bullet campaign navigation --methods chungus --tasks lot:lot --seeds 0-3 --set output.record_novelty=true -o runs/nov
     .venv/bin/python tools/diag_novelty.py runs/nov
 """
 from __future__ import annotations
@@ -85,7 +85,7 @@ def main(argv=None) -> int:
             return 2
         asked = list(np.flatnonzero(rec["asked"]))
         novel = int(sum(rec["reason"][i] == "novel" for i in asked))
-        # bench_nav's layout: OUT/world-task/method/seedN -> medians per OUT/world-task/method
+        # a campaign's layout: OUT/episodes/world-task/row/seedN -> medians per OUT/world-task/method
         rows.append((str(f.parent), str(f.parent.parent), len(rec["token"]), len(asked), novel, asks == asked, counts))
         header = header or list(counts)
     print("| episode | frames | asked (novel) | replay = episode | " + " | ".join(header) + " |")

@@ -1,6 +1,6 @@
 """Replay part of a CHUNGUS episode offline: what did its head make of a place?
 
-Takes an episode folder (`run` / `bench_nav.py` output: result.json and session/), retrains the
+Takes an episode folder (`run` or `campaign` output: result.json and session/), retrains the
 session's head from its feature cache (all its labels), replays the robot's poses over a time
 window, and fuses (a) the ground-truth traversability images and (b) the head's navigation values
 into two fresh maps. Writes a PNG: ground truth | map from the ground-truth images | map from the

@@ -160,8 +160,10 @@ class OracleAnnotator(ScriptedAnnotator):
 
     label_noise: probability that an answer is replaced by one of the two other relations,
     drawn from a stream named after the pair (so a resumed session gets the same answers).
-    In manual mode the oracle also picks the second pixel, as a person would: one whose ground
-    truth differs from the first pixel's by more than the equality tolerance, when there is one."""
+    In manual mode (`selection = "manual"`: the annotator chooses the pixels) it picks them as a
+    person looking at the prediction overlay would (`_pick_manual`): the first on what the current
+    head gets most wrong in view, the second on traversable ground it gets right; each label is
+    charged the paper's 3.3 s."""
 
     def __init__(self, label_noise: float = 0.0, seed: int = 0, tolerance: float = EQUAL_TOLERANCE):
         if not 0.0 <= label_noise <= 1.0:
@@ -177,8 +179,9 @@ class OracleAnnotator(ScriptedAnnotator):
         rng = self._rng(request)
         xa, ya, xb, yb = request.xa, request.ya, request.xb, request.yb
         gt_a, gt_b = request.gt_a, request.gt_b
-        if request.manual and request.gt_map_b is not None and gt_a is not None:
-            xb, yb, gt_b = self._pick_contrast(request, rng, gt_a)
+        if request.manual and request.gt_map_a is not None and request.gt_map_b is not None:
+            xa, ya, xb, yb = self._pick_manual(request, rng)
+            gt_a, gt_b = float(request.gt_map_a[ya, xa]), float(request.gt_map_b[yb, xb])
         if gt_a is None or gt_b is None:
             raise UserError("the oracle annotator needs ground-truth traversability; these frames have none "
                             "(use a world, or --annotator terminal|replay)")
@@ -187,19 +190,41 @@ class OracleAnnotator(ScriptedAnnotator):
             t = int(rng.choice([v for v in (-1, 0, 1) if v != t]))
         return request.label(t, xa, ya, xb, yb)
 
-    def _pick_contrast(self, req: PairRequest, rng, gt_a: float):
-        gmap = req.gt_map_b
-        valid = req.valid_b if req.valid_b is not None else np.ones(gmap.shape, bool)
-        cand = valid & (np.abs(gmap - gt_a) > self.tolerance)
+    MANUAL_TOP = 0.01          # the first pixel: one of the worst 1% of the head's errors
+    MANUAL_GROUND = 0.5        # the second: ground at least this traversable ...
+    MANUAL_RIGHT = 0.05        # ... among the 5% of such pixels the head is closest to
+
+    def _pick_manual(self, req: PairRequest, rng) -> tuple[int, int, int, int]:
+        """(xa, ya, xb, yb) a person would choose: a = where |prediction - truth| is largest in
+        image a, b = traversable ground the head gets right in image b (40 px from a in an intra
+        pair). Without a prediction, the pixels proposed."""
+        if req.pred_a is None or req.pred_b is None:
+            return req.xa, req.ya, req.xb, req.yb
+        va = req.valid_a if req.valid_a is not None else np.ones(req.gt_map_a.shape, bool)
+        vb = req.valid_b if req.valid_b is not None else np.ones(req.gt_map_b.shape, bool)
+        err_a = np.abs(np.asarray(req.pred_a, float) - np.asarray(req.gt_map_a, float))
+        xa, ya = _pick_ranked(err_a, va, self.MANUAL_TOP, rng, largest=True) or (req.xa, req.ya)
+        err_b = np.abs(np.asarray(req.pred_b, float) - np.asarray(req.gt_map_b, float))
+        cand = vb & (np.asarray(req.gt_map_b) >= self.MANUAL_GROUND)
         if req.intra:
-            h, w = gmap.shape
+            h, w = cand.shape
             yy, xx = np.ogrid[:h, :w]
-            cand &= (xx - req.xa) ** 2 + (yy - req.ya) ** 2 >= 40 ** 2
-        ys, xs = np.nonzero(cand)
-        if len(xs) == 0:
-            return req.xb, req.yb, req.gt_b
-        i = int(rng.integers(len(xs)))
-        return int(xs[i]), int(ys[i]), float(gmap[ys[i], xs[i]])
+            cand &= (xx - xa) ** 2 + (yy - ya) ** 2 >= 40 ** 2
+        xb, yb = _pick_ranked(err_b, cand, self.MANUAL_RIGHT, rng, largest=False) or (req.xb, req.yb)
+        return int(xa), int(ya), int(xb), int(yb)
+
+
+def _pick_ranked(score: np.ndarray, mask: np.ndarray, fraction: float, rng, largest: bool):
+    """A random pixel (x, y) of `mask` among the `fraction` with the largest (or smallest) score;
+    None when the mask is empty."""
+    ys, xs = np.nonzero(mask)
+    if len(xs) == 0:
+        return None
+    v = score[ys, xs]
+    k = max(1, int(round(fraction * len(v))))
+    order = np.argsort(-v if largest else v, kind="stable")[:k]
+    i = int(order[int(rng.integers(len(order)))])
+    return int(xs[i]), int(ys[i])
 
 
 class ReplayAnnotator(ScriptedAnnotator):

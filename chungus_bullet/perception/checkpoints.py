@@ -74,7 +74,7 @@ def load_big_chungus(checkpoint: str | None, log: Callable[[str], None] = print,
 
 
 def episode_head(run: str | os.PathLike, world=None):
-    """(result dict, WorldSpec, model) of an episode folder (`run` / `bench_nav.py` output): the
+    """(result dict, WorldSpec, model) of an episode folder (`run` or `campaign` output): the
     session's head retrained from its feature cache - all its labels, the head the robot had at
     the end (retraining is seeded and deterministic). `world`: a WorldSpec, a preset or a world
     .json (default: the one result.json names; a generated world's file must be given). For the

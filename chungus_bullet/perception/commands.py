@@ -78,9 +78,10 @@ def _backbone(args):
     return get_backbone(args.backbone, weights=args.backbone_weights)
 
 
-def _progress(i: int, n: int, t0: float, what: str) -> None:
-    if i and (i % 500 == 0 or i == n):
-        print(f"  {what}: {i}/{n} [{time.perf_counter() - t0:.0f} s]", flush=True)
+def _progress(total: int, what: str):
+    """A progress bar (tqdm on a terminal, a line every 5% elsewhere): chungus_bullet/progress.py."""
+    from ..progress import Progress
+    return Progress(total, what, unit="image")
 
 
 def _one_torch_thread():
@@ -118,15 +119,15 @@ def _build_cache(ds, split: str, model, path: Path | None = None, use_cache: boo
         need.setdefault(lab.image_b, []).append((lab.xb, lab.yb))
     feats: dict[tuple[str, int, int], np.ndarray] = {}
     tokens: dict[str, np.ndarray] = {}
-    t0 = time.perf_counter()
-    for i, (name, pts) in enumerate(need.items(), 1):
-        pts = sorted(set(pts))
-        f = model.features(ds.rgb(name))
-        vals = model.features_at(f, np.asarray(pts))
-        tokens[name] = f.class_token
-        for (x, y), v in zip(pts, vals):
-            feats[(name, x, y)] = v
-        _progress(i, len(need), t0, f"{split} features")
+    with _progress(len(need), f"{split} features") as bar:
+        for name, pts in need.items():
+            pts = sorted(set(pts))
+            f = model.features(ds.rgb(name))
+            vals = model.features_at(f, np.asarray(pts))
+            tokens[name] = f.class_token
+            for (x, y), v in zip(pts, vals):
+                feats[(name, x, y)] = v
+            bar.update()
     cache = FeatureCache()
     for name in need:
         cache.add_image(name, tokens[name])
@@ -145,11 +146,10 @@ def class_tokens(ds, backbone, path: Path | None = None, use_cache: bool = True)
         if all(n in cached for n in names):
             return cached
     out = {}
-    t0 = time.perf_counter()
-    with _one_torch_thread():
-        for i, n in enumerate(names, 1):
+    with _one_torch_thread(), _progress(len(names), "class tokens") as bar:
+        for n in names:
             out[n] = backbone(backbone.prepare(ds.rgb(n))).class_token
-            _progress(i, len(names), t0, "class tokens")
+            bar.update()
     if path is not None:
         np.savez(path, names=np.array(names, dtype=np.str_), tokens=np.stack([out[n] for n in names]))
     return out
@@ -244,13 +244,12 @@ def evaluate_hdr(ds, model, split: str = "val") -> dict:
         need.setdefault(lab.image_a, set()).add((lab.xa, lab.ya))
         need.setdefault(lab.image_b, set()).add((lab.xb, lab.yb))
     val: dict[tuple[str, int, int], float] = {}
-    t0 = time.perf_counter()
-    with _one_torch_thread():
-        for i, (name, pts) in enumerate(need.items(), 1):
+    with _one_torch_thread(), _progress(len(need), "predictions") as bar:
+        for name, pts in need.items():
             trav = model.predict(ds.rgb(name)).traversability
             for x, y in pts:
                 val[(name, x, y)] = float(trav[y, x])
-            _progress(i, len(need), t0, "predictions")
+            bar.update()
     pa = np.array([val[(l.image_a, l.xa, l.ya)] for l in labels])
     pb = np.array([val[(l.image_b, l.xb, l.yb)] for l in labels])
     t = np.array([l.t for l in labels])

@@ -291,6 +291,8 @@ def make_dataset(cfg: DatasetConfig, out_dir, log=print) -> dict:
     pix_rng = SeedTree(cfg.seed).generator("dataset/pixels")
     n_rendered = 0
     render_s = 0.0
+    from ..progress import Progress
+    bar = Progress(cfg.images, "dataset make", unit="image")
     for e, env in enumerate(ENVIRONMENTS):
         worlds = min(cfg.worlds_per_env, max(1, min(n_train_env[e], n_val_env[e])))
         tr_w, va_w = _split_counts(n_train_env[e], worlds), _split_counts(n_val_env[e], worlds)
@@ -309,6 +311,7 @@ def make_dataset(cfg: DatasetConfig, out_dir, log=print) -> dict:
                             frame = sim.camera_at(pose)
                             render_s += time.perf_counter() - tr
                             n_rendered += 1
+                            bar.update()
                             name = f"{env}_w{w}_{split}{k:03d}_{f:03d}"
                             cv2.imwrite(str(out / "images" / f"{name}.png"), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR),
                                         [cv2.IMWRITE_PNG_COMPRESSION, 1])
@@ -327,8 +330,9 @@ def make_dataset(cfg: DatasetConfig, out_dir, log=print) -> dict:
                             rows.append([name, env, wseed, f"{split}{k}", f, split, *[round(v, 4) for v in pose]])
             finally:
                 sim.close()
-            log(f"{env} world {w} (seed {wseed}): {sum(map(len, train))} train + {sum(map(len, val))} val frames "
-                f"[{time.perf_counter() - t0:.0f} s]")
+            bar.write(f"{env} world {w} (seed {wseed}): {sum(map(len, train))} train + {sum(map(len, val))} val frames "
+                      f"[{time.perf_counter() - t0:.0f} s]")
+    bar.close()
     lab_rng = SeedTree(cfg.seed).generator("dataset/cross")
     counts = {}
     for split in ("train", "val"):

@@ -137,3 +137,29 @@ def test_the_example_annotators_label_what_they_say(tmp_path):
     block = _request(gt_a=1.0, gt_b=0.0)
     assert obstacles.annotate_image([block]) == [block.label(-1)]
     assert unsure.annotate(_request(gt_a=None, gt_b=None)) is SKIP
+
+
+def test_the_manual_oracle_picks_what_the_head_gets_wrong_and_ground_it_gets_right():
+    """selection "manual": pixel 1 on the head's worst error in view, pixel 2 on traversable ground
+    it gets right (40 px away in an intra pair); 3.3 s charged per label."""
+    from chungus_bullet.hil.annotators import HUMAN_COST_MANUAL_S, OracleAnnotator
+
+    h, w = 120, 200
+    gt = np.ones((h, w), np.float32)
+    gt[40:60, 150:170] = 0.0                          # an obstacle ...
+    pred = np.full((h, w), 0.9, np.float32)           # ... the head calls ground
+    pred[:, :50] = 0.3                                # and the left edge: wrong, but less so
+    valid = np.ones((h, w), bool)
+    req = _request(strategy="manual", pred_a=pred, pred_b=pred, gt_map_a=gt, gt_map_b=gt, valid_a=valid,
+                   valid_b=valid, rgb_a=np.zeros((h, w, 3), np.uint8), rgb_b=np.zeros((h, w, 3), np.uint8))
+    seen = []
+    for seed in range(5):
+        lab = OracleAnnotator(seed=seed).annotate(req)
+        assert 40 <= lab.ya < 60 and 150 <= lab.xa < 170                 # the worst error: the obstacle
+        assert gt[lab.yb, lab.xb] == 1.0 and abs(pred[lab.yb, lab.xb] - 1.0) <= 0.1 + 1e-6
+        assert (lab.xb - lab.xa) ** 2 + (lab.yb - lab.ya) ** 2 >= 40 ** 2 and lab.t == 1
+        seen.append((lab.xb, lab.yb))
+    assert len(set(seen)) > 1                                            # not always the same pixel
+    charged = []
+    OracleAnnotator().annotate_image([req], on_confirm=lambda r, lab, s: charged.append(s))
+    assert charged == [HUMAN_COST_MANUAL_S]

@@ -1,5 +1,4 @@
 """The config tree: TOML in and out, dotted overrides, and bad input refused before anything runs."""
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -133,19 +132,3 @@ def test_print_config_prints_the_resolved_tree(tmp_path):
     f.write_text(p.stdout)
     cfg = load_config(f)
     assert cfg.hil.alpha == 2.0 and cfg.mppi.num_samples == 2048 and cfg.hil.triggers.unfamiliar == "off"
-
-
-def test_bench_nav_refuses_a_cached_episode_from_another_config(tmp_path):
-    """An --out folder whose episode ran with another selection is not tabulated as this one."""
-    d = tmp_path / "forest-forest" / "chungus" / "seed0"
-    d.mkdir(parents=True)
-    ran = RunConfig(world="forest", task="forest", method="chungus").updated(
-        {"hil.annotator": "oracle", "hil.selection": "random", "output.status": False})
-    (d / "result.json").write_text(json.dumps({"world": "forest", "task": "forest", "method": "chungus",
-                                               "seed": 0, "config": outcome_record(ran)}))
-    p = subprocess.run([sys.executable, str(REPO / "tools" / "bench_nav.py"), "--tasks", "forest:forest",
-                        "--methods", "chungus", "--seeds", "0", "--out", str(tmp_path), "--report"],
-                       capture_output=True, text=True)
-    assert p.returncode == 2 and "Traceback" not in p.stderr
-    assert "another config (hil.selection: 'random', not 'smart')" in p.stderr and "--fresh" in p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1

@@ -1,0 +1,140 @@
+"""Where campaign jobs run: a local process pool, or Ray tasks on a Ray runtime (one machine or a
+cluster). Both give every job a fresh process state: one torch thread, its own pybullet DIRECT
+client and EGL context (one per process), so an episode runs as it would alone.
+
+    backend.start(); h = backend.submit(fn, job); handle, value, exc = backend.next_done([h, ...])
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+
+from ..errors import UserError
+
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+class WorkerLost(Exception):
+    """The process that ran a job died (killed, out of memory): the job may be retried."""
+
+
+def _init_worker() -> None:
+    os.environ.update(WORKER_ENV)
+    import torch
+
+    torch.set_num_threads(1)
+
+
+class LocalBackend:
+    name = "local"
+
+    def __init__(self, workers: int | None = None):
+        self.workers = int(workers or os.cpu_count() or 1)
+        if self.workers < 1:
+            raise UserError(f"--workers must be >= 1, got {workers}")
+        self.pool = None
+
+    def start(self) -> None:
+        import multiprocessing
+
+        self.pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                        initializer=_init_worker)
+
+    def submit(self, fn, arg):
+        return self.pool.submit(fn, arg)
+
+    def next_done(self, handles):
+        done, _ = wait(handles, return_when=FIRST_COMPLETED)
+        h = next(iter(done))
+        try:
+            return h, h.result(), None
+        except BrokenProcessPool as exc:
+            return h, None, WorkerLost(f"a worker process died ({exc})")
+        except Exception as exc:  # noqa: BLE001 - the job's own failure, recorded and retried
+            return h, None, exc
+
+    def restart(self) -> None:
+        """A worker died: the pool is broken; a new one takes the jobs that were running."""
+        self.shutdown(cancel=True)
+        self.start()
+
+    def shutdown(self, cancel: bool = False) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
+            self.pool = None
+
+
+class RayBackend:
+    """The same jobs as Ray tasks (num_cpus=1 each). `address`: None starts a local Ray instance
+    with `workers` CPUs; "auto" or "HOST:PORT" joins a running cluster (`ray start --head`)."""
+    name = "ray"
+
+    def __init__(self, workers: int | None = None, address: str | None = None):
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise UserError("--backend ray needs Ray: pip install -e '.[ray]' (ray[default])") from None
+        self.workers = workers
+        self.address = address
+        self._remote = {}
+        self.started_here = False
+
+    def start(self) -> None:
+        import ray
+
+        if ray.is_initialized():
+            return
+        kw = dict(include_dashboard=False, log_to_driver=False, runtime_env={"env_vars": dict(WORKER_ENV)})
+        try:
+            if self.address:
+                ray.init(address=self.address, **kw)
+            else:
+                ray.init(num_cpus=int(self.workers or os.cpu_count() or 1), **kw)
+        except ConnectionError as exc:
+            raise UserError(f"--backend ray --address {self.address}: cannot reach the Ray cluster ({exc})") from None
+        self.started_here = True
+        self.workers = int(self.workers or ray.cluster_resources().get("CPU", 1))
+
+    def submit(self, fn, arg):
+        import ray
+
+        remote = self._remote.get(fn)
+        if remote is None:
+            remote = self._remote[fn] = ray.remote(num_cpus=1, max_retries=0)(fn)
+        return remote.remote(arg)
+
+    def next_done(self, handles):
+        import ray
+        from ray.exceptions import RayTaskError, WorkerCrashedError
+
+        ready, _ = ray.wait(list(handles), num_returns=1)
+        h = ready[0]
+        try:
+            return h, ray.get(h), None
+        except WorkerCrashedError as exc:
+            return h, None, WorkerLost(f"a Ray worker died ({exc})")
+        except RayTaskError as exc:
+            return h, None, exc.as_instanceof_cause()
+        except Exception as exc:  # noqa: BLE001
+            return h, None, exc
+
+    def restart(self) -> None:
+        pass                                     # Ray starts new workers by itself
+
+    def shutdown(self, cancel: bool = False) -> None:
+        import ray
+
+        if self.started_here and ray.is_initialized():
+            ray.shutdown()
+        self.started_here = False
+
+
+def make_backend(name: str, workers: int | None = None, address: str | None = None):
+    if name == "local":
+        if address:
+            raise UserError("--address is for --backend ray")
+        return LocalBackend(workers)
+    if name == "ray":
+        return RayBackend(workers, address)
+    raise UserError(f"--backend must be local or ray, got {name!r}")

@@ -1,0 +1,137 @@
+"""Campaigns: tiny ones of every kind through the local pool, one through a real Ray runtime, a
+resumed campaign that reruns nothing, a killed worker whose episode is retried, and the statistics."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from chungus_bullet.campaign import plan as P
+from chungus_bullet.campaign.backends import LocalBackend, RayBackend
+from chungus_bullet.campaign.report import compare
+from chungus_bullet.campaign.runner import ResultsLog, run_jobs
+from chungus_bullet.campaign.stats import sign_test, wilson
+from chungus_bullet.run.config import RunConfig
+
+from ..nav.worlds import corridor_world
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def corridor(tmp_path_factory):
+    p = tmp_path_factory.mktemp("world") / "corridor.json"
+    p.write_text(json.dumps(corridor_world()))
+    return str(p)
+
+
+def _cli(*argv, cwd=REPO):
+    return subprocess.run([sys.executable, "-m", "chungus_bullet.cli", *argv], capture_output=True, text=True, cwd=cwd)
+
+
+def test_wilson_and_the_sign_test_by_hand():
+    lo, hi = wilson(9, 10)
+    assert lo == pytest.approx(0.596, abs=1e-3) and hi == pytest.approx(0.982, abs=1e-3)
+    assert wilson(0, 10)[0] == 0.0 and wilson(0, 0) == (0.0, 1.0)
+    assert sign_test(10, 0) == pytest.approx(2 / 1024) and sign_test(8, 2) == pytest.approx(0.109375)
+    assert sign_test(3, 3) == 1.0 and sign_test(0, 0) == 1.0
+
+
+def test_a_job_is_keyed_by_what_can_change_its_episode(corridor):
+    base = RunConfig()
+    a = P.plan(P.NAVIGATION_ROWS, ["chungus"], [(corridor, "corridor")], [0, 1], base, "/x")
+    b = P.plan(P.NAVIGATION_ROWS, ["chungus"], [(corridor, "corridor")], [0], base.updated({"output.video": True}), "/y")
+    c = P.plan(P.NAVIGATION_ROWS, ["chungus"], [(corridor, "corridor")], [0], base.updated({"hil.selection": "random"}), "/x")
+    assert a[0].key == b[0].key != a[1].key                   # the output folder and video are not part of it
+    assert c[0].key != a[0].key and c[0].folder != a[0].folder
+    assert a[0].config["hil"]["annotator"] == "oracle" and a[0].config["output"]["dir"].startswith("/x/episodes/corridor-")
+    assert P.parse_seeds(["0-2", "5"]) == [0, 1, 2, 5]
+
+
+def test_a_tiny_navigation_campaign_runs_resumes_and_reports(corridor, tmp_path):
+    out = tmp_path / "c"
+    args = ["campaign", "navigation", "--tasks", f"{corridor}:corridor", "--methods", "blind", "lidar",
+            "--seeds", "0-1", "--workers", "2", "-o", str(out)]
+    p = _cli(*args)
+    assert p.returncode == 0, p.stderr
+    assert "| Blind | 0/2 [0-66%] |" in p.stdout and "| LiDAR | 0/2 [0-66%] |" in p.stdout
+    lines = (out / "results.jsonl").read_text().splitlines()
+    assert len(lines) == 4 and all(json.loads(x)["error"] is None for x in lines)
+    for name in ("table.md", "table.csv", "figure.png"):
+        assert (out / name).stat().st_size > 100
+    again = _cli(*args)                                          # resumed: runs nothing
+    assert again.returncode == 0 and (out / "results.jsonl").read_text().splitlines() == lines
+    assert "4/4 episodes (100%)" in again.stderr
+    report = _cli(*args, "--report")
+    assert report.returncode == 0 and "| Blind | 0/2 [0-66%] |" in report.stdout
+    bad = _cli("campaign", "navigation", "--methods", "wvn", "-o", str(out))
+    assert bad.returncode == 2 and bad.stderr.startswith("error: --methods wvn") and "Traceback" not in bad.stderr
+
+
+def die_once_then_run(job: dict) -> dict:
+    """A job whose first attempt kills its worker process (as the OOM killer would)."""
+    marker = Path(job["config"]["output"]["dir"]).parent / "died"
+    if not marker.exists():
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.write_text("x")
+        os._exit(9)
+    return {"key": job["key"], "kind": "episode", "row": job["row"], "world": job["world"], "task": job["task"],
+            "seed": job["seed"], "error": None, "success": True, "outcome": "success", "elapsed_s": 1.0,
+            "labelling_time_s": 0.0, "images_annotated": 0}
+
+
+def always_fails(job: dict) -> dict:
+    raise RuntimeError("this episode always crashes")
+
+
+def test_a_killed_worker_is_retried_and_a_crashing_episode_becomes_an_error_row(corridor, tmp_path):
+    jobs = P.plan(P.NAVIGATION_ROWS, ["blind"], [(corridor, "corridor")], [0], RunConfig(), str(tmp_path))
+    rows = run_jobs(jobs, LocalBackend(1), tmp_path, execute=die_once_then_run)
+    assert rows[jobs[0].key]["error"] is None and rows[jobs[0].key]["success"]
+    bad = P.plan(P.NAVIGATION_ROWS, ["lidar"], [(corridor, "corridor")], [0], RunConfig(), str(tmp_path))
+    rows = run_jobs(bad, LocalBackend(1), tmp_path, execute=always_fails)
+    row = rows[bad[0].key]
+    assert row["attempts"] == 2 and "always crashes" in row["error"]
+    logged = ResultsLog(tmp_path).load()
+    assert logged[bad[0].key]["error"] and logged[jobs[0].key]["error"] is None      # nothing dropped
+
+
+def test_two_episodes_through_a_real_ray_runtime(corridor, tmp_path):
+    jobs = P.plan(P.NAVIGATION_ROWS, ["blind", "lidar"], [(corridor, "corridor")], [0], RunConfig(), str(tmp_path))
+    rows = run_jobs(jobs, RayBackend(workers=2), tmp_path)
+    assert sorted(r["row"] for r in rows.values()) == ["Blind", "LiDAR"]
+    assert all(r["error"] is None and r["outcome"] == "crash" for r in rows.values())
+    assert (tmp_path / jobs[1].folder / "result.json").is_file()
+
+
+def test_an_ablation_campaign_runs_the_manual_annotator(corridor, tmp_path):
+    p = _cli("campaign", "ablation", "--tasks", f"{corridor}:corridor", "--methods", "manual-a2", "--seeds", "0",
+             "--workers", "1", "--set", "limits.timeout_s=10", "-o", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    row = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[0])
+    assert row["error"] is None and row["config"]["hil"]["selection"] == "manual" and row["images_annotated"] >= 1
+    assert row["labelling_time_s"] == pytest.approx(3.3 * json.loads(
+        (tmp_path / row["folder"] / "result.json").read_text())["labels"])       # the paper's 3.3 s per label
+    assert "| corridor | Manual a=2 |" in p.stdout
+
+
+def test_the_novelty_and_hdr_tables_on_a_tiny_dataset(tmp_path):
+    for kind in ("novelty", "hdr"):
+        p = _cli("campaign", kind, "--images", "24", "-o", str(tmp_path))
+        assert p.returncode == 0, p.stderr
+        assert (tmp_path / f"{kind}.json").is_file() and "*paper*" in (tmp_path / f"table_{kind}.md").read_text()
+    res = json.loads((tmp_path / "novelty.json").read_text())
+    assert set(res["l2"]["per_env"]) == {"forest", "warehouse", "lot", "dark_lot"}
+    assert 0.0 <= json.loads((tmp_path / "hdr.json").read_text())["all"]["0.1"] <= 1.0
+
+
+def test_compare_pairs_two_campaigns_on_their_seeds():
+    def rows(successes):
+        return {f"k{i}": {"kind": "episode", "row": "CHUNGUS a=1", "world": "lot", "task": "lot", "seed": i,
+                          "error": None, "success": s} for i, s in enumerate(successes)}
+    text = compare(rows([1, 1, 1, 1, 1, 1, 1, 1, 1, 0]), rows([0, 0, 0, 0, 0, 0, 0, 0, 1, 0]), "A", "B")
+    assert "| CHUNGUS a=1 | lot | 10 | 8 | 0 | 2 | 0.008 | A better |" in text
+    text = compare(rows([1, 0, 1, 0]), rows([0, 1, 1, 0]), "A", "B")
+    assert "within noise" in text
