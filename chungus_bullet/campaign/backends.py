@@ -12,18 +12,29 @@ from concurrent.futures.process import BrokenProcessPool
 
 from ..errors import UserError
 
-WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def worker_env(workers: int | None) -> dict:
+    """The environment of a worker when `workers` share this machine's CPUs. The prediction split
+    (perception/workers.py) and Mesa's llvmpipe rasteriser threads are kept to the worker's share of
+    the cores (both are bit-identical for any count), so workers do not oversubscribe. The BLAS and
+    OpenMP thread counts are left as a lone `run` in this shell has them: they round differently
+    (OPENBLAS_NUM_THREADS=1 changed a corridor episode at the 1e-8 level), and an episode of a
+    campaign must be the episode `run` gives. torch runs on one thread in every episode."""
+    env = {k: os.environ[k] for k in BLAS_ENV if k in os.environ}
+    if workers:
+        share = str(max(1, (os.cpu_count() or 1) // max(1, workers)))
+        env.update(CHUNGUS_PERCEPTION_WORKERS=share, LP_NUM_THREADS=share)
+    return env
 
 
 class WorkerLost(Exception):
     """The process that ran a job died (killed, out of memory): the job may be retried."""
 
 
-def _init_worker() -> None:
-    os.environ.update(WORKER_ENV)
-    import torch
-
-    torch.set_num_threads(1)
+def _init_worker(env: dict) -> None:
+    os.environ.update(env)
 
 
 class LocalBackend:
@@ -39,7 +50,7 @@ class LocalBackend:
         import multiprocessing
 
         self.pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=_init_worker)
+                                        initializer=_init_worker, initargs=(worker_env(self.workers),))
 
     def submit(self, fn, arg):
         return self.pool.submit(fn, arg)
@@ -85,12 +96,16 @@ class RayBackend:
 
         if ray.is_initialized():
             return
-        kw = dict(include_dashboard=False, log_to_driver=False, runtime_env={"env_vars": dict(WORKER_ENV)})
+        n = int(self.workers or os.cpu_count() or 1)
+        env = worker_env(None if self.address else n)      # a cluster's nodes: their own cores
+        # Ray sets OMP_NUM_THREADS=1 in a task of one CPU; a lone run has OpenMP's default, one per core
+        env.setdefault("OMP_NUM_THREADS", str(os.cpu_count() or 1))
+        kw = dict(include_dashboard=False, log_to_driver=False, runtime_env={"env_vars": env})
         try:
             if self.address:
                 ray.init(address=self.address, **kw)
             else:
-                ray.init(num_cpus=int(self.workers or os.cpu_count() or 1), **kw)
+                ray.init(num_cpus=n, **kw)
         except ConnectionError as exc:
             raise UserError(f"--backend ray --address {self.address}: cannot reach the Ray cluster ({exc})") from None
         self.started_here = True

@@ -98,12 +98,21 @@ def test_a_killed_worker_is_retried_and_a_crashing_episode_becomes_an_error_row(
     assert logged[bad[0].key]["error"] and logged[jobs[0].key]["error"] is None      # nothing dropped
 
 
-def test_two_episodes_through_a_real_ray_runtime(corridor, tmp_path):
-    jobs = P.plan(P.NAVIGATION_ROWS, ["blind", "lidar"], [(corridor, "corridor")], [0], RunConfig(), str(tmp_path))
+def test_two_episodes_through_a_real_ray_runtime_are_the_episodes_run_gives(corridor, tmp_path):
+    """Ray with 2 CPUs runs a LiDAR and a (short) CHUNGUS episode; each is, point for point, the
+    episode `run_episode` gives for its config in this process."""
+    from chungus_bullet.run import run_episode
+    from chungus_bullet.run.config import from_dict
+
+    base = RunConfig().updated({"limits.timeout_s": 6.0})
+    jobs = P.plan(P.NAVIGATION_ROWS, ["lidar", "chungus"], [(corridor, "corridor")], [0], base, str(tmp_path))
     rows = run_jobs(jobs, RayBackend(workers=2), tmp_path)
-    assert sorted(r["row"] for r in rows.values()) == ["Blind", "LiDAR"]
-    assert all(r["error"] is None and r["outcome"] == "crash" for r in rows.values())
-    assert (tmp_path / jobs[1].folder / "result.json").is_file()
+    assert sorted(r["row"] for r in rows.values()) == ["CHUNGUS a=1", "LiDAR"]
+    assert all(r["error"] is None for r in rows.values())
+    for job in jobs:
+        ran = json.loads((tmp_path / job.folder / "result.json").read_text())
+        here = run_episode(from_dict(job.config).updated({"output.dir": None}))
+        assert ran["trajectory"] == here.trajectory and ran["images_annotated"] == here.images_annotated
 
 
 def test_an_ablation_campaign_runs_the_manual_annotator(corridor, tmp_path):
