@@ -65,17 +65,17 @@ def slug(text: str) -> str:
 
 
 def plan(rows: dict, names, tasks, seeds, base: RunConfig, root: str = ".") -> list[Job]:
-    """One Job per (row, task, seed), rows in the order given."""
+    """One Job per (row, task, seed), seed by seed, rows in the order given."""
     jobs = []
-    for name in names:
-        label, keys = rows[name]
-        for world, task in tasks:
-            for seed in seeds:
+    for seed in seeds:                 # seed by seed: a campaign stopped early has whole seeds of every row
+        for name in names:
+            label, keys = rows[name]
+            for world, task in tasks:
                 cfg = base.updated({**keys, "world": world, "task": task, "seed": int(seed), "hil.annotator": "oracle",
                                     "output.status": False})
                 key = job_key(cfg)
-                name = Path(world).stem if str(world).endswith(".json") else world    # a world file: its name
-                folder = f"episodes/{name}-{task}/{slug(label)}-{key[:8]}/seed{seed}"
+                place = Path(world).stem if str(world).endswith(".json") else world    # a world file: its name
+                folder = f"episodes/{place}-{task}/{slug(label)}-{key[:8]}/seed{seed}"
                 cfg = cfg.updated({"output.dir": f"{root}/{folder}"})
                 jobs.append(Job(key, label, world, task, int(seed), to_dict(cfg), folder))
     return jobs
