@@ -44,9 +44,25 @@ from .termimage import (LABEL_COLOURS, ROLE_CHARS, Crosshair, annotate_png, fit_
 MIN_COLS = 40     # smallest terminal that shows an image worth labelling
 MIN_ROWS = 12
 LABEL_ORDER = (-1, 0, 1)
-LABEL_TEXT = {-1: "1: first more traversable", 0: "2: equal", 1: "3: second more traversable"}
-HELP = "<-/-> 1/2/3 label  Enter ok  u undo  p pred  q quit"
-HELP_MANUAL = "arrows/hjkl move  Tab switch  1/2/3 space label  Enter ok  u undo  p pred  q quit"
+LABEL_TEXT = {-1: "1 is more traversable", 0: "equal", 1: "2 is more traversable"}
+HELP = "1/2/= label  Enter ok  s skip  u undo  ? help  q quit"
+HELP_MANUAL = "arrows/hjkl move  Tab switch  1/2/= label  Enter ok  s skip  ? help  q quit"
+HELP_TEXT = (  # the `?` overlay
+    "Which crosshair is on ground the robot can drive over more easily?",
+    "",
+    "  1        crosshair 1 is more traversable",
+    "  2        crosshair 2 is more traversable",
+    "  = or e   they are equally traversable",
+    "  space, left / right   step through those three answers",
+    "  Enter    confirm the answer (the answer starts as the network's guess)",
+    "  s        skip this pair: you cannot tell (no label is saved)",
+    "  u        undo the last confirmed pair of this image",
+    "  p        show the network's prediction over the image",
+    "  q        save every confirmed label and quit (resume later)",
+    "  manual mode: arrows or h/j/k/l move the active crosshair (H/J/K/L: faster), Tab switches",
+    "",
+    "  press ? again to go back to the image",
+)
 STEP_PX = 4       # manual mode: pixels per key press (x4 with H/J/K/L)
 
 TOO_SMALL = ("terminal too small ({cols}x{rows}; need at least {mc}x{mr}): enlarge it, use --show-image PATH "
@@ -124,7 +140,8 @@ class LabelUI:
         self.pos = [[[int(r.xa), int(r.ya)], [int(r.xb), int(r.yb)]] for r in self.requests]
         self.active = 0
         self.overlay = False
-        self.confirmed: list[tuple[int, PairLabel]] = []
+        self.help = False
+        self.confirmed: list[tuple[int, PairLabel]] = []     # (pair, label or SKIP)
         self.shown_at = self.started
         self.message = ""
         self.version = 0
@@ -182,6 +199,25 @@ class LabelUI:
         self.active = 1 - self.active
         self.changed()
 
+    def toggle_help(self) -> None:
+        self.help = not self.help
+        self.changed()
+
+    def skip(self) -> bool:
+        """No label for the current pair ("can't tell"); True when every pair is done."""
+        from .annotators import SKIP
+
+        r = self.req
+        self.confirmed.append((self.i, SKIP))
+        self.shown_at = self.clock()
+        if self.i + 1 >= len(self.requests):
+            self.result = [lab for _, lab in self.confirmed]
+            return True
+        self.i += 1
+        self.active = 0
+        self.changed(f"skipped pair {r.index + 1}")
+        return False
+
     def toggle_overlay(self) -> None:
         self.overlay = not self.overlay
         self.changed("prediction overlay on" if self.overlay else "prediction overlay off")
@@ -223,11 +259,12 @@ class LabelUI:
             self.changed("nothing to undo for this image")
             return
         k, label = self.confirmed.pop()
-        if self.on_undo is not None:
-            self.on_undo(self.requests[k], label)
         self.i = k
-        self.t[k] = label.t
-        self.pos[k] = [[label.xa, label.ya], [label.xb, label.yb]]
+        if isinstance(label, PairLabel):
+            if self.on_undo is not None:
+                self.on_undo(self.requests[k], label)
+            self.t[k] = label.t
+            self.pos[k] = [[label.xa, label.ya], [label.xb, label.yb]]
         self.active = 0
         self.shown_at = self.clock()
         self.changed(f"undone: pair {self.requests[k].index + 1} is open again")
@@ -262,6 +299,11 @@ class LabelUI:
         return lines
 
     def _render_image(self, width: int, height: int) -> list:
+        if self.help:
+            rows = [("class:help", line[:width].ljust(width)) for line in HELP_TEXT]
+            top = max(0, (height - len(rows)) // 2)
+            return ([[("", " " * width)]] * top + [[r] for r in rows[:height]]
+                    + [[("", " " * width)]] * max(0, height - top - len(rows)))
         if width < MIN_COLS or height < MIN_ROWS - 2:
             msg = f"terminal too small ({width}x{height + 2}); need {MIN_COLS}x{MIN_ROWS}: enlarge it, or use --show-image"
             out = []
@@ -311,7 +353,9 @@ class LabelUI:
                 frags.append(("", f" {ROLE_CHARS[role]} {text}"))
             else:
                 frags += [("fg:#%02x%02x%02x" % LABEL_COLOURS[role], " \u25a0"), ("", f" {text}")]
-        frags += [("", " | label " if not short else " | "), ("class:label", LABEL_TEXT[self.t[self.i]])]
+        whose = "" if self.touched[self.i] else (" (network's guess)" if not short else " (guess)")
+        frags += [("", " | answer: " if not short else " | "), ("class:label", LABEL_TEXT[self.t[self.i]]),
+                  ("", whose)]
         if self.message:
             frags += [("", "  "), ("class:message", self.message)]
         return frags
@@ -417,18 +461,35 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
 
     @kb.add("1")
     def _one(event):
-        """First pixel more traversable."""
+        """Crosshair 1 more traversable."""
         ui.set_label(-1)
 
     @kb.add("2")
     def _two(event):
+        """Crosshair 2 more traversable."""
+        ui.set_label(1)
+
+    @kb.add("=")
+    @kb.add("e")
+    def _equal(event):
         """Equally traversable."""
         ui.set_label(0)
 
     @kb.add("3")
     def _three(event):
-        """Second pixel more traversable."""
-        ui.set_label(1)
+        """An old habit: say what the keys are now."""
+        ui.changed("3 is not a key: 2 = crosshair 2 is more traversable, = equal")
+
+    @kb.add("s")
+    def _skip(event):
+        """Skip the pair: no label."""
+        if ui.skip():
+            event.app.exit(result=ui.result)
+
+    @kb.add("?")
+    def _help(event):
+        """Show or hide the key help."""
+        ui.toggle_help()
 
     @kb.add("enter")
     def _confirm(event):
@@ -469,6 +530,7 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
         "status": "reverse",
         "legend": "",
         "label": "bold",
+        "help": "",
         "message": "italic",
         "warning": "bold",
     })

@@ -55,8 +55,8 @@ def test_enter_confirms_the_predicted_label_first():
     assert confirmed == result
 
 
-@pytest.mark.parametrize("keys,t", [("1", -1), ("2", 0), ("3", 1), (RIGHT, 1), (LEFT, -1), (" ", 1),
-                                    (RIGHT + RIGHT, -1), (LEFT + LEFT, 1), ("31", -1)])
+@pytest.mark.parametrize("keys,t", [("1", -1), ("2", 1), ("=", 0), ("e", 0), (RIGHT, 1), (LEFT, -1), (" ", 1),
+                                    (RIGHT + RIGHT, -1), (LEFT + LEFT, 1), ("21", -1)])
 def test_label_keys_do_what_the_help_says(keys, t):
     result, _, _, _ = _run(keys + ENTER + ENTER)
     assert result[0].t == t
@@ -65,7 +65,7 @@ def test_label_keys_do_what_the_help_says(keys, t):
 
 def test_confirmed_labels_land_in_the_store_with_the_right_t(tmp_path):
     with SessionStore.create(tmp_path / "s") as store:
-        _run("3" + ENTER + "1" + ENTER, store=store)
+        _run("2" + ENTER + "1" + ENTER, store=store)
     with SessionStore.open(tmp_path / "s") as again:
         recs = again.state.labels
     assert [(r.pair, r.label.t) for r in recs] == [(0, 1), (1, -1)]
@@ -75,7 +75,7 @@ def test_confirmed_labels_land_in_the_store_with_the_right_t(tmp_path):
 
 def test_undo_reopens_the_last_confirmed_pair(tmp_path):
     with SessionStore.create(tmp_path / "s") as store:
-        result, confirmed, undone, _ = _run("3" + ENTER + "u" + "1" + ENTER + "2" + ENTER, store=store)
+        result, confirmed, undone, _ = _run("2" + ENTER + "u" + "1" + ENTER + "=" + ENTER, store=store)
     assert [l.t for l in confirmed] == [1, -1, 0]
     assert [l.t for l in undone] == [1]
     assert [l.t for l in result] == [-1, 0]
@@ -92,7 +92,7 @@ def test_q_and_ctrl_c_quit_and_keep_what_was_confirmed(tmp_path):
     for key in ("q", CTRL_C):
         d = tmp_path / f"s{ord(key)}"
         with SessionStore.create(d) as store:
-            result, confirmed, _, _ = _run("3" + ENTER + key, store=store)
+            result, confirmed, _, _ = _run("2" + ENTER + key, store=store)
         assert result is None and [l.t for l in confirmed] == [1]
         with SessionStore.open(d) as again:
             assert [r.label.t for r in again.state.labels] == [1]
@@ -111,7 +111,7 @@ def test_p_toggles_the_prediction_overlay():
 
 def test_manual_mode_moves_the_active_crosshair_and_tab_switches():
     reqs = _requests("manual")
-    keys = "lll" + RIGHT + DOWN + TAB + "kk" + LEFT + "L" + "3" + ENTER + ENTER
+    keys = "lll" + RIGHT + DOWN + TAB + "kk" + LEFT + "L" + "2" + ENTER + ENTER
     result, _, _, _ = _run(keys, requests=reqs)
     a = result[0]
     assert (a.xa, a.ya) == (60 + 4 * 4, 150 + 4)                    # 4 steps right, one down
@@ -126,7 +126,7 @@ def test_manual_label_follows_the_prediction_until_set():
     keys = "L" * 20 + ENTER + ENTER
     result, _, _, _ = _run(keys, requests=reqs)
     assert result[0].xa == 60 + 20 * 16 and result[0].t == -1
-    keys = "L" * 20 + "3" + "h" + ENTER + ENTER           # a label set by key stays
+    keys = "L" * 20 + "2" + "h" + ENTER + ENTER           # a label set by key stays
     result, _, _, _ = _run(keys, requests=reqs)
     assert result[0].t == 1
 
@@ -171,7 +171,7 @@ def test_small_terminal_shows_a_message_instead_of_the_image():
 
 def test_saved_image_mode_writes_png_with_crosshairs(tmp_path):
     png = tmp_path / "view.png"
-    _run("3" + ENTER + "q", show_image=png)
+    _run("2" + ENTER + "q", show_image=png)
     img = cv2.imread(str(png))
     assert img is not None and img.shape[1] == 2 * W + 4 and img.shape[0] > H   # cross pair: side by side + legend
     rgb = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
@@ -197,3 +197,26 @@ def test_status_line_says_why_the_robot_asks_in_plain_words():
     _, _, _, ui = _run("q")                                           # a novel image: no words needed
     assert "re-routed" not in ui.status_text(200) and "unfamiliar" not in ui.status_text(200)
 
+
+
+def test_the_keys_say_what_they_do_skip_and_help(tmp_path):
+    """1 / 2: that crosshair is more traversable, = equal; the answer is shown in words and as the
+    network's guess until a key changes it; s skips a pair (no label saved); ? shows the keys; 3
+    (the old "second more traversable") changes nothing and says why."""
+    from chungus_bullet.hil.annotators import SKIP
+    _, _, _, ui = _run("q")
+    legend = "".join(t for _, t in ui.legend_fragments(200))
+    assert "answer:" in legend and "(network's guess)" in legend
+    _, _, _, ui = _run("2" + "q")
+    legend = "".join(t for _, t in ui.legend_fragments(200))
+    assert "answer: 2 is more traversable" in legend and "guess" not in legend
+    _, _, _, ui = _run("3" + "q")
+    assert "3 is not a key" in ui.message and not ui.touched[0]
+    _, _, _, ui = _run("?" + "q")
+    assert ui.help and any("crosshair 2 is more traversable" in t for row in ui.image_lines(120, 30) for _, t in row)
+    with SessionStore.create(tmp_path / "s") as store:
+        result, confirmed, _, _ = _run("s" + "1" + ENTER, store=store)
+    assert result[0] is SKIP and result[1].t == -1 and [l.t for l in confirmed] == [-1]
+    with SessionStore.open(tmp_path / "s") as again:
+        assert [(r.pair, r.label.t) for r in again.state.labels] == [(1, -1)]
+    assert "? help" in ui.status_text(200)
