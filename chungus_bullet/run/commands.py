@@ -27,7 +27,8 @@ from .config import BACKBONE_CHOICES, load_config, to_toml
 # everyday flag -> config key
 FLAG_KEYS = {"world": "world", "task": "task", "method": "method", "annotator": "hil.annotator",
              "alpha": "hil.alpha", "selection": "hil.selection", "seed": "seed",
-             "backbone": "perception.backbone", "video": "output.video", "out": "output.dir"}
+             "backbone": "perception.backbone", "video": "output.video", "out": "output.dir",
+             "show_image": "output.show_image", "ascii": "output.ascii"}
 
 
 def register(subparsers) -> None:
@@ -50,6 +51,9 @@ def register(subparsers) -> None:
     p.add_argument("--backbone", default=None, choices=BACKBONE_CHOICES,
                    help="feature backbone (default auto: DINOv2 if its weights are present, else embedded-geo)")
     p.add_argument("--video", action="store_true", default=None, help="also write episode.mp4")
+    p.add_argument("--show-image", default=None, metavar="PNG",
+                   help="terminal annotator: also write every prompt as a full-size PNG (view it in an image viewer)")
+    p.add_argument("--ascii", action="store_true", default=None, help="terminal annotator: plain ASCII drawing")
     p.add_argument("--resume", default=None, metavar="DIR",
                    help="continue the labelling session of an earlier run folder (or session folder)")
     p.add_argument("-o", "--out", default=None, metavar="OUT",
@@ -115,6 +119,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.print_config:
         sys.stdout.write(to_toml(cfg))
         return 0
+    if cfg.output.dir is not None and Path(cfg.output.dir).exists() and not Path(cfg.output.dir).is_dir():
+        raise UserError(f"-o {cfg.output.dir}: exists and is not a folder")
     spec = resolve_world(cfg.world)
     task = spec.task(cfg.task)
     if session is not None and (json.loads((session / "session.json").read_text()).get("config", {})

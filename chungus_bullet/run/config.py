@@ -106,6 +106,9 @@ class OutputSection:
     record_novelty: bool = False    # chungus: also write novelty.npz (every frame's d_new, tau and
                                     # class token; tools/diag_novelty.py replays the trigger over it)
     status: bool = True             # a live status line on stderr
+    show_image: str | None = None   # terminal annotator: also write every prompt as a full-size PNG here
+                                    # (open it in an image viewer, e.g. over SSH)
+    ascii: bool = False             # terminal annotator: plain ASCII drawing (terminals without colour)
 
 
 @dataclass(frozen=True)

@@ -119,7 +119,8 @@ def make_method(cfg: RunConfig, spec, out_dir: Path | None, log, resume: str | N
     who = resolve_annotator(hc.annotator)
     if annotator is None:
         annotator = make_annotator(who, label_noise=hc.label_noise, seed=seeds.int_seed("annotator"),
-                                   replay_file=hc.replay_file)
+                                   replay_file=hc.replay_file, mode="ascii" if cfg.output.ascii else "auto",
+                                   show_image=cfg.output.show_image)
     store = None
     if resume:
         store = SessionStore.open(resume)

@@ -407,3 +407,14 @@ def test_the_python_api_runs_an_episode_and_returns_what_result_json_holds(tmp_p
     r = top_run(cfg, corridor_spec())
     assert isinstance(r, EpisodeResult) and r.outcome == "crash"
     assert EpisodeResult.load(tmp_path) == r
+
+
+def test_run_refuses_an_output_that_is_a_file_and_takes_the_terminal_display_options(tmp_path):
+    from chungus_bullet.cli import main
+
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    assert main(["run", "-o", str(f)]) == 2
+    p = subprocess.run([sys.executable, "-m", "chungus_bullet.cli", "run", "--show-image", str(tmp_path / "v.png"),
+                        "--ascii", "--print-config"], capture_output=True, text=True, cwd=REPO)
+    assert p.returncode == 0 and f'show_image = "{tmp_path / "v.png"}"' in p.stdout and "ascii = true" in p.stdout
