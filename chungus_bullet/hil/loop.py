@@ -142,6 +142,7 @@ class HilLearner:
         self.paused = False
         self.frames_seen = 0
         self.retrain_count = 0
+        self.partial_labels = 0                     # labels confirmed on an image whose ask was quit
         self._last_unfamiliar = -10 ** 9            # frames_seen at the last unfamiliar ask
         self._first_image_frame = -10 ** 9          # frames_seen when the first image was labelled
 
@@ -155,7 +156,8 @@ class HilLearner:
         return list(self.known)
 
     def totals(self) -> dict:
-        return {"frames": self.frames_seen, "images_labelled": len(self.known), "labels": len(self.labels),
+        return {"frames": self.frames_seen, "images_labelled": len(self.known),
+                "labels": len(self.labels) + self.partial_labels,
                 "annotation_s": sum(p.annotation_s for p in self.pauses),
                 "annotation_wall_s": sum(p.annotation_wall_s for p in self.pauses),
                 "retrain_s": sum(p.retrain_s for p in self.pauses), "pauses": len(self.pauses)}
@@ -370,14 +372,18 @@ class HilLearner:
 
         charged = 0.0
 
+        confirmed: list[PairLabel] = []             # this image's labels confirmed in this ask
+
         def on_confirm(req: PairRequest, label: PairLabel, seconds: float) -> None:
             nonlocal charged
             charged += seconds
+            confirmed.append(label)
             if self.store is not None:
                 self.store.append_label(image, image, req.index, label, cfg.selection, seconds)
 
         def on_undo(req: PairRequest, label: PairLabel) -> None:
-            nonlocal charged
+            if confirmed:
+                confirmed.pop()
             if self.store is not None:
                 self.store.undo_last(image)
 
@@ -387,9 +393,13 @@ class HilLearner:
         cost = getattr(self.annotator, "cost_per_label", None)
         annotation_s = wall if cost is None else charged
         if answers is None:
-            self.pauses.append(PauseRecord(image, 0, annotation_s, wall, 0.0, dist, thr))
-            return ObserveResult(image, True, novel, dist, thr, annotation_s=annotation_s, annotation_wall_s=wall,
-                                 prediction=pred, quit=True, reason=reason)
+            # quit: the labels confirmed on this image are in the store (a resume asks only the rest)
+            # and count as given, though the head has not learned them yet
+            partial = [have[i] for i in sorted(have)] + confirmed
+            self.partial_labels = len(partial)
+            self.pauses.append(PauseRecord(image, len(partial), annotation_s, wall, 0.0, dist, thr))
+            return ObserveResult(image, True, novel, dist, thr, labels=partial, annotation_s=annotation_s,
+                                 annotation_wall_s=wall, prediction=pred, quit=True, reason=reason)
         for req, lab in zip(pending, answers):
             if lab is not SKIP:                     # "can't tell": no label for this pair
                 have[req.index] = lab

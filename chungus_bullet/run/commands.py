@@ -138,6 +138,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         out = str(Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{spec.name}-{cfg.method}-s{cfg.seed}")
         cfg = cfg.updated({"output.dir": out})
     check_output_dir(out, resume=session is not None)
+    if session is not None and (Path(out) / "result.json").is_file():
+        k = 1
+        while (Path(out) / f"result.{k}.json").exists():
+            k += 1
+        (Path(out) / "result.json").rename(Path(out) / f"result.{k}.json")
+        print(f"resuming: the drive starts again at the task's start with every image the session labelled "
+              f"(the earlier result is kept as {Path(out) / f'result.{k}.json'})", file=sys.stderr)
     annotator = None
     if cfg.method == "chungus" and ":" in cfg.hil.annotator:      # a user's class: loaded before anything runs
         from ..hil.annotators import load_annotator
@@ -156,8 +163,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if cfg.output.record_novelty and cfg.method == "chungus":
         wrote.append(Path(out) / "novelty.npz")
     print("wrote " + ", ".join(str(p) for p in wrote))
+    if result.outcome == "quit" and cfg.method != "chungus":     # Ctrl-C: nothing to resume
+        print("interrupted: result.json and trajectory.png hold the drive so far", file=sys.stderr)
+        return 130
     if result.outcome in ("quit", "error"):   # quit: the user's choice, not a failure; say how to go on
-        again = ["chungus-bullet", "run", "--resume", str(out)]
+        prog = sys.argv[0] if Path(sys.argv[0]).name == "chungus-bullet" else "chungus-bullet"   # as launched
+        again = [prog, "run", "--resume", str(out)]
         if cfg.world not in PRESETS:
             again += ["--world", str(cfg.world)]
         if args.config:

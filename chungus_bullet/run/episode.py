@@ -245,83 +245,86 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
                                    risky=mcfg.trav_threshold) if learner is not None and triggers.reroute else None)
         last_reroute = -math.inf
         view = TickView(method, state, follower, ctrl, tick, t_start, spec, tsk)
-        while outcome is None:
-            view.state, view.tick = state, tick
-            for o in obs:
-                o.before(view)
-            pending = method.update(sim, state, tick, timings)
-            event = None
-            if pending is not None:                      # the learner asks: stop, then ask
-                state = brake(state)
-                try:
-                    event = method.answer(pending, timings)
-                except AnnotatorError as exc:            # its confirmed labels are in the session
-                    outcome, reason = "error", str(exc)
+        try:
+            while outcome is None:
+                view.state, view.tick = state, tick
+                for o in obs:
+                    o.before(view)
+                pending = method.update(sim, state, tick, timings)
+                event = None
+                if pending is not None:                      # the learner asks: stop, then ask
+                    state = brake(state)
+                    try:
+                        event = method.answer(pending, timings)
+                    except AnnotatorError as exc:            # its confirmed labels are in the session
+                        outcome, reason = "error", str(exc)
+                        break
+                if event is not None:
+                    pause_wall += event.annotation_wall_s + event.retrain_s
+                    labelling += event.annotation_s
+                    retrain += event.retrain_s
+                    n_images += 1 if event.n_labels and not event.quit else 0
+                    n_labels += event.n_labels
+                    label_events.append({"t": float(state.t), "x": float(state.pose[0]), "y": float(state.pose[1]),
+                                         "frame": event.frame_id, "labels": event.n_labels,
+                                         "annotation_s": event.annotation_s, "retrain_s": event.retrain_s,
+                                         "reason": event.reason, "quit": event.quit})
+                    if event.quit:
+                        log(f"  t={state.t - t_start:6.1f} s  quit while labelling frame {event.frame_id} "
+                            f"({event.n_labels} of its labels confirmed; every confirmed label is saved)")
+                        outcome, reason = "quit", "the annotator quit"
+                        break
+                    log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
+                        f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
+                        f"{event.retrain_s:.2f} s ({_log_reason(event, predictor)})")
+                if crash_info:
+                    outcome, reason = "crash", f"collision with {crash_info.get('with') or 'an obstacle'}"
                     break
-            if event is not None:
-                pause_wall += event.annotation_wall_s + event.retrain_s
-                labelling += event.annotation_s
-                retrain += event.retrain_s
-                n_images += 1 if event.n_labels else 0
-                n_labels += event.n_labels
-                label_events.append({"t": float(state.t), "x": float(state.pose[0]), "y": float(state.pose[1]),
-                                     "frame": event.frame_id, "labels": event.n_labels,
-                                     "annotation_s": event.annotation_s, "retrain_s": event.retrain_s,
-                                     "reason": event.reason})
-                if event.quit:
-                    log(f"  t={state.t - t_start:6.1f} s  quit while labelling frame {event.frame_id} "
-                        f"({event.n_labels} of its labels confirmed; every confirmed label is saved)")
-                    outcome, reason = "quit", "the annotator quit"
-                    break
-                log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
-                    f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
-                    f"{event.retrain_s:.2f} s ({_log_reason(event, predictor)})")
-            if crash_info:
-                outcome, reason = "crash", f"collision with {crash_info.get('with') or 'an obstacle'}"
-                break
-            trav, origin, res = method.bev()
-            t0 = time.perf_counter()
-            v, w = ctrl.solve(state.pose, follower.current, trav, origin, res, method.traction())
-            timings.add("control", time.perf_counter() - t0)
-            if reroute is not None:
-                mp = method.map
+                trav, origin, res = method.bev()
+                t0 = time.perf_counter()
+                v, w = ctrl.solve(state.pose, follower.current, trav, origin, res, method.traction())
+                timings.add("control", time.perf_counter() - t0)
+                if reroute is not None:
+                    mp = method.map
+                    drive_t = float(state.t) - t_start
+                    can_ask = predictor.can_request and drive_t - last_reroute >= triggers.reroute_interval_s
+                    culprit = reroute.update(drive_t, ctrl.guide, ctrl.guide_goal, state.pose[:2], trav,
+                                             method.traction(), origin, res,
+                                             lambda: flat_ground(mp.elevation, mp.known_mask(), mp.config.ground_height),
+                                             can_ask=can_ask)
+                    if culprit is not None:
+                        # new views closed the way: ask about the cell that did it, in the first frame
+                        # of the next few seconds that shows it
+                        target = (float(culprit[0]), float(culprit[1]), mp.height_at(culprit))
+                        predictor.request(AskRequest(Reason.REROUTE, target,
+                                                     tick + int(round(REROUTE_LOOK_S / sc.control_dt))))
+                        last_reroute = drive_t
+                view.state = state
+                for o in obs:
+                    o.tick(view)
+                state = physics(v, w)
+                tick += 1
                 drive_t = float(state.t) - t_start
-                can_ask = predictor.can_request and drive_t - last_reroute >= triggers.reroute_interval_s
-                culprit = reroute.update(drive_t, ctrl.guide, ctrl.guide_goal, state.pose[:2], trav,
-                                         method.traction(), origin, res,
-                                         lambda: flat_ground(mp.elevation, mp.known_mask(), mp.config.ground_height),
-                                         can_ask=can_ask)
-                if culprit is not None:
-                    # new views closed the way: ask about the cell that did it, in the first frame
-                    # of the next few seconds that shows it
-                    target = (float(culprit[0]), float(culprit[1]), mp.height_at(culprit))
-                    predictor.request(AskRequest(Reason.REROUTE, target,
-                                                 tick + int(round(REROUTE_LOOK_S / sc.control_dt))))
-                    last_reroute = drive_t
-            view.state = state
-            for o in obs:
-                o.tick(view)
-            state = physics(v, w)
-            tick += 1
-            drive_t = float(state.t) - t_start
-            if follower.update(state.pose[:2], state.t):
-                sim.step(0.0, 0.0, sc.control_dt)
-                outcome = "success"
-                break
-            if crash_info or state.crashed:
-                outcome, reason = "crash", f"collision with {state.crash_with or crash_info.get('with') or 'an obstacle'}"
-                break
-            outcome, reason, stuck_since = _stuck(cfg, state, traj, t_start, tick, stuck_since)
-            if outcome is not None:
-                break
-            if drive_t > timeout:
-                outcome, reason = "timeout", f"timeout after {timeout:.0f} s"
-                break
-            wall = time.perf_counter() - wall0 - pause_wall
-            status.update(f"[{cfg.method}] t={drive_t:6.1f} s  v={float(state.vel[0]):4.2f} m/s  "
-                          f"wp {follower.index + 1}/{len(follower.waypoints)} "
-                          f"{follower.distance(state.pose[:2]):5.1f} m  labels {n_labels} ({n_images} img)  "
-                          f"RTF {drive_t / wall if wall > 0 else 0.0:4.2f}", drive_t)
+                if follower.update(state.pose[:2], state.t):
+                    sim.step(0.0, 0.0, sc.control_dt)
+                    outcome = "success"
+                    break
+                if crash_info or state.crashed:
+                    outcome, reason = "crash", f"collision with {state.crash_with or crash_info.get('with') or 'an obstacle'}"
+                    break
+                outcome, reason, stuck_since = _stuck(cfg, state, traj, t_start, tick, stuck_since)
+                if outcome is not None:
+                    break
+                if drive_t > timeout:
+                    outcome, reason = "timeout", f"timeout after {timeout:.0f} s"
+                    break
+                wall = time.perf_counter() - wall0 - pause_wall
+                status.update(f"[{cfg.method}] t={drive_t:6.1f} s  v={float(state.vel[0]):4.2f} m/s  "
+                              f"wp {follower.index + 1}/{len(follower.waypoints)} "
+                              f"{follower.distance(state.pose[:2]):5.1f} m  labels {n_labels} ({n_images} img)  "
+                              f"RTF {drive_t / wall if wall > 0 else 0.0:4.2f}", drive_t)
+        except KeyboardInterrupt:                  # Ctrl-C while driving: as `q` at a prompt
+            outcome, reason = "quit", "interrupted (Ctrl-C)"
         status.close()
         wall_total = time.perf_counter() - wall0
         drive_t = float(state.t) - t_start
@@ -337,7 +340,7 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
         driving_wall = wall_total - pause_wall
         asks: dict[str, int] = {}
         for e in label_events:
-            if e["labels"]:
+            if e["labels"] and not e["quit"]:
                 asks[e["reason"]] = asks.get(e["reason"], 0) + 1
         result = EpisodeResult(
             world=spec.name, task=tsk.name, method=cfg.method, seed=cfg.seed,

@@ -418,3 +418,53 @@ def test_run_refuses_an_output_that_is_a_file_and_takes_the_terminal_display_opt
     p = subprocess.run([sys.executable, "-m", "chungus_bullet.cli", "run", "--show-image", str(tmp_path / "v.png"),
                         "--ascii", "--print-config"], capture_output=True, text=True, cwd=REPO)
     assert p.returncode == 0 and f'show_image = "{tmp_path / "v.png"}"' in p.stdout and "ascii = true" in p.stdout
+
+
+class ConfirmOneThenQuit(QuitAfter):
+    """Labels `n` images, then confirms the first pair of the next one and quits."""
+
+    def annotate_image(self, requests, on_confirm=None, on_undo=None):
+        if self.images >= self.n:
+            r = requests[0]
+            on_confirm(r, r.label(0), 1.5)
+            return None
+        return super().annotate_image(requests, on_confirm, on_undo)
+
+
+def test_a_quit_counts_every_confirmed_label_and_ctrl_c_while_driving_is_a_quit(tmp_path):
+    r = run_episode(cfg("chungus", tmp_path / "q", seed=3), corridor_spec(), annotator=ConfirmOneThenQuit(2))
+    journal = [json.loads(x) for x in (tmp_path / "q" / "session" / "labels.jsonl").read_text().splitlines()]
+    assert r.outcome == "quit" and r.labels == sum(1 for x in journal if x["op"] == "label") and r.images_annotated == 2
+    assert sum(r.asks.values()) == 2
+
+    class CtrlC:                                    # an observer that presses Ctrl-C on tick 5
+        def before(self, view):
+            if view.tick == 5:
+                raise KeyboardInterrupt
+
+        def tick(self, view):
+            pass
+
+        def end(self, view, result):
+            pass
+
+    r = run_episode(cfg("lidar", tmp_path / "c"), corridor_spec(), observers=[CtrlC()])
+    assert r.outcome == "quit" and r.failure_reason == "interrupted (Ctrl-C)" and r.ticks == 5
+    assert json.loads((tmp_path / "c" / "result.json").read_text())["outcome"] == "quit"
+    assert (tmp_path / "c" / "trajectory.png").is_file()
+
+
+def test_resume_keeps_the_earlier_result(tmp_path, monkeypatch):
+    import chungus_bullet.hil.annotators as annotators
+    from chungus_bullet.cli import main
+
+    world = tmp_path / "corridor.json"
+    world.write_text(json.dumps(corridor_world()))
+    out = tmp_path / "run"
+    monkeypatch.setattr(annotators, "make_annotator", lambda *a, **k: QuitAfter(1))
+    base = ["run", "--world", str(world), "--annotator", "oracle", "--set", "output.status=false",
+            "--set", "limits.timeout_s=3"]
+    assert main([*base, "-o", str(out)]) == 0
+    first = (out / "result.json").read_text()
+    main([*base, "--resume", str(out)])
+    assert (out / "result.1.json").read_text() == first and (out / "result.json").is_file()
