@@ -84,6 +84,7 @@ class PairRequest:
     depth_a: np.ndarray | None = None    # (H, W) metres along the optical axis (None: not known)
     depth_b: np.ndarray | None = None
     frame_id: str | None = None          # the novel frame this pair belongs to
+    context: str = ""                    # what the prompt says about the ask (image n, labels so far, why)
     reason: str = "novel"                # why the robot asked (hil.asks.Reason's value): novel |
                                          #     unfamiliar | reroute (pixel a closed the robot's way)
 

@@ -95,6 +95,7 @@ class Assessment:
     reason: Reason | None
     target: tuple | None = None          # pixel (x, y) the intra pair starts on (a re-route ask)
     unfamiliar: tuple | None = None      # (blob mask, familiarity map) of an unfamiliar ask
+    sim_time: float | None = None        # [s] the simulator's clock when the frame was taken
 
     def result(self) -> "ObserveResult":
         """The ObserveResult of a frame that was not asked about."""
@@ -234,11 +235,12 @@ class HilLearner:
             raised = pixel_heights(np.asarray(depth), frame.K, frame.T_world_cam) >= UNFAMILIAR_RAISED
         return self.assess(frame_id, frame.rgb, gt=getattr(frame, "traversability", None), sky=sky,
                            segments=segments, feats=feats, depth=depth, request=request, target=target,
-                           raised=raised)
+                           raised=raised, sim_time=getattr(frame, "t", None))
 
     def assess(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
                segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,
-               request: AskRequest | None = None, target=None, raised: np.ndarray | None = None) -> "Assessment":
+               request: AskRequest | None = None, target=None, raised: np.ndarray | None = None,
+               sim_time: float | None = None) -> "Assessment":
         """Predict one image and decide whether to ask about it; nothing is asked yet (`ask` does,
         after the caller has stopped the robot). gt: ground-truth traversability (oracle only);
         sky: (H, W) bool, never picked; segments: region ids (selection avoids two pixels of one
@@ -272,7 +274,7 @@ class HilLearner:
             novel, forced = False, None   # a frame id seen again (resume): already labelled
         reason = Reason.NOVEL if novel else forced
         return Assessment(image, rgb, gt, sky, segments, feats, pred, depth, novel, dist, thr, reason,
-                          target, unfamiliar)
+                          target, unfamiliar, sim_time)
 
     def _familiarity(self, pred):
         """The head's per-pixel familiarity of `pred` (model.familiarity), or None (a model without
@@ -362,6 +364,9 @@ class HilLearner:
         if self.store is not None:
             self.store.save_image(image, rgb, sky=sky, gt=gt)
         reqs = self._requests(image, rgb, pred, gt, valid, a.segments, a.depth, a.reason, a.unfamiliar, a.target)
+        context = self._context(image, a)
+        for r in reqs:
+            r.context = context
 
         # pairs of this image already confirmed (a resumed session) are not asked again
         have: dict[int, PairLabel] = {}
@@ -424,6 +429,14 @@ class HilLearner:
         pred_after = self._predict(rgb, feats)
         return ObserveResult(image, True, novel, dist, thr, labels, annotation_s, wall, retrain_s, pred_after,
                              reason=reason)
+
+    def _context(self, image: str, a: "Assessment") -> str:
+        """What the prompt says about this ask: which image, the labels so far, the sim time, why."""
+        parts = [f"image {len(self.known) + 1} ({image})", f"{len(self.labels)} labels so far"]
+        if a.sim_time is not None:
+            parts.append(f"sim time {a.sim_time:.1f} s")
+        why = a.reason.words if a.reason is not None else ""
+        return " | ".join(parts + ([f"why: {why}"] if why else []))
 
     def _annotate(self, image: str, requests, on_confirm, on_undo):
         """The annotator's answers to one image's requests (a PairLabel or SKIP each, or None: it

@@ -304,8 +304,8 @@ class LabelUI:
             top = max(0, (height - len(rows)) // 2)
             return ([[("", " " * width)]] * top + [[r] for r in rows[:height]]
                     + [[("", " " * width)]] * max(0, height - top - len(rows)))
-        if width < MIN_COLS or height < MIN_ROWS - 2:
-            msg = f"terminal too small ({width}x{height + 2}); need {MIN_COLS}x{MIN_ROWS}: enlarge it, or use --show-image"
+        if width < MIN_COLS or height < MIN_ROWS - 3:
+            msg = f"terminal too small ({width}x{height + 3}); need {MIN_COLS}x{MIN_ROWS}: enlarge it, or use --show-image"
             out = []
             for row in range(height):
                 text = msg[row * width:(row + 1) * width] if row * width < len(msg) else ""
@@ -371,7 +371,7 @@ class LabelUI:
         why, short = ASK_REASONS.get(r.reason, ("", "")) if r.intra else ("", "")
         side = "intra" if r.intra else "cross"
         parts = [f" pair {r.index + 1}/{r.total} {kind} | {r.strategy}{why and ' | ' + why} | "
-                 f"{now - self.shown_at:4.1f} s (session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
+                 f"{now - self.shown_at:4.1f} s on it (session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
                  f" {r.index + 1}/{r.total} {side} {r.strategy}{short and ' | ' + short} "
                  f"{now - self.shown_at:.0f}s |{mv} {help_}",
                  f" {r.index + 1}/{r.total} {side} {r.strategy} "
@@ -437,7 +437,9 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
         return [("class:status", ui.status_text(_width()))]
 
     status = Window(FormattedTextControl(_status), height=1, style="class:status")
-    layout = Layout(HSplit([image_window, legend, status]), focused_element=image_window)
+    header = Window(FormattedTextControl(lambda: [("class:header", ui.req.context[:_width()])]), height=1,
+                    style="class:header")
+    layout = Layout(HSplit([header, image_window, legend, status]), focused_element=image_window)
 
     # key bindings
     kb = KeyBindings()
@@ -531,6 +533,7 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
         "legend": "",
         "label": "bold",
         "help": "",
+        "header": "bold",
         "message": "italic",
         "warning": "bold",
     })

@@ -367,3 +367,14 @@ def test_reroute_ask_asks_about_the_target_pixel(frames):
     intra = spy.requests[-1][0]
     assert intra.reason == "reroute" and (intra.xa, intra.ya) == (210, 160)
     assert nav[intra.yb, intra.xb] > FREE_ABOVE
+
+
+def test_every_request_says_which_image_how_many_labels_and_why(frames):
+    from types import SimpleNamespace
+    L, spy, _ = _learner("smart")
+    rgb, gt, sky, seg = frames[0]
+    L.observe_frame(0, SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, t=12.34))
+    L.observe(1, *frames[1])
+    first, second = spy.requests[0][0], spy.requests[1][0]
+    assert first.context == "image 1 (000000) | 0 labels so far | sim time 12.3 s | why: " + Reason.NOVEL.words
+    assert second.context.startswith("image 2 (000001) | 1 labels so far") and "sim time" not in second.context
