@@ -295,7 +295,10 @@ def spec_from_dict(data: Any, base_dir: str | os.PathLike = ".", source: str = "
         if mesh not in meshes:
             raise _fail(where, f"mesh {mesh!r} is not in the world's 'meshes'")
         pose = _num_list(f"{where}.pose", _require(where, o, "pose"), 4)
+        _inside(f"{where}.pose", pose[:2], bounds, OBJECT_MARGIN)
         scale = _positive(f"{where}.scale", o.get("scale", 1.0))
+        if scale > MAX_SCALE:
+            raise _fail(f"{where}.scale", f"expected at most {MAX_SCALE:g}, got {scale:g}")
         objects.append(WorldObject(cls, mesh, tuple(pose), scale))
 
     if not isinstance(data["lighting"], dict):
@@ -311,6 +314,9 @@ def spec_from_dict(data: Any, base_dir: str | os.PathLike = ".", source: str = "
             raise _fail(f"{where}.name", "expected a non-empty string")
         start = _num_list(f"{where}.start", _require(where, t, "start"), 3)
         wps = _points(f"{where}.waypoints", _require(where, t, "waypoints"), 1)
+        _inside(f"{where}.start", start[:2], bounds, 0.0)
+        for k, w in enumerate(wps):
+            _inside(f"{where}.waypoints[{k}]", w, bounds, 0.0)
         tol = _positive(f"{where}.reach_tolerance", t.get("reach_tolerance", 1.0))
         tasks.append(Task(name, tuple(start), tuple(tuple(w) for w in wps), tol))
 
@@ -410,3 +416,16 @@ class TerrainMap:
         from .classes import traversability_lut
 
         return np.asarray(traversability_lut(), np.float32)[self.class_ids]
+
+
+OBJECT_MARGIN = 10.0      # [m] an object's centre may lie this far outside the bounds (scenery at the edge)
+MAX_SCALE = 100.0         # the largest object scale a world may ask for
+
+
+def _inside(where: str, xy, bounds, margin: float) -> None:
+    """A point (x, y) within the world's bounds (+ margin), or one error naming it."""
+    x, y = float(xy[0]), float(xy[1])
+    xmin, ymin, xmax, ymax = bounds
+    if not (xmin - margin <= x <= xmax + margin and ymin - margin <= y <= ymax + margin):
+        raise _fail(where, f"({x:g}, {y:g}) lies outside the world's bounds [{xmin:g}, {ymin:g}, {xmax:g}, {ymax:g}]"
+                    + (f" (+{margin:g} m)" if margin else ""))

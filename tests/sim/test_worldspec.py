@@ -94,3 +94,21 @@ def test_save_world_is_canonical(tmp_path):
     a = save_world(spec, tmp_path / "a.json").read_text()
     b = save_world(load_world(tmp_path / "a.json"), tmp_path / "b.json").read_text()
     assert a == b == dumps_world(spec) == (ROOT / "worlds" / "forest.json").read_text()
+
+
+@pytest.mark.parametrize("change,message", [
+    (lambda d: d["objects"][0].update(pose=[5000.0, -3000.0, 0.0, 0.0]), "objects[0].pose: (5000, -3000) lies outside"),
+    (lambda d: d["objects"][0].update(scale=1e9), "objects[0].scale: expected at most 100"),
+    (lambda d: d["tasks"][0].update(waypoints=[[500.0, 500.0]]), "tasks[0].waypoints[0]: (500, 500) lies outside"),
+    (lambda d: d["tasks"][0].update(start=[-80.0, 0.0, 0.0]), "tasks[0].start: (-80, 0) lies outside"),
+])
+def test_objects_and_tasks_far_outside_the_world_are_refused(change, message):
+    from chungus_bullet.errors import UserError
+    from chungus_bullet.sim.worldspec import spec_from_dict
+
+    from ..nav.worlds import corridor_world
+    d = corridor_world()
+    change(d)
+    with pytest.raises(UserError) as e:
+        spec_from_dict(d, base_dir=".", source="w")
+    assert message in str(e.value)
