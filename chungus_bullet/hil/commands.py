@@ -172,9 +172,6 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
     from .session import SessionStore
 
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
-    if annotator == "terminal" and annotator_obj is None:
-        from .tui import check_terminal
-        check_terminal()              # fail fast, before the slow imports
     if frames is not None and frames < 1:
         raise UserError(f"--frames must be >= 1, got {frames}")
     if resume:
@@ -206,6 +203,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
     elif annotator == "oracle" and not (src_path / "gt").is_dir():
         raise UserError(f"{source}: images have no ground truth (no {src_path / 'gt'}/<name>.npy), so --annotator "
                         "oracle cannot answer; use --annotator terminal or replay, or label a world")
+    # (the terminal annotator checks for a terminal here, after the inputs: a bad one is named first)
     ann = annotator_obj or make_annotator(annotator, label_noise=label_noise, seed=seed, replay_file=replay_file,
                                           mode="ascii" if ascii else "auto", show_image=show_image)
     if not resume:
