@@ -65,20 +65,9 @@ def load_world_arg(world: str, seed: int = 0):
 
 
 def drive_path(spec, task=None) -> np.ndarray:
-    """Route the scripted drive follows: the ground-truth planner's path through the task's
-    waypoints (the straight line is blocked by design), thinned to ~1 m spacing."""
-    from ..sim import planner
-    t = spec.task(task)
-    path = planner.plan_route(planner.plan_grid(spec), t.route())
-    if path is None:
-        return t.route()
-    keep = [0]
-    for i in range(1, len(path)):
-        if np.hypot(*(path[i] - path[keep[-1]])) >= 1.0:
-            keep.append(i)
-    if keep[-1] != len(path) - 1:
-        keep.append(len(path) - 1)
-    return path[keep]
+    """Route the scripted drive follows (sim/planner.planned_route)."""
+    from ..sim.planner import planned_route
+    return planned_route(spec, task)
 
 
 def world_frames(spec, seed: int = 0, frames: int | None = None, frame_every: int = 5, dt: float = 0.1,

@@ -2,7 +2,7 @@
 
     chungus-bullet drive worlds/lot.json                     # keys when run in a terminal
     chungus-bullet drive worlds/lot.json --keys              # arrows / wasd, space stop, q quit
-    chungus-bullet drive worlds/lot.json --script follow     # pure pursuit along the task's waypoints
+    chungus-bullet drive worlds/lot.json --script follow     # pure pursuit along the planner's route
     chungus-bullet drive worlds/lot.json --script path.json  # [[v, w, duration], ...] (m/s, rad/s, s)
 
 Writes under -o OUT: `frames/frame_NNNNN.png` (camera RGB every --frame-every control ticks)
@@ -306,19 +306,31 @@ def run_drive(world: str, task: str | None = None, script: str | None = None, ke
             reason = drive_scripted(sim, policy, rec, seconds, dt)
         else:
             mode = "follow"
-            policy = PurePursuit(the_task.route(), the_task.reach_tolerance,
+            from .planner import planned_route
+
+            policy = PurePursuit(planned_route(spec, the_task.name), 0.6,      # around what blocks the line
                                  PursuitConfig(speed=min(0.8, sim.config.max_speed)))
             reason = drive_scripted(sim, lambda st: policy(st.pose), rec, seconds, dt,
                                     done=lambda: policy.done)
         final = sim.state()
         summary = {"world": spec.name, "task": the_task.name, "seed": seed, "mode": mode,
                    "renderer": sim.renderer.active, "dt": dt, "result": reason,
-                   "waypoints_reached": (policy.next_wp - 1) if isinstance(policy, PurePursuit) else None,
+                   "waypoints_reached": _waypoints_reached(the_task, [r["pose"] for r in rec.records]),
                    "final_pose": _r(final.pose), "crashed": final.crashed, "crash_with": final.crash_with,
                    "sim_time": round(final.t, 6), "wall_time": round(time.monotonic() - t_wall, 3)}
         path = rec.save(summary)
     summary["trajectory"] = str(path)
     return summary
+
+
+def _waypoints_reached(task, poses) -> int:
+    """How many of the task's waypoints the poses reached, in order (within its reach tolerance)."""
+    k = 0
+    for p in poses:
+        if k < len(task.waypoints) and math.hypot(p[0] - task.waypoints[k][0], p[1] - task.waypoints[k][1]) \
+                <= task.reach_tolerance:
+            k += 1
+    return k
 
 
 def _cmd_drive(args) -> int:
@@ -328,7 +340,7 @@ def _cmd_drive(args) -> int:
     print(f"drive {summary['world']}/{summary['task']} ({summary['mode']}, {summary['renderer']}): "
           f"{summary['result']} after {summary['sim_time']:.1f} s sim / {summary['wall_time']:.1f} s wall, "
           f"final pose {summary['final_pose']}; wrote {summary['trajectory']}")
-    return 0
+    return 1 if summary["result"] in ("crashed", "stuck") else 0
 
 
 def register(subparsers) -> None:

@@ -250,3 +250,20 @@ def straight_line_hit(grid: PlanGrid, points, half_width: float = ROBOT_HALF_WID
         wpts = grid.to_world(np.argwhere(m))
         tg = bool((terrain.class_at(wpts[:, 0], wpts[:, 1]) == tall).any())
     return LineHit(bool(seen) or bad, seen, bad, soft, tg)
+
+
+def planned_route(spec, task=None) -> np.ndarray:
+    """(N, 2) the route a scripted drive follows: the ground-truth planner's path through the task's
+    waypoints (the straight line is blocked by design), thinned to ~1 m spacing; the straight
+    route if the planner finds none."""
+    t = spec.task(task)
+    path = plan_route(plan_grid(spec), t.route())
+    if path is None:
+        return t.route()
+    keep = [0]
+    for i in range(1, len(path)):
+        if np.hypot(*(path[i] - path[keep[-1]])) >= 1.0:
+            keep.append(i)
+    if keep[-1] != len(path) - 1:
+        keep.append(len(path) - 1)
+    return np.asarray(path)[keep]
