@@ -53,8 +53,12 @@ def relation_from_values(value_a: float, value_b: float, tol: float = EQUAL_TOLE
 _TUPLE = re.compile(r"\(\s*([01])\s*,\s*(-?\d+)\s*,\s*(-?\d+)\s*,\s*([01])\s*,\s*(-?\d+)\s*,\s*(-?\d+)\s*,\s*(-?1|0)\s*\)")
 
 
-def write_csv(labels: Iterable[PairLabel], path: str | os.PathLike, width: int = 424, height: int = 240) -> Path:
-    """Group labels by (image_a, image_b) and write the reference CSV."""
+def write_csv(labels: Iterable[PairLabel], path: str | os.PathLike, width: int = 424, height: int = 240,
+              sizes: dict | None = None) -> Path:
+    """Group labels by (image_a, image_b) and write the reference CSV (W-RIZZ): a row per image pair,
+    with image A's width and height (`sizes`: name -> (width, height); else the camera's) and its
+    labels `(i1, x1, y1, i2, x2, y2, t)` in that image's own pixels; t = 1: the second pixel is more
+    traversable, -1: the first, 0: equal."""
     groups: dict[tuple[str, str], list[PairLabel]] = defaultdict(list)
     for lab in labels:
         groups[(lab.image_a, lab.image_b)].append(lab)
@@ -65,7 +69,8 @@ def write_csv(labels: Iterable[PairLabel], path: str | os.PathLike, width: int =
         w.writerow(["imageA", "imageB", "width", "height", "labels"])
         for (a, b), labs in groups.items():
             cells = ";".join(f"(0,{l.xa},{l.ya},{0 if a == b else 1},{l.xb},{l.yb},{l.t})" for l in labs)
-            w.writerow([a, b, width, height, cells])
+            wa, ha = (sizes or {}).get(a, (width, height))
+            w.writerow([a, b, wa, ha, cells])
     return path
 
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..errors import UserError
 from .annotators import ANNOTATORS, make_annotator
+from .asks import AskRequest, Reason
 from .selection import STRATEGIES
 
 IMAGE_SIZE = (240, 424)
@@ -115,17 +116,42 @@ def world_frames(spec, seed: int = 0, frames: int | None = None, frame_every: in
             night.close()
 
 
-def folder_frames(folder: Path, start: int = 0, frames: int | None = None,
-                  need_gt: bool = False) -> Iterator[tuple[int, Frame]]:
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+def folder_files(folder: Path) -> tuple[list[Path], list[str]]:
+    """(the images of a folder, sorted; the names of the other files in it, skipped)."""
+    images, skipped = [], []
+    for p in sorted(folder.iterdir()):
+        if p.is_dir() and p.name in ("gt", "sky"):
+            continue
+        if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith("."):
+            images.append(p)
+        else:
+            skipped.append(p.name + ("/" if p.is_dir() else ""))
+    return images, skipped
+
+
+def image_names(files: list[Path]) -> list[str]:
+    """Each image's id in the session: its file name without the suffix (with it where two share a stem)."""
+    stems = [p.stem for p in files]
+    return [p.stem if stems.count(p.stem) == 1 else p.name.replace(".", "_") for p in files]
+
+
+def folder_frames(folder: Path, start: int = 0, frames: int | None = None, need_gt: bool = False,
+                  log=None) -> Iterator[tuple[str, Frame]]:
+    """(name, Frame) of every image of a folder at its own size (never stretched), named by its file:
+    the session's images, labels.jsonl and labels.csv keep the original names and pixel coordinates.
+    Optional ground truth gt/<name>.npy (for the oracle) and sky masks sky/<name>.png."""
+    files, skipped = folder_files(folder)
     if not files:
         raise UserError(f"{folder}: no .png/.jpg images")
+    if log:
+        log(f"{folder}: {len(files)} images" + (f"; skipped {len(skipped)} other entries: "
+                                                f"{', '.join(skipped[:5])}{' ...' if len(skipped) > 5 else ''}"
+                                                if skipped else ""))
     gt_dir, sky_dir = folder / "gt", folder / "sky"
     if need_gt and not gt_dir.is_dir():
         raise UserError(f"{folder}: images have no ground truth (no {gt_dir}/<name>.npy), so --annotator oracle "
                         "cannot answer; use --annotator terminal or replay, or label a world")
-    H, W = IMAGE_SIZE
-    for i, p in enumerate(files):
+    for i, (p, name) in enumerate(zip(files, image_names(files))):
         if frames is not None and i >= frames:
             return
         if i < start:
@@ -134,20 +160,18 @@ def folder_frames(folder: Path, start: int = 0, frames: int | None = None,
         if bgr is None:
             raise UserError(f"{p}: unreadable image")
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        resized = rgb.shape[:2] != (H, W)
-        if resized:
-            rgb = cv2.resize(rgb, (W, H), interpolation=cv2.INTER_AREA)
+        H, W = rgb.shape[:2]
         gt = sky = None
         if (gt_dir / f"{p.stem}.npy").exists():
             gt = np.load(gt_dir / f"{p.stem}.npy").astype(np.float32)
             if gt.shape != (H, W):
-                gt = cv2.resize(gt, (W, H), interpolation=cv2.INTER_NEAREST)
+                raise UserError(f"{gt_dir / (p.stem + '.npy')}: ground truth {gt.shape} for an image of {(H, W)}")
         elif need_gt:
             raise UserError(f"{p}: no ground truth {gt_dir / (p.stem + '.npy')} for the oracle")
         if (sky_dir / f"{p.stem}.png").exists():
             s = cv2.imread(str(sky_dir / f"{p.stem}.png"), cv2.IMREAD_GRAYSCALE)
             sky = cv2.resize(s, (W, H), interpolation=cv2.INTER_NEAREST) > 127
-        yield i, Frame(rgb, gt, sky)
+        yield name, Frame(rgb, gt, sky)
 
 
 # ----------------------------------------------------------------------------- the command
@@ -156,7 +180,8 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
               alpha: float = 1.0, metric: str = "l2", session: str | None = None, resume: str | None = None,
               show_image: str | None = None, ascii: bool = False, label_noise: float = 0.0,
               replay_file: str | None = None, seed: int = 0, frames: int | None = None, frame_every: int = 5,
-              renderer: str = "auto", threads: int | None = 1, annotator_obj=None, model=None, log=None) -> dict:
+              renderer: str = "auto", threads: int | None = 1, annotator_obj=None, model=None, log=None,
+              every_image: bool = False) -> dict:
     """The `label` subcommand as a function; returns a summary dict."""
     from .session import SessionStore
 
@@ -222,13 +247,14 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
             start = learner.resume_frame() or 0
             log(f"resumed {store.root}: {n} labelled image(s), {len(learner.labels)} label(s); from frame {start}")
         if is_folder:
-            it = folder_frames(src_path, start=start, frames=frames, need_gt=annotator == "oracle")
+            it = folder_frames(src_path, start=start, frames=frames, need_gt=annotator == "oracle", log=log)
         else:
             it = world_frames(spec, seed=int(seed), frames=frames, frame_every=int(frame_every), renderer=renderer,
                               start=start, log=log)
+        every = AskRequest(Reason.NOVEL) if every_image else None
         for i, frame in it:
             n_frames += 1
-            res = learner.observe_frame(i, frame)
+            res = learner.observe_frame(i, frame, request=every)
             if res.asked:
                 asked_frames.append(i)
             if res.quit:
@@ -252,7 +278,8 @@ def _cmd_label(args) -> int:
     s = run_label(args.source, annotator=args.annotator, selection=args.selection, alpha=args.alpha,
                   metric=args.metric, session=args.session, resume=args.resume, show_image=args.show_image,
                   ascii=args.ascii, label_noise=args.label_noise, replay_file=args.replay_file, seed=args.seed,
-                  frames=args.frames, frame_every=args.frame_every, renderer=args.renderer, threads=args.threads)
+                  frames=args.frames, frame_every=args.frame_every, renderer=args.renderer, threads=args.threads,
+                  every_image=args.every_image)
     how = "stopped by the annotator; " if s["quit"] else ""
     print(f"label: {how}{s['frames']} frames, asked on {s['pauses']}, {s['images_labelled']} images / "
           f"{s['labels']} labels; annotation {s['annotation_s']:.1f} s, retrain {s['retrain_s']:.1f} s; "
@@ -279,6 +306,8 @@ def register(subparsers) -> None:
     ap.add_argument("--replay-file", metavar="FILE", default=None, help="replay: labels.jsonl, session dir or CSV")
     ap.add_argument("--seed", type=int, default=0, help="seed of selection, oracle noise, head and drive")
     ap.add_argument("--frames", type=int, default=None, help="stop after N frames (default: the whole drive)")
+    ap.add_argument("--every-image", action="store_true",
+                    help="ask about every image, not only the novel ones (labelling a folder of your own)")
     ap.add_argument("--frame-every", type=int, default=5, help="control ticks (0.1 s) between frames (default: 5)")
     ap.add_argument("--renderer", choices=("auto", "egl", "tiny"), default="auto", help="simulator renderer")
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1; 0 = torch's default)")

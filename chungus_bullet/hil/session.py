@@ -318,7 +318,12 @@ class SessionStore:
     def export_csv(self, path: str | os.PathLike | None = None) -> Path:
         path = Path(path) if path else self.root / "labels.csv"
         tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        write_csv(self.labels, tmp)
+        sizes = {}
+        for name in {lab.image_a for lab in self.labels}:
+            img = cv2.imread(str(self.root / "images" / f"{name}.png"), cv2.IMREAD_UNCHANGED)
+            if img is not None:
+                sizes[name] = (img.shape[1], img.shape[0])       # each image's own (width, height)
+        write_csv(self.labels, tmp, sizes=sizes)
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)

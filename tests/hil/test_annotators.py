@@ -163,3 +163,35 @@ def test_the_manual_oracle_picks_what_the_head_gets_wrong_and_ground_it_gets_rig
     charged = []
     OracleAnnotator().annotate_image([req], on_confirm=lambda r, lab, s: charged.append(s))
     assert charged == [HUMAN_COST_MANUAL_S]
+
+
+def test_a_folder_of_mixed_size_images_keeps_names_sizes_and_pixels(user_module, tmp_path):
+    """`label FOLDER --every-image`: each image at its own size (never stretched), named by its file;
+    labels.csv (W-RIZZ) has each image's own width and height and pixels inside it; the count of
+    what was read and skipped is said."""
+    import csv
+
+    import cv2
+    rng = np.random.default_rng(0)
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "wide_640x480.jpg"), rng.integers(0, 255, (480, 640, 3), dtype=np.uint8))
+    cv2.imwrite(str(folder / "cam_424x240.png"), rng.integers(0, 255, (240, 424, 3), dtype=np.uint8))
+    cv2.imwrite(str(folder / "tall.png"), rng.integers(0, 255, (300, 200, 3), dtype=np.uint8))
+    (folder / "notes.txt").write_text("not an image")
+    env = {"PYTHONPATH": f"{tmp_path}:{REPO}", "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1"}   # (user_module's)
+    s = tmp_path / "session"
+    p = subprocess.run([sys.executable, "-m", "chungus_bullet.cli", "label", str(folder), "--annotator",
+                        f"{user_module}:Always", "--every-image", "--session", str(s)],
+                       capture_output=True, text=True, cwd=REPO, env=env)
+    assert p.returncode == 0, p.stderr
+    assert "3 images; skipped 1 other entries: notes.txt" in p.stderr
+    rows = list(csv.DictReader(open(s / "labels.csv")))
+    sizes = {"wide_640x480": (640, 480), "cam_424x240": (424, 240), "tall": (200, 300)}
+    assert {r["imageA"] for r in rows} == set(sizes)                     # every image asked, original names
+    for r in rows:
+        w, h = sizes[r["imageA"]]
+        assert (int(r["width"]), int(r["height"])) == (w, h)
+        for cell in r["labels"].split(";"):
+            i1, x1, y1, i2, x2, y2, t = (int(v) for v in cell.strip("()").split(","))
+            assert 0 <= x1 < w and 0 <= y1 < h and t == 1

@@ -110,7 +110,7 @@ def test_draws_image_and_crosshairs_and_takes_keys(folder, tmp_path, cols, rows)
         tm.keys("q")
         tm.wait_for("EXIT=0")
         recs = read_label_records(s / "labels.jsonl")
-        assert [(r.image, r.pair, r.label.t) for r in recs] == [("000000", 0, 1), ("000001", 0, -1)]
+        assert [(r.image, r.pair, r.label.t) for r in recs] == [("f0", 0, 1), ("f1", 0, -1)]   # the files' names
     finally:
         tm.close()
 
