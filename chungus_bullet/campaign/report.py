@@ -148,8 +148,8 @@ def figure(records: list[dict], path: Path, title: str) -> Path | None:
             x = j - 0.4 + width * (i + 0.5)
             xs.append(x)
             ys.append(100 * r["rate"])
-            lo.append(100 * (r["rate"] - r["ci_lo"]))
-            hi.append(100 * (r["ci_hi"] - r["rate"]))
+            lo.append(max(0.0, 100 * (r["rate"] - r["ci_lo"])))
+            hi.append(max(0.0, 100 * (r["ci_hi"] - r["rate"])))
             if r.get("paper_rate") is not None:
                 px.append(x)
                 py.append(r["paper_rate"])

@@ -144,3 +144,9 @@ def test_compare_pairs_two_campaigns_on_their_seeds():
     assert "| CHUNGUS a=1 | lot | 10 | 8 | 0 | 2 | 0.008 | A better |" in text
     text = compare(rows([1, 0, 1, 0]), rows([0, 1, 1, 0]), "A", "B")
     assert "within noise" in text
+
+
+def test_the_interval_never_excludes_the_rate_itself():
+    for k, n in [(0, 1), (0, 3), (1, 1), (3, 3), (2, 3), (0, 10), (10, 10)]:
+        lo, hi = wilson(k, n)
+        assert lo <= k / n <= hi
