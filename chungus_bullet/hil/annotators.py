@@ -34,19 +34,12 @@ import numpy as np
 from ..errors import UserError
 from ..labels import EQUAL_TOLERANCE, PairLabel, read_csv, relation_from_values
 from ..seeding import SeedTree
+from .asks import SKIP
 
 HUMAN_COST_S = 1.5          # [s] per label, pixels chosen by the selector (paper Sec. IV-C)
 HUMAN_COST_MANUAL_S = 3.3   # [s] per label when the annotator also chooses the pixels
 
 ANNOTATORS = ("terminal", "oracle", "replay")
-
-
-class _Skip:
-    def __repr__(self) -> str:
-        return "SKIP"
-
-
-SKIP = _Skip()              # an answer that gives no label for a pair ("can't tell")
 
 
 class AnnotatorError(UserError):

@@ -43,3 +43,11 @@ class AskRequest:
     reason: Reason
     target: tuple[float, float, float] | None = None
     until: int | None = None
+
+
+class _Skip:
+    def __repr__(self) -> str:
+        return "SKIP"
+
+
+SKIP = _Skip()              # an annotator's answer that gives no label for a pair ("can't tell")
