@@ -65,12 +65,6 @@ def load_world_arg(world: str, seed: int = 0):
     raise UserError(f"{world}: neither an image folder, a world .json nor a world kind ({', '.join(WORLD_KINDS)})")
 
 
-def drive_path(spec, task=None) -> np.ndarray:
-    """Route the scripted drive follows (sim/planner.planned_route)."""
-    from ..sim.planner import planned_route
-    return planned_route(spec, task)
-
-
 def world_frames(spec, seed: int = 0, frames: int | None = None, frame_every: int = 5, dt: float = 0.1,
                  renderer: str = "auto", start: int = 0, night_spec=None, night_from: int | None = None,
                  log=None) -> Iterator[tuple[int, object]]:
@@ -81,7 +75,8 @@ def world_frames(spec, seed: int = 0, frames: int | None = None, frame_every: in
     from ..sim.simulator import SimConfig, Simulator
     if frame_every < 1:
         raise UserError("--frame-every must be >= 1")
-    route = drive_path(spec)
+    from ..sim.planner import planned_route
+    route = planned_route(spec)
     sim = Simulator(spec, SimConfig(renderer=renderer), seed=seed)
     night = Simulator(night_spec, SimConfig(renderer=renderer), seed=seed) if night_spec is not None else None
     try:

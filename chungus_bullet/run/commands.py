@@ -99,9 +99,6 @@ def resolve_args(args: argparse.Namespace):
             except (OSError, ValueError):
                 pass
         cfg = cfg.updated(extra)
-        if meta.get("world") not in (None, cfg.world) and not cfg.world.endswith(".json"):
-            raise UserError(f"--resume {args.resume}: the session was recorded in world {meta['world']}, "
-                            f"not {cfg.world}; pass the world it ran in with --world")
     elif args.world is None and cfg.task is not None and cfg.world == "lot":
         from ..sim.presets import preset_for_task
 
@@ -122,11 +119,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if cfg.output.dir is not None and Path(cfg.output.dir).exists() and not Path(cfg.output.dir).is_dir():
         raise UserError(f"-o {cfg.output.dir}: exists and is not a folder")
     spec = resolve_world(cfg.world)
-    task = spec.task(cfg.task)
-    if session is not None and (json.loads((session / "session.json").read_text()).get("config", {})
-                                .get("world") not in (None, spec.name)):
-        raise UserError(f"--resume {args.resume}: the session was recorded in another world than {spec.name}; "
+    recorded = (json.loads((session / "session.json").read_text()).get("config", {}).get("world")
+                if session is not None else None)
+    if recorded not in (None, spec.name):              # (a world file is compared by its name)
+        raise UserError(f"--resume {args.resume}: the session was recorded in world {recorded}, not {spec.name}; "
                         f"pass the world it ran in with --world")
+    task = spec.task(cfg.task)
     if cfg.method == "chungus" and cfg.hil.annotator == "auto":
         who = resolve_annotator("auto")
         if who == "oracle":
