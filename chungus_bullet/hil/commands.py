@@ -131,10 +131,11 @@ def image_names(files: list[Path]) -> list[str]:
 
 
 def folder_frames(folder: Path, start: int = 0, frames: int | None = None, need_gt: bool = False,
-                  log=None) -> Iterator[tuple[str, Frame]]:
+                  log=None, unreadable: list | None = None) -> Iterator[tuple[str, Frame]]:
     """(name, Frame) of every image of a folder at its own size (never stretched), named by its file:
     the session's images, labels.jsonl and labels.csv keep the original names and pixel coordinates.
-    Optional ground truth gt/<name>.npy (for the oracle) and sky masks sky/<name>.png."""
+    Optional ground truth gt/<name>.npy (for the oracle) and sky masks sky/<name>.png. A file that
+    does not decode is skipped with a line (its name appended to `unreadable`)."""
     files, skipped = folder_files(folder)
     if not files:
         raise UserError(f"{folder}: no .png/.jpg images")
@@ -153,7 +154,12 @@ def folder_frames(folder: Path, start: int = 0, frames: int | None = None, need_
             continue
         bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
         if bgr is None:
-            raise UserError(f"{p}: unreadable image")
+            # a corrupt or truncated file: said and counted, the others are still labelled
+            if unreadable is not None:
+                unreadable.append(p.name)
+            if log:
+                log(f"{p}: not a readable image; skipped")
+            continue
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         H, W = rgb.shape[:2]
         gt = sky = None
@@ -234,6 +240,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
     learner = HilLearner(model, ann, hil_cfg, store=store, log=log)
     t_wall = time.monotonic()
     asked_frames: list[int] = []
+    unreadable: list[str] = []
     quit_, n_frames = False, 0
     try:
         start = 0
@@ -242,7 +249,13 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
             start = learner.resume_frame() or 0
             log(f"resumed {store.root}: {n} labelled image(s), {len(learner.labels)} label(s); from frame {start}")
         if is_folder:
-            it = folder_frames(src_path, start=start, frames=frames, need_gt=annotator == "oracle", log=log)
+            files, _ = folder_files(src_path)
+            names = image_names(files)
+            total = min(len(names), frames) if frames is not None else len(names)
+            place = {n: k + 1 for k, n in enumerate(names)}
+            learner.position = lambda image: f"{place[image]} of {total}" if image in place else None
+            it = folder_frames(src_path, start=start, frames=frames, need_gt=annotator == "oracle", log=log,
+                               unreadable=unreadable)
         else:
             it = world_frames(spec, seed=int(seed), frames=frames, frame_every=int(frame_every), renderer=renderer,
                               start=start, log=log)
@@ -264,7 +277,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
     tot = learner.totals()
     tot["labels"] = len(store.labels)          # every confirmed label, also of an unfinished image
     summary = {"session": str(store.root), "source": str(source), "frames": n_frames,
-               "asked_frames": asked_frames, "quit": quit_,
+               "asked_frames": asked_frames, "quit": quit_, "unreadable": unreadable,
                "labels_csv": str(csv_path), "wall_s": round(time.monotonic() - t_wall, 3), **tot}
     return summary
 
@@ -276,7 +289,9 @@ def _cmd_label(args) -> int:
                   frames=args.frames, frame_every=args.frame_every, renderer=args.renderer, threads=args.threads,
                   every_image=args.every_image)
     how = "stopped by the annotator; " if s["quit"] else ""
-    print(f"label: {how}{s['frames']} frames, asked on {s['pauses']}, {s['images_labelled']} images / "
+    what = "images" if Path(s["source"]).is_dir() else "frames"
+    bad = f" ({len(s['unreadable'])} unreadable, skipped: {', '.join(s['unreadable'][:3])})" if s["unreadable"] else ""
+    print(f"label: {how}{s['frames']} {what}{bad}, asked on {s['pauses']}, {s['images_labelled']} images / "
           f"{s['labels']} labels; annotation {s['annotation_s']:.1f} s, retrain {s['retrain_s']:.1f} s; "
           f"session {s['session']} (resume with --resume {s['session']}), labels {s['labels_csv']}")
     return 0

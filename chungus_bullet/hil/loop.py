@@ -146,6 +146,8 @@ class HilLearner:
         self.partial_labels = 0                     # labels confirmed on an image whose ask was quit
         self._last_unfamiliar = -10 ** 9            # frames_seen at the last unfamiliar ask
         self._first_image_frame = -10 ** 9          # frames_seen when the first image was labelled
+        # where the caller knows it, an image's place in its source ("3 of 12" in a folder) for the prompt
+        self.position: Callable[[str], str | None] | None = None
 
     # -- state --------------------------------------------------------------------------------
     @property
@@ -432,7 +434,8 @@ class HilLearner:
 
     def _context(self, image: str, a: "Assessment") -> str:
         """What the prompt says about this ask: which image, the labels so far, the sim time, why."""
-        parts = [f"image {len(self.known) + 1} ({image})", f"{len(self.labels)} labels so far"]
+        where = self.position(image) if self.position is not None else None
+        parts = [f"image {where or len(self.known) + 1} ({image})", f"{len(self.labels)} labels so far"]
         if a.sim_time is not None:
             parts.append(f"sim time {a.sim_time:.1f} s")
         why = a.reason.words if a.reason is not None else ""

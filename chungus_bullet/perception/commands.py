@@ -2,8 +2,14 @@
 
     chungus-bullet dataset make -o data/big [--images 4858] [--seed 0]
     chungus-bullet train data/big -o big_chungus.pt [--backbone auto|embedded|embedded-geo|dinov2-vits14]
+    chungus-bullet train runs/my-labels -o my_head.pt          # a `label` session (or a folder with labels.csv)
     chungus-bullet eval hdr --dataset data/big --checkpoint big_chungus.pt [--strips DIR]
+    chungus-bullet eval hdr --dataset runs/other-labels --checkpoint my_head.pt
     chungus-bullet eval novelty --dataset data/big [--alpha 2]
+
+`train` and `eval hdr` take a dataset made by `dataset make` (its train / val splits) or a labelled
+folder (`LabelledFolder`: a `label` session, or any folder with a W-RIZZ labels.csv and the images it
+names), whose labels are one set: `train` fits on all of them, `eval hdr` scores all of them.
 
 Features of the labelled pixels and the class tokens are cached in the dataset folder per backbone
 (cache_train_<backbone signature>.npz, tokens_<backbone>.npz); `--no-cache` recomputes them.
@@ -42,8 +48,9 @@ def register(subparsers) -> None:
     mk.set_defaults(func=_cmd_dataset_make)
     ds.set_defaults(func=lambda a: (ds.print_help(), 2)[1])
 
-    tr = subparsers.add_parser("train", help="train the traversability head on a dataset (Big CHUNGUS)")
-    tr.add_argument("dataset", metavar="DATASET", help="folder made by `dataset make`")
+    tr = subparsers.add_parser("train", help="train the traversability head on a dataset or a labelled folder")
+    tr.add_argument("dataset", metavar="DATASET",
+                    help="folder made by `dataset make`, a `label` session, or a folder with labels.csv and its images")
     tr.add_argument("-o", "--output", required=True, metavar="CKPT", help="checkpoint file to write")
     _add_backbone_args(tr)
     tr.add_argument("--seed", type=int, default=0)
@@ -55,10 +62,12 @@ def register(subparsers) -> None:
     ev = subparsers.add_parser("eval", help="evaluate a checkpoint (HDR) or the novelty detector")
     esub = ev.add_subparsers(dest="eval_command", metavar="WHAT")
     eh = esub.add_parser("hdr", help="HDR_0.1 / 0.25 / 0.5 on the validation split")
-    eh.add_argument("--dataset", required=True, metavar="DIR")
+    eh.add_argument("--dataset", required=True, metavar="DIR",
+                    help="folder made by `dataset make`, a `label` session, or a folder with labels.csv and its images")
     eh.add_argument("--checkpoint", required=True, metavar="CKPT")
     eh.add_argument("--backbone-weights", default=None, metavar="PATH")
-    eh.add_argument("--split", default="val", choices=("val", "train"))
+    eh.add_argument("--split", default=None, choices=("val", "train"),
+                    help="a dataset's split (default: val); a labelled folder has one set of labels")
     eh.add_argument("--strips", default=None, metavar="DIR",
                     help="write a PNG strip per environment here (default: DATASET/strips)")
     eh.set_defaults(func=_cmd_eval_hdr)
@@ -69,6 +78,95 @@ def register(subparsers) -> None:
     en.add_argument("--no-cache", action="store_true", help="recompute the class tokens")
     en.set_defaults(func=_cmd_eval_novelty)
     ev.set_defaults(func=lambda a: (ev.print_help(), 2)[1])
+
+
+# ----------------------------------------------------------------------------- labelled folders
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+LABELS_SPLIT = "labels"      # the one split of a labelled folder
+
+
+class LabelledFolder:
+    """Pair labels and images not made by `dataset make`, read like a Dataset: a `label` session
+    (labels.csv, the W-RIZZ export of its journal, and images/<name>.png at the images' own size) or
+    any folder with a labels.csv and the images it names (<name>.png / .jpg / .jpeg beside it or in
+    images/). Coordinates are the images' own pixels. Its labels are one set, `labels`; no ground truth."""
+
+    def __init__(self, root: Path, labels: list, images: dict[str, Path]):
+        self.root = Path(root)
+        self.labels = {LABELS_SPLIT: labels}
+        self._images = images                 # name -> file
+        self.by_name = {n: None for n in images}
+
+    @classmethod
+    def load(cls, root) -> "LabelledFolder":
+        from ..labels import read_csv
+        root = Path(root)
+        csv_path = root / "labels.csv"
+        journal = root / "labels.jsonl"
+        if journal.is_file() and csv_path.is_file() and journal.stat().st_mtime_ns > csv_path.stat().st_mtime_ns:
+            raise UserError(f"{csv_path} is older than the session's journal {journal.name} (the session did not "
+                            f"end cleanly): `chungus-bullet label --resume {root}` and quit with q to write it")
+        labels = read_csv(csv_path)
+        if not labels:
+            raise UserError(f"{csv_path}: no labels yet (label the images first: chungus-bullet label FOLDER)")
+        images: dict[str, Path] = {}
+        for name in dict.fromkeys(n for l in labels for n in (l.image_a, l.image_b)):
+            for d in (root / "images", root):
+                hit = next((d / f"{name}{x}" for x in IMAGE_SUFFIXES if (d / f"{name}{x}").is_file()), None)
+                if hit is not None:
+                    images[name] = hit
+                    break
+            else:
+                raise UserError(f"{csv_path} labels image {name!r}, but there is no {name}.png/.jpg in {root} "
+                                f"or {root / 'images'}")
+        return cls(root, labels, images)
+
+    def names(self, split: str | None = None, env: str | None = None) -> list[str]:
+        return list(self._images) if split in (None, LABELS_SPLIT) and env in (None, self.root.name) else []
+
+    @property
+    def environments(self) -> list[str]:
+        return [self.root.name]
+
+    def rgb(self, name: str) -> np.ndarray:
+        img = cv2.imread(str(self._images[name]), cv2.IMREAD_COLOR)
+        if img is None:
+            raise UserError(f"{self._images[name]}: not a readable image")
+        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+    def gt(self, name: str):
+        return None
+
+
+def load_labelled(root) -> "object":
+    """A Dataset (`dataset make`) or a LabelledFolder; anything else is one line saying what it takes."""
+    p = Path(root)
+    if not p.exists():
+        raise UserError(f"{p}: no such folder")
+    if not p.is_dir():
+        raise UserError(f"{p}: not a folder (give a dataset, a `label` session or a folder with labels.csv)")
+    if (p / "frames.csv").is_file():
+        from .dataset import Dataset
+        return Dataset.load(p)
+    if (p / "labels.csv").is_file():
+        return LabelledFolder.load(p)
+    if (p / "session.json").is_file():
+        raise UserError(f"{p}: a `label` session without labels.csv yet: `chungus-bullet label --resume {p}` "
+                        "and quit with q to write it")
+    if any(q.suffix.lower() in IMAGE_SUFFIXES for q in p.iterdir()):
+        raise UserError(f"{p}: images without labels: label them first (chungus-bullet label {p} --session S), "
+                        "then train on S")
+    raise UserError(f"{p}: neither a dataset (frames.csv), a `label` session nor a folder with labels.csv")
+
+
+def _split_of(ds, split: str | None) -> str:
+    """The split to use: a dataset's (default `default`), a labelled folder's one set."""
+    if isinstance(ds, LabelledFolder):
+        if split is not None:
+            raise UserError(f"{ds.root} is a labelled folder with one set of labels; drop --split")
+        return LABELS_SPLIT
+    return split or "val"
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -106,11 +204,11 @@ def build_cache(ds, split: str, model, path: Path | None = None, use_cache: bool
 
 def _build_cache(ds, split: str, model, path: Path | None = None, use_cache: bool = True):
     from .model import FeatureCache
+    labels = ds.labels[split]
     if path is not None and use_cache and path.is_file():
         cache = FeatureCache.load(path)
-        if len(cache) == len(ds.labels[split]):
+        if len(cache) == len(labels) and list(cache.labels) == list(labels):
             return cache
-    labels = ds.labels[split]
     if not labels:
         raise UserError(f"{ds.root}: no {split} labels")
     need: dict[str, list[tuple[int, int]]] = {}
@@ -122,7 +220,9 @@ def _build_cache(ds, split: str, model, path: Path | None = None, use_cache: boo
     with _progress(len(need), f"{split} features") as bar:
         for name, pts in need.items():
             pts = sorted(set(pts))
-            f = model.features(ds.rgb(name))
+            rgb = ds.rgb(name)
+            _check_pixels(ds, name, rgb, pts)
+            f = model.features(rgb)
             vals = model.features_at(f, np.asarray(pts))
             tokens[name] = f.class_token
             for (x, y), v in zip(pts, vals):
@@ -136,6 +236,13 @@ def _build_cache(ds, split: str, model, path: Path | None = None, use_cache: boo
     if path is not None:
         cache.save(path)
     return cache
+
+
+def _check_pixels(ds, name: str, rgb: np.ndarray, pts) -> None:
+    H, W = rgb.shape[:2]
+    bad = [(x, y) for x, y in pts if not (0 <= x < W and 0 <= y < H)]
+    if bad:
+        raise UserError(f"{ds.root}: a label of image {name} is at pixel {bad[0]}, outside its {W}x{H} pixels")
 
 
 def class_tokens(ds, backbone, path: Path | None = None, use_cache: bool = True) -> dict[str, np.ndarray]:
@@ -164,8 +271,12 @@ def colorize(values: np.ndarray, invalid=None, vmax: float = 1.0) -> np.ndarray:
     return rgb
 
 
+STRIP_WIDTH = 424        # [px] a labelled folder's strip panels
+
+
 def write_strips(ds, model, out_dir: Path, per_env: int = 3, split: str = "val") -> list[Path]:
-    """Per environment one PNG: rows of [image | predicted traversability | ground truth | novelty]."""
+    """Per environment one PNG: rows of [image | predicted traversability | ground truth | novelty]
+    (no ground-truth panel for a labelled folder)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for env in ds.environments:
@@ -180,8 +291,12 @@ def write_strips(ds, model, out_dir: Path, per_env: int = 3, split: str = "val")
             gt = ds.gt(n)
             nov = pred.novelty
             vmax = float(np.percentile(nov, 99)) or 1.0
-            row = np.concatenate([rgb, colorize(pred.traversability), colorize(gt, np.isnan(gt)),
-                                  colorize(nov, vmax=vmax)], axis=1)
+            panels = [rgb, colorize(pred.traversability)] + ([colorize(gt, np.isnan(gt))] if gt is not None else [])
+            row = np.concatenate(panels + [colorize(nov, vmax=vmax)], axis=1)
+            if isinstance(ds, LabelledFolder):
+                # images of any size: each row scaled to one width, its aspect kept
+                w = STRIP_WIDTH * len(panels + [nov])
+                row = cv2.resize(row, (w, max(1, round(row.shape[0] * w / row.shape[1]))), interpolation=cv2.INTER_AREA)
             rows.append(row)
         img = np.concatenate(rows, axis=0)
         p = out_dir / f"strip_{env}.png"
@@ -208,10 +323,13 @@ def _cmd_dataset_make(args) -> int:
 def _cmd_train(args) -> int:
     from dataclasses import replace
 
-    from .dataset import Dataset
     from .head import HeadConfig
     from .model import TraversabilityModel
-    ds = Dataset.load(args.dataset)
+    out_path = Path(args.output)
+    if out_path.is_dir():
+        raise UserError(f"-o {out_path}: is a folder; give the checkpoint's file name (e.g. {out_path / 'head.pt'})")
+    ds = load_labelled(args.dataset)
+    split = LABELS_SPLIT if isinstance(ds, LabelledFolder) else "train"
     cfg = HeadConfig()
     if args.steps is not None:
         if args.steps < 1:
@@ -223,11 +341,15 @@ def _cmd_train(args) -> int:
         cfg = replace(cfg, lr=args.lr)
     model = TraversabilityModel(_backbone(args), cfg, seed=args.seed)
     t0 = time.perf_counter()
-    cache = build_cache(ds, "train", model, cache_path(ds.root, "train", model.backbone), not args.no_cache)
+    cache = build_cache(ds, split, model, cache_path(ds.root, split, model.backbone), not args.no_cache)
     t_feat = time.perf_counter() - t0
     stats = model.retrain(cache)
-    out = model.save(args.output)
-    print(f"features: {cache.n_images} images, {len(cache.pixel_features())} pixels ({t_feat:.1f} s)")
+    try:
+        out = model.save(out_path)
+    except OSError as exc:
+        raise UserError(f"-o {out_path}: cannot write the checkpoint ({exc.strerror or type(exc).__name__})") from None
+    what = f"{len(ds.labels[split])} labels of {ds.root}: " if isinstance(ds, LabelledFolder) else ""
+    print(f"features: {what}{cache.n_images} images, {len(cache.pixel_features())} pixels ({t_feat:.1f} s)")
     print(f"trained head on {stats.pairs} pairs in {stats.seconds:.2f} s ({stats.steps} steps, "
           f"loss {stats.loss_first:.4f} -> {stats.loss_last:.4f}); backbone {model.backbone.name}")
     print(f"wrote {out}")
@@ -246,7 +368,9 @@ def evaluate_hdr(ds, model, split: str = "val") -> dict:
     val: dict[tuple[str, int, int], float] = {}
     with _one_torch_thread(), _progress(len(need), "predictions") as bar:
         for name, pts in need.items():
-            trav = model.predict(ds.rgb(name)).traversability
+            rgb = ds.rgb(name)
+            _check_pixels(ds, name, rgb, pts)
+            trav = model.predict(rgb).traversability
             for x, y in pts:
                 val[(name, x, y)] = float(trav[y, x])
             bar.update()
@@ -257,19 +381,20 @@ def evaluate_hdr(ds, model, split: str = "val") -> dict:
 
 
 def _cmd_eval_hdr(args) -> int:
-    from .dataset import Dataset
     from .model import TraversabilityModel
-    ds = Dataset.load(args.dataset)
+    ds = load_labelled(args.dataset)
+    split = _split_of(ds, args.split)
     model = TraversabilityModel.load(args.checkpoint, backbone_weights=args.backbone_weights)
-    tab = evaluate_hdr(ds, model, args.split)
+    tab = evaluate_hdr(ds, model, split)
     c = tab["counts"]
-    print(f"HDR on {args.split} ({c['all']} pairs: {c['equal']} equal, {c['unequal']} unequal), "
+    on = f"the labels of {ds.root}" if isinstance(ds, LabelledFolder) else split
+    print(f"HDR on {on} ({c['all']} pairs: {c['equal']} equal, {c['unequal']} unequal), "
           f"backbone {model.backbone.name}")
     print(f"{'':10s} {'HDR_0.1':>8s} {'HDR_0.25':>9s} {'HDR_0.5':>8s}")
     for key in ("all", "equal", "unequal"):
         print(f"{key:10s} {tab[0.1][key]:8.3f} {tab[0.25][key]:9.3f} {tab[0.5][key]:8.3f}")
     strips = Path(args.strips) if args.strips else ds.root / "strips"
-    for p in write_strips(ds, model, strips, split=args.split):
+    for p in write_strips(ds, model, strips, split=split):
         print(f"wrote {p}")
     return 0
 
