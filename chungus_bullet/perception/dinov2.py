@@ -33,6 +33,7 @@ PATCH = 14
 DEPTH = 12
 HEADS = 6
 PRETRAIN_GRID = 37       # 518 / 14
+POS_OFFSET = 0.1         # the official interpolate_offset (a historical kludge kept for its weights)
 
 
 class LayerScale(nn.Module):
@@ -123,14 +124,24 @@ class DinoViTS14(nn.Module):
         return super().load_state_dict(state_dict, strict=strict, assign=assign)
 
     def interpolated_pos_embed(self, gh: int, gw: int) -> torch.Tensor:
+        """(1, 1 + gh * gw, 384): the class position and the 37x37 patch positions resampled to a
+        gh x gw grid the way the official model does it (dinov2/models/vision_transformer.py,
+        interpolate_pos_encoding with its defaults interpolate_offset=0.1, antialias=False):
+        bicubic with scale factors ((gh + 0.1) / 37, (gw + 0.1) / 37), which sets the sampling
+        positions (src = (dst + 0.5) * 37 / (g + 0.1) - 0.5), not `size=(gh, gw)` (whose positions
+        are (dst + 0.5) * 37 / g - 0.5, up to ~0.2 source cells away). The 37x37 grid is used as
+        it is (tests/perception/test_dinov2.py checks both against an independent bicubic)."""
         key = (gh, gw)
         if key not in self._pos_cache:
-            pe = self.pos_embed.detach()
+            pe = self.pos_embed.detach().float()
             cls, patch = pe[:, :1], pe[:, 1:]
             n = int(round(patch.shape[1] ** 0.5))
             if (gh, gw) != (n, n):
                 patch = patch.reshape(1, n, n, -1).permute(0, 3, 1, 2)
-                patch = F.interpolate(patch, size=(gh, gw), mode="bicubic", align_corners=False)
+                patch = F.interpolate(patch, scale_factor=((gh + POS_OFFSET) / n, (gw + POS_OFFSET) / n),
+                                      mode="bicubic", align_corners=False, antialias=False)
+                if tuple(patch.shape[-2:]) != (gh, gw):
+                    raise RuntimeError(f"position embedding resampled to {tuple(patch.shape[-2:])}, not {(gh, gw)}")
                 patch = patch.permute(0, 2, 3, 1).reshape(1, gh * gw, -1)
             self._pos_cache[key] = torch.cat([cls, patch], dim=1)
         return self._pos_cache[key]

@@ -58,14 +58,55 @@ def test_loads_checkpoint_in_official_layout(tmp_path):
     assert abs(float(out.grid.mean(0).abs().max())) < 1e-4
 
 
-def test_pos_embed_interpolated_bicubically_to_16x16():
+def _cubic(t: np.ndarray, a: float = -0.75) -> np.ndarray:
+    """Keys' cubic convolution kernel (A = -0.75, as PyTorch's bicubic)."""
+    t = np.abs(t)
+    return np.where(t <= 1, ((a + 2) * t - (a + 3)) * t * t + 1,
+                    np.where(t < 2, ((a * t - 5 * a) * t + 8 * a) * t - 4 * a, 0.0))
+
+
+def _official_resample_matrix(n_in: int, n_out: int, offset: float = 0.1) -> np.ndarray:
+    """(n_out, n_in): the official DINOv2 position-embedding resampling along one axis, restated
+    from its definition: F.interpolate(bicubic, scale_factor=(n_out + offset) / n_in,
+    align_corners=False, antialias=False) samples output cell i at
+    src = (i + 0.5) / scale - 0.5 with four cubic taps, indices clamped to the border."""
+    scale = (n_out + offset) / n_in
+    M = np.zeros((n_out, n_in))
+    for i in range(n_out):
+        src = (i + 0.5) / scale - 0.5
+        f = int(np.floor(src))
+        for j in range(f - 1, f + 3):
+            M[i, min(max(j, 0), n_in - 1)] += _cubic(src - j)
+    return M
+
+
+@pytest.mark.parametrize("gh,gw", [(16, 16), (16, 28), (37, 37), (20, 11)])
+def test_pos_embed_matches_the_official_interpolation(gh, gw):
+    """The official model (facebookresearch/dinov2 vision_transformer.interpolate_pos_encoding,
+    interpolate_offset=0.1, antialias=False) resamples the 37x37 grid with scale factors
+    (g + 0.1) / 37; a 37x37 grid is used as it is. Reference: separable bicubic in float64."""
     m = DinoViTS14().init_random(torch.Generator().manual_seed(0))
-    pe = m.interpolated_pos_embed(16, 16)
-    assert pe.shape == (1, 257, 384)
-    grid = m.pos_embed[:, 1:].reshape(1, 37, 37, 384).permute(0, 3, 1, 2)
-    ref = torch.nn.functional.interpolate(grid, size=(16, 16), mode="bicubic", align_corners=False)
-    assert torch.allclose(pe[:, 1:], ref.permute(0, 2, 3, 1).reshape(1, 256, 384))
+    with torch.no_grad():      # smooth weights, as trained position embeddings are
+        yy, xx = np.meshgrid(np.linspace(0, 3, 37), np.linspace(0, 2, 37), indexing="ij")
+        ch = np.arange(384)[:, None, None]
+        smooth = np.sin(xx[None] * (1 + ch % 7) + ch) * np.cos(yy[None] * (1 + ch % 5))
+        m.pos_embed[0, 1:] = torch.from_numpy(smooth.reshape(384, -1).T).float()
+        m._pos_cache.clear()
+    pe = m.interpolated_pos_embed(gh, gw)
+    assert pe.shape == (1, 1 + gh * gw, 384)
     assert torch.equal(pe[:, :1], m.pos_embed[:, :1])
+    grid = m.pos_embed[0, 1:].detach().double().numpy().reshape(37, 37, 384)
+    if (gh, gw) == (37, 37):
+        ref = grid
+    else:
+        ref = np.einsum("ia,jb,abc->ijc", _official_resample_matrix(37, gh), _official_resample_matrix(37, gw), grid)
+    ours = pe[0, 1:].double().numpy().reshape(gh, gw, 384)
+    assert np.abs(ours - ref).max() < 1e-5
+    if (gh, gw) != (37, 37):    # the test tells the two apart: `size=` samples elsewhere
+        by_size = torch.nn.functional.interpolate(m.pos_embed.detach()[:, 1:].reshape(1, 37, 37, 384).permute(0, 3, 1, 2),
+                                                  size=(gh, gw), mode="bicubic", align_corners=False)
+        by_size = by_size[0].permute(1, 2, 0).double().numpy()
+        assert np.abs(by_size - ref).max() > 1e-2
 
 
 def test_hub_cache_is_used(tmp_path, monkeypatch):
