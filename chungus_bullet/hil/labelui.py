@@ -38,7 +38,27 @@ HELP_TEXT = (  # the `?` overlay
     "",
     "  press ? again to go back to the image",
 )
-STEP_PX = 4       # manual mode: pixels per key press (x4 with H/J/K/L)
+STEP_PX = 4       # manual mode: display pixels per key press (x4 with H/J/K/L)
+DISPLAY_MAX = 1280  # [px] longest side of the copy an image is drawn from (terminal and saved PNG): a
+                    # 4000x3000 photo is shown letterboxed at its aspect, never stretched, and every
+                    # crosshair and label stays in the original image's pixels
+
+
+PNG_PAIR_HEIGHT = 720  # [px] a cross pair's two images in the saved PNG
+
+
+def display_scale(h: int, w: int) -> float:
+    """Factor from an image's pixels to its display copy's (at most 1: small images are drawn as they are)."""
+    return min(1.0, DISPLAY_MAX / max(h, w))
+
+
+def _letterbox(rows: list, c: int, r: int, width: int, height: int) -> list:
+    """The (r rows x c cells) picture centred in a block of width x height cells."""
+    pad_l = (width - c) // 2
+    body = [[("", " " * pad_l), *row, ("", " " * (width - c - pad_l))] for row in rows]
+    blank = [("", " " * width)]
+    top = (height - len(body)) // 2
+    return [blank] * top + body + [blank] * (height - top - len(body))
 
 
 
@@ -117,9 +137,13 @@ class LabelUI:
         return relation_from_values(float(r.pred_a[ya, xa]), float(r.pred_b[yb, xb]))
 
     def move(self, dx: int, dy: int) -> None:
+        """Move the active crosshair by (dx, dy) display pixels (original pixels for an image drawn
+        at its own size; more of them for one drawn smaller, so a key press moves it as far on screen)."""
         r = self.req
         rgb = r.rgb_a if self.active == 0 else r.rgb_b
         h, w = rgb.shape[:2]
+        k = 1.0 / display_scale(h, w)
+        dx, dy = int(round(dx * k)), int(round(dy * k))
         p = self.pos[self.i][self.active]
         p[0] = int(min(max(p[0] + dx, 0), w - 1))
         p[1] = int(min(max(p[1] + dy, 0), h - 1))
@@ -205,18 +229,33 @@ class LabelUI:
         return (Crosshair(xa, ya, ra, 1, manual and self.active == 0),
                 Crosshair(xb, yb, rb, 2, manual and self.active == 1))
 
-    def _picture(self, which: int) -> np.ndarray:
+    def _picture(self, which: int) -> tuple[np.ndarray, float]:
+        """(the display copy of image a or b, with the prediction over it when `p` is on; its scale)."""
         r = self.req
         rgb = r.rgb_a if which == 0 else r.rgb_b
         pred = r.pred_a if which == 0 else r.pred_b
-        if self.overlay and pred is not None:
-            key = (id(rgb), id(pred))
-            out = self._scaled.get(key)
-            if out is None:
-                out = overlay_prediction(rgb, pred)
-                self._scaled = {key: out}
-            return out
-        return rgb
+        sc = display_scale(*rgb.shape[:2])
+        over = self.overlay and pred is not None
+        key = (id(rgb), id(pred) if over else None)
+        out = self._scaled.get(key)
+        if out is None:
+            if len(self._scaled) > 8:
+                self._scaled.clear()
+            small = rgb
+            if sc < 1.0:
+                size = (max(1, round(rgb.shape[1] * sc)), max(1, round(rgb.shape[0] * sc)))
+                small = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+            if over:
+                p = pred if sc == 1.0 else cv2.resize(np.asarray(pred, np.float32), (small.shape[1], small.shape[0]),
+                                                      interpolation=cv2.INTER_LINEAR)
+                small = overlay_prediction(small, p)
+            out = self._scaled[key] = np.ascontiguousarray(small)
+        return out, sc
+
+    @staticmethod
+    def _at(ch: Crosshair, sc: float) -> Crosshair:
+        """A crosshair where it is drawn on a display copy of scale `sc`."""
+        return Crosshair(ch.x * sc, ch.y * sc, ch.role, ch.number, ch.active) if sc != 1.0 else ch
 
     def image_lines(self, width: int, height: int) -> list:
         key = (width, height, self.version, self.i)
@@ -241,32 +280,30 @@ class LabelUI:
             return out
         r = self.req
         cha, chb = self.crosshairs()
-        h, w = r.rgb_a.shape[:2]
         blank = [("", " " * width)]
         if r.intra:
-            c, rr = fit_cells(w, h, width, height)
-            grid = render_cells(self._picture(0), c, rr, self.mode, [cha, chb])
-            rows = grid_fragments(grid)
-            pad_l = (width - c) // 2
-            body = [[("", " " * pad_l), *row, ("", " " * (width - c - pad_l))] for row in rows]
+            pa, sa = self._picture(0)
+            c, rr = fit_cells(pa.shape[1], pa.shape[0], width, height)
+            grid = render_cells(pa, c, rr, self.mode, [self._at(cha, sa), self._at(chb, sa)])
+            return _letterbox(grid_fragments(grid), c, rr, width, height)
+        # a cross pair: each image fitted at its own aspect into its half (never stretched to the other's)
+        (pa, sa), (pb, sb) = self._picture(0), self._picture(1)
+        sw, sh = (width - 2) // 2, height                 # side by side: two slots, two columns apart
+        tw, th = width, (height - 1) // 2                 # stacked: two slots, a row apart
+        side = [fit_cells(p.shape[1], p.shape[0], sw, sh) for p in (pa, pb)]
+        stack = [fit_cells(p.shape[1], p.shape[0], tw, th) for p in (pa, pb)]
+        by_side = sum(c * q for c, q in side) >= sum(c * q for c, q in stack)
+        self.arrangement = ("left", "right") if by_side else ("top", "bottom")
+        (ca, ra), (cb, rb) = side if by_side else stack
+        ga = grid_fragments(render_cells(pa, ca, ra, self.mode, [self._at(cha, sa)]))
+        gb = grid_fragments(render_cells(pb, cb, rb, self.mode, [self._at(chb, sb)]))
+        if by_side:
+            rows_ = max(ra, rb)
+            la, lb = _letterbox(ga, ca, ra, sw, rows_), _letterbox(gb, cb, rb, sw, rows_)
+            rest = width - 2 * sw - 2
+            body = [[*a, ("", "  "), *b, ("", " " * rest)] for a, b in zip(la, lb)]
         else:
-            h2, w2 = r.rgb_b.shape[:2]
-            cs, rs = fit_cells(w, h, (width - 2) // 2, height)          # side by side
-            ct, rt = fit_cells(w, h, width, (height - 1) // 2)          # stacked
-            pa, pb = self._picture(0), self._picture(1)
-            self.arrangement = ("left", "right") if cs * rs >= ct * rt else ("top", "bottom")
-            if cs * rs >= ct * rt:
-                ga = grid_fragments(render_cells(pa, cs, rs, self.mode, [cha]))
-                gb = grid_fragments(render_cells(pb, cs, rs, self.mode, [chb]))
-                pad_l = (width - 2 * cs - 2) // 2
-                body = [[("", " " * pad_l), *a, ("", "  "), *b, ("", " " * (width - 2 * cs - 2 - pad_l))]
-                        for a, b in zip(ga, gb)]
-            else:
-                ga = grid_fragments(render_cells(pa, ct, rt, self.mode, [cha]))
-                gb = grid_fragments(render_cells(pb, ct, rt, self.mode, [chb]))
-                pad_l = (width - ct) // 2
-                pad = lambda row: [("", " " * pad_l), *row, ("", " " * (width - ct - pad_l))]
-                body = [pad(a) for a in ga] + [blank] + [pad(b) for b in gb]
+            body = _letterbox(ga, ca, ra, tw, ra) + [blank] + _letterbox(gb, cb, rb, tw, rb)
         top = (height - len(body)) // 2
         return [blank] * top + body + [blank] * (height - top - len(body))
 
@@ -287,6 +324,19 @@ class LabelUI:
         if self.message:
             frags += [("", "  "), ("class:message", self.message)]
         return frags
+
+    def header_text(self, width: int = 200) -> str:
+        """The ask's context line (image n of N, labels so far, sim time, why), in fewer words when narrow."""
+        text = self.req.context
+        if len(text) <= width:
+            return text
+        for r in Reason:                                    # "why: novel: unlike every ..." -> "why: novel"
+            text = text.replace(r.words, r.short)
+        for long, short in ((" labels so far", " labels"), ("sim time ", "t "), ("why: ", "")):
+            if len(text) <= width:
+                break
+            text = text.replace(long, short)
+        return text[:width]
 
     def status_text(self, width: int = 200) -> str:
         """Pair i/n, kind, strategy, elapsed time and help; shortened to fit `width` columns."""
@@ -317,10 +367,23 @@ class LabelUI:
         r = self.req
         cha, chb = self.crosshairs()
         status = f"pair {r.index + 1}/{r.total} | {LABEL_TEXT[self.t[self.i]]}"
+        (pa, sa), (pb, sb) = self._picture(0), self._picture(1)
         if r.intra:
-            png = annotate_png([self._picture(0)], [[cha, chb]], status)
+            png = annotate_png([pa], [[self._at(cha, sa), self._at(chb, sa)]], status)
         else:
-            png = annotate_png([self._picture(0), self._picture(1)], [[cha], [chb]], status)
+            # the two images at one height (each at its own aspect), so a small one is not lost beside a big one
+            hh = min(PNG_PAIR_HEIGHT, max(pa.shape[0], pb.shape[0]))
+            wide = sum(p.shape[1] * hh / p.shape[0] for p in (pa, pb))       # and at most 2 x DISPLAY_MAX wide
+            hh = max(1, int(hh * min(1.0, 2 * DISPLAY_MAX / wide)))
+            tiles, chs = [], []
+            for p, sc, ch in ((pa, sa, cha), (pb, sb, chb)):
+                f = hh / p.shape[0]
+                if f != 1.0:
+                    p = cv2.resize(p, (max(1, round(p.shape[1] * f)), hh),
+                                   interpolation=cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR)
+                tiles.append(p)
+                chs.append([self._at(ch, sc * f)])
+            png = annotate_png(tiles, chs, status)
         ok, buf = cv2.imencode(".png", cv2.cvtColor(png, cv2.COLOR_RGB2BGR))
         if ok:
             self.show_image.parent.mkdir(parents=True, exist_ok=True)

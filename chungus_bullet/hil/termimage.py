@@ -90,15 +90,15 @@ def _arm_length(size_px: int) -> int:
     return max(2, int(round(size_px / 28)))
 
 
-def _draw_cross_pixels(img: np.ndarray, cx: int, cy: int, colour, arm: int, gap: int = 1) -> None:
-    """Draw a crosshair (outlined, open centre) into an RGB uint8 image in place."""
+def _draw_cross_pixels(img: np.ndarray, cx: int, cy: int, colour, arm: int, gap: int = 1, thick: int = 1) -> None:
+    """Draw a crosshair (outlined, open centre; arms `thick` pixels wide) into an RGB uint8 image in place."""
     h, w = img.shape[:2]
     segs = [((cx - arm, cy), (cx - gap - 1, cy)), ((cx + gap + 1, cy), (cx + arm, cy)),
             ((cx, cy - arm), (cx, cy - gap - 1)), ((cx, cy + gap + 1), (cx, cy + arm))]
     for p, q in segs:
-        cv2.line(img, p, q, OUTLINE, 3 if min(h, w) >= 60 else 2, lineType=cv2.LINE_8)
+        cv2.line(img, p, q, OUTLINE, thick + (2 if min(h, w) >= 60 else 1), lineType=cv2.LINE_8)
     for p, q in segs:
-        cv2.line(img, p, q, tuple(int(c) for c in colour), 1, lineType=cv2.LINE_8)
+        cv2.line(img, p, q, tuple(int(c) for c in colour), thick, lineType=cv2.LINE_8)
 
 
 def render_cells(rgb: np.ndarray, cols: int, rows: int, mode: str = "truecolor",
@@ -126,6 +126,9 @@ def render_cells(rgb: np.ndarray, cols: int, rows: int, mode: str = "truecolor",
             if 0 <= cy < rows and 0 <= cx < cols:
                 chars[cy, cx] = "O" if ch.active else "o"
             nx, ny = cx + 2 * arm + 1, cy - 1
+            if nx >= cols:                       # at the right edge: the number goes on the left
+                nx = cx - 2 * arm - 1
+            ny = ny if ny >= 0 else cy + 1
             if 0 <= ny < rows and 0 <= nx < cols:
                 chars[ny, nx] = str(ch.number)
         return CellGrid(chars, None, None)
@@ -147,6 +150,8 @@ def render_cells(rgb: np.ndarray, cols: int, rows: int, mode: str = "truecolor",
     bg = bg.copy()
     for r, c, ch in labels_at:
         r = min(max(r, 0), rows - 1)
+        if c >= cols:                            # at the right edge: the number goes on the left
+            c = int(ch.x * sx) - arm - 2
         if 0 <= c < cols:
             chars[r, c] = str(ch.number)
             fg[r, c] = LABEL_COLOURS[ch.role]
@@ -215,13 +220,18 @@ def annotate_png(images: list[np.ndarray], crosshairs: list[list[Crosshair]], st
     tiles = []
     for img, chs in zip(images, crosshairs):
         tile = np.ascontiguousarray(img.copy())
-        arm = max(6, tile.shape[1] // 30)
+        arm = max(6, min(tile.shape[1], 2 * tile.shape[0]) // 30)     # a panorama's no bigger than its height's
+        th, tw = tile.shape[:2]
+        font = max(0.6, min(tw, 2 * th) / 700)
         for ch in chs:
-            _draw_cross_pixels(tile, int(round(ch.x)), int(round(ch.y)), LABEL_COLOURS[ch.role], arm, gap=2)
-            cv2.putText(tile, str(ch.number), (int(ch.x) + arm + 3, int(ch.y) - arm // 2),
-                        cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
-            cv2.putText(tile, str(ch.number), (int(ch.x) + arm + 3, int(ch.y) - arm // 2),
-                        cv2.FONT_HERSHEY_SIMPLEX, 0.6, LABEL_COLOURS[ch.role], 1, cv2.LINE_AA)
+            _draw_cross_pixels(tile, int(round(ch.x)), int(round(ch.y)), LABEL_COLOURS[ch.role], arm,
+                               gap=2 + tw // 400, thick=max(2, tw // 320))
+            (nw, nh), _ = cv2.getTextSize(str(ch.number), cv2.FONT_HERSHEY_SIMPLEX, font, 3)
+            # beside the crosshair, on whichever side keeps the whole number inside the image
+            x = int(ch.x) + arm + 3 if int(ch.x) + arm + 3 + nw < tw else int(ch.x) - arm - 3 - nw
+            y = int(ch.y) - arm // 2 if int(ch.y) - arm // 2 - nh >= 0 else int(ch.y) + arm // 2 + nh
+            for colour, thick in (((0, 0, 0), 3 + int(font)), (LABEL_COLOURS[ch.role], 1 + int(font) // 2)):
+                cv2.putText(tile, str(ch.number), (x, y), cv2.FONT_HERSHEY_SIMPLEX, font, colour, thick, cv2.LINE_AA)
         tiles.append(tile)
     h = max(t.shape[0] for t in tiles)
     tiles = [np.pad(t, ((0, h - t.shape[0]), (0, 0), (0, 0))) for t in tiles]

@@ -120,7 +120,7 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
         return [("class:status", ui.status_text(_width()))]
 
     status = Window(FormattedTextControl(_status), height=1, style="class:status")
-    header = Window(FormattedTextControl(lambda: [("class:header", ui.req.context[:_width()])]), height=1,
+    header = Window(FormattedTextControl(lambda: [("class:header", ui.header_text(_width()))]), height=1,
                     style="class:header")
     layout = Layout(HSplit([header, image_window, legend, status]), focused_element=image_window)
 
