@@ -52,6 +52,10 @@ def load_world_arg(world: str, seed: int = 0):
     """A world spec from a .json path or a kind name (worlds/<kind>.json when present)."""
     from ..sim.worldspec import load_world
     p = Path(world)
+    if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES:
+        raise UserError(f"{world}: an image; `label` takes the folder it is in ({p.parent}) or a world")
+    if p.is_file() and p.suffix.lower() != ".json":
+        raise UserError(f"{world}: neither an image folder, a world .json nor a world kind ({', '.join(WORLD_KINDS)})")
     if p.suffix == ".json" or p.exists():
         if not p.exists():
             raise UserError(f"{world}: no such world file")
@@ -198,6 +202,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
         seed, frame_every = cfg["seed"], cfg.get("frame_every", frame_every)
         frames = frames if frames is not None else cfg.get("frames")
         renderer = cfg.get("renderer", renderer)
+        every_image = every_image or bool(cfg.get("every_image", False))
     else:
         if source is None:
             raise UserError("label needs a world or an image folder (or --resume DIR)")
@@ -226,7 +231,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
         store = SessionStore.create(session, {"source": str(source), "selection": selection, "alpha": float(alpha),
                                               "metric": metric, "seed": int(seed), "frame_every": int(frame_every),
                                               "frames": frames, "renderer": renderer, "annotator": annotator,
-                                              "label_noise": float(label_noise)})
+                                              "label_noise": float(label_noise), "every_image": bool(every_image)})
     import torch
     from ..perception.backbone import get_backbone
     from ..perception.head import HIL_HEAD_CONFIG

@@ -83,6 +83,18 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     return path
 
 
+def png_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) of a PNG from its header (the session's images; no decoding), None if not one."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(24)
+    except OSError:
+        return None
+    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        return None
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
 def _parse_journal(path: Path) -> tuple[list[dict], int]:
     """Records of the journal and the byte length of its valid prefix (a torn tail is dropped)."""
     records: list[dict] = []
@@ -320,9 +332,9 @@ class SessionStore:
         tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
         sizes = {}
         for name in {lab.image_a for lab in self.labels}:
-            img = cv2.imread(str(self.root / "images" / f"{name}.png"), cv2.IMREAD_UNCHANGED)
-            if img is not None:
-                sizes[name] = (img.shape[1], img.shape[0])       # each image's own (width, height)
+            size = png_size(self.root / "images" / f"{name}.png")
+            if size is not None:
+                sizes[name] = size                               # each image's own (width, height)
         write_csv(self.labels, tmp, sizes=sizes)
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())

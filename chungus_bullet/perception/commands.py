@@ -160,6 +160,20 @@ def load_labelled(root) -> "object":
     raise UserError(f"{p}: neither a dataset (frames.csv), a `label` session nor a folder with labels.csv")
 
 
+def _checkpoint_path(output: str) -> Path:
+    """-o of `train`: a file that can be written (its folder is made), checked before any work."""
+    import os
+    p = Path(output)
+    if p.is_dir():
+        raise UserError(f"-o {p}: is a folder; give the checkpoint's file name (e.g. {p / 'head.pt'})")
+    d = p.parent.resolve()
+    while not d.exists():
+        d = d.parent
+    if not d.is_dir() or not os.access(d, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise UserError(f"-o {p}: cannot write there")
+    return p
+
+
 def _split_of(ds, split: str | None) -> str:
     """The split to use: a dataset's (default `default`), a labelled folder's one set."""
     if isinstance(ds, LabelledFolder):
@@ -323,21 +337,20 @@ def _cmd_dataset_make(args) -> int:
 def _cmd_train(args) -> int:
     from dataclasses import replace
 
-    from .head import HeadConfig
-    from .model import TraversabilityModel
-    out_path = Path(args.output)
-    if out_path.is_dir():
-        raise UserError(f"-o {out_path}: is a folder; give the checkpoint's file name (e.g. {out_path / 'head.pt'})")
+    # every input is checked before torch and the backbone load (a second or two)
+    if args.steps is not None and args.steps < 1:
+        raise UserError(f"--steps must be >= 1, got {args.steps}")
+    if args.lr is not None and not args.lr > 0:
+        raise UserError(f"--lr must be positive, got {args.lr}")
+    out_path = _checkpoint_path(args.output)
     ds = load_labelled(args.dataset)
     split = LABELS_SPLIT if isinstance(ds, LabelledFolder) else "train"
+    from .head import HeadConfig
+    from .model import TraversabilityModel
     cfg = HeadConfig()
     if args.steps is not None:
-        if args.steps < 1:
-            raise UserError(f"--steps must be >= 1, got {args.steps}")
         cfg = replace(cfg, steps=args.steps)
     if args.lr is not None:
-        if not args.lr > 0:
-            raise UserError(f"--lr must be positive, got {args.lr}")
         cfg = replace(cfg, lr=args.lr)
     model = TraversabilityModel(_backbone(args), cfg, seed=args.seed)
     t0 = time.perf_counter()
@@ -346,8 +359,8 @@ def _cmd_train(args) -> int:
     stats = model.retrain(cache)
     try:
         out = model.save(out_path)
-    except OSError as exc:
-        raise UserError(f"-o {out_path}: cannot write the checkpoint ({exc.strerror or type(exc).__name__})") from None
+    except (OSError, RuntimeError) as exc:      # torch.save reports an unwritable path as a RuntimeError
+        raise UserError(f"-o {out_path}: cannot write the checkpoint ({getattr(exc, 'strerror', None) or type(exc).__name__})") from None
     what = f"{len(ds.labels[split])} labels of {ds.root}: " if isinstance(ds, LabelledFolder) else ""
     print(f"features: {what}{cache.n_images} images, {len(cache.pixel_features())} pixels ({t_feat:.1f} s)")
     print(f"trained head on {stats.pairs} pairs in {stats.seconds:.2f} s ({stats.steps} steps, "
