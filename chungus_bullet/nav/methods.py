@@ -4,6 +4,8 @@
     lidar        occupancy grid from the 2D LiDAR (occupied = 0, free = 1, inflated by the radius)
     chungus      elevation map + traversability layer fused from the HiL-trained head's prediction
     big-chungus  the same, from a head trained offline (a checkpoint)
+    wvn          the same, from Wild Visual Navigation's head trained online from proprioception
+    wvn-5min     WVN after 5 min of simulated teleoperation in the world (wvn/)
 
 Every method exposes `update(sim, state, tick, timings) -> pending ask | None` (called once per
 control tick; sensors run at their own rate), `bev() -> (trav, origin, resolution)`, the map the
@@ -26,7 +28,7 @@ from ..perception.visibility import frame_visible
 from .elevation import ElevationMap, MapConfig, erode_traversability
 from .occupancy import OccupancyConfig, OccupancyGrid
 
-METHODS = ("blind", "lidar", "chungus", "big-chungus", "gt-vision")
+METHODS = ("blind", "lidar", "chungus", "big-chungus", "wvn", "wvn-5min", "gt-vision")
 # gt-vision: the camera's ground-truth traversability image fused like a prediction - an upper
 # bound for the mapping + controller (not a method of the paper; for diagnosis)
 
@@ -155,6 +157,11 @@ class VisionMethod:
         self.last_prediction = None
 
     def update(self, sim, state, tick, timings: Timings):
+        hook = getattr(self.predictor, "on_tick", None)
+        if hook is not None:              # a predictor that learns from the drive itself (WVN):
+            t0 = time.perf_counter()      # its time is perception time, not a perception call
+            hook(state)
+            timings.perception += time.perf_counter() - t0
         if tick % self.every:
             return None
         t0 = time.perf_counter()

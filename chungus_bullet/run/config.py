@@ -6,7 +6,8 @@ field says it is ours (docs/ARCHITECTURE.md, "The config tree"; docs/RESULTS.md:
     print(to_toml(cfg))                                                       # `run --print-config`
 
 Sections: `sim` and `perception`, `limits` and `output` are declared here; `hil` (HilConfig,
-hil/loop.py), `map` (MapConfig, nav/elevation.py) and `mppi` (MPPIConfig, nav/mppi.py) are the
+hil/config.py), `map` (MapConfig, nav/elevation.py), `mppi` (MPPIConfig, nav/mppi.py) and `wvn`
+(WvnConfig, wvn/config.py) are the
 stages' own configs, each field documented once, where it is used. A stage config's DERIVED
 fields are set by the run from other settings (the map's bounds from the world, MPPI's speed
 limits from `sim`, every seed from `seed`) and are not in a config file.
@@ -35,6 +36,7 @@ from ..nav.elevation import MapConfig
 from ..nav.methods import METHODS
 from ..nav.mppi import MPPIConfig
 from ..perception.visibility import MIN_SNR
+from ..wvn.config import WvnConfig
 
 NONE = "none"                    # how a config file writes an unset (None) value
 BACKBONE_CHOICES = ("auto", "embedded", "embedded-geo", "dinov2-vits14")
@@ -115,14 +117,16 @@ class OutputSection:
 class RunConfig:
     world: str = "lot"              # a preset (forest | warehouse | lot | dark_lot) or a world .json
     task: str | None = None         # a task of the world (none: its first)
-    method: str = "chungus"         # blind | lidar | chungus | big-chungus | gt-vision (ground-truth
-                                    # pixels: an upper bound of the mapping and control, not a method)
+    method: str = "chungus"         # blind | lidar | chungus | big-chungus | wvn | wvn-5min |
+                                    # gt-vision (ground-truth pixels: an upper bound of the mapping
+                                    # and control, not a method)
     seed: int = 0                   # every random stream of the run is split from it (seeding.py)
     sim: SimSection = SimSection()
     perception: PerceptionSection = PerceptionSection()
     hil: HilConfig = HilConfig()
     map: MapConfig = MapConfig()
     mppi: MPPIConfig = MPPIConfig()
+    wvn: WvnConfig = WvnConfig()
     limits: LimitsSection = LimitsSection()
     output: OutputSection = OutputSection()
 
@@ -425,5 +429,5 @@ def save_toml(cfg: RunConfig, path: str | Path) -> Path:
 
 
 __all__ = ["RunConfig", "SimSection", "PerceptionSection", "LimitsSection", "OutputSection", "HilConfig",
-           "MapConfig", "MPPIConfig", "load_config", "to_toml", "save_toml", "to_dict", "from_dict", "diff",
+           "MapConfig", "MPPIConfig", "WvnConfig", "load_config", "to_toml", "save_toml", "to_dict", "from_dict", "diff",
            "tag", "mismatch", "outcome_record", "parse_override"]

@@ -108,6 +108,12 @@ def make_method(cfg: RunConfig, spec, out_dir: Path | None, log, resume: str | N
 
         model, note = load_big_chungus(pc.checkpoint, log, pc.backbone)
         return VisionMethod("big-chungus", ModelPredictor(model, pc.familiarity_gate), mcfg, every, pc.min_snr), [note], None
+    if cfg.method in ("wvn", "wvn-5min"):
+        from ..perception.backbone import get_backbone
+        from ..wvn.online import WvnPredictor
+
+        pred = WvnPredictor(cfg.wvn, get_backbone(pc.backbone), seeds.int_seed("wvn"))
+        return VisionMethod(cfg.method, pred, mcfg, every, pc.min_snr), [], None
     # chungus: HiL from no labels
     from ..hil.annotators import make_annotator
     from ..hil.loop import HilLearner
@@ -216,6 +222,8 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
             return st
 
         method, notes, learner = make_method(cfg, spec, out_dir, log, resume=resume, annotator=annotator)
+        if cfg.method == "wvn-5min":
+            state = _wvn_demo(cfg, spec, tsk, sim, method.predictor, log)
         predictor = method.predictor if learner is not None else None
         # a resumed session counts on from what it had (status line, image numbers)
         n_images, n_labels = (len(learner.known), len(learner.labels)) if learner is not None else (0, 0)
@@ -356,7 +364,7 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
             failure_pose=None if outcome == "success" else [float(v) for v in state.pose],
             trajectory=traj, asks=asks, backbone=_backbone_name(method), notes=notes,
             out_dir=str(out_dir) if out_dir is not None else None, environment=environment(),
-            config=outcome_record(cfg))
+            config=outcome_record(cfg), method_stats=_method_stats(method))
         if out_dir is not None:
             tmp = out_dir / "result.json.tmp"
             tmp.write_text(result.to_json())
@@ -393,8 +401,31 @@ def _stuck(cfg: RunConfig, state, traj, t_start: float, tick: int, stuck_since):
     return None, None, None
 
 
+def _wvn_demo(cfg: RunConfig, spec, tsk, sim, predictor, log):
+    """WVN (5 min): the seeded teleoperation tour, then the task from its start (wvn/demo.py)."""
+    from ..wvn.demo import demo_tour, run_demo
+
+    wc = cfg.wvn
+    tour = demo_tour(spec, tsk, cfg.seed, length=1.2 * wc.demo_s * wc.demo_speed)
+    log(f"WVN demonstration: {wc.demo_s:.0f} s of teleoperation on a {len(tour)}-point tour")
+    stats = run_demo(sim, predictor, tour, tsk.start, wc.demo_s, wc.demo_speed, wc.demo_yaw_rate,
+                     cfg.sim.control_dt, cfg.sim.perception_every)
+    predictor.end_demo(stats)
+    d = predictor.demo_stats
+    log(f"WVN demonstration: {d['time_s']:.0f} s, {d['path_m']:.0f} m, {d['labelled_nodes']} of "
+        f"{d['mission_nodes']} images labelled, {d['train_steps']} training steps ({d['wall_s']:.0f} s wall)")
+    return sim.reset(tsk.start)
+
+
+def _method_stats(method) -> dict:
+    fn = getattr(getattr(method, "predictor", None), "stats", None)
+    return fn() if callable(fn) else {}
+
+
 def _backbone_name(method) -> str | None:
     pred = getattr(method, "predictor", None)
+    if getattr(pred, "backbone", None) is not None:
+        return pred.backbone.name
     model = getattr(pred, "model", None) or getattr(getattr(pred, "learner", None), "model", None)
     return getattr(getattr(model, "backbone", None), "name", None)
 

@@ -45,6 +45,8 @@ class EpisodeResult:
     shortest_path_m: float | None = None  # shortest feasible route on the ground truth (sets the timeout)
     timeout_s: float | None = None       # [s] of driving this episode was allowed
     config: dict | None = None           # the resolved config tree that ran it (run/config.py)
+    method_stats: dict = field(default_factory=dict)   # what the method reports of itself (WVN: its
+                                         #     labels, nodes, training steps, loss, demonstration)
 
     def summary(self) -> str:
         s = (f"{self.world}/{self.task} {self.method} seed {self.seed}: {self.outcome}"

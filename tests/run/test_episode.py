@@ -39,7 +39,7 @@ def check_folder(out, result):
     assert data["config"]["method"] == data["method"] and data["config"]["seed"] == data["seed"]
     assert data["config"]["map"]["shadow_px"] == RunConfig().map.shadow_px
     assert set(data["config"]) == {"world", "task", "method", "seed", "sim", "perception", "hil", "map", "mppi",
-                                   "limits", "output"}
+                                   "wvn", "limits", "output"}
     assert sum(data["asks"].values()) == data["images_annotated"]
 
 
@@ -134,6 +134,25 @@ def test_run_command_writes_folder(tmp_path):
 
 
 @pytest.mark.slow
+def test_wvn_learns_from_its_own_drive(tmp_path):
+    r = run_episode(cfg("wvn", tmp_path), corridor_spec())
+    check_folder(tmp_path, r)
+    st = r.method_stats
+    assert r.images_annotated == 0 and r.labelling_time_s == 0.0
+    assert st["supervision_nodes"] > 20 and st["labelled_nodes"] >= 6 and st["train_steps"] > 0
+    assert st["loss"] is not None and "demo" not in st
+    assert json.loads((tmp_path / "result.json").read_text())["method_stats"]["train_steps"] == st["train_steps"]
+
+
+def test_wvn_5min_drives_its_demonstration_first(tmp_path):
+    r = run_episode(cfg("wvn-5min", tmp_path, wvn__demo_s=15.0), corridor_spec())
+    demo = r.method_stats["demo"]
+    assert demo["time_s"] == pytest.approx(15.0, abs=0.2) and demo["path_m"] > 3.0
+    assert demo["train_steps"] > 0 and not demo["crashed"]
+    assert r.drive_time_s < r.timeout_s + 1 and r.trajectory[0][0] == 0.0    # the task's clock is its own
+    assert r.method_stats["train_steps"] > demo["train_steps"]
+
+
 def test_chungus_with_oracle_reaches_goal(tmp_path):
     """A success rate, as in the paper's table: HiL outcomes depend on the seed (which pixels are
     asked), so 2 of 3 seeds must reach the goal."""
