@@ -128,6 +128,20 @@ def folder_files(folder: Path) -> tuple[list[Path], list[str]]:
     return images, skipped
 
 
+def _imread_quiet(path: Path):
+    """cv2.imread without OpenCV's own warnings on a corrupt file (it is said once, in our words)."""
+    try:
+        logging = cv2.utils.logging
+        level = logging.getLogLevel()
+        logging.setLogLevel(logging.LOG_LEVEL_SILENT)
+    except AttributeError:                      # an OpenCV build without the logging utilities
+        return cv2.imread(str(path), cv2.IMREAD_COLOR)
+    try:
+        return cv2.imread(str(path), cv2.IMREAD_COLOR)
+    finally:
+        logging.setLogLevel(level)
+
+
 def image_names(files: list[Path]) -> list[str]:
     """Each image's id in the session: its file name without the suffix (with it where two share a stem)."""
     stems = [p.stem for p in files]
@@ -156,7 +170,7 @@ def folder_frames(folder: Path, start: int = 0, frames: int | None = None, need_
             return
         if i < start:
             continue
-        bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        bgr = _imread_quiet(p)
         if bgr is None:
             # a corrupt or truncated file: said and counted, the others are still labelled
             if unreadable is not None:
@@ -257,8 +271,16 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
             files, _ = folder_files(src_path)
             names = image_names(files)
             total = min(len(names), frames) if frames is not None else len(names)
-            place = {n: k + 1 for k, n in enumerate(names)}
-            learner.position = lambda image: f"{place[image]} of {total}" if image in place else None
+            index = {n: k for k, n in enumerate(names)}
+            bad_at = {n: k for k, n in enumerate(p.name for p in files)}
+
+            def _position(image):
+                """'n of N' among the readable images (a corrupt file is only known once it is read)."""
+                if image not in index:
+                    return None
+                before = sum(1 for b in unreadable if bad_at.get(b, -1) < index[image])
+                return f"{index[image] + 1 - before} of {total - len(unreadable)}"
+            learner.position = _position
             it = folder_frames(src_path, start=start, frames=frames, need_gt=annotator == "oracle", log=log,
                                unreadable=unreadable)
         else:
