@@ -8,12 +8,15 @@
 Frames: a world (a .json spec, or a kind name: forest | warehouse | lot | dark_lot) is driven by
 pure pursuit along the ground-truth planner's path through its task's waypoints, one frame every
 --frame-every control ticks (0.1 s); the simulation stands still while the annotator answers. A
-folder gives its *.png / *.jpg images in name order (resized to 424x240 when needed); it has no
-ground truth, so the oracle needs a ground-truth folder beside the images: DIR/gt/<name>.npy
+folder gives its *.png / *.jpg / *.jpeg images in name order, each at its own size (never resized;
+the screen draws a huge one from a smaller copy), named by its file; other files and images that do
+not decode are skipped and counted. `--every-image` asks about every image, not only the novel
+ones. A folder has no ground truth, so the oracle needs DIR/gt/<name>.npy beside the images
 (float32 HxW traversability in [0, 1]); an optional DIR/sky/<name>.png marks sky pixels.
 
 The session folder (--session, default runs/label-<time>) holds the images, labels.jsonl, the
-feature cache, the head and labels.csv (the reference pair-label format); see hil/session.py.
+feature cache, the head and labels.csv (the W-RIZZ pair-label format, in each image's own pixels);
+see hil/session.py. `chungus-bullet train SESSION -o head.pt` trains a head on it.
 """
 from __future__ import annotations
 
@@ -158,7 +161,7 @@ def folder_frames(folder: Path, start: int = 0, frames: int | None = None, need_
     if not files:
         raise UserError(f"{folder}: no .png/.jpg images")
     if log:
-        log(f"{folder}: {len(files)} images" + (f"; skipped {len(skipped)} other entries: "
+        log(f"{folder}: {len(files)} image files" + (f"; skipped {len(skipped)} other entries: "
                                                 f"{', '.join(skipped[:5])}{' ...' if len(skipped) > 5 else ''}"
                                                 if skipped else ""))
     gt_dir, sky_dir = folder / "gt", folder / "sky"
