@@ -5,7 +5,7 @@ key and shape for shape: cls_token [1,1,384], pos_embed [1,1370,384] (37x37 grid
 mask_token [1,384], patch_embed.proj.{weight [384,3,14,14], bias}, blocks.{0..11}.{norm1,
 attn.qkv, attn.proj, ls1.gamma, norm2, mlp.fc1, mlp.fc2, ls2.gamma}, norm. LayerNorm eps 1e-6,
 qkv bias on. Position embeddings are interpolated bicubically to the input's patch grid (16x16 for
-224). Output: patch tokens and class token after the final norm.
+224) exactly as the official model does it. Speed and precision: DinoV2Backbone. Output: patch tokens and class token after the final norm.
 
 Weights, in this order: an explicit file (`--backbone-weights PATH`), the torch hub cache
 (`<torch.hub.get_dir()>/checkpoints/dinov2_vits14_pretrain.pth`), a download of the official URL
@@ -17,6 +17,7 @@ import os
 import socket
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 import torch.nn as nn
@@ -45,6 +46,19 @@ class LayerScale(nn.Module):
         return x * self.gamma
 
 
+def _linear(mod: nn.Linear, x: torch.Tensor, lowp: torch.dtype | None) -> torch.Tensor:
+    """mod(x), or with lowp (bf16) x and a cached bf16 copy of the weights (output in lowp). The
+    copy is remade when the weights change (their in-place version counter)."""
+    if lowp is None:
+        return mod(x)
+    key = (lowp, mod.weight._version, mod.bias._version, mod.weight.data_ptr())
+    cached = mod.__dict__.get("_lowp")
+    if cached is None or cached[0] != key:
+        cached = (key, mod.weight.detach().to(lowp), mod.bias.detach().to(lowp))
+        mod.__dict__["_lowp"] = cached
+    return F.linear(x.to(lowp), cached[1], cached[2])
+
+
 class Attention(nn.Module):
     def __init__(self, dim: int, heads: int):
         super().__init__()
@@ -52,11 +66,16 @@ class Attention(nn.Module):
         self.qkv = nn.Linear(dim, 3 * dim, bias=True)
         self.proj = nn.Linear(dim, dim)
 
-    def forward(self, x):
+    def forward(self, x, lowp: torch.dtype | None = None):
         B, N, C = x.shape
-        qkv = self.qkv(x).reshape(B, N, 3, self.heads, C // self.heads).permute(2, 0, 3, 1, 4)
-        x = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2])
-        return self.proj(x.transpose(1, 2).reshape(B, N, C))
+        qkv = _linear(self.qkv, x, lowp).reshape(B, N, 3, self.heads, C // self.heads).permute(2, 0, 3, 1, 4)
+        if lowp is None:
+            x = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2])
+        else:   # scores in lowp, softmax in fp32 (torch's CPU flash kernel was 3x slower in bf16)
+            q, k, v = qkv[0], qkv[1], qkv[2]
+            a = torch.matmul(q * (q.shape[-1] ** -0.5), k.transpose(-2, -1))
+            x = torch.matmul(torch.softmax(a.float(), dim=-1).to(lowp), v)
+        return _linear(self.proj, x.transpose(1, 2).reshape(B, N, C), lowp)
 
 
 class Mlp(nn.Module):
@@ -65,8 +84,8 @@ class Mlp(nn.Module):
         self.fc1 = nn.Linear(dim, hidden)
         self.fc2 = nn.Linear(hidden, dim)
 
-    def forward(self, x):
-        return self.fc2(F.gelu(self.fc1(x)))
+    def forward(self, x, lowp: torch.dtype | None = None):
+        return _linear(self.fc2, F.gelu(_linear(self.fc1, x, lowp)), lowp)
 
 
 class Block(nn.Module):
@@ -79,9 +98,11 @@ class Block(nn.Module):
         self.mlp = Mlp(dim, 4 * dim)
         self.ls2 = LayerScale(dim)
 
-    def forward(self, x):
-        x = x + self.ls1(self.attn(self.norm1(x)))
-        return x + self.ls2(self.mlp(self.norm2(x)))
+    def forward(self, x, lowp: torch.dtype | None = None):
+        """The residual stream and the norms stay fp32; with lowp only the matrix products
+        (and GELU) run in it."""
+        x = x + self.ls1(self.attn(self.norm1(x), lowp).float())
+        return x + self.ls2(self.mlp(self.norm2(x), lowp).float())
 
 
 class PatchEmbed(nn.Module):
@@ -146,14 +167,15 @@ class DinoViTS14(nn.Module):
             self._pos_cache[key] = torch.cat([cls, patch], dim=1)
         return self._pos_cache[key]
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """x (B, 3, H, W) normalised -> (patch tokens (B, gh, gw, 384), class token (B, 384))."""
+    def forward(self, x: torch.Tensor, lowp: torch.dtype | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """x (B, 3, H, W) normalised -> (patch tokens (B, gh, gw, 384), class token (B, 384)).
+        lowp=torch.bfloat16: the blocks' matrix products in bf16 (see DinoV2Backbone)."""
         B, _, H, W = x.shape
         gh, gw = H // PATCH, W // PATCH
         t = self.patch_embed(x)
         t = torch.cat([self.cls_token.expand(B, -1, -1), t], dim=1) + self.interpolated_pos_embed(gh, gw)
         for blk in self.blocks:
-            t = blk(t)
+            t = blk(t, lowp)
         t = self.norm(t)
         return t[:, 1:].reshape(B, gh, gw, -1), t[:, 0]
 
@@ -203,12 +225,39 @@ def resolve_weights(weights: str | os.PathLike | None, allow_download: bool = Tr
                     f"or pass --backbone-weights PATH (or use --backbone embedded)")
 
 
+PRECISIONS = ("auto", "bf16", "fp32")
+SQUARE_INPUT = (INPUT_SIZE, INPUT_SIZE)
+ASPECT_INPUT = (224, 392)        # the 240x424 camera's aspect with sides a multiple of 14: a 16x28 grid
+
+
+def bf16_supported() -> bool:
+    """Whether oneDNN runs bf16 matrix products natively here (AVX512-BF16 / AMX CPUs)."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except Exception:           # noqa: BLE001 - a build without the op: fp32
+        return False
+
+
 class DinoV2Backbone(Backbone):
-    """Frozen DINOv2 ViT-S/14 at 224x224: 16x16 patch grid of 384-D tokens + class token."""
+    """Frozen DINOv2 ViT-S/14: a (gh, gw) patch grid of 384-D tokens + the class token.
+
+    input_shape: the network input (H, W), sides multiples of 14; (224, 224) (paper Sec. III-A,
+    the camera frame squashed 1.77x horizontally: a 16x16 grid) or e.g. ASPECT_INPUT (224, 392,
+    the frame's aspect kept: 16x28, ~1.9x the ViT's cost).
+    precision: "fp32" (bit for bit the official model), "bf16" (the blocks' matrix products in
+    bf16, norms and the residual stream in fp32: ~3x faster on a CPU with native bf16, patch
+    tokens within ~0.1% relative), "auto" = bf16 where oneDNN has native bf16, else fp32.
+    """
     name = "dinov2-vits14"
 
     def __init__(self, weights: str | os.PathLike | None = None, allow_download: bool = True,
-                 model: DinoViTS14 | None = None):
+                 model: DinoViTS14 | None = None, precision: str = "auto",
+                 input_shape: tuple[int, int] = SQUARE_INPUT):
+        if precision not in PRECISIONS:
+            raise UserError(f"DINOv2 precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+        h, w = (int(v) for v in input_shape)
+        if h < PATCH or w < PATCH or h % PATCH or w % PATCH:
+            raise UserError(f"DINOv2 input {h}x{w}: each side must be a positive multiple of {PATCH}")
         if model is None:
             sd = resolve_weights(weights, allow_download=allow_download)
             model = DinoViTS14()
@@ -222,16 +271,41 @@ class DinoV2Backbone(Backbone):
             p.requires_grad_(False)
         self._mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
         self._std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+        self.precision = ("bf16" if bf16_supported() else "fp32") if precision == "auto" else precision
+        self.input_shape = (h, w)
+        self.grid_shape = (h // PATCH, w // PATCH)      # known before the backbone runs (model.features)
 
     @classmethod
-    def random(cls, seed: int = 0) -> "DinoV2Backbone":
-        return cls(model=DinoViTS14().init_random(torch.Generator().manual_seed(seed)))
+    def random(cls, seed: int = 0, **kwargs) -> "DinoV2Backbone":
+        return cls(model=DinoViTS14().init_random(torch.Generator().manual_seed(seed)), **kwargs)
 
-    def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
-        rgb224 = self.prepare(rgb224)
-        x = torch.from_numpy(rgb224).permute(2, 0, 1)[None].float().div_(255.0)
+    @property
+    def signature(self) -> str:
+        """A head trained on one input shape's features does not fit another's (the precision
+        changes features by ~0.1%: not part of it)."""
+        return self.name if self.input_shape == SQUARE_INPUT else f"{self.name}:{self.input_shape[0]}x{self.input_shape[1]}"
+
+    def prepare(self, rgb: np.ndarray) -> np.ndarray:
+        """Any HxWx3 uint8 image -> the network input at input_shape (area resize)."""
+        return _resize_to(rgb, self.input_shape)
+
+    def __call__(self, rgb: np.ndarray) -> CoarseFeatures:
+        rgb = self.prepare(rgb)
+        x = torch.from_numpy(rgb).permute(2, 0, 1)[None].float().div_(255.0)
         x = (x - self._mean) / self._std
         with torch.no_grad():
-            patches, cls = self.model(x)
+            patches, cls = self.model(x, torch.bfloat16 if self.precision == "bf16" else None)
         grid = patches[0].permute(2, 0, 1).contiguous().clone()
         return CoarseFeatures(grid, cls[0].numpy().astype(np.float32).copy(), None)
+
+
+def _resize_to(rgb: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Backbone.prepare at any (H, W)."""
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise UserError(f"expected an HxWx3 RGB image, got shape {rgb.shape}")
+    if rgb.dtype != np.uint8:
+        rgb = np.clip(rgb, 0, 255).astype(np.uint8)
+    if rgb.shape[:2] == tuple(shape):
+        return np.ascontiguousarray(rgb)
+    return cv2.resize(rgb, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)

@@ -67,8 +67,21 @@ class ImageFeatures:
 NEUTRAL_TRAVERSABILITY = 0.5     # calibrated value when the labels carry no scale (all "equal")
 
 class TraversabilityModel:
+    LAST_STAGES = ("auto", "hidden", "logit")
+
     def __init__(self, backbone: Backbone | None = None, head_config: HeadConfig = HeadConfig(), seed: int = 0,
-                 upsampler: str | Upsampler = "jbu"):
+                 upsampler: str | Upsampler = "jbu", last_stage: str = "auto"):
+        """last_stage: what the JBU's last stage upsamples for the dense traversability.
+        "hidden": the head's 128-D first layer goes through every stage, the head runs at full
+        resolution (exact: identical to upsampling the 384-D features). "logit": the head runs on
+        the last-but-one stage's grid and its 1-channel logit goes through the last stage (the
+        stage's edge-aware weights still place every boundary; the difference is ReLU not
+        commuting with one 7x7 average). "auto": "logit" for a 384-D grid (DINOv2: its last
+        stage on 128 channels at 256x256 was 3/4 of the prediction), "hidden" for a factored one
+        (the embedded backbones: their d coefficients are already fewer than 128)."""
+        if last_stage not in self.LAST_STAGES:
+            raise UserError(f"last_stage must be one of {', '.join(self.LAST_STAGES)}, got {last_stage!r}")
+        self.last_stage = last_stage
         self.backbone = backbone if backbone is not None else get_backbone("auto")
         self.head_config = head_config
         self.seed = int(seed)
@@ -94,15 +107,18 @@ class TraversabilityModel:
 
     def features(self, rgb) -> ImageFeatures:
         rgb = self._check_rgb(rgb)
-        rgb224 = Backbone.prepare(rgb)
+        rgb224 = self.backbone.prepare(rgb)          # the network input (224x224 unless the backbone says)
         guide = torch.from_numpy(rgb224).permute(2, 0, 1).float().div_(255.0)
-        n = getattr(self.backbone, "grid_size", None)        # known before the backbone runs:
-        if n is not None:                                    # its pass and the plan's in parallel
+        shape = getattr(self.backbone, "grid_shape", None)
+        if shape is None and getattr(self.backbone, "grid_size", None) is not None:
+            shape = (self.backbone.grid_size, self.backbone.grid_size)
+        if shape is not None:                        # known before the backbone runs: its pass
+            shape = tuple(shape)                     # and the plan's in parallel
             coarse, plan = run_all([partial(self.backbone, rgb224),
-                                    partial(self.upsampler.plan, guide, (n, n))])
-            if tuple(coarse.grid.shape[-2:]) != (n, n):
+                                    partial(self.upsampler.plan, guide, shape)])
+            if tuple(coarse.grid.shape[-2:]) != shape:
                 raise RuntimeError(f"backbone {self.backbone.name} gave a {tuple(coarse.grid.shape[-2:])} "
-                                   f"grid, not its grid_size {n}")
+                                   f"grid, not its grid shape {shape}")
         else:
             coarse = self.backbone(rgb224)
             plan = self.upsampler.plan(guide, tuple(coarse.grid.shape[-2:]))
@@ -166,12 +182,33 @@ class TraversabilityModel:
         run_all([partial(pixels, p0, p1) for p0, p1 in split(h * w, n_workers())])
         return out.reshape(h, w)
 
+    def _logit_last_stage(self, feats: ImageFeatures) -> bool:
+        if not (isinstance(self.upsampler, JBU) and len(feats.plan.stage_sizes) >= 2):
+            return False
+        if self.last_stage == "auto":
+            return feats.coarse.basis is None
+        return self.last_stage == "logit"
+
+    def _traversability_logit_last(self, feats: ImageFeatures) -> torch.Tensor:
+        """last_stage "logit": W1 x + b1 through all but the last JBU stage, the head's logit
+        there, the logit through the last stage, the sigmoid at full resolution."""
+        head, cf, plan = self.head, feats.coarse, feats.plan
+        hp = torch.addmm(head.fc1.bias[:, None], head.W1() @ cf.basis if cf.basis is not None else head.W1(),
+                         cf.grid.reshape(cf.grid.shape[0], -1)).reshape(-1, *cf.grid.shape[-2:])
+        for size, wts in zip(plan.stage_sizes[:-1], plan.stage_weights[:-1]):
+            hp = JBU.apply_stage(hp, size, wts)
+        c, H, W = hp.shape
+        logit = torch.addmm(head.fc2.bias[:, None], head.W2(), F.relu(hp).reshape(c, H * W)).reshape(1, H, W)
+        return torch.sigmoid(JBU.apply_stage(logit, plan.stage_sizes[-1], plan.stage_weights[-1])[0])
+
     def _traversability_grid(self, feats: ImageFeatures) -> torch.Tensor:
         """The head's traversability on the upsampler's output grid, (H', W'). For a factored
         backbone the pixels are shared among the perception workers (workers.py): each share
         runs the same first layer, ReLU and output layer on its columns (bit-identical)."""
         head, cf = self.head, feats.coarse
         W1, b1 = head.W1(), head.fc1.bias
+        if self._logit_last_stage(feats):
+            return self._traversability_logit_last(feats)
         if not (cf.basis is not None and cf.grid.shape[0] < W1.shape[0]):
             return head.traversability_from_hidden_pre(self._hidden_pre(feats))
         up = self.upsampler.apply(feats.plan, cf.grid)                  # (d, H', W')

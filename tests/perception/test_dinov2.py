@@ -134,3 +134,35 @@ def test_wrong_checkpoint_is_a_user_error(tmp_path):
     torch.save({"foo": torch.zeros(3)}, p)
     with pytest.raises(UserError):
         DinoV2Backbone(weights=p)
+
+
+def test_bf16_blocks_stay_close_to_fp32():
+    """precision="bf16" (the matrix products in bf16, norms and residual stream in fp32) against
+    the fp32 model on one image: patch tokens within 0.5% relative, class token within 2%."""
+    fp32 = DinoV2Backbone.random(0, precision="fp32")
+    bf16 = DinoV2Backbone.random(0, precision="bf16")
+    assert fp32.precision == "fp32" and bf16.precision == "bf16"
+    rgb = (np.random.default_rng(1).random((240, 424, 3)) * 255).astype(np.uint8)
+    a, b = fp32(rgb), bf16(rgb)
+    assert b.grid.dtype == torch.float32
+    assert float((a.grid - b.grid).norm() / a.grid.norm()) < 5e-3
+    assert np.linalg.norm(a.class_token - b.class_token) / np.linalg.norm(a.class_token) < 2e-2
+    with torch.no_grad():           # the cached bf16 weights follow an in-place change
+        bf16.model.blocks[0].mlp.fc2.weight.mul_(2.0)
+        fp32.model.blocks[0].mlp.fc2.weight.mul_(2.0)
+    a, b = fp32(rgb), bf16(rgb)
+    assert float((a.grid - b.grid).norm() / a.grid.norm()) < 5e-3
+
+
+def test_aspect_kept_input_and_bad_settings():
+    bb = DinoV2Backbone.random(0, input_shape=dinov2.ASPECT_INPUT)
+    assert bb.grid_shape == (16, 28) and bb.signature == "dinov2-vits14:224x392"
+    rgb = (np.random.default_rng(2).random((240, 424, 3)) * 255).astype(np.uint8)
+    assert bb.prepare(rgb).shape == (224, 392, 3)
+    out = bb(rgb)
+    assert out.grid.shape == (384, 16, 28)
+    assert DinoV2Backbone.random(0).signature == "dinov2-vits14"
+    with pytest.raises(UserError):
+        DinoV2Backbone.random(0, input_shape=(224, 400))
+    with pytest.raises(UserError):
+        DinoV2Backbone.random(0, precision="fp16")

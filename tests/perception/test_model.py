@@ -231,3 +231,61 @@ def test_a_collapsed_fit_is_refit_at_half_the_learning_rate():
     direct, _ = train_head(X, ia, ib, t, HIL_HEAD_CONFIG, seed=0, basis=m.backbone.basis)
     assert stats.retries == 0
     assert all(torch.equal(a, b) for a, b in zip(m.head.state_dict().values(), direct.state_dict().values()))
+
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+def test_default_path_predictions_unchanged():
+    """The default path (embedded-geo + JBU, a head trained on synthetic labels) gives the
+    predictions it gave before the speed work of issue 29 (the navigation campaigns in results/
+    were made with it): tests/perception/data/default_path_predictions.npz was written by the code
+    at commit b8686b9 (every 4th pixel of 3 scenes). Bit-identical on the development machine;
+    the tolerance only allows for another CPU's kernels."""
+    from chungus_bullet.perception.backbone import get_backbone
+
+    m = TraversabilityModel(get_backbone("embedded-geo"), seed=0)
+    m.retrain(_label_scenes(m, [0, 1, 2], 6, np.random.default_rng(0)))
+    ref = np.load(DATA / "default_path_predictions.npz")
+    for s in (3, 4, 5):
+        p = m.predict(scene(s)[0])
+        assert np.abs(p.traversability[::4, ::4] - ref[f"s{s}_trav"]).max() <= 1e-6
+        assert np.abs(p.novelty[::4, ::4] - ref[f"s{s}_nov"]).max() <= 1e-6 * max(1.0, float(ref[f"s{s}_nov"].max()))
+        assert np.abs(p.class_token - ref[f"s{s}_tok"]).max() <= 1e-5
+
+
+def test_logit_through_the_last_stage_is_close_to_the_exact_path():
+    """last_stage="logit" (DINOv2's default: the head on the 128x128 stage, its logit through the
+    last JBU stage) against "hidden" (the hidden layer through every stage): the same
+    traversability up to ReLU not commuting with one 7x7 average (a trained, saturated head:
+    pixels on a boundary can move a lot, the rest do not); novelty, class token and
+    features_at are untouched. The embedded (factored) path keeps "hidden" under "auto"."""
+    bb = DinoV2Backbone.random(0, precision="fp32")
+    exact = TraversabilityModel(bb, seed=0, last_stage="hidden")
+    exact.retrain(_label_scenes(exact, [0, 1, 2], 6, np.random.default_rng(0)))
+    fast = TraversabilityModel(bb, seed=0)
+    fast.load_state_dict(exact.state_dict())
+    for s in (3, 4):
+        rgb = scene(s)[0]
+        f = fast.features(rgb)
+        assert fast._logit_last_stage(f) and not exact._logit_last_stage(f)
+        a, b = exact.predict_features(f), fast.predict_features(f)
+        d = np.abs(a.traversability - b.traversability)
+        # measured: mean 0.002, 0.4% of pixels (on boundaries) more than 0.1 apart
+        assert d.mean() < 5e-3 and (d > 0.1).mean() < 0.02, (d.mean(), (d > 0.1).mean())
+        assert np.array_equal(a.novelty, b.novelty) and np.array_equal(a.class_token, b.class_token)
+    emb = TraversabilityModel(EmbeddedBackbone(), seed=0)
+    assert not emb._logit_last_stage(emb.features(scene(3)[0]))
+    with pytest.raises(UserError):
+        TraversabilityModel(EmbeddedBackbone(), last_stage="coarse")
+
+
+def test_aspect_kept_dinov2_predicts_at_the_image_size():
+    from chungus_bullet.perception.dinov2 import ASPECT_INPUT
+
+    m = TraversabilityModel(DinoV2Backbone.random(0, input_shape=ASPECT_INPUT), seed=0)
+    f = m.features(scene(3)[0])
+    assert tuple(f.coarse.grid.shape[-2:]) == (16, 28) and f.plan.out_size == (256, 448)
+    p = m.predict_features(f)
+    assert p.traversability.shape == (240, 424) and p.novelty.shape == (240, 424)
+    assert m.features_at(f, [[0, 0], [423, 239]]).shape == (2, 384)
