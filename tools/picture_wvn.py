@@ -26,9 +26,9 @@ def colour(t: np.ndarray) -> np.ndarray:
 
 
 def panel(img_bgr: np.ndarray, title: str) -> np.ndarray:
-    out = cv2.resize(img_bgr, (424 * 2, 240 * 2), interpolation=cv2.INTER_NEAREST)
+    out = cv2.resize(img_bgr, (424, 240), interpolation=cv2.INTER_AREA)
     bar = np.full((30, out.shape[1], 3), 30, np.uint8)
-    cv2.putText(bar, title, (8, 21), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+    cv2.putText(bar, title, (8, 21), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
     return np.vstack([bar, out])
 
 

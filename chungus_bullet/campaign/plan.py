@@ -14,18 +14,20 @@ import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..run.config import NOT_OUTCOME, RunConfig, flatten, outcome_record, to_dict
+from ..run.config import RunConfig, counts, flatten, outcome_record, to_dict
 
 # Table I rows: name -> (label, config keys)
 NAVIGATION_ROWS = {
     "blind": ("Blind", {"method": "blind"}),
     "lidar": ("LiDAR", {"method": "lidar"}),
+    "wvn": ("WVN", {"method": "wvn"}),
+    "wvn-5min": ("WVN (5 min)", {"method": "wvn-5min"}),
     "chungus": ("CHUNGUS a=1", {"method": "chungus", "hil.alpha": 1.0}),
     "chungus-a2": ("CHUNGUS a=2", {"method": "chungus", "hil.alpha": 2.0}),
     "big-chungus": ("Big CHUNGUS", {"method": "big-chungus"}),
     "gt-vision": ("gt-vision", {"method": "gt-vision"}),
 }
-NAVIGATION_DEFAULT = ("blind", "lidar", "chungus", "chungus-a2", "big-chungus")
+NAVIGATION_DEFAULT = ("blind", "lidar", "wvn", "wvn-5min", "chungus", "chungus-a2", "big-chungus")
 
 # Table III rows: labelling method x alpha (CHUNGUS)
 ABLATION_ROWS = {
@@ -55,8 +57,7 @@ class Job:
 
 
 def job_key(cfg: RunConfig) -> str:
-    rec = {k: v for k, v in flatten(outcome_record(cfg)).items()
-           if not k.startswith(NOT_OUTCOME[0]) and k not in NOT_OUTCOME[1:]}
+    rec = {k: v for k, v in flatten(outcome_record(cfg)).items() if counts(k, cfg.method)}
     return hashlib.sha1(json.dumps(rec, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -150,6 +150,15 @@ DERIVED_FROM = {"map.bounds": "the world's bounds", "mppi.v_max": "sim.max_speed
                 "hil.min_snr": "perception.min_snr"}
 # settings that cannot change what an episode does: left out when results are compared
 NOT_OUTCOME = ("output.", "perception.torch_threads")
+# sections only some methods read: for the others they cannot change an episode
+METHOD_SECTIONS = {"wvn.": ("wvn", "wvn-5min")}
+
+
+def counts(key: str, method: str) -> bool:
+    """Whether the dotted setting `key` can change an episode of `method`."""
+    if key.startswith(NOT_OUTCOME[0]) or key in NOT_OUTCOME[1:]:
+        return False
+    return not any(key.startswith(p) and method not in ms for p, ms in METHOD_SECTIONS.items())
 
 
 # ----------------------------------------------------------------------------- dict <-> tree
@@ -337,7 +346,7 @@ def mismatch(stored: dict | None, cfg: RunConfig) -> list[str]:
     have, want = flatten(stored), flatten(outcome_record(cfg))
     out = []
     for k, v in want.items():
-        if k.startswith(NOT_OUTCOME[0]) or k in NOT_OUTCOME[1:]:
+        if not counts(k, cfg.method):
             continue
         if k in have and have[k] != v:
             out.append(f"{k}: {have[k]!r}, not {v!r}")
@@ -352,8 +361,7 @@ def tag(cfg: RunConfig, skip=("world", "task", "method", "seed")) -> str:
     in "." (whole sections), left out."""
     parts = []
     for k, v in diff(cfg).items():
-        if any(k == s or (s.endswith(".") and k.startswith(s)) for s in skip) \
-                or k.startswith(NOT_OUTCOME[0]) or k in NOT_OUTCOME[1:]:
+        if any(k == s or (s.endswith(".") and k.startswith(s)) for s in skip) or not counts(k, cfg.method):
             continue
         text = f"{v:g}" if isinstance(v, float) else json.dumps(v) if isinstance(v, list) else str(v)
         parts.append(f"{k}={re.sub(r'[^A-Za-z0-9._+-]', '_', text)}")
