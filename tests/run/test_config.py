@@ -72,7 +72,7 @@ BAD_OVERRIDES = [
     ("seed=-3", "seed must be a non-negative integer"),
     ("output.video=yes", "output.video must be true or false"),
     ("limits.timeout_s=0", "timeout_s must be positive or none"),
-    ("method=wvn", "method must be one of"),
+    ("method=wvm", "method must be one of"),
     ("mppi.noise_std=[1.0]", "mppi.noise_std must be a list of 2 values"),
     ("hil.alpha=nan", "hil.alpha must be a finite number"),
     ("sim.perception_every=0", "perception_every and lidar_every must be >= 1"),
