@@ -1,20 +1,44 @@
 #!/usr/bin/env python
-"""Perception benchmark: medians of several runs, printed as a table.
+"""Perception benchmark: per-stage tables, medians of several runs, variants alternated.
 
-    .venv/bin/python tools/bench_perception.py [--repeats 20] [--threads N] [--dataset DIR] [--no-dinov2] [--train-repeats 7]
+    .venv/bin/python tools/bench_perception.py [--repeats 15] [--worlds lot,forest,warehouse]
+        [--no-alternatives] [--no-training] [--dataset DIR] [--train-repeats 7] [--episode WORLD]
 
-Rows: full predict at 240x424 (embedded and embedded-geo backbones; DINOv2 ViT-S/14 with random weights), their
-parts, the prediction as an episode runs it (one torch thread) split across the perception workers or not, features_at, HiL retrain (30 images x 2 pairs), training on the 4000-image train split
-(the dataset's cached pixel features with --dataset, else a synthetic cache of the same size:
-16000 pixels, 32000 pairs) and a novelty query against a 4000-entry index.
+The machine is shared and absolute times swing by +-20% or more, so every table runs its
+variants in turn (one repeat of each, then the next repeat): the ratios in a row are measured
+under the same load. The header prints the load average.
+
+1. One prediction at 240x424 as an episode runs it (torch at 1 thread, the prediction split
+   across the perception workers, perception/workers.py), per stage, for the default backbone
+   (embedded-geo: unchanged, bit-identical) and DINOv2 ViT-S/14 with random weights (the same
+   FLOPs as the real ones): "before" is the pipeline as it was before issue 29 (fp32 ViT in one
+   pass, then the JBU plan, the 128-D hidden layer through all four JBU stages), "after" the
+   current default (bf16 ViT where the CPU has native bf16, split across the workers and beside
+   the plan; the head's logit through the last JBU stage). Stages overlap (the plan runs beside
+   the backbone), so the parts do not add up to the total.
+2. Accuracy of the adopted approximations against the exact fp32 path, on rendered frames of
+   --worlds (or synthetic scenes with --worlds none): traversability max / mean / p99 abs diff,
+   novelty and class token relative error. The head is trained on sparse ground-truth pairs.
+3. Alternatives measured and not adopted (DINOv2): int8 dynamic quantization of the ViT's Linear
+   layers, two torch threads instead of the split, an aspect-kept 224x392 input (16x28 grid), and
+   the default path with last_stage="logit".
+4. HiL retrain (30 images x 2 pairs), training on the 4000-image split (--dataset's cached pixel
+   features, else a synthetic cache of the same size) and a novelty query (4000-entry index).
+5. --episode WORLD: one CHUNGUS episode per backbone (oracle annotator, 40 s of driving) through
+   run_episode, its per-call stage times (render, perception, mapping, control, physics) and
+   its real-time factor. DINOv2 runs from a random checkpoint in a temporary torch hub cache.
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import statistics
 import sys
+import tempfile
 import time
+import warnings
+from contextlib import contextmanager
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -34,97 +58,265 @@ def med(fn, repeats: int, warmup: int = 2) -> float:
     return statistics.median(ts)
 
 
-def med_alternating(fa, fb, repeats: int, warmup: int = 2) -> tuple[float, float]:
-    """Medians of fa and fb run in turn (the same machine load for both)."""
+def alternated(fns: dict, repeats: int, warmup: int = 1) -> dict:
+    """Median seconds of each callable, run in turn (one call of each per round)."""
     for _ in range(warmup):
-        fa(), fb()
-    ta, tb = [], []
+        for f in fns.values():
+            f()
+    ts = {k: [] for k in fns}
     for _ in range(repeats):
-        for fn, ts in ((fa, ta), (fb, tb)):
+        for k, f in fns.items():
             t0 = time.perf_counter()
-            fn()
-            ts.append(time.perf_counter() - t0)
-    return statistics.median(ta), statistics.median(tb)
+            f()
+            ts[k].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in ts.items()}
 
 
-def with_workers(n: int, fn, *args):
+@contextmanager
+def workers_env(n: int | None):
     from chungus_bullet.perception.workers import ENV
     before = os.environ.get(ENV)
-    os.environ[ENV] = str(n)
+    if n is not None:
+        os.environ[ENV] = str(n)
     try:
-        return fn(*args)
+        yield
     finally:
         if before is None:
-            del os.environ[ENV]
+            os.environ.pop(ENV, None)
         else:
             os.environ[ENV] = before
 
 
-def scene(seed: int) -> np.ndarray:
-    from tests.perception.synth import scene as synth
-    return synth(seed)[0]
+@contextmanager
+def torch_threads(n: int):
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=20)
-    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
-    ap.add_argument("--dataset", default=None, help="dataset folder with cache_train_embedded.npz")
-    ap.add_argument("--no-dinov2", action="store_true")
-    ap.add_argument("--train-repeats", type=int, default=7, help="runs of the 4000-image training (median)")
-    args = ap.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    from chungus_bullet.perception.backbone import EmbeddedBackbone, EmbeddedGeoBackbone
+def ms(sec: float) -> str:
+    return f"{sec * 1000:8.1f}"
+
+
+def table(title: str, cols: list[str], rows: list[tuple[str, list, str]]) -> None:
+    print(f"\n{title}")
+    w = max(len(r[0]) for r in rows) + 2
+    print(f"{'stage':{w}s}" + "".join(f"{c:>16s}" for c in cols) + "  note")
+    for name, vals, note in rows:
+        cells = "".join(f"{v:>16s}" if isinstance(v, str) else f"{ms(v):>14s}ms" for v in vals)
+        print(f"{name:{w}s}{cells}  {note}")
+
+
+# ------------------------------------------------------------------------------------------ 1
+class Before:
+    """The DINOv2 pipeline as it was before issue 29, from today's pieces: fp32 ViT in one pass
+    (no split), then the JBU plan (not beside it), the 128-D hidden layer through every stage."""
+
+    def __init__(self, model):
+        self.m = model
+
+    def backbone(self, r224):
+        with workers_env(1):
+            return self.m.backbone(r224)
+
+    def features(self, rgb):
+        from chungus_bullet.perception.model import ImageFeatures
+        m = self.m
+        r224 = m.backbone.prepare(rgb)
+        coarse = self.backbone(r224)
+        guide = torch.from_numpy(r224).permute(2, 0, 1).float().div_(255.0)
+        return ImageFeatures(coarse, m.upsampler.plan(guide, tuple(coarse.grid.shape[-2:])), tuple(rgb.shape[:2]))
+
+    def predict(self, rgb):
+        return self.m.predict_features(self.features(rgb))
+
+
+def stage_fns(m, rgb, before: Before | None = None) -> dict:
+    r224 = m.backbone.prepare(rgb)
+    guide = torch.from_numpy(r224).permute(2, 0, 1).float().div_(255.0)
+    f = (before or m).features(rgb)
+    shape = tuple(f.coarse.grid.shape[-2:])
+
+    def nograd(fn):
+        def g():
+            with torch.no_grad():
+                return fn()
+        return g
+
+    return {
+        "network input (area resize)": lambda: m.backbone.prepare(rgb),
+        "backbone forward": (lambda: before.backbone(r224)) if before else (lambda: m.backbone(r224)),
+        "JBU plan (weights of every stage)": lambda: m.upsampler.plan(guide, shape),
+        "features (backbone, plan)": lambda: (before or m).features(rgb),
+        "traversability (head + JBU)": nograd(lambda: m._traversability_grid(f)),
+        "novelty (reconstruction error)": nograd(lambda: m._novelty_grid(f)),
+        "predict, given features": lambda: m.predict_features(f),
+        "predict (full)": lambda: (before or m).predict(rgb),
+    }
+
+
+def section_predict(rgb, repeats: int) -> None:
+    from chungus_bullet.perception.backbone import EmbeddedGeoBackbone
     from chungus_bullet.perception.dinov2 import DinoV2Backbone
+    from chungus_bullet.perception.model import TraversabilityModel
+    from chungus_bullet.perception.workers import n_workers
+
+    geo = TraversabilityModel(EmbeddedGeoBackbone(), seed=0)
+    dino_old = TraversabilityModel(DinoV2Backbone.random(0, precision="fp32"), seed=0, last_stage="hidden")
+    dino = TraversabilityModel(DinoV2Backbone.random(0), seed=0)
+    variants = {"geo": stage_fns(geo, rgb), "dino before": stage_fns(dino_old, rgb, Before(dino_old)),
+                "dino after": stage_fns(dino, rgb)}
+    res = {}
+    with torch_threads(1):
+        for stage in variants["geo"]:
+            t = alternated({k: v[stage] for k, v in variants.items()}, repeats)
+            res[stage] = t
+    rows = []
+    for stage, t in res.items():
+        note = f"{t['dino before'] / t['dino after']:.2f}x" if stage != "network input (area resize)" else ""
+        rows.append((stage, [t["geo"], t["dino before"], t["dino after"]], note))
+    p = res["predict (full)"]
+    rows.append(("rate (full predict)", [f"{1 / p['geo']:.1f} Hz", f"{1 / p['dino before']:.1f} Hz",
+                                         f"{1 / p['dino after']:.1f} Hz"], "goal: DINOv2 >= 7.7 Hz"))
+    table(f"1. one prediction at 240x424 as in an episode: torch 1 thread, {n_workers()} perception workers "
+          f"(DINOv2 precision {dino.backbone.precision})",
+          ["embedded-geo", "DINOv2 before", "DINOv2 after"], rows)
+
+
+# ------------------------------------------------------------------------------------------ 2
+def frames_for(worlds: str, per_world: int = 3):
+    """(name, rgb, ground truth) of rendered frames along each world's scripted drive."""
+    if worlds in ("", "none"):
+        from tests.perception.synth import scene
+        return [(f"synth{s}", *scene(s)[:2]) for s in range(6)]
+    from chungus_bullet.hil.commands import load_world_arg, world_frames
+    out = []
+    for w in worlds.split(","):
+        spec = load_world_arg(w)
+        for i, fr in world_frames(spec, frames=per_world, frame_every=15):
+            out.append((f"{w}{i}", fr.rgb, fr.traversability))
+    return out
+
+
+def trained(model, frames, pairs: int = 8, seed: int = 0):
+    from chungus_bullet.labels import PairLabel, relation_from_values
+    from chungus_bullet.perception.model import FeatureCache
+    rng = np.random.default_rng(seed)
+    cache = FeatureCache()
+    for name, rgb, gt in frames:
+        f = model.features(rgb)
+        ground = np.argwhere(gt > 0.05)
+        ground = ground if len(ground) > 10 else np.argwhere(np.ones_like(gt, bool))
+        for _ in range(pairs):
+            (ya, xa) = ground[rng.integers(0, len(ground))]
+            yb, xb = rng.integers(0, gt.shape[0]), rng.integers(0, gt.shape[1])
+            model.add_label(cache, PairLabel(name, int(xa), int(ya), name, int(xb), int(yb),
+                                             relation_from_values(gt[ya, xa], gt[yb, xb])), f)
+    model.retrain(cache)
+    return model
+
+
+def drift(ref_model, model, frames) -> list:
+    dt, dn, dc = [], [], []
+    for _, rgb, _ in frames:
+        a, b = ref_model.predict(rgb), model.predict(rgb)
+        dt.append(np.abs(a.traversability - b.traversability))
+        dn.append(float(np.abs(a.novelty - b.novelty).mean() / max(float(a.novelty.mean()), 1e-12)))
+        dc.append(float(np.linalg.norm(a.class_token - b.class_token) / np.linalg.norm(a.class_token)))
+    d = np.stack(dt)
+    return [f"{d.max():.4f}", f"{d.mean():.5f}", f"{np.percentile(d, 99):.4f}", f"{100 * (d > 0.1).mean():.2f}%",
+            f"{max(dn):.2e}", f"{max(dc):.2e}"]
+
+
+def section_accuracy(frames, what: str) -> None:
+    from chungus_bullet.perception.backbone import EmbeddedGeoBackbone
+    from chungus_bullet.perception.dinov2 import DinoV2Backbone
+    from chungus_bullet.perception.head import HIL_HEAD_CONFIG
+    from chungus_bullet.perception.model import TraversabilityModel
+
+    def dino(precision, last):
+        return TraversabilityModel(DinoV2Backbone.random(0, precision=precision), HIL_HEAD_CONFIG, seed=0, last_stage=last)
+
+    with torch_threads(1):
+        ref = trained(dino("fp32", "hidden"), frames)
+        sd = ref.state_dict()
+        rows = []
+        for label, precision, last in (("DINOv2 bf16 ViT", "bf16", "hidden"), ("DINOv2 logit through last stage", "fp32", "logit"),
+                                       ("DINOv2 both (the default)", "auto", "auto")):
+            m = dino(precision, last)
+            m.load_state_dict(sd)
+            rows.append((label, drift(ref, m, frames), ""))
+        q = dino("fp32", "hidden")
+        q.load_state_dict(sd)
+        q.backbone.model = quantized(q.backbone.model)
+        rows.append(("DINOv2 int8 dynamic ViT (not adopted)", drift(ref, q, frames), ""))
+        geo_ref = trained(TraversabilityModel(EmbeddedGeoBackbone(), HIL_HEAD_CONFIG, seed=0), frames)
+        g = TraversabilityModel(geo_ref.backbone, HIL_HEAD_CONFIG, seed=0, last_stage="logit")
+        g.load_state_dict(geo_ref.state_dict())
+        rows.append(("embedded-geo logit through last stage (not adopted)", drift(geo_ref, g, frames), ""))
+    table(f"2. drift against the exact fp32 path ({what}; a head trained on sparse ground-truth pairs)",
+          ["trav max", "trav mean", "trav p99", "px > 0.1", "novelty rel", "token rel"], rows)
+
+
+def quantized(vit):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return torch.ao.quantization.quantize_dynamic(copy.deepcopy(vit), {torch.nn.Linear}, dtype=torch.qint8)
+
+
+# ------------------------------------------------------------------------------------------ 3
+def section_alternatives(rgb, repeats: int) -> None:
+    from chungus_bullet.perception.backbone import EmbeddedGeoBackbone
+    from chungus_bullet.perception.dinov2 import ASPECT_INPUT, DinoV2Backbone
+    from chungus_bullet.perception.model import TraversabilityModel
+
+    fp32 = DinoV2Backbone.random(0, precision="fp32")
+    bf16 = DinoV2Backbone.random(0, precision="bf16")
+    int8 = DinoV2Backbone.random(0, precision="fp32")
+    int8.model = quantized(int8.model)
+    r224 = fp32.prepare(rgb)
+    with torch_threads(1):
+        with workers_env(1):
+            t = alternated({"fp32": lambda: fp32(r224), "bf16": lambda: bf16(r224), "int8": lambda: int8(r224)}, repeats)
+        rows = [("ViT forward at 224, one pass, 1 thread", [t["fp32"], t["bf16"], t["int8"]],
+                 f"bf16 {t['fp32'] / t['bf16']:.2f}x, int8 {t['fp32'] / t['int8']:.2f}x of fp32")]
+        t2 = alternated({"split": lambda: bf16(r224)}, repeats)
+    with workers_env(1), torch_threads(2):
+        t3 = alternated({"omp": lambda: bf16(r224)}, repeats)
+    rows.append(("bf16 ViT: split across workers / 2 torch threads", [t2["split"], t3["omp"], ""],
+                 "1 torch thread + the split is what an episode runs"))
+    dino = TraversabilityModel(bf16, seed=0)
+    wide = TraversabilityModel(DinoV2Backbone.random(0, input_shape=ASPECT_INPUT), seed=0)
+    geo = TraversabilityModel(EmbeddedGeoBackbone(), seed=0)
+    geo_logit = TraversabilityModel(geo.backbone, seed=0, last_stage="logit")
+    with torch_threads(1):
+        t = alternated({"sq": lambda: dino.predict(rgb), "wide": lambda: wide.predict(rgb),
+                        "geo": lambda: geo.predict(rgb), "geo_logit": lambda: geo_logit.predict(rgb)}, repeats)
+    rows.append(("DINOv2 predict: 224x224 / 224x392 input (16x28)", [t["sq"], t["wide"], ""],
+                 f"aspect kept costs {t['wide'] / t['sq']:.2f}x"))
+    rows.append(("embedded-geo predict: exact / logit last stage", [t["geo"], t["geo_logit"], ""],
+                 f"{t['geo'] / t['geo_logit']:.2f}x; not adopted (numerics of results/)"))
+    table("3. alternatives (1 torch thread unless said)", ["a", "b", "c"], rows)
+
+
+# ------------------------------------------------------------------------------------------ 4
+def section_training(args, repeats: int) -> None:
+    from chungus_bullet.labels import PairLabel
+    from chungus_bullet.perception.backbone import EmbeddedBackbone
     from chungus_bullet.perception.head import HIL_HEAD_CONFIG, HeadConfig
-    from chungus_bullet.perception.train import train_head
     from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
     from chungus_bullet.perception.novelty import NoveltyIndex
+    from chungus_bullet.perception.train import train_head
+    from tests.perception.synth import scene
 
-    R = args.repeats
-    rows = []
-    rgb = scene(0)
-    emb = TraversabilityModel(EmbeddedBackbone(), seed=0)
-    t = med(lambda: emb.predict(rgb), R)
-    rows.append(("predict 240x424, embedded + JBU (full)", t, "10 Hz floor"))
-    t_bb = med(lambda: emb.backbone(emb.backbone.prepare(rgb)), R)
-    rows.append(("  embedded backbone (filter bank + token)", t_bb, ""))
-    t_f = med(lambda: emb.features(rgb), R)
-    rows.append(("  features (backbone + JBU weights)", t_f, ""))
-    f = emb.features(rgb)
-    rows.append(("  head + upsampling + novelty, given features", med(lambda: emb.predict_features(f), R), ""))
-    xy = np.array([[10, 120], [200, 200], [300, 150], [400, 230]])
-    rows.append(("features_at, 4 pixels", med(lambda: emb.features_at(f, xy), R), ""))
-    geo = TraversabilityModel(EmbeddedGeoBackbone(), seed=0)
-    rows.append(("predict 240x424, embedded-geo + JBU (full)", med(lambda: geo.predict(rgb), R), "10 Hz floor"))
-    rows.append(("  embedded-geo backbone (filter bank + geometry net + token)",
-                 med(lambda: geo.backbone(geo.backbone.prepare(rgb)), R), ""))
-    # as in an episode: one torch thread, the prediction split across the perception workers
-    # (perception/workers.py; bit-identical) or not - alternated, so both see the same machine
-    from chungus_bullet.perception import workers
-    n_split = workers.n_workers()
-    threads_before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    for name, m in (("embedded", emb), ("embedded-geo", geo)):
-        t1, tn = med_alternating(lambda: with_workers(1, m.predict, rgb), lambda: with_workers(n_split, m.predict, rgb), R)
-        rows.append((f"predict, {name}, 1 torch thread, not split", t1, "as in an episode before"))
-        rows.append((f"predict, {name}, 1 torch thread, split across {n_split} workers", tn,
-                     f"{t1 / tn:.2f}x; as in an episode"))
-    torch.set_num_threads(threads_before)
-    if not args.no_dinov2:
-        dino = TraversabilityModel(DinoV2Backbone.random(0), seed=0)
-        rows.append(("predict 240x424, DINOv2 ViT-S/14 (random weights) + JBU", med(lambda: dino.predict(rgb), max(5, R // 4)), ""))
-        rows.append(("  DINOv2 forward at 224", med(lambda: dino.backbone(dino.backbone.prepare(rgb)), max(5, R // 4)), ""))
-
-    # HiL retrain: 30 images x 2 pairs (1 intra + 1 cross), real features of synthetic scenes
     rng = np.random.default_rng(0)
-    cache = FeatureCache()
-    feats = []
-    from chungus_bullet.labels import PairLabel
+    emb = TraversabilityModel(EmbeddedBackbone(), seed=0)
+    cache, feats, rows = FeatureCache(), [], []
     for i in range(30):
-        im = scene(100 + i)
-        fi = emb.features(im)
+        fi = emb.features(scene(100 + i)[0])
         feats.append(fi)
         pts = rng.integers([0, 100], [424, 240], size=(2, 2))
         emb.add_label(cache, PairLabel(f"i{i}", *map(int, pts[0]), f"i{i}", *map(int, pts[1]), int(rng.integers(-1, 2))), fi)
@@ -134,17 +326,12 @@ def main(argv=None) -> int:
             emb.add_label(cache, PairLabel(f"i{i}", *map(int, q[0]), f"i{j}", *map(int, q[1]), int(rng.integers(-1, 2))),
                           fi, feats[j])
     model = TraversabilityModel(EmbeddedBackbone(), HIL_HEAD_CONFIG, seed=0)
-    rows.append((f"HiL retrain, 30 images / {len(cache)} pairs ({HIL_HEAD_CONFIG.steps} steps, as in HiL)",
-                 med(lambda: model.retrain(cache), max(5, R // 2)), "0.1 s floor"))
-    rows.append((f"  the same with {HeadConfig().steps} steps (offline training's count)",
-                 med(lambda: model.retrain(cache, HeadConfig()), max(5, R // 2)), ""))
-
-    # training on the 4000-image split
+    rows.append((f"HiL retrain, 30 images / {len(cache)} pairs ({HIL_HEAD_CONFIG.steps} steps)",
+                 [med(lambda: model.retrain(cache), max(5, repeats // 2))], "0.1 s floor"))
     big = None
     if args.dataset:
         p = Path(args.dataset) / "cache_train_embedded.npz"
-        if p.is_file():
-            big = FeatureCache.load(p)
+        big = FeatureCache.load(p) if p.is_file() else None
     if big is not None:
         X, ia, ib, t = big.training_arrays()
         what = f"dataset cache, {len(X)} px / {len(ia)} pairs"
@@ -152,26 +339,79 @@ def main(argv=None) -> int:
         g = torch.Generator().manual_seed(0)
         B = emb.backbone.basis
         X = (torch.randn(16000, B.shape[1], generator=g) @ B.T).numpy()
-        ia = rng.integers(0, 16000, 32000)
-        ib = rng.integers(0, 16000, 32000)
-        t = rng.integers(-1, 2, 32000)
+        ia, ib, t = rng.integers(0, 16000, 32000), rng.integers(0, 16000, 32000), rng.integers(-1, 2, 32000)
         what = "synthetic, 16000 px / 32000 pairs"
     basis = emb.backbone.basis
-    rows.append((f"train on 4000-image split ({what})", med(lambda: train_head(X, ia, ib, t, HeadConfig(), 0, basis), args.train_repeats, 1),
-                 "2 s floor"))
-
+    rows.append((f"train on 4000-image split ({what})",
+                 [med(lambda: train_head(X, ia, ib, t, HeadConfig(), 0, basis), args.train_repeats, 1)], "2 s floor"))
     idx = NoveltyIndex()
     idx.add(rng.normal(size=(4000, 384)).astype(np.float32))
     idx.threshold(2)
-    q = rng.normal(size=384).astype(np.float32)
-    rows.append(("novelty query, 4000-entry index", med(lambda: idx.is_novel(q, 2.0), 200), "1 ms floor"))
+    qv = rng.normal(size=384).astype(np.float32)
+    rows.append(("novelty query, 4000-entry index", [med(lambda: idx.is_novel(qv, 2.0), 200)], "1 ms floor"))
+    table(f"4. training and novelty (torch {torch.get_num_threads()} threads)", ["median"], rows)
 
-    load = os.getloadavg()[0]
-    print(f"perception benchmark: torch threads {torch.get_num_threads()}, {os.cpu_count()} CPUs, "
-          f"load average {load:.1f}, median of {R} runs")
-    print(f"{'what':62s} {'median':>10s} {'rate':>9s}  note")
-    for name, sec, note in rows:
-        print(f"{name:62s} {sec * 1000:8.1f}ms {1.0 / sec:8.1f}/s  {note}")
+
+# ------------------------------------------------------------------------------------------ 5
+def section_episode(world: str) -> None:
+    from chungus_bullet import RunConfig, run_episode
+    from chungus_bullet.perception.dinov2 import DinoViTS14
+
+    rows, stages = [], ("render", "perception", "mapping", "control", "physics")
+    for label, backbone in (("embedded-geo", "embedded-geo"), ("DINOv2 (random)", "dinov2-vits14")):
+        with tempfile.TemporaryDirectory() as tmp:
+            env_before = os.environ.get("TORCH_HOME")
+            if backbone.startswith("dinov2"):
+                os.environ["TORCH_HOME"] = tmp
+                ck = Path(tmp) / "hub" / "checkpoints"
+                ck.mkdir(parents=True)
+                torch.save(DinoViTS14().init_random(torch.Generator().manual_seed(0)).state_dict(),
+                           ck / "dinov2_vits14_pretrain.pth")
+            try:
+                cfg = RunConfig(world=world, method="chungus", seed=0).updated(
+                    {"hil.annotator": "oracle", "perception.backbone": backbone, "limits.timeout_s": 40.0})
+                r = run_episode(cfg)
+            finally:
+                if env_before is None:
+                    os.environ.pop("TORCH_HOME", None)
+                else:
+                    os.environ["TORCH_HOME"] = env_before
+        per_call = r.stage_ms_per_call
+        rows.append((f"{label}: ms per call", [per_call.get(s, 0.0) / 1000 for s in stages]
+                     + [f"RTF {r.real_time_factor:.2f}"], f"{r.ticks} ticks, {r.images_annotated} asks"))
+        rows.append((f"{label}: ms per tick", [r.stage_ms_per_tick.get(s, 0.0) / 1000 for s in stages] + [""], ""))
+    table(f"5. one CHUNGUS episode on {world} (40 s of driving, oracle)", list(stages) + ["episode"], rows)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--worlds", default="lot,forest,warehouse",
+                    help="worlds whose rendered frames the accuracy table uses ('none': synthetic scenes)")
+    ap.add_argument("--no-accuracy", action="store_true")
+    ap.add_argument("--no-alternatives", action="store_true")
+    ap.add_argument("--no-training", action="store_true")
+    ap.add_argument("--dataset", default=None, help="dataset folder with cache_train_embedded.npz")
+    ap.add_argument("--train-repeats", type=int, default=7, help="runs of the 4000-image training (median)")
+    ap.add_argument("--episode", default=None, metavar="WORLD", help="also run one CHUNGUS episode per backbone")
+    args = ap.parse_args(argv)
+    from chungus_bullet.perception.dinov2 import bf16_supported
+    from tests.perception.synth import scene
+
+    print(f"perception benchmark: {os.cpu_count()} CPUs, native bf16 {bf16_supported()}, "
+          f"load average {os.getloadavg()[0]:.1f}, medians of {args.repeats} alternated runs")
+    rgb = scene(0)[0]
+    section_predict(rgb, args.repeats)
+    if not args.no_accuracy:
+        section_accuracy(frames_for(args.worlds), "rendered frames of " + args.worlds if args.worlds != "none"
+                         else "synthetic scenes")
+    if not args.no_alternatives:
+        section_alternatives(rgb, args.repeats)
+    if not args.no_training:
+        section_training(args, args.repeats)
+    if args.episode:
+        section_episode(args.episode)
+    print(f"\nload average at the end {os.getloadavg()[0]:.1f}")
     return 0
 
 

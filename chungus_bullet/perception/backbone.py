@@ -244,20 +244,23 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
 # registry
 # --------------------------------------------------------------------------------------------
 
-def get_backbone(name: str = "auto", weights: str | None = None, allow_download: bool = False) -> Backbone:
+def get_backbone(name: str = "auto", weights: str | None = None, allow_download: bool = False,
+                 dinov2_precision: str = "auto", dinov2_input: tuple[int, int] = (INPUT_SIZE, INPUT_SIZE)) -> Backbone:
     """Backbone by name. "auto": DINOv2 ViT-S/14 if weights are given or in the torch hub cache,
     else embedded-geo. `weights`: the DINOv2 file, or for embedded-geo another geometry weights
-    file."""
+    file. `dinov2_precision` (auto | bf16 | fp32) and `dinov2_input` ((H, W), multiples of 14):
+    DinoV2Backbone's precision and input_shape."""
     from . import dinov2
 
+    opts = dict(precision=dinov2_precision, input_shape=tuple(dinov2_input))
     if name == "auto":
         if weights is not None or dinov2.cached_weights_path() is not None:
-            return dinov2.DinoV2Backbone(weights=weights)
+            return dinov2.DinoV2Backbone(weights=weights, **opts)
         return EmbeddedGeoBackbone()
     if name == "embedded":
         return EmbeddedBackbone()
     if name == "embedded-geo":
         return EmbeddedGeoBackbone(weights=weights)
     if name in ("dinov2-vits14", "dinov2"):
-        return dinov2.DinoV2Backbone(weights=weights, allow_download=allow_download)
+        return dinov2.DinoV2Backbone(weights=weights, allow_download=allow_download, **opts)
     raise UserError(f"unknown backbone {name!r} (known: auto, {', '.join(BACKBONES)})")
