@@ -26,6 +26,9 @@ from .segments import dense_features, grid_segments, kmeans_segments, segment_me
 from .supervision import SupervisionGenerator
 
 
+TRACE_S = 5.0              # [s] of simulated time between two rows of the stats' trace
+
+
 class WvnPredictor:
     def __init__(self, config: WvnConfig, backbone, seed: int, image_size: tuple[int, int] = (240, 424)):
         self.config = config
@@ -41,6 +44,8 @@ class WvnPredictor:
         self.ms = {"features": 0.0, "inference": 0.0, "learning": 0.0}
         self.calls = {"features": 0, "inference": 0, "learning": 0}
         self.demo_stats: dict | None = None
+        self.trace: list[dict] = []       # every TRACE_S of the task: what WVN had and said
+        self._traced = -1e9
 
     # ------------------------------------------------------------------ every tick
     def on_tick(self, state) -> None:
@@ -80,6 +85,15 @@ class WvnPredictor:
         t0 = time.perf_counter()
         trav, conf = self.learner.predict(dense)
         self.last = (trav, conf)
+        st = self.state
+        if st is not None and float(st.t) - self._traced >= TRACE_S - 1e-9:
+            self._traced = float(st.t)
+            lower = slice(trav.shape[0] // 2, None)          # the ground half of the image
+            self.trace.append({"t": round(float(st.t), 1), "label": round(float(self.label or 1.0), 3),
+                               "labelled_nodes": len(self.graph.valid_nodes()), "steps": self.learner.steps,
+                               "mu": round(self.learner.infer_conf[0], 5), "sigma": round(self.learner.infer_conf[1], 5),
+                               "confident": round(float((conf[lower] > 0.5).mean()), 3),
+                               "trav": round(float(trav[lower].mean()), 3)})
         H, W = np.asarray(frame.rgb).shape[:2]
         out = cv2.resize(trav.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         self._time("inference", t0)
@@ -122,6 +136,7 @@ class WvnPredictor:
                "confidence_sigma": round(lr.conf.sigma, 6),
                "loss": None if lr.last_loss is None else {k: round(v, 6) for k, v in lr.last_loss.items()},
                "ms_per_call": {k: round(self.ms[k] / max(self.calls[k], 1), 3) for k in self.ms}}
+        out["trace"] = self.trace
         if self.demo_stats is not None:
             out["demo"] = self.demo_stats
         return out
