@@ -103,13 +103,20 @@ def main(argv=None) -> int:
     cv2.imwrite(str(out), np.vstack([top, mid, bot]))
     print(f"wrote {out}")
 
-    # per class over the frames of the last 30 s of the demonstration
+    # per class over the frames of the last 30 s of the demonstration, and the ground by distance
     rows: dict[str, list] = {}
+    bands = {b: [0, 0.0, 0.0, 0.0] for b in ((0, 2), (2, 3), (3, 4), (4, 6))}
     for n in live:
         f = frames[id(n)]
         t, _ = pred.assess(f, 0)
         c = pred.confidence_image((H, W))
         near = np.isfinite(f.depth) & (f.depth < 6.0)
+        ground = f.traversability >= 0.6
+        for (lo, hi), r in bands.items():
+            m = ground & (f.depth >= lo) & (f.depth < hi)
+            r[0] += int(m.sum())
+            r[1] += float(t[m].sum())
+            r[2] += float(c[m].sum())
         for cid in np.unique(f.class_ids[near]):
             m = near & (f.class_ids == cid)
             r = rows.setdefault(CLASSES_BY_ID[int(cid)].name, [0, 0.0, 0.0, 0.0])
@@ -121,6 +128,10 @@ def main(argv=None) -> int:
     print(f"{'class (pixels within 6 m)':28s} {'pixels':>8s} {'truth':>6s} {'WVN':>6s} {'conf':>6s}")
     for name, (k, g, t, c) in sorted(rows.items(), key=lambda kv: -kv[1][0]):
         print(f"{name:28s} {k:8d} {g / k:6.2f} {t / k:6.2f} {c / k:6.2f}")
+    print(f"{'ground (truth >= 0.6) at depth':30s} {'pixels':>8s} {'WVN':>6s} {'conf':>6s}")
+    for (lo, hi), (k, t, c, _) in bands.items():
+        if k:
+            print(f"{lo:g}-{hi:g} m{'':25s} {k:8d} {t / k:6.2f} {c / k:6.2f}")
     return 0
 
 
