@@ -275,7 +275,6 @@ def run_drive(world: str, task: str | None = None, script: str | None = None, ke
               seconds: float = 60.0, out: str | None = None, renderer: str = "auto", seed: int = 0,
               frame_every: int = 5, dt: float = 0.1, input=None, output=None) -> dict:
     """The `drive` subcommand as a function; returns the trajectory summary."""
-    from .simulator import SimConfig, Simulator
     from .worldspec import load_world
 
     if script is not None and keys:
@@ -291,6 +290,8 @@ def run_drive(world: str, task: str | None = None, script: str | None = None, ke
         keys = sys.stdin.isatty() and sys.stdout.isatty() and input is None
         script = None if keys else "follow"
     out_dir = Path(out) if out else Path("out") / f"drive_{spec.name}"
+    from .simulator import SimConfig, Simulator      # pybullet prints a banner: after the checks
+
     t_wall = time.monotonic()
     with Simulator(spec, SimConfig(renderer=renderer), seed=seed) as sim:
         sim.reset(the_task.start)
