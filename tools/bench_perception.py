@@ -13,15 +13,15 @@ under the same load. The header prints the load average.
    (embedded-geo: unchanged, bit-identical) and DINOv2 ViT-S/14 with random weights (the same
    FLOPs as the real ones): "before" is the pipeline as it was before issue 29 (fp32 ViT in one
    pass, then the JBU plan, the 128-D hidden layer through all four JBU stages), "after" the
-   current default (bf16 ViT where the CPU has native bf16, split across the workers and beside
-   the plan; the head's logit through the last JBU stage). Stages overlap (the plan runs beside
+   current default (bf16 ViT where the CPU has native bf16, beside the plan; the head's logit
+   through the last JBU stage). Stages overlap (the plan runs beside
    the backbone), so the parts do not add up to the total.
 2. Accuracy of the adopted approximations against the exact fp32 path, on rendered frames of
    --worlds (or synthetic scenes with --worlds none): traversability max / mean / p99 abs diff,
    novelty and class token relative error. The head is trained on sparse ground-truth pairs.
 3. Alternatives measured and not adopted (DINOv2): int8 dynamic quantization of the ViT's Linear
-   layers, two torch threads instead of the split, an aspect-kept 224x392 input (16x28 grid), and
-   the default path with last_stage="logit".
+   layers, the ViT on two torch threads, an aspect-kept 224x392 input (16x28 grid), and the default
+   path with last_stage="logit".
 4. HiL retrain (30 images x 2 pairs), training on the 4000-image split (--dataset's cached pixel
    features, else a synthetic cache of the same size) and a novelty query (4000-entry index).
 5. --episode WORLD: one CHUNGUS episode per backbone (oracle annotator, 40 s of driving) through
@@ -283,11 +283,18 @@ def section_alternatives(rgb, repeats: int) -> None:
             t = alternated({"fp32": lambda: fp32(r224), "bf16": lambda: bf16(r224), "int8": lambda: int8(r224)}, repeats)
         rows = [("ViT forward at 224, one pass, 1 thread", [t["fp32"], t["bf16"], t["int8"]],
                  f"bf16 {t['fp32'] / t['bf16']:.2f}x, int8 {t['fp32'] / t['int8']:.2f}x of fp32")]
-        t2 = alternated({"split": lambda: bf16(r224)}, repeats)
-    with workers_env(1), torch_threads(2):
-        t3 = alternated({"omp": lambda: bf16(r224)}, repeats)
-    rows.append(("bf16 ViT: split across workers / 2 torch threads", [t2["split"], t3["omp"], ""],
-                 "1 torch thread + the split is what an episode runs"))
+
+    def one_thread():
+        with workers_env(1), torch_threads(1):
+            return bf16(r224)
+
+    def two_threads():
+        with workers_env(1), torch_threads(2):
+            return bf16(r224)
+
+    t = alternated({"one": one_thread, "two": two_threads}, repeats)
+    rows.append(("bf16 ViT: 1 torch thread / 2 torch threads", [t["one"], t["two"], ""],
+                 f"2 threads {t['one'] / t['two']:.2f}x of 1"))
     dino = TraversabilityModel(bf16, seed=0)
     wide = TraversabilityModel(DinoV2Backbone.random(0, input_shape=ASPECT_INPUT), seed=0)
     geo = TraversabilityModel(EmbeddedGeoBackbone(), seed=0)

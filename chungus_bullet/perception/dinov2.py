@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import socket
-from functools import partial
 from pathlib import Path
 
 import cv2
@@ -26,7 +25,6 @@ import torch.nn.functional as F
 
 from ..errors import UserError
 from .base import FEATURE_DIM, INPUT_SIZE, Backbone, CoarseFeatures
-from .workers import n_workers, run_all, split
 
 WEIGHTS_FILE = "dinov2_vits14_pretrain.pth"
 WEIGHTS_URL = "https://dl.fbaipublicfiles.com/dinov2/dinov2_vits14/dinov2_vits14_pretrain.pth"
@@ -180,44 +178,10 @@ class DinoViTS14(nn.Module):
         gh, gw = H // PATCH, W // PATCH
         t = self.patch_embed(x)
         t = torch.cat([self.cls_token.expand(B, -1, -1), t], dim=1) + self.interpolated_pos_embed(gh, gw)
-        t = self._blocks(t, lowp)
+        for blk in self.blocks:
+            t = blk(t, lowp)
         t = self.norm(t)
         return t[:, 1:].reshape(B, gh, gw, -1), t[:, 0]
-
-    def _blocks(self, t: torch.Tensor, lowp: torch.dtype | None) -> torch.Tensor:
-        """The 12 blocks (Block.forward's arithmetic), shared among the perception workers
-        (workers.py): everything but attention works token by token, so each worker takes a range
-        of tokens (norms, qkv, projection, MLP, residuals) and, for attention, a range of heads;
-        two hand-overs per block. Each share computes its elements with the same operators as one
-        pass (tests/perception/test_workers.py checks the result bit for bit)."""
-        B, N, C = t.shape
-        n = n_workers()
-        rows, heads = split(N, n), split(HEADS, n)
-        hd = C // HEADS
-        blocks = list(self.blocks)
-
-        def qkv_rows(blk, x):
-            return _linear(blk.attn.qkv, blk.norm1(x), lowp)
-
-        def attend(qkv, h0, h1):
-            q = qkv.reshape(B, N, 3, HEADS, hd)[:, :, :, h0:h1].permute(2, 0, 3, 1, 4)
-            return Attention.attend(q[0], q[1], q[2], lowp).transpose(1, 2).reshape(B, N, (h1 - h0) * hd)
-
-        def rest_rows(blk, nxt, x, a):
-            x = x + blk.ls1(_linear(blk.attn.proj, a, lowp).float())
-            x = x + blk.ls2(blk.mlp(blk.norm2(x), lowp).float())
-            return x, (qkv_rows(nxt, x) if nxt is not None else None)
-
-        xs = [t[:, r0:r1] for r0, r1 in rows]
-        qkvs = run_all([partial(qkv_rows, blocks[0], x) for x in xs])
-        for i, blk in enumerate(blocks):
-            qkv = torch.cat(qkvs, dim=1) if len(qkvs) > 1 else qkvs[0]
-            parts = run_all([partial(attend, qkv, h0, h1) for h0, h1 in heads])
-            a = torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
-            nxt = blocks[i + 1] if i + 1 < len(blocks) else None
-            out = run_all([partial(rest_rows, blk, nxt, x, a[:, r0:r1]) for x, (r0, r1) in zip(xs, rows)])
-            xs, qkvs = [o[0] for o in out], [o[1] for o in out]
-        return torch.cat(xs, dim=1) if len(xs) > 1 else xs[0]
 
 
 def cached_weights_path() -> Path | None:

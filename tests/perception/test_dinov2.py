@@ -168,19 +168,3 @@ def test_aspect_kept_input_and_bad_settings():
         DinoV2Backbone.random(0, input_shape=(224, 400))
     with pytest.raises(UserError):
         DinoV2Backbone.random(0, precision="fp16")
-
-
-@pytest.mark.parametrize("precision", ["fp32", "bf16"])
-def test_vit_split_across_workers_is_bit_identical(precision, monkeypatch):
-    """The blocks shared among the perception workers (tokens for everything but attention, heads
-    for attention) give the one-pass result bit for bit."""
-    from chungus_bullet.perception import workers
-
-    bb = DinoV2Backbone.random(0, precision=precision)
-    rgb = (np.random.default_rng(3).random((240, 424, 3)) * 255).astype(np.uint8)
-    monkeypatch.setenv(workers.ENV, "1")
-    one = bb(rgb)
-    for n in ("2", "3"):
-        monkeypatch.setenv(workers.ENV, n)
-        many = bb(rgb)
-        assert torch.equal(one.grid, many.grid) and np.array_equal(one.class_token, many.class_token)
