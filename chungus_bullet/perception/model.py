@@ -226,11 +226,59 @@ class TraversabilityModel:
         run_all([partial(rows, r0, r1) for r0, r1 in split(H, n_workers())])
         return out
 
+    def _shared_stage(self, feats: ImageFeatures) -> int | None:
+        """For a 384-D grid with the logit last stage: the JBU stage whose output both maps can
+        start from (the novelty grid's, when it comes before the last-but-one), else None."""
+        plan = feats.plan
+        if feats.coarse.basis is not None or not self._logit_last_stage(feats):
+            return None
+        if min(feats.coarse.grid.shape[-2:]) >= NOVELTY_MIN_GRID:
+            return None
+        for k, size in enumerate(plan.stage_sizes):
+            if min(size) >= NOVELTY_MIN_GRID:
+                return k if k < len(plan.stage_sizes) - 1 else None
+        return None
+
+    def _both_from_stage(self, feats: ImageFeatures, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """(traversability, novelty) when the novelty grid is JBU stage k < last (DINOv2: 64x64):
+        the 384-D features go through stages 0..k once, the head's first layer runs there once
+        for both maps - the novelty is the reconstruction error of those pixels (as
+        _novelty_grid), and W1 x + b1 continues through the stages to the last-but-one, where the
+        logit is taken and sent through the last (as _traversability_logit_last: equal up to
+        rounding, the upsampler being linear with weights summing to one). The pixels are shared
+        among the perception workers."""
+        head, plan = self.head, feats.plan
+        x = feats.coarse.grid
+        for size, wts in zip(plan.stage_sizes[:k + 1], plan.stage_weights[:k + 1]):
+            x = JBU.apply_stage(x, size, wts)
+        c, h, w = x.shape
+        px = x.reshape(c, h * w).T                   # (pixels, 384), as _novelty_grid reads them
+        hpre = torch.empty(h * w, head.W1().shape[0])
+        nov = torch.empty(h * w)
+
+        def pixels(p0: int, p1: int) -> None:        # head.pixel_mse's operators, keeping W1 x + b1
+            hpre[p0:p1] = F.linear(px[p0:p1], head.W1(), head.fc1.bias)
+            r = F.linear(F.relu(hpre[p0:p1]), head.Wr(), head.recon.bias)
+            nov[p0:p1] = ((r - px[p0:p1]) ** 2).mean(1)
+
+        run_all([partial(pixels, p0, p1) for p0, p1 in split(h * w, n_workers())])
+        hp = hpre.T.reshape(-1, h, w).contiguous()
+        for size, wts in zip(plan.stage_sizes[k + 1:-1], plan.stage_weights[k + 1:-1]):
+            hp = JBU.apply_stage(hp, size, wts)
+        c, H, W = hp.shape
+        logit = torch.addmm(head.fc2.bias[:, None], head.W2(), F.relu(hp).reshape(c, H * W)).reshape(1, H, W)
+        trav = torch.sigmoid(JBU.apply_stage(logit, plan.stage_sizes[-1], plan.stage_weights[-1])[0])
+        return trav, nov.reshape(h, w)
+
     def predict_features(self, feats: ImageFeatures) -> Prediction:
         H, W = feats.image_size
         with torch.no_grad():
-            trav = self._traversability_grid(feats).numpy()
-            nov = self._novelty_grid(feats).numpy()
+            k = self._shared_stage(feats)
+            if k is not None:
+                trav, nov = (t.numpy() for t in self._both_from_stage(feats, k))
+            else:
+                trav = self._traversability_grid(feats).numpy()
+                nov = self._novelty_grid(feats).numpy()
         trav = cv2.resize(np.ascontiguousarray(trav, dtype=np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         nov = cv2.resize(np.ascontiguousarray(nov, dtype=np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         return Prediction(np.clip(trav, 0.0, 1.0), np.maximum(nov, 0.0), feats.class_token.astype(np.float32))

@@ -256,7 +256,8 @@ def test_default_path_predictions_unchanged():
 
 def test_logit_through_the_last_stage_is_close_to_the_exact_path():
     """last_stage="logit" (DINOv2's default: the head on the 128x128 stage, its logit through the
-    last JBU stage) against "hidden" (the hidden layer through every stage): the same
+    last JBU stage, the first layer shared with the novelty at 64x64) against "hidden" (the hidden
+    layer through every stage): the same
     traversability up to ReLU not commuting with one 7x7 average (a trained, saturated head:
     pixels on a boundary can move a lot, the rest do not); novelty, class token and
     features_at are untouched. The embedded (factored) path keeps "hidden" under "auto"."""
@@ -273,7 +274,13 @@ def test_logit_through_the_last_stage_is_close_to_the_exact_path():
         d = np.abs(a.traversability - b.traversability)
         # measured: mean 0.002, 0.4% of pixels (on boundaries) more than 0.1 apart
         assert d.mean() < 5e-3 and (d > 0.1).mean() < 0.02, (d.mean(), (d > 0.1).mean())
+        # novelty: the same operators on the same pixels, in the pass both maps share
         assert np.array_equal(a.novelty, b.novelty) and np.array_equal(a.class_token, b.class_token)
+        with torch.no_grad():     # the shared pass equals the two separate ones up to rounding
+            k = fast._shared_stage(f)
+            t, n = fast._both_from_stage(f, k)
+            assert k == 1 and torch.allclose(t, fast._traversability_grid(f), atol=1e-5)
+            assert torch.equal(n, fast._novelty_grid(f))
     emb = TraversabilityModel(EmbeddedBackbone(), seed=0)
     assert not emb._logit_last_stage(emb.features(scene(3)[0]))
     with pytest.raises(UserError):
