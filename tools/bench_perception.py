@@ -139,6 +139,12 @@ def stage_fns(m, rgb, before: Before | None = None) -> dict:
     guide = torch.from_numpy(r224).permute(2, 0, 1).float().div_(255.0)
     f = (before or m).features(rgb)
     shape = tuple(f.coarse.grid.shape[-2:])
+    k = m._shared_stage(f)
+
+    def both():          # DINOv2 after: one pass from the 64x64 stage (model._both_from_stage)
+        if k is not None:
+            return m._both_from_stage(f, k)
+        return m._traversability_grid(f), m._novelty_grid(f)
 
     def nograd(fn):
         def g():
@@ -153,6 +159,7 @@ def stage_fns(m, rgb, before: Before | None = None) -> dict:
         "features (backbone, plan)": lambda: (before or m).features(rgb),
         "traversability (head + JBU)": nograd(lambda: m._traversability_grid(f)),
         "novelty (reconstruction error)": nograd(lambda: m._novelty_grid(f)),
+        "both maps, as predict makes them": nograd(both),
         "predict, given features": lambda: m.predict_features(f),
         "predict (full)": lambda: (before or m).predict(rgb),
     }
