@@ -57,7 +57,7 @@ class Job:
 
 
 def job_key(cfg: RunConfig) -> str:
-    rec = {k: v for k, v in flatten(outcome_record(cfg)).items() if counts(k, cfg.method)}
+    rec = {k: v for k, v in flatten(outcome_record(cfg)).items() if counts(k, cfg.method, v)}
     return hashlib.sha1(json.dumps(rec, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -18,14 +18,15 @@ from ..seeding import SeedTree
 ASSETS = Path(__file__).resolve().parents[2] / "assets"
 
 
-def hil_model(seed: int, backbone: str = "auto"):
+def hil_model(seed: int, backbone: str = "auto", backbone_options: dict | None = None, last_stage: str = "auto"):
     """A fresh model (no labels) for a HiL session; backbone "auto": DINOv2 if its weights are
-    on this machine, else embedded-geo."""
+    on this machine, else embedded-geo; `backbone_options`: get_backbone's keyword arguments."""
     from .backbone import get_backbone
     from .head import HIL_HEAD_CONFIG
     from .model import TraversabilityModel
 
-    return TraversabilityModel(get_backbone(backbone), HIL_HEAD_CONFIG, seed=seed)
+    return TraversabilityModel(get_backbone(backbone, **(backbone_options or {})), HIL_HEAD_CONFIG, seed=seed,
+                               last_stage=last_stage)
 
 
 def default_checkpoint_path(backbone: str = "embedded") -> Path:
@@ -41,10 +42,18 @@ def shipped_checkpoint_path(backbone: str = "embedded") -> Path:
     return ASSETS / "big_chungus" / f"big_chungus_{backbone}.pt"
 
 
-def load_big_chungus(checkpoint: str | None, log: Callable[[str], None] = print, backbone: str = "auto"):
+def load_big_chungus(checkpoint: str | None, log: Callable[[str], None] = print, backbone: str = "auto",
+                     backbone_options: dict | None = None, last_stage: str = "auto"):
     """(model, note): the checkpoint given; with none, the one shipped for the backbone, else a
     cached one, else one trained once on a dataset generated from the preset worlds (and cached);
-    the note says which."""
+    the note says which. `backbone_options`: get_backbone's keyword arguments (a checkpoint's
+    own backbone is rebuilt from what it recorded)."""
+    model, note = _load_big_chungus(checkpoint, log, backbone, backbone_options or {})
+    model.last_stage = last_stage
+    return model, note
+
+
+def _load_big_chungus(checkpoint, log, backbone, backbone_options):
     from .model import TraversabilityModel
 
     if checkpoint:
@@ -53,7 +62,7 @@ def load_big_chungus(checkpoint: str | None, log: Callable[[str], None] = print,
         return TraversabilityModel.load(checkpoint), f"loaded checkpoint {checkpoint}"
     from .backbone import get_backbone
 
-    bb = get_backbone(backbone)
+    bb = get_backbone(backbone, **backbone_options)
     shipped = shipped_checkpoint_path(bb.name)
     if shipped.is_file():
         log(f"big-chungus: no checkpoint given; loading the shipped default {shipped} "

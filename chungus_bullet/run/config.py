@@ -19,6 +19,7 @@ Unknown keys, wrong types and bad values raise UserError naming the key, before 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import json
 import math
@@ -76,6 +77,16 @@ class PerceptionSection:
                                     # rule, perception/visibility.py; only night worlds have any); 0: off
     torch_threads: int | None = 1   # torch intra-op threads during the episode (none: leave torch's
                                     # choice); 1 is far faster on 2 shared cores
+    dinov2_precision: str = "auto"  # auto | bf16 | fp32: DINOv2's matrix products in bf16 where the
+                                    # CPU has native bf16 (~3x faster; patch tokens within 0.1%,
+                                    # class token 0.5%); fp32 is the official model bit for bit
+    dinov2_input: tuple[int, int] = (224, 224)   # [px] DINOv2's network input H, W (multiples of 14);
+                                    # (224, 392) keeps the camera's aspect (16x28 patches) at
+                                    # 1.6-1.9x the prediction's cost (paper: 224x224)
+    last_stage: str = "auto"        # hidden | logit | auto: what the upsampler's last stage carries
+                                    # for the dense traversability; hidden is exact, logit runs the
+                                    # head on the 128x128 stage (drift mean 6e-4); auto: logit for
+                                    # DINOv2, hidden for the embedded backbones
 
     def __post_init__(self):
         if self.backbone not in BACKBONE_CHOICES:
@@ -84,6 +95,16 @@ class PerceptionSection:
             raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
         if self.torch_threads is not None and self.torch_threads < 1:
             raise UserError(f"torch_threads must be >= 1 or none, got {self.torch_threads!r}")
+        if self.dinov2_precision not in ("auto", "bf16", "fp32"):
+            raise UserError(f"dinov2_precision must be auto, bf16 or fp32, got {self.dinov2_precision!r}")
+        if any(v < 14 or v % 14 for v in self.dinov2_input):
+            raise UserError(f"dinov2_input must be two multiples of 14 (H, W), got {list(self.dinov2_input)}")
+        if self.last_stage not in ("auto", "hidden", "logit"):
+            raise UserError(f"last_stage must be auto, hidden or logit, got {self.last_stage!r}")
+
+    def backbone_options(self) -> dict:
+        """get_backbone's keyword arguments for this section."""
+        return {"dinov2_precision": self.dinov2_precision, "dinov2_input": tuple(self.dinov2_input)}
 
 
 @dataclass(frozen=True)
@@ -152,11 +173,22 @@ DERIVED_FROM = {"map.bounds": "the world's bounds", "mppi.v_max": "sim.max_speed
 NOT_OUTCOME = ("output.", "perception.torch_threads")
 # sections only some methods read: for the others they cannot change an episode
 METHOD_SECTIONS = {"wvn.": ("wvn", "wvn-5min")}
+# settings added after results were recorded, whose default does what the code did before them: at
+# that default they are left out of a result's identity (campaign keys, mismatch), so the results
+# made before them still count
+LATER_KEYS = ("perception.dinov2_precision", "perception.dinov2_input", "perception.last_stage")
 
 
-def counts(key: str, method: str) -> bool:
-    """Whether the dotted setting `key` can change an episode of `method`."""
+@functools.lru_cache(maxsize=1)
+def _defaults() -> dict:
+    return flatten(to_dict(RunConfig(), none=None))
+
+
+def counts(key: str, method: str, value=None) -> bool:
+    """Whether the dotted setting `key` (set to `value`) can change an episode of `method`."""
     if key.startswith(NOT_OUTCOME[0]) or key in NOT_OUTCOME[1:]:
+        return False
+    if key in LATER_KEYS and value == _defaults()[key]:
         return False
     return not any(key.startswith(p) and method not in ms for p, ms in METHOD_SECTIONS.items())
 
@@ -346,7 +378,7 @@ def mismatch(stored: dict | None, cfg: RunConfig) -> list[str]:
     have, want = flatten(stored), flatten(outcome_record(cfg))
     out = []
     for k, v in want.items():
-        if not counts(k, cfg.method):
+        if not counts(k, cfg.method, v):
             continue
         if k in have and have[k] != v:
             out.append(f"{k}: {have[k]!r}, not {v!r}")
@@ -361,7 +393,7 @@ def tag(cfg: RunConfig, skip=("world", "task", "method", "seed")) -> str:
     in "." (whole sections), left out."""
     parts = []
     for k, v in diff(cfg).items():
-        if any(k == s or (s.endswith(".") and k.startswith(s)) for s in skip) or not counts(k, cfg.method):
+        if any(k == s or (s.endswith(".") and k.startswith(s)) for s in skip) or not counts(k, cfg.method, v):
             continue
         text = f"{v:g}" if isinstance(v, float) else json.dumps(v) if isinstance(v, list) else str(v)
         parts.append(f"{k}={re.sub(r'[^A-Za-z0-9._+-]', '_', text)}")

@@ -106,13 +106,13 @@ def make_method(cfg: RunConfig, spec, out_dir: Path | None, log, resume: str | N
     if cfg.method == "big-chungus":
         from ..perception.checkpoints import load_big_chungus
 
-        model, note = load_big_chungus(pc.checkpoint, log, pc.backbone)
+        model, note = load_big_chungus(pc.checkpoint, log, pc.backbone, pc.backbone_options(), pc.last_stage)
         return VisionMethod("big-chungus", ModelPredictor(model, pc.familiarity_gate), mcfg, every, pc.min_snr), [note], None
     if cfg.method in ("wvn", "wvn-5min"):
         from ..perception.backbone import get_backbone
         from ..wvn.online import WvnPredictor
 
-        pred = WvnPredictor(cfg.wvn, get_backbone(pc.backbone), seeds.int_seed("wvn"))
+        pred = WvnPredictor(cfg.wvn, get_backbone(pc.backbone, **pc.backbone_options()), seeds.int_seed("wvn"))
         return VisionMethod(cfg.method, pred, mcfg, every, pc.min_snr), [], None
     # chungus: HiL from no labels
     from ..hil.annotators import make_annotator
@@ -121,7 +121,7 @@ def make_method(cfg: RunConfig, spec, out_dir: Path | None, log, resume: str | N
     from ..perception.checkpoints import hil_model
 
     hc = replace(cfg.hil, min_snr=pc.min_snr, seed=seeds.int_seed("hil"))
-    model = hil_model(seeds.int_seed("perception/head"), pc.backbone)
+    model = hil_model(seeds.int_seed("perception/head"), pc.backbone, pc.backbone_options(), pc.last_stage)
     who = resolve_annotator(hc.annotator)
     if annotator is None:
         annotator = make_annotator(who, label_noise=hc.label_noise, seed=seeds.int_seed("annotator"),

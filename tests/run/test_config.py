@@ -132,3 +132,22 @@ def test_print_config_prints_the_resolved_tree(tmp_path):
     f.write_text(p.stdout)
     cfg = load_config(f)
     assert cfg.hil.alpha == 2.0 and cfg.mppi.num_samples == 2048 and cfg.hil.triggers.unfamiliar == "off"
+
+
+def test_settings_added_later_keep_older_results_matching():
+    """A result recorded before the wvn section and the later perception keys existed still
+    matches today's config at their defaults (campaign keys too); set away from them, it does not."""
+    from chungus_bullet.campaign.plan import job_key
+    from chungus_bullet.run.config import mismatch, outcome_record
+
+    cfg = RunConfig(method="chungus")
+    old = outcome_record(cfg)
+    del old["wvn"]
+    for k in ("dinov2_precision", "dinov2_input", "last_stage"):
+        del old["perception"][k]
+    assert mismatch(old, cfg) == []
+    assert mismatch(old, cfg.updated({"perception.last_stage": "logit"})) == ["perception.last_stage: not recorded, not 'logit'"]
+    assert job_key(cfg) == job_key(cfg.updated({"wvn.segments": 8}))          # CHUNGUS does not read wvn
+    wvn = RunConfig(method="wvn")
+    assert job_key(wvn) != job_key(wvn.updated({"wvn.segments": 8}))
+    assert mismatch(outcome_record(wvn), wvn.updated({"wvn.segments": 8})) == ["wvn.segments: 20, not 8"]
