@@ -210,7 +210,7 @@ def frames_for(worlds: str, per_world: int = 3):
 
 def trained(model, frames, pairs: int = 8, seed: int = 0):
     from chungus_bullet.labels import PairLabel, relation_from_values
-    from chungus_bullet.perception.model import FeatureCache
+    from chungus_bullet.perception.cache import FeatureCache
     rng = np.random.default_rng(seed)
     cache = FeatureCache()
     for name, rgb, gt in frames:
@@ -321,7 +321,8 @@ def section_training(args, repeats: int) -> None:
     from chungus_bullet.labels import PairLabel
     from chungus_bullet.perception.backbone import EmbeddedBackbone
     from chungus_bullet.perception.head import HIL_HEAD_CONFIG, HeadConfig
-    from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
+    from chungus_bullet.perception.model import TraversabilityModel
+    from chungus_bullet.perception.cache import FeatureCache
     from chungus_bullet.perception.novelty import NoveltyIndex
     from chungus_bullet.perception.train import train_head
     from tests.perception.synth import scene

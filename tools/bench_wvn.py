@@ -34,7 +34,7 @@ def main(argv=None) -> int:
     import torch
 
     from chungus_bullet.perception.checkpoints import hil_model
-    from chungus_bullet.perception.model import FeatureCache
+    from chungus_bullet.perception.cache import FeatureCache
     from chungus_bullet.run.config import RunConfig
     from chungus_bullet.sim import planner
     from chungus_bullet.sim.presets import resolve_world
@@ -109,7 +109,7 @@ def main(argv=None) -> int:
     wvn_total = med["wvn frame"] + cfg.sim.perception_every * med["wvn learn tick"]
     print(f"{args.world}, backbone {wvn.backbone.name}, {args.frames} frames x {args.repeats} repeats, "
           f"torch 1 thread, load {os.getloadavg()[0]:.1f}")
-    print(f"| per frame | median ms | Hz |\n|---|---|---|")
+    print("| per frame | median ms | Hz |\n|---|---|---|")
     print(f"| WVN features + segments + inference | {med['wvn frame']:.1f} | |")
     print(f"| WVN learning ({cfg.sim.perception_every} ticks) | {cfg.sim.perception_every * med['wvn learn tick']:.1f} | |")
     print(f"| **WVN** | **{wvn_total:.1f}** | **{1e3 / wvn_total:.1f}** |")

@@ -137,7 +137,7 @@ def labelled_pixels(run: Path):
     """(L, D) unit features of the session's labelled pixels and (L,) their ground-truth
     traversability (from the stored ground-truth images), or (None, None) when the session has
     no ground truth (a person labelled it)."""
-    from chungus_bullet.perception.model import FeatureCache
+    from chungus_bullet.perception.cache import FeatureCache
 
     cache = FeatureCache.load(run / "session" / "features.npz")
     rows, gts, maps = [], [], {}

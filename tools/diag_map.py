@@ -43,7 +43,8 @@ def main(argv=None) -> int:
     from chungus_bullet.nav.elevation import ElevationMap, MapConfig
     from chungus_bullet.run.observers import ground_truth_on
     from chungus_bullet.perception.backbone import get_backbone
-    from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
+    from chungus_bullet.perception.model import TraversabilityModel
+    from chungus_bullet.perception.cache import FeatureCache
     from chungus_bullet.sim.classes import CLASSES_BY_ID
     torch.set_num_threads(1)
     try:

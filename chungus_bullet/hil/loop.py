@@ -125,7 +125,7 @@ class HilLearner:
     def __init__(self, model, annotator, config: HilConfig = HilConfig(), store=None,
                  on_pause: Callable[[str], None] | None = None,
                  on_resume: Callable[[str], None] | None = None, log: Callable[[str], None] | None = None):
-        from ..perception.model import FeatureCache
+        from ..perception.cache import FeatureCache
         from ..perception.novelty import NoveltyIndex
         self.model = model
         self.annotator = annotator

@@ -82,7 +82,8 @@ def train_big_chungus(path, worlds=("forest", "warehouse", "lot", "dark_lot"), i
     from ..sim.simulator import SimConfig, Simulator
     from .backbone import get_backbone
     from .head import HeadConfig
-    from .model import FeatureCache, TraversabilityModel
+    from .model import TraversabilityModel
+    from .cache import FeatureCache
 
     t0 = time.perf_counter()
     seeds = SeedTree(seed)

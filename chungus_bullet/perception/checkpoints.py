@@ -89,7 +89,7 @@ def episode_head(run: str | os.PathLike, world=None):
     .json (default: the one result.json names; a generated world's file must be given). For the
     diagnosis tools (tools/diag_*.py)."""
     from ..sim.presets import resolve_world
-    from .model import FeatureCache
+    from .cache import FeatureCache
 
     run = Path(run)
     if not (run / "result.json").is_file() or not (run / "session" / "features.npz").is_file():

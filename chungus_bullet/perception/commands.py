@@ -217,7 +217,7 @@ def build_cache(ds, split: str, model, path: Path | None = None, use_cache: bool
 
 
 def _build_cache(ds, split: str, model, path: Path | None = None, use_cache: bool = True):
-    from .model import FeatureCache
+    from .cache import FeatureCache
     labels = ds.labels[split]
     if path is not None and use_cache and path.is_file():
         cache = FeatureCache.load(path)

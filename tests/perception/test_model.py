@@ -8,7 +8,8 @@ from chungus_bullet.perception.backbone import EmbeddedBackbone
 from chungus_bullet.perception.dinov2 import DinoV2Backbone
 from chungus_bullet.perception.head import HeadConfig
 from chungus_bullet.perception.metrics import hdr
-from chungus_bullet.perception.model import FeatureCache, TraversabilityModel
+from chungus_bullet.perception.model import TraversabilityModel
+from chungus_bullet.perception.cache import FeatureCache
 
 from .synth import scene
 
