@@ -8,4 +8,5 @@ cd "$(dirname "$0")/.."
 mkdir -p "results/$name"
 cp "$src/results.jsonl" "$src/campaign.json" "results/$name/"
 for f in table.md table.csv figure.png; do [ -f "$src/$f" ] && cp "$src/$f" "results/$name/"; done
+.venv/bin/python tools/results_md.py
 echo "results/$name: $(wc -l < "results/$name/results.jsonl") episodes"
