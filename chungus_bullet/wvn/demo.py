@@ -130,6 +130,7 @@ def run_demo(sim, predictor, tour: np.ndarray, start, duration: float, v_max: fl
     follow = CarrotFollower(tour, v_max, w_max)
     tick, best_i, best_t, path = 0, 0, t0, 0.0
     contacts = set()
+    terrain: dict[str, float] = {}                      # [s] driven on each terrain class
     last = np.asarray(st.pose[:2], float)
     while float(st.t) - t0 < duration:
         predictor.on_tick(st)
@@ -141,6 +142,7 @@ def run_demo(sim, predictor, tour: np.ndarray, start, duration: float, v_max: fl
         st = sim.step(v, w, control_dt)
         tick += 1
         contacts.update(c for c in st.contacts if c)
+        terrain[st.terrain] = terrain.get(st.terrain, 0.0) + control_dt
         xy = np.asarray(st.pose[:2], float)
         path += float(np.hypot(*(xy - last)))
         last = xy
@@ -150,4 +152,5 @@ def run_demo(sim, predictor, tour: np.ndarray, start, duration: float, v_max: fl
             follow.skip(3.0)
             best_i, best_t = follow.i, float(st.t)
     return {"time_s": round(float(st.t) - t0, 3), "path_m": round(path, 3), "tour_m": round(float(follow.s[-1]), 3),
-            "wall_s": round(time.perf_counter() - wall0, 3), "touched": sorted(contacts), "crashed": bool(st.crashed)}
+            "wall_s": round(time.perf_counter() - wall0, 3), "touched": sorted(contacts), "crashed": bool(st.crashed),
+            "terrain_s": {k: round(v, 1) for k, v in sorted(terrain.items(), key=lambda kv: -kv[1])}}
