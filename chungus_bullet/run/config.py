@@ -176,7 +176,7 @@ METHOD_SECTIONS = {"wvn.": ("wvn", "wvn-5min")}
 # settings added after results were recorded, whose default does what the code did before them: at
 # that default they are left out of a result's identity (campaign keys, mismatch), so the results
 # made before them still count
-LATER_KEYS = ("perception.dinov2_precision", "perception.dinov2_input", "perception.last_stage", "wvn.fuse_unconfident")
+LATER_KEYS = ("perception.dinov2_precision", "perception.dinov2_input", "perception.last_stage")
 
 
 @functools.lru_cache(maxsize=1)

@@ -55,9 +55,6 @@ class WvnConfig:
     min_nodes: int = 5                  # training starts when more than this many nodes have labels
     confidence_k: float = 1.0           # confidence 1 below mu + (k-1) sigma, 0 above mu + (k+1) sigma
     sync_s: float = 1.0                 # [s] inference takes the learner's weights this often
-    fuse_unconfident: bool = True       # the map gets every pixel's traversability (WVN's map layer
-                                        #     ignores confidence); false: pixels with confidence
-                                        #     below 0.5 are not fused (their cells keep what they had)
     # WVN (5 min)
     demo_s: float = 300.0               # [s] of simulated teleoperation before the task
     demo_speed: float = 0.5             # [m/s] the scripted operator's speed (WVN's carrot follower)

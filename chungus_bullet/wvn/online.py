@@ -95,8 +95,6 @@ class WvnPredictor:
                                "confident": round(float((conf[lower] > 0.5).mean()), 3),
                                "trav": round(float(trav[lower].mean()), 3)})
         H, W = np.asarray(frame.rgb).shape[:2]
-        if not self.config.fuse_unconfident:
-            trav = np.where(conf >= 0.5, trav, np.nan)
         out = cv2.resize(trav.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         self._time("inference", t0)
         return out, None
