@@ -66,8 +66,8 @@ def test_a_tiny_navigation_campaign_runs_resumes_and_reports(corridor, tmp_path)
     assert "4/4 episodes (100%)" in again.stderr
     report = _cli(*args, "--report")
     assert report.returncode == 0 and "| Blind | 0/2 [0-66%] |" in report.stdout
-    bad = _cli("campaign", "navigation", "--methods", "wvn", "-o", str(out))
-    assert bad.returncode == 2 and bad.stderr.startswith("error: --methods wvn") and "Traceback" not in bad.stderr
+    bad = _cli("campaign", "navigation", "--methods", "wvm", "-o", str(out))
+    assert bad.returncode == 2 and bad.stderr.startswith("error: --methods wvm") and "Traceback" not in bad.stderr
 
 
 def die_once_then_run(job: dict) -> dict:
