@@ -329,7 +329,7 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
                 wall = time.perf_counter() - wall0 - pause_wall
                 status.update(f"[{cfg.method}] t={drive_t:6.1f} s  v={float(state.vel[0]):4.2f} m/s  "
                               f"wp {follower.index + 1}/{len(follower.waypoints)} "
-                              f"{follower.distance(state.pose[:2]):5.1f} m  labels {n_labels} ({n_images} img)  "
+                              f"{follower.distance(state.pose[:2]):5.1f} m  {_labels_text(method, n_labels, n_images)}  "
                               f"RTF {drive_t / wall if wall > 0 else 0.0:4.2f}", drive_t)
         except KeyboardInterrupt:                  # Ctrl-C while driving: as `q` at a prompt
             outcome, reason = "quit", "interrupted (Ctrl-C)"
@@ -415,6 +415,14 @@ def _wvn_demo(cfg: RunConfig, spec, tsk, sim, predictor, log):
     log(f"WVN demonstration: {d['time_s']:.0f} s, {d['path_m']:.0f} m, {d['labelled_nodes']} of "
         f"{d['mission_nodes']} images labelled, {d['train_steps']} training steps ({d['wall_s']:.0f} s wall)")
     return sim.reset(tsk.start)
+
+
+def _labels_text(method, n_labels: int, n_images: int) -> str:
+    """The status line's labels: a person's, or the images WVN labelled itself."""
+    graph = getattr(getattr(method, "predictor", None), "graph", None)
+    if graph is not None:
+        return f"self-labelled {len(graph.valid_nodes())} img"
+    return f"labels {n_labels} ({n_images} img)"
 
 
 def _method_stats(method) -> dict:
