@@ -17,6 +17,7 @@ labelled mask pixels; any overlap labels it (WVN: no coverage threshold).
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import cv2
@@ -119,6 +120,7 @@ class WvnGraph:
         self.supervision_nodes = 0
         self.projections = 0                # footprint x image projections that hit the image
         self._valid: list[MissionNode] = [] # nodes with a labelled segment (labels only ever appear)
+        self._live: deque[MissionNode] = deque()   # nodes that still have a mask, oldest first
 
     # ------------------------------------------------------------------ bookkeeping
     def move(self, t: float, pose) -> None:
@@ -131,15 +133,14 @@ class WvnGraph:
     def freeze(self, t: float) -> None:
         """Nodes older than freeze_after_s keep their labels and drop their masks (WVN's 30 s
         memory rule, without its quirk of zeroing the labels of a slow robot's old nodes)."""
-        for n in self.nodes:
-            if n.mask is not None and t - n.t > self.config.freeze_after_s:
-                n.mask = None
+        while self._live and t - self._live[0].t > self.config.freeze_after_s:   # oldest first
+            self._live.popleft().mask = None
 
     def new_chain(self) -> None:
         """Start a new path (the task after the demonstration): old nodes freeze, no footprint
         joins the two paths."""
-        for n in self.nodes:
-            n.mask = None
+        while self._live:
+            self._live.popleft().mask = None
         self._last_xy = self._last_sup = self._last_mission = None
         self.s = 0.0
 
@@ -154,6 +155,7 @@ class WvnGraph:
         node = MissionNode(float(t), np.asarray(pose, float).copy(), self.s, np.asarray(T_world_cam, float).copy(),
                            K, seg, feats, demo=demo)
         self.nodes.append(node)
+        self._live.append(node)
         self._last_mission = node.pose
         return node
 
@@ -174,8 +176,8 @@ class WvnGraph:
     def _project(self, p0, p1, label: float) -> None:
         c = self.config
         poly = footprint_polygon(p0, p1, c.footprint_width, c.footprint_z)
-        for node in self.nodes:
-            if node.mask is None or self.s - node.s > c.window:
+        for node in self._live:
+            if self.s - node.s > c.window:
                 continue
             hit = project_polygon(poly, node.K, node.T_world_cam, node.seg.shape)
             if not hit.any():
@@ -192,4 +194,4 @@ class WvnGraph:
         return self._valid
 
     def drop_nodes(self) -> None:
-        self.nodes, self._valid = [], []
+        self.nodes, self._valid, self._live = [], [], deque()
