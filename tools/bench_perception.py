@@ -26,7 +26,9 @@ under the same load. The header prints the load average.
    features, else a synthetic cache of the same size) and a novelty query (4000-entry index).
 5. --episode WORLD: one CHUNGUS episode per backbone (oracle annotator, 40 s of driving) through
    run_episode, its per-call stage times (render, perception, mapping, control, physics) and
-   its real-time factor. DINOv2 runs from a random checkpoint in a temporary torch hub cache.
+   its real-time factor. DINOv2 runs from a random checkpoint in a temporary torch hub cache,
+   twice: with the settings configs/paper.toml uses (fp32 ViT, the 128-D hidden layer through
+   every JBU stage: the numerics before issue 29) and with the defaults.
 """
 from __future__ import annotations
 
@@ -373,7 +375,11 @@ def section_episode(world: str) -> None:
     from chungus_bullet.perception.dinov2 import DinoViTS14
 
     rows, stages = [], ("render", "perception", "mapping", "control", "physics")
-    for label, backbone in (("embedded-geo", "embedded-geo"), ("DINOv2 (random)", "dinov2-vits14")):
+    variants = (("embedded-geo", "embedded-geo", {}),
+                ("DINOv2 before (fp32, hidden)", "dinov2-vits14",
+                 {"perception.dinov2_precision": "fp32", "perception.last_stage": "hidden"}),
+                ("DINOv2 after (defaults)", "dinov2-vits14", {}))
+    for label, backbone, extra in variants:
         with tempfile.TemporaryDirectory() as tmp:
             env_before = os.environ.get("TORCH_HOME")
             if backbone.startswith("dinov2"):
@@ -384,7 +390,7 @@ def section_episode(world: str) -> None:
                            ck / "dinov2_vits14_pretrain.pth")
             try:
                 cfg = RunConfig(world=world, method="chungus", seed=0).updated(
-                    {"hil.annotator": "oracle", "perception.backbone": backbone, "limits.timeout_s": 40.0})
+                    {"hil.annotator": "oracle", "perception.backbone": backbone, "limits.timeout_s": 40.0, **extra})
                 r = run_episode(cfg)
             finally:
                 if env_before is None:
