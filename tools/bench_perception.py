@@ -345,20 +345,25 @@ def section_training(args, repeats: int) -> None:
     model = TraversabilityModel(EmbeddedBackbone(), HIL_HEAD_CONFIG, seed=0)
     rows.append((f"HiL retrain, 30 images / {len(cache)} pairs ({HIL_HEAD_CONFIG.steps} steps)",
                  [med(lambda: model.retrain(cache), max(5, repeats // 2))], "0.1 s floor"))
+    from chungus_bullet.perception.backbone import get_backbone
+    from chungus_bullet.perception.commands import cache_path
+
+    default = get_backbone("auto")               # what `train` uses: embedded-geo without DINOv2 weights
+    basis = default.basis
     big = None
     if args.dataset:
-        p = Path(args.dataset) / "cache_train_embedded.npz"
+        p = cache_path(Path(args.dataset), "train", default)
         big = FeatureCache.load(p) if p.is_file() else None
+        if big is None:
+            print(f"({p} not found: a synthetic cache instead)")
     if big is not None:
         X, ia, ib, t = big.training_arrays()
-        what = f"dataset cache, {len(X)} px / {len(ia)} pairs"
+        what = f"{default.name} dataset cache, {len(X)} px / {len(ia)} pairs"
     else:
         g = torch.Generator().manual_seed(0)
-        B = emb.backbone.basis
-        X = (torch.randn(16000, B.shape[1], generator=g) @ B.T).numpy()
+        X = (torch.randn(16000, basis.shape[1], generator=g) @ basis.T).numpy()
         ia, ib, t = rng.integers(0, 16000, 32000), rng.integers(0, 16000, 32000), rng.integers(-1, 2, 32000)
-        what = "synthetic, 16000 px / 32000 pairs"
-    basis = emb.backbone.basis
+        what = f"synthetic in {default.name}'s span, 16000 px / 32000 pairs"
     rows.append((f"train on 4000-image split ({what})",
                  [med(lambda: train_head(X, ia, ib, t, HeadConfig(), 0, basis), args.train_repeats, 1)], "2 s floor"))
     idx = NoveltyIndex()
@@ -412,7 +417,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-accuracy", action="store_true")
     ap.add_argument("--no-alternatives", action="store_true")
     ap.add_argument("--no-training", action="store_true")
-    ap.add_argument("--dataset", default=None, help="dataset folder with cache_train_embedded.npz")
+    ap.add_argument("--dataset", default=None, help="dataset folder with the default backbone's training cache "
+                    "(cache_train_<signature>.npz, written by `train` / `campaign hdr`)")
     ap.add_argument("--train-repeats", type=int, default=7, help="runs of the 4000-image training (median)")
     ap.add_argument("--episode", default=None, metavar="WORLD", help="also run one CHUNGUS episode per backbone")
     args = ap.parse_args(argv)
