@@ -24,8 +24,8 @@ under the same load. The header prints the load average.
    path with last_stage="logit".
 4. HiL retrain (30 images x 2 pairs), training on the 4000-image split (--dataset's cached pixel
    features, else a synthetic cache of the same size) and a novelty query (4000-entry index).
-5. --episode WORLD: one CHUNGUS episode per backbone (oracle annotator, 40 s of driving) through
-   run_episode, its per-call stage times (render, perception, mapping, control, physics) and
+5. --episode WORLDS: one CHUNGUS episode per backbone per world (oracle annotator, --episode-s of
+   driving, a fresh `chungus-bullet run` process each), its per-call stage times (render, perception, mapping, control, physics) and
    its real-time factor. DINOv2 runs from a random checkpoint in a temporary torch hub cache,
    twice: with the settings configs/paper.toml uses (fp32 ViT, the 128-D hidden layer through
    every JBU stage: the numerics before issue 29) and with the defaults.
@@ -375,38 +375,49 @@ def section_training(args, repeats: int) -> None:
 
 
 # ------------------------------------------------------------------------------------------ 5
-def section_episode(world: str) -> None:
-    from chungus_bullet import RunConfig, run_episode
+def section_episode(worlds: str, timeout_s: float = 60.0) -> None:
+    """Each episode is a fresh `chungus-bullet run` process, as a user runs it: in this process,
+    after the sections above, the same episode ran 1.2x slower (torch's thread pools and caches
+    as the benchmarks left them)."""
+    import json
+    import subprocess
+
     from chungus_bullet.perception.dinov2 import DinoViTS14
 
-    rows, stages = [], ("render", "perception", "mapping", "control", "physics")
+    stages = ("render", "perception", "mapping", "control", "physics")
     variants = (("embedded-geo", "embedded-geo", {}),
                 ("DINOv2 before (fp32, hidden)", "dinov2-vits14",
                  {"perception.dinov2_precision": "fp32", "perception.last_stage": "hidden"}),
                 ("DINOv2 after (defaults)", "dinov2-vits14", {}))
-    for label, backbone, extra in variants:
-        with tempfile.TemporaryDirectory() as tmp:
-            env_before = os.environ.get("TORCH_HOME")
-            if backbone.startswith("dinov2"):
-                os.environ["TORCH_HOME"] = tmp
-                ck = Path(tmp) / "hub" / "checkpoints"
-                ck.mkdir(parents=True)
-                torch.save(DinoViTS14().init_random(torch.Generator().manual_seed(0)).state_dict(),
-                           ck / "dinov2_vits14_pretrain.pth")
-            try:
-                cfg = RunConfig(world=world, method="chungus", seed=0).updated(
-                    {"hil.annotator": "oracle", "perception.backbone": backbone, "limits.timeout_s": 40.0, **extra})
-                r = run_episode(cfg)
-            finally:
-                if env_before is None:
-                    os.environ.pop("TORCH_HOME", None)
-                else:
-                    os.environ["TORCH_HOME"] = env_before
-        per_call = r.stage_ms_per_call
-        rows.append((f"{label}: ms per call", [per_call.get(s, 0.0) / 1000 for s in stages]
-                     + [f"RTF {r.real_time_factor:.2f}"], f"{r.ticks} ticks, {r.images_annotated} asks"))
-        rows.append((f"{label}: ms per tick", [r.stage_ms_per_tick.get(s, 0.0) / 1000 for s in stages] + [""], ""))
-    table(f"5. one CHUNGUS episode on {world} (40 s of driving, oracle)", list(stages) + ["episode"], rows)
+    cli = Path(sys.executable).with_name("chungus-bullet")
+    for world in worlds.split(","):
+        rows = []
+        for label, backbone, extra in variants:
+            with tempfile.TemporaryDirectory() as tmp:
+                env = dict(os.environ)
+                if backbone.startswith("dinov2"):            # random weights: the real ones' FLOPs
+                    env["TORCH_HOME"] = tmp
+                    ck = Path(tmp) / "hub" / "checkpoints"
+                    ck.mkdir(parents=True)
+                    torch.save(DinoViTS14().init_random(torch.Generator().manual_seed(0)).state_dict(),
+                               ck / "dinov2_vits14_pretrain.pth")
+                sets = {"perception.backbone": backbone, "limits.timeout_s": timeout_s, **extra}
+                cmd = [str(cli), "run", "--world", world, "--method", "chungus", "--annotator", "oracle",
+                       "--seed", "0", "-o", str(Path(tmp) / "ep")]
+                for k, v in sets.items():
+                    cmd += ["--set", f"{k}={v}"]
+                subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                res = Path(tmp) / "ep" / "result.json"
+                if not res.is_file():
+                    rows.append((label, [""] * (len(stages) + 1), "the episode wrote no result"))
+                    continue
+                r = json.loads(res.read_text())
+            rows.append((f"{label}: ms per call", [r["stage_ms_per_call"].get(s, 0.0) / 1000 for s in stages]
+                         + [f"RTF {r['real_time_factor']:.2f}"], f"{r['ticks']} ticks, {r['images_annotated']} asks"))
+            rows.append((f"{label}: ms per tick", [r["stage_ms_per_tick"].get(s, 0.0) / 1000 for s in stages]
+                         + [f"{r['stage_ms_per_tick'].get('total', 0.0):.1f} ms"], ""))
+        table(f"5. one CHUNGUS episode on {world} ({timeout_s:g} s of driving, oracle, seed 0; "
+              "a fresh `run` process each)", list(stages) + ["episode"], rows)
 
 
 def main(argv=None) -> int:
@@ -420,7 +431,9 @@ def main(argv=None) -> int:
     ap.add_argument("--dataset", default=None, help="dataset folder with the default backbone's training cache "
                     "(cache_train_<signature>.npz, written by `train` / `campaign hdr`)")
     ap.add_argument("--train-repeats", type=int, default=7, help="runs of the 4000-image training (median)")
-    ap.add_argument("--episode", default=None, metavar="WORLD", help="also run one CHUNGUS episode per backbone")
+    ap.add_argument("--episode", default=None, metavar="WORLDS",
+                    help="also run one CHUNGUS episode per backbone on each world (comma-separated)")
+    ap.add_argument("--episode-s", type=float, default=60.0, help="the episodes' driving time")
     args = ap.parse_args(argv)
     from chungus_bullet.perception.dinov2 import bf16_supported
     from tests.perception.synth import scene
@@ -437,7 +450,7 @@ def main(argv=None) -> int:
     if not args.no_training:
         section_training(args, args.repeats)
     if args.episode:
-        section_episode(args.episode)
+        section_episode(args.episode, args.episode_s)
     print(f"\nload average at the end {os.getloadavg()[0]:.1f}")
     return 0
 
