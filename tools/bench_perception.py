@@ -2,7 +2,8 @@
 """Perception benchmark: per-stage tables, medians of several runs, variants alternated.
 
     .venv/bin/python tools/bench_perception.py [--repeats 15] [--worlds lot,forest,warehouse]
-        [--no-alternatives] [--no-training] [--dataset DIR] [--train-repeats 7] [--episode WORLD]
+        [--no-predict] [--no-accuracy] [--no-alternatives] [--no-training] [--dataset DIR]
+        [--train-repeats 7] [--episode WORLDS] [--episode-s 60]
 
 The machine is shared and absolute times swing by +-20% or more, so every table runs its
 variants in turn (one repeat of each, then the next repeat): the ratios in a row are measured
@@ -364,8 +365,19 @@ def section_training(args, repeats: int) -> None:
         X = (torch.randn(16000, basis.shape[1], generator=g) @ basis.T).numpy()
         ia, ib, t = rng.integers(0, 16000, 32000), rng.integers(0, 16000, 32000), rng.integers(-1, 2, 32000)
         what = f"synthetic in {default.name}'s span, 16000 px / 32000 pairs"
-    rows.append((f"train on 4000-image split ({what})",
-                 [med(lambda: train_head(X, ia, ib, t, HeadConfig(), 0, basis), args.train_repeats, 1)], "2 s floor"))
+    cfg = HeadConfig()
+    sec = med(lambda: train_head(X, ia, ib, t, cfg, 0, basis), args.train_repeats, 1)
+    # what the training asks of the CPU: per step six GEMMs of P x H x (H or d + 1), i.e.
+    # P H (2H + 4(d + 1)) multiply-adds (perception/train.py, the factored torch step)
+    P, H, d = len(np.unique(np.concatenate([ia, ib]))), cfg.hidden, basis.shape[1]
+    gflop = 2.0 * P * H * (2 * H + 4 * (d + 1)) * cfg.steps / 1e9
+    rows.append((f"train on 4000-image split ({what}, {cfg.steps} steps)", [sec],
+                 f"2 s floor; {gflop:.0f} GFLOP in the GEMMs = {gflop / sec:.0f} GFLOP/s"))
+    a, b = torch.randn(2048, 2048), torch.randn(2048, 2048)
+    best = min(med(lambda: a @ b, 1, 1) for _ in range(7))
+    rows.append((f"  this CPU: 2048^2 sgemm, best of 7", [best],
+                 f"{2 * 2048 ** 3 / best / 1e9:.0f} GFLOP/s at {torch.get_num_threads()} threads: "
+                 f"2 s would need {gflop / 2:.0f}"))
     idx = NoveltyIndex()
     idx.add(rng.normal(size=(4000, 384)).astype(np.float32))
     idx.threshold(2)
@@ -425,6 +437,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--worlds", default="lot,forest,warehouse",
                     help="worlds whose rendered frames the accuracy table uses ('none': synthetic scenes)")
+    ap.add_argument("--no-predict", action="store_true", help="skip section 1")
     ap.add_argument("--no-accuracy", action="store_true")
     ap.add_argument("--no-alternatives", action="store_true")
     ap.add_argument("--no-training", action="store_true")
@@ -441,7 +454,8 @@ def main(argv=None) -> int:
     print(f"perception benchmark: {os.cpu_count()} CPUs, native bf16 {bf16_supported()}, "
           f"load average {os.getloadavg()[0]:.1f}, medians of {args.repeats} alternated runs")
     rgb = scene(0)[0]
-    section_predict(rgb, args.repeats)
+    if not args.no_predict:
+        section_predict(rgb, args.repeats)
     if not args.no_accuracy:
         section_accuracy(frames_for(args.worlds), "rendered frames of " + args.worlds if args.worlds != "none"
                          else "synthetic scenes")
