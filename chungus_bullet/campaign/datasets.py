@@ -11,6 +11,9 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
+
+from ..errors import UserError
 from . import paper
 
 HDR_STEPS, HDR_LR = 2000, 0.005       # the shipped Big CHUNGUS heads' training (docs/RESULTS.md)
@@ -53,7 +56,8 @@ def novelty(root: Path, images: int, seed: int, backbone: str = "auto", log=prin
 
 def hdr(root: Path, images: int, seed: int, backbone: str = "auto", log=print) -> tuple[str, dict]:
     from ..perception.backbone import get_backbone
-    from ..perception.commands import build_cache, cache_path, evaluate_hdr
+    from ..perception.commands import build_cache, cache_path, pair_predictions
+    from ..perception.metrics import hdr_table
     from ..perception.head import HeadConfig
     from ..perception.model import TraversabilityModel
 
@@ -65,13 +69,16 @@ def hdr(root: Path, images: int, seed: int, backbone: str = "auto", log=print) -
         model = TraversabilityModel(get_backbone(backbone), HeadConfig(steps=HDR_STEPS, lr=HDR_LR), seed=0)
         model.retrain(build_cache(ds, "train", model, cache_path(ds.root, "train", model.backbone)))
         model.save(ckpt)
-    res = {"all": _hdr(evaluate_hdr(ds, model))}
     labels = ds.labels["val"]
+    if not labels:
+        raise UserError(f"{ds.root}: no validation labels")
+    pa, pb, t = pair_predictions(ds, model, labels)         # each validation image predicted once
+    res = {"all": _hdr(hdr_table(pa, pb, t))}
+    env_of = np.array([ds.by_name[l.image_a].env for l in labels])
     for env in ds.environments:                  # per environment: the pairs whose first image is of it
-        ds.labels["val"] = [l for l in labels if ds.by_name[l.image_a].env == env]
-        if ds.labels["val"]:
-            res[env] = _hdr(evaluate_hdr(ds, model))
-    ds.labels["val"] = labels
+        sel = env_of == env
+        if sel.any():
+            res[env] = _hdr(hdr_table(pa[sel], pb[sel], t[sel]))
     res.update(images=len(ds.frames), seed=seed, backbone=model.backbone.name, head=str(ckpt.name))
     (Path(root) / "hdr.json").write_text(json.dumps(res, indent=1) + "\n")
     lines = [f"HDR (Table IV, sim -> sim): a head trained on the {len(ds.names('train'))} training images "

@@ -374,6 +374,12 @@ def evaluate_hdr(ds, model, split: str = "val") -> dict:
     labels = ds.labels[split]
     if not labels:
         raise UserError(f"{ds.root}: no {split} labels")
+    return hdr_table(*pair_predictions(ds, model, labels))
+
+
+def pair_predictions(ds, model, labels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The head's traversability at both pixels of every pair, and the pairs' labels: (pa, pb, t).
+    Each image is predicted once."""
     need: dict[str, set] = {}
     for lab in labels:
         need.setdefault(lab.image_a, set()).add((lab.xa, lab.ya))
@@ -389,8 +395,7 @@ def evaluate_hdr(ds, model, split: str = "val") -> dict:
             bar.update()
     pa = np.array([val[(l.image_a, l.xa, l.ya)] for l in labels])
     pb = np.array([val[(l.image_b, l.xb, l.yb)] for l in labels])
-    t = np.array([l.t for l in labels])
-    return hdr_table(pa, pb, t)
+    return pa, pb, np.array([l.t for l in labels])
 
 
 def _cmd_eval_hdr(args) -> int:
