@@ -6,7 +6,7 @@ metrics with the tokens as the backbone gives them beside the same tokens scaled
     .venv/bin/python tools/diag_novelty_norm.py DATASET [--alpha 2]
 
 DATASET is a `dataset make` folder whose class tokens are cached (`eval novelty` or
-`campaign novelty` writes tokens_<backbone>.npz into it); nothing is recomputed.
+`campaign novelty` writes tokens_<token signature>.npz into it); nothing is recomputed.
 """
 from __future__ import annotations
 

@@ -33,11 +33,11 @@ def dataset(root: Path, images: int, seed: int, log=print):
 
 def novelty(root: Path, images: int, seed: int, backbone: str = "auto", log=print) -> tuple[str, dict]:
     from ..perception.backbone import get_backbone
-    from ..perception.commands import class_tokens, evaluate_novelty
+    from ..perception.commands import class_tokens, evaluate_novelty, token_cache_path
 
     ds = dataset(root, images, seed, log)
     bb = get_backbone(backbone)
-    tokens = class_tokens(ds, bb, ds.root / f"tokens_{bb.signature.replace(':', '-')}.npz")
+    tokens = class_tokens(ds, bb, token_cache_path(ds.root, bb))
     res = evaluate_novelty(ds, tokens, alpha=2.0)
     res.update(images=len(ds.frames), seed=seed, backbone=bb.name)
     (Path(root) / "novelty.json").write_text(json.dumps(res, indent=1, default=float) + "\n")

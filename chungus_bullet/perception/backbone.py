@@ -60,8 +60,8 @@ class EmbeddedBackbone(Backbone):
     Class token: per-channel means and stds, and per horizontal third of the image an 8x8
     chroma histogram (weighted most), a log-brightness histogram and a gradient-energy histogram (what is on the
     horizon - cars, poles, shelves, tree trunks - separates look-alike grass views of the lot's park
-    and the forest, so the top third's histograms count twice), lifted to 384-D by a second fixed orthonormal-scaled projection (distances
-    are preserved up to one scale factor).
+    and the forest, so the top third's histograms count twice), lifted to 384-D by a second fixed
+    orthonormal-scaled projection (angles are preserved) and scaled to unit length.
     """
     name = "embedded"
     grid_size = 56
@@ -182,8 +182,15 @@ class EmbeddedBackbone(Backbone):
             hg, _ = np.histogram(ge[sl].ravel(), bins=self._GRAD_BINS, range=(0.0, 4.0))
             m = float(a.size) / self._BAND_W[i]
             parts += [hc.ravel() * (self._W_CHROMA / m), hb * (self._W_BRIGHT / m), hg * (self._W_GRAD / m)]
-        g = np.concatenate(parts).astype(np.float32)
-        return self.token_basis @ g
+        t = self.token_basis @ np.concatenate(parts).astype(np.float32)
+        # unit length: the raw token's norm grows with how concentrated the histograms are and
+        # spreads 1.7x within one environment, which L2 novelty reads as scene change
+        # (docs/RESULTS.md, Table II); only the direction is kept, as cosine would
+        return t / max(float(np.linalg.norm(t)), 1e-12)
+
+    @property
+    def token_signature(self) -> str:
+        return f"{self.signature}:unit-token"
 
     def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
         rgb224 = self.prepare(rgb224)

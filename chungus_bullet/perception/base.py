@@ -41,6 +41,11 @@ class Backbone:
         """What a head trained on this backbone's features depends on (checkpoints keep it)."""
         return self.name
 
+    @property
+    def token_signature(self) -> str:
+        """What the class token depends on (names cached tokens); the signature unless a backbone says more."""
+        return self.signature
+
     @staticmethod
     def prepare(rgb: np.ndarray) -> np.ndarray:
         """Any HxWx3 uint8 image -> the 224x224 network input (area resize)."""

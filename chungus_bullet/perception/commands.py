@@ -12,7 +12,7 @@ folder (`LabelledFolder`: a `label` session, or any folder with a W-RIZZ labels.
 names), whose labels are one set: `train` fits on all of them, `eval hdr` scores all of them.
 
 Features of the labelled pixels and the class tokens are cached in the dataset folder per backbone
-(cache_train_<backbone signature>.npz, tokens_<backbone>.npz); `--no-cache` recomputes them.
+(cache_train_<backbone signature>.npz, tokens_<token signature>.npz); `--no-cache` recomputes them.
 """
 from __future__ import annotations
 
@@ -259,6 +259,11 @@ def _check_pixels(ds, name: str, rgb: np.ndarray, pts) -> None:
         raise UserError(f"{ds.root}: a label of image {name} is at pixel {bad[0]}, outside its {W}x{H} pixels")
 
 
+def token_cache_path(root, backbone) -> Path:
+    """Where a dataset's class tokens for `backbone` are cached: named by its token signature."""
+    return Path(root) / f"tokens_{backbone.token_signature.replace(':', '-')}.npz"
+
+
 def class_tokens(ds, backbone, path: Path | None = None, use_cache: bool = True) -> dict[str, np.ndarray]:
     names = [f.name for f in ds.frames]
     if path is not None and use_cache and path.is_file():
@@ -445,7 +450,7 @@ def _cmd_eval_novelty(args) -> int:
     from .dataset import Dataset
     ds = Dataset.load(args.dataset)
     bb = _backbone(args)
-    tokens = class_tokens(ds, bb, ds.root / f"tokens_{bb.name}.npz", not args.no_cache)
+    tokens = class_tokens(ds, bb, token_cache_path(ds.root, bb), not args.no_cache)
     res = evaluate_novelty(ds, tokens, args.alpha)
     print(f"Novelty detection (index per environment from its training images, all {len(ds.names('val'))} "
           f"validation images scored, alpha={args.alpha:g}, backbone {bb.name}; mean over environments)")

@@ -37,6 +37,16 @@ def test_embedded_backbone_deterministic():
     assert a.full_grid().shape == (384, 56, 56)
 
 
+def test_embedded_class_token_is_unit_length_whatever_the_scene():
+    """The token's norm would otherwise follow how concentrated the image's histograms are (a
+    uniform wall vs. a cluttered lot), which L2 novelty reads as a change of scene."""
+    bb = EmbeddedBackbone()
+    flat = np.full((240, 424, 3), 128, np.uint8)
+    norms = [np.linalg.norm(bb(rgb).class_token) for rgb in (scene(0)[0], scene(5)[0], flat)]
+    assert np.allclose(norms, 1.0, atol=1e-5)
+    assert bb.token_signature != bb.signature          # cached tokens of the raw token are not reused
+
+
 @pytest.mark.parametrize("which", ["embedded", "dinov2"])
 def test_first_layer_on_coarse_grid_is_identical(which):
     """Applying 384->128 before upsampling (or upsampling d coefficients) equals upsampling all
@@ -252,7 +262,8 @@ def test_default_path_predictions_unchanged():
         p = m.predict(scene(s)[0])
         assert np.abs(p.traversability[::4, ::4] - ref[f"s{s}_trav"]).max() <= 1e-6
         assert np.abs(p.novelty[::4, ::4] - ref[f"s{s}_nov"]).max() <= 1e-6 * max(1.0, float(ref[f"s{s}_nov"].max()))
-        assert np.abs(p.class_token - ref[f"s{s}_tok"]).max() <= 1e-5
+        tok = ref[f"s{s}_tok"]                  # written before the token was scaled to unit length
+        assert np.abs(p.class_token - tok / np.linalg.norm(tok)).max() <= 1e-6
 
 
 def test_logit_through_the_last_stage_is_close_to_the_exact_path():
