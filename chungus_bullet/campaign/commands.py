@@ -30,7 +30,7 @@ def register(subparsers) -> None:
     p.add_argument("kind", choices=KINDS, help="which table (compare: two campaign folders, paired on their seeds)")
     p.add_argument("folders", nargs="*", metavar="DIR", help="compare: the two campaign folders A B")
     p.add_argument("-o", "--out", default=None, metavar="DIR", help="the campaign folder (results.jsonl, episodes/, tables)")
-    p.add_argument("--seeds", nargs="+", default=["0-9"], help="episode seeds (default 0-9; e.g. 0-4 7)")
+    p.add_argument("--seeds", nargs="+", default=None, help="episode seeds (default 0-9; e.g. 0-4 7)")
     p.add_argument("--tasks", nargs="+", default=None, metavar="WORLD:TASK",
                    help="tasks (default: navigation every preset task, ablation lot:lot warehouse:warehouse)")
     p.add_argument("--methods", nargs="+", default=None, metavar="ROW",
@@ -41,7 +41,8 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, default=None, help="parallel episodes (default: the CPUs)")
     p.add_argument("--backend", default="local", choices=("local", "ray"), help="process pool or Ray tasks")
     p.add_argument("--address", default=None, help="ray: a running cluster (auto, or HOST:PORT); default: start one here")
-    p.add_argument("--report", action="store_true", help="rebuild the outputs from results.jsonl; run nothing")
+    p.add_argument("--report", action="store_true", help="rebuild the outputs from results.jsonl; run nothing "
+                   "(rows, tasks, seeds and config as the folder's campaign.json says, unless given)")
     p.add_argument("--images", type=int, default=4858, help="novelty / hdr: dataset images (default 4858, the paper's)")
     p.add_argument("--dataset-seed", type=int, default=7, help="novelty / hdr: the dataset's seed (default 7: not "
                    "the seed the shipped heads were trained on)")
@@ -59,6 +60,27 @@ def _tasks(args, default):
             raise UserError(f"--tasks {t}: expected WORLD:TASK, e.g. dark_lot:dark_lot_star")
         out.append((world, task))
     return out
+
+
+def _as_recorded(args, root: Path) -> None:
+    """--report: what the command line leaves out comes from the campaign.json the last run wrote."""
+    path = root / "campaign.json"
+    if not path.is_file():
+        return
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise UserError(f"{path}: unreadable ({e}); give --methods, --tasks and --seeds") from None
+    if saved.get("kind") != args.kind:
+        raise UserError(f"{root}: holds a {saved.get('kind')} campaign, not {args.kind}")
+    if not args.methods:
+        args.methods = list(saved.get("rows") or []) or None
+    if not args.tasks:
+        args.tasks = [f"{w}:{t}" for w, t in saved.get("tasks") or []] or None
+    if args.seeds is None:
+        args.seeds = [str(s) for s in saved.get("seeds") or []] or None
+    if args.config is None and not args.overrides:
+        args.config, args.overrides = saved.get("config"), list(saved.get("set") or [])
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
@@ -79,6 +101,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     from .report import environments, figure, to_csv
     from .runner import ResultsLog, run_jobs
 
+    if args.report:
+        _as_recorded(args, root)
     base = load_config(args.config, args.overrides)
     if args.kind == "navigation":
         rows, default, tasks = P.NAVIGATION_ROWS, P.NAVIGATION_DEFAULT, _tasks(args, preset_tasks())
@@ -89,10 +113,11 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     bad = [n for n in names if n not in rows]
     if bad:
         raise UserError(f"--methods {' '.join(bad)}: unknown for {args.kind}; choose from {' '.join(rows)}")
-    seeds = P.parse_seeds(args.seeds)
+    seeds = P.parse_seeds(args.seeds or ["0-9"])
     jobs = P.plan(rows, names, tasks, seeds, base, str(root))
-    (root / "campaign.json").write_text(json.dumps({"kind": args.kind, "rows": names, "tasks": tasks, "seeds": seeds,
-                                                    "config": args.config, "set": args.overrides}, indent=1) + "\n")
+    if not args.report:
+        (root / "campaign.json").write_text(json.dumps({"kind": args.kind, "rows": names, "tasks": tasks, "seeds": seeds,
+                                                        "config": args.config, "set": args.overrides}, indent=1) + "\n")
     if args.report:
         results = ResultsLog(root).load()
     else:

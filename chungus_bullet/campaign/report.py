@@ -50,10 +50,17 @@ def group(rows: dict[str, dict]) -> dict[tuple[str, str, str], list[dict]]:
     return out
 
 
+def column_name(world: str, task: str) -> str:
+    """A table column: the paper's task name, and the world file's name when it is not a preset
+    (two fresh worlds of one kind then read apart)."""
+    name = paper.TASK_NAMES.get(task, task)
+    return f"{name} ({Path(world).stem})" if str(world).endswith(".json") else name
+
+
 def navigation_table(rows: dict[str, dict], row_order, tasks) -> tuple[str, list[dict]]:
     """Table I: a row per method, a column per task; ours, then the paper's below it."""
     g = group(rows)
-    head = "| method | " + " | ".join(paper.TASK_NAMES.get(t, t) for _, t in tasks) + " |"
+    head = "| method | " + " | ".join(column_name(w, t) for w, t in tasks) + " |"
     lines = [head, "|---|" + "---|" * len(tasks)]
     records = []
     for label in row_order:
@@ -90,7 +97,7 @@ def ablation_table(rows: dict[str, dict], row_order, tasks) -> tuple[str, list[d
             s = _cell_stats(g.get((label, world, task), []))
             ref = paper.ABLATION.get(task, {}).get(label)
             ptxt = "-" if ref is None else f"{ref[0]} %, {ref[1]:g}, {ref[2]} s"
-            lines.append(f"| {paper.TASK_NAMES.get(task, task)} | {label} | {_fmt_rate(s)} | {_num(s['images'], '{:g}')} | "
+            lines.append(f"| {column_name(world, task)} | {label} | {_fmt_rate(s)} | {_num(s['images'], '{:g}')} | "
                          f"{_num(s['time'])} | {ptxt} |")
             records.append({"table": "ablation", "row": label, "world": world, "task": task, **_flat(s),
                             "paper_rate": None if ref is None else ref[0], "paper_images": None if ref is None else ref[1],
@@ -135,14 +142,14 @@ def figure(records: list[dict], path: Path, title: str) -> Path | None:
     recs = [r for r in records if r["n"]]
     if not recs:
         return None
-    tasks = list(dict.fromkeys(r["task"] for r in recs))
+    cols = list(dict.fromkeys((r["world"], r["task"]) for r in recs))
     labels = list(dict.fromkeys(r["row"] for r in recs))
     width = 0.8 / len(labels)
-    fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(tasks) + 2), 3.6), dpi=120)
+    fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(cols) + 2), 3.6), dpi=120)
     for i, label in enumerate(labels):
         xs, ys, lo, hi, px, py = [], [], [], [], [], []
-        for j, task in enumerate(tasks):
-            r = next((r for r in recs if r["row"] == label and r["task"] == task), None)
+        for j, col in enumerate(cols):
+            r = next((r for r in recs if r["row"] == label and (r["world"], r["task"]) == col), None)
             if r is None:
                 continue
             x = j - 0.4 + width * (i + 0.5)
@@ -157,7 +164,7 @@ def figure(records: list[dict], path: Path, title: str) -> Path | None:
         if px:
             ax.plot(px, py, "o", color="black", markersize=4, markerfacecolor=bars.patches[0].get_facecolor())
     ax.plot([], [], "o", color="black", markersize=4, label="paper")
-    ax.set_xticks(np.arange(len(tasks)), [paper.TASK_NAMES.get(t, t) for t in tasks])
+    ax.set_xticks(np.arange(len(cols)), [column_name(w, t).replace(" (", "\n(") for w, t in cols], fontsize=8)
     ax.set_ylabel("success (%)")
     ax.set_ylim(0, 105)
     ax.set_title(title)

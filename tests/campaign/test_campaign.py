@@ -66,6 +66,11 @@ def test_a_tiny_navigation_campaign_runs_resumes_and_reports(corridor, tmp_path)
     assert "4/4 episodes (100%)" in again.stderr
     report = _cli(*args, "--report")
     assert report.returncode == 0 and "| Blind | 0/2 [0-66%] |" in report.stdout
+    recorded = (out / "campaign.json").read_text()
+    bare = _cli("campaign", "navigation", "--report", "-o", str(out))     # rows, tasks, seeds from campaign.json
+    assert bare.returncode == 0 and bare.stdout == report.stdout and (out / "campaign.json").read_text() == recorded
+    wrong = _cli("campaign", "ablation", "--report", "-o", str(out))
+    assert wrong.returncode == 2 and "holds a navigation campaign" in wrong.stderr
     bad = _cli("campaign", "navigation", "--methods", "wvm", "-o", str(out))
     assert bad.returncode == 2 and bad.stderr.startswith("error: --methods wvm") and "Traceback" not in bad.stderr
 
@@ -150,3 +155,16 @@ def test_the_interval_never_excludes_the_rate_itself():
     for k, n in [(0, 1), (0, 3), (1, 1), (3, 3), (2, 3), (0, 10), (10, 10)]:
         lo, hi = wilson(k, n)
         assert lo <= k / n <= hi
+
+
+def test_two_worlds_of_one_task_get_their_own_columns(tmp_path):
+    from chungus_bullet.campaign.report import figure, navigation_table
+    tasks = [("runs/fresh/lot1001.json", "lot"), ("runs/fresh/lot1002.json", "lot"), ("lot", "lot")]
+    rows = {f"k{i}": {"kind": "episode", "row": "WVN", "world": w, "task": t, "seed": 0, "error": None,
+                      "success": i == 1, "elapsed_s": 60.0, "labelling_time_s": 0.0, "images_annotated": 0}
+            for i, (w, t) in enumerate(tasks)}
+    text, records = navigation_table(rows, ["WVN"], tasks)
+    assert "| method | Lot (lot1001) | Lot (lot1002) | Lot |" in text
+    assert "| WVN | 0/1 [0-79%] | 1/1 [21-100%], 60.0 s | 0/1 [0-79%] |" in text
+    assert [r["successes"] for r in records] == [0, 1, 0]
+    assert figure(records, tmp_path / "f.png", "t").is_file()
