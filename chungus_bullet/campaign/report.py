@@ -168,7 +168,9 @@ def figure(records: list[dict], path: Path, title: str) -> Path | None:
     ax.set_ylabel("success (%)")
     ax.set_ylim(0, 105)
     ax.set_title(title)
-    ax.legend(fontsize=7, ncol=min(4, len(labels) + 1), loc="upper center", bbox_to_anchor=(0.5, -0.12))
+    two_lines = any(str(w).endswith(".json") for w, _ in cols)        # tick labels with the world's name
+    ax.legend(fontsize=7, ncol=min(4, len(labels) + 1), loc="upper center",
+              bbox_to_anchor=(0.5, -0.2 if two_lines else -0.12))
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
