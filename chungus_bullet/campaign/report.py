@@ -54,7 +54,8 @@ def column_name(world: str, task: str) -> str:
     """A table column: the paper's task name, and the world file's name when it is not a preset
     (two fresh worlds of one kind then read apart)."""
     name = paper.TASK_NAMES.get(task, task)
-    return f"{name} ({Path(world).stem})" if str(world).endswith(".json") else name
+    stem = Path(world).stem
+    return f"{name} ({stem})" if str(world).endswith(".json") and stem != task else name
 
 
 def navigation_table(rows: dict[str, dict], row_order, tasks) -> tuple[str, list[dict]]:
@@ -168,7 +169,7 @@ def figure(records: list[dict], path: Path, title: str) -> Path | None:
     ax.set_ylabel("success (%)")
     ax.set_ylim(0, 105)
     ax.set_title(title)
-    two_lines = any(str(w).endswith(".json") for w, _ in cols)        # tick labels with the world's name
+    two_lines = any("(" in column_name(w, t) for w, t in cols)        # tick labels with the world's name
     ax.legend(fontsize=7, ncol=min(4, len(labels) + 1), loc="upper center",
               bbox_to_anchor=(0.5, -0.2 if two_lines else -0.12))
     fig.tight_layout()

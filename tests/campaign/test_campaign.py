@@ -159,12 +159,12 @@ def test_the_interval_never_excludes_the_rate_itself():
 
 def test_two_worlds_of_one_task_get_their_own_columns(tmp_path):
     from chungus_bullet.campaign.report import figure, navigation_table
-    tasks = [("runs/fresh/lot1001.json", "lot"), ("runs/fresh/lot1002.json", "lot"), ("lot", "lot")]
+    tasks = [("runs/fresh/lot1001.json", "lot"), ("runs/fresh/lot1002.json", "lot"), ("lot", "lot"), ("w/corridor.json", "corridor")]
     rows = {f"k{i}": {"kind": "episode", "row": "WVN", "world": w, "task": t, "seed": 0, "error": None,
                       "success": i == 1, "elapsed_s": 60.0, "labelling_time_s": 0.0, "images_annotated": 0}
             for i, (w, t) in enumerate(tasks)}
     text, records = navigation_table(rows, ["WVN"], tasks)
-    assert "| method | Lot (lot1001) | Lot (lot1002) | Lot |" in text
-    assert "| WVN | 0/1 [0-79%] | 1/1 [21-100%], 60.0 s | 0/1 [0-79%] |" in text
-    assert [r["successes"] for r in records] == [0, 1, 0]
+    assert "| method | Lot (lot1001) | Lot (lot1002) | Lot | corridor |" in text      # a world named as its task: once
+    assert "| WVN | 0/1 [0-79%] | 1/1 [21-100%], 60.0 s | 0/1 [0-79%] | 0/1 [0-79%] |" in text
+    assert [r["successes"] for r in records] == [0, 1, 0, 0]
     assert figure(records, tmp_path / "f.png", "t").is_file()
