@@ -115,12 +115,11 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         raise UserError(f"--methods {' '.join(bad)}: unknown for {args.kind}; choose from {' '.join(rows)}")
     seeds = P.parse_seeds(args.seeds or ["0-9"])
     jobs = P.plan(rows, names, tasks, seeds, base, str(root))
-    if not args.report:
-        (root / "campaign.json").write_text(json.dumps({"kind": args.kind, "rows": names, "tasks": tasks, "seeds": seeds,
-                                                        "config": args.config, "set": args.overrides}, indent=1) + "\n")
     if args.report:
         results = ResultsLog(root).load()
     else:
+        (root / "campaign.json").write_text(json.dumps({"kind": args.kind, "rows": names, "tasks": tasks, "seeds": seeds,
+                                                        "config": args.config, "set": args.overrides}, indent=1) + "\n")
         from .backends import make_backend
 
         backend = make_backend(args.backend, args.workers, args.address)
