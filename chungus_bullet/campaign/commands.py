@@ -43,6 +43,8 @@ def register(subparsers) -> None:
     p.add_argument("--address", default=None, help="ray: a running cluster (auto, or HOST:PORT); default: start one here")
     p.add_argument("--report", action="store_true", help="rebuild the outputs from results.jsonl; run nothing "
                    "(rows, tasks, seeds and config as the folder's campaign.json says, unless given)")
+    p.add_argument("--rerun", action="store_true", help="run the chosen rows again even where they are finished "
+                   "(a job is keyed by its config, not the code: after a change that alters their episodes)")
     p.add_argument("--images", type=int, default=4858, help="novelty / hdr: dataset images (default 4858, the paper's)")
     p.add_argument("--dataset-seed", type=int, default=7, help="novelty / hdr: the dataset's seed (default 7: not "
                    "the seed the shipped heads were trained on)")
@@ -98,10 +100,12 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         return _dataset_table(args, root)
     from ..run.config import load_config
     from ..sim.presets import preset_tasks
-    from .report import environments, figure, to_csv
+    from .report import code_versions, environments, figure, to_csv
     from .runner import ResultsLog, run_jobs
 
     if args.report:
+        if args.rerun:
+            raise UserError("campaign: --report runs nothing; --rerun runs again: give one of them")
         _as_recorded(args, root)
     base = load_config(args.config, args.overrides)
     if args.kind == "navigation":
@@ -127,7 +131,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         print(f"campaign {args.kind}: {len(jobs)} episodes ({len(names)} rows x {len(tasks)} tasks x {len(seeds)} seeds) "
               f"-> {root}", file=sys.stderr)
         try:
-            results = run_jobs(jobs, backend, root)
+            results = run_jobs(jobs, backend, root, rerun=args.rerun)
         except KeyboardInterrupt:
             done = sum(1 for r in ResultsLog(root).load().values() if r.get("error") is None)
             print(f"interrupted: {done} episodes are in {root / 'results.jsonl'}; the same command continues",
@@ -145,10 +149,14 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     head = (f"{args.kind} campaign: seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), {len(mine)} of {len(jobs)} episodes"
             + (f", {errors} errors" if errors else "") + "; success with its 95% Wilson interval; time = driving + "
             "labelling + retraining, median over successes (labelling in parentheses)")
-    envs = environments(mine)
+    envs, codes = environments(mine), code_versions(mine)
     text = "\n".join([head, "", table, ""] + [f"environment: {e}" for e in envs]
                      + (["(episodes made on different machines or installs: not comparable one to one)"]
-                        if len(envs) > 1 else []))
+                        if len(envs) > 1 else [])
+                     + [f"code: {c} ({n} episodes)" if len(codes) > 1 else f"code: {c}" for c, n in codes.items()]
+                     + (["(episodes made by different code: a job is keyed by its config, not the code, so an episode "
+                         "finished before a change is reused after it; move the rows a change touches to a new folder)"]
+                        if len(codes) > 1 else []))
     (root / "table.md").write_text(text + "\n")
     (root / "table.csv").write_text(to_csv(records))
     fig = figure(records, root / "figure.png", f"{args.kind}: success per task, ours (bars) and the paper's (dots)")

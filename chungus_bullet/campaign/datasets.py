@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from ..provenance import code_version, environment
 from . import paper
 
 HDR_STEPS, HDR_LR = 2000, 0.005       # the shipped Big CHUNGUS heads' training (docs/RESULTS.md)
@@ -39,7 +40,7 @@ def novelty(root: Path, images: int, seed: int, backbone: str = "auto", log=prin
     bb = get_backbone(backbone)
     tokens = class_tokens(ds, bb, token_cache_path(ds.root, bb))
     res = evaluate_novelty(ds, tokens, alpha=2.0)
-    res.update(images=len(ds.frames), seed=seed, backbone=bb.name)
+    res.update(images=len(ds.frames), seed=seed, backbone=bb.name, environment=environment(), code=code_version())
     (Path(root) / "novelty.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
     lines = [f"Novelty detection (Table II): {len(ds.frames)} images, dataset seed {seed}, backbone {bb.name}; "
              "an index per environment from its training images, alpha 2; every validation image scored", "",
@@ -79,7 +80,8 @@ def hdr(root: Path, images: int, seed: int, backbone: str = "auto", log=print) -
         sel = env_of == env
         if sel.any():
             res[env] = _hdr(hdr_table(pa[sel], pb[sel], t[sel]))
-    res.update(images=len(ds.frames), seed=seed, backbone=model.backbone.name, head=str(ckpt.name))
+    res.update(images=len(ds.frames), seed=seed, backbone=model.backbone.name, head=str(ckpt.name),
+               environment=environment(), code=code_version())
     (Path(root) / "hdr.json").write_text(json.dumps(res, indent=1) + "\n")
     lines = [f"HDR (Table IV, sim -> sim): a head trained on the {len(ds.names('train'))} training images "
              f"({HDR_STEPS} steps, lr {HDR_LR}), scored on the {len(ds.names('val'))} validation images; "

@@ -132,6 +132,16 @@ def environments(rows: dict[str, dict]) -> list[str]:
     return sorted({r.get("environment") or "not recorded" for r in rows.values() if r.get("kind") == "episode"})
 
 
+def code_versions(rows: dict[str, dict]) -> dict[str, int]:
+    """Episodes per code version (provenance.code_version), most first."""
+    n: dict[str, int] = {}
+    for r in rows.values():
+        if r.get("kind") == "episode":
+            c = r.get("code") or "not recorded"
+            n[c] = n.get(c, 0) + 1
+    return dict(sorted(n.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
 def figure(records: list[dict], path: Path, title: str) -> Path | None:
     """Success per method per task, ours (bars, 95% Wilson interval) beside the paper's (dots)."""
     import matplotlib

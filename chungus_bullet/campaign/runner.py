@@ -53,7 +53,7 @@ class ResultsLog:
 
 ROW_FIELDS = ("success", "outcome", "failure_reason", "elapsed_s", "drive_time_s", "labelling_time_s",
               "retrain_time_s", "images_annotated", "labels", "real_time_factor", "wall_time_s", "asks",
-              "environment", "backbone", "ticks")
+              "environment", "code", "backbone", "ticks")
 
 
 def episode_row(job: dict, result: dict, reused: bool = False) -> dict:
@@ -73,7 +73,7 @@ def execute_episode(job: dict) -> dict:
     cfg = from_dict(job["config"])
     folder = Path(cfg.output.dir)
     done = folder / "result.json"
-    if done.is_file():
+    if done.is_file() and not job.get("rerun"):
         try:
             data = json.loads(done.read_text())
             if not mismatch(data.get("config"), cfg):
@@ -89,12 +89,13 @@ def execute_episode(job: dict) -> dict:
 
 
 def run_jobs(jobs, backend, root: str | Path, execute=execute_episode, retries: int = 1,
-             desc: str = "episodes", stream=None) -> dict[str, dict]:
-    """Run every job that has no good row in <root>/results.jsonl; every row by key."""
+             desc: str = "episodes", stream=None, rerun: bool = False) -> dict[str, dict]:
+    """Run every job that has no good row in <root>/results.jsonl (rerun: every job, its new row
+    replacing the old); every row by key."""
     log = ResultsLog(root)
     rows = log.load()
     unique = list({j.key: j for j in jobs}.values())
-    todo = deque(j for j in unique if not (j.key in rows and rows[j.key].get("error") is None))
+    todo = deque(j for j in unique if rerun or not (j.key in rows and rows[j.key].get("error") is None))
     stream = stream or sys.stderr
     bar = Progress(len(unique), desc, initial=len(unique) - len(todo), unit="episode", stream=stream)
     if not todo:
@@ -108,7 +109,7 @@ def run_jobs(jobs, backend, root: str | Path, execute=execute_episode, retries: 
         while todo or inflight:
             while todo and len(inflight) < backend.workers:
                 job = todo.popleft()
-                inflight[backend.submit(execute, job.to_dict())] = job
+                inflight[backend.submit(execute, {**job.to_dict(), "rerun": rerun})] = job
             handle, value, exc = backend.next_done(list(inflight))
             job = inflight.pop(handle)
             attempts[job.key] = attempts.get(job.key, 0) + 1

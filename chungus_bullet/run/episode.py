@@ -30,7 +30,7 @@ from ..hil.asks import AskRequest, Reason
 from ..nav.methods import BlindMethod, FixedPredictor, LidarMethod, Timings, VisionMethod
 from ..nav.mppi import MPPI, WaypointFollower
 from ..nav.reroute import RerouteDetector, flat_ground
-from ..provenance import environment
+from ..provenance import code_version, environment
 from ..seeding import SeedTree
 from .config import RunConfig, outcome_record
 from .observers import NoveltyRecord, TickView, TrajectoryPicture, Video
@@ -363,7 +363,7 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
             ticks=tick, stage_ms_per_tick=per_tick, stage_ms_per_call=per_call, label_events=label_events,
             failure_pose=None if outcome == "success" else [float(v) for v in state.pose],
             trajectory=traj, asks=asks, backbone=_backbone_name(method), notes=notes,
-            out_dir=str(out_dir) if out_dir is not None else None, environment=environment(),
+            out_dir=str(out_dir) if out_dir is not None else None, environment=environment(), code=code_version(),
             config=outcome_record(cfg), method_stats=_method_stats(method))
         if out_dir is not None:
             tmp = out_dir / "result.json.tmp"

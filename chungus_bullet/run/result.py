@@ -42,6 +42,7 @@ class EpisodeResult:
     out_dir: str | None = None
     environment: str | None = None       # CPU and library versions (provenance.py): episodes are
                                          #     deterministic within one, not across them
+    code: str | None = None              # the package version and git commit that ran it (provenance.py)
     shortest_path_m: float | None = None  # shortest feasible route on the ground truth (sets the timeout)
     timeout_s: float | None = None       # [s] of driving this episode was allowed
     config: dict | None = None           # the resolved config tree that ran it (run/config.py)

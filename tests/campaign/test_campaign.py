@@ -73,6 +73,20 @@ def test_a_tiny_navigation_campaign_runs_resumes_and_reports(corridor, tmp_path)
     assert wrong.returncode == 2 and "holds a navigation campaign" in wrong.stderr
     bad = _cli("campaign", "navigation", "--methods", "wvm", "-o", str(out))
     assert bad.returncode == 2 and bad.stderr.startswith("error: --methods wvm") and "Traceback" not in bad.stderr
+    code = json.loads(lines[0])["code"]
+    assert code.startswith("chungus-bullet ") and f"code: {code}\n" in report.stdout
+    old = [json.loads(x) for x in lines]                         # one episode made by other code: the report says so
+    blind = next(r for r in old if r["row"] == "Blind")
+    (out / "results.jsonl").write_text("\n".join(json.dumps({**r, "code": "chungus-bullet 0.0.9"} if r is blind else r)
+                                                 for r in old) + "\n")
+    mixed = _cli("campaign", "navigation", "--report", "-o", str(out))
+    assert mixed.returncode == 0 and "code: chungus-bullet 0.0.9 (1 episodes)" in mixed.stdout
+    assert "made by different code" in mixed.stdout
+    rerun = _cli(*args[:5], "blind", *args[7:], "--rerun")       # the Blind row again, both seeds
+    assert rerun.returncode == 0, rerun.stderr
+    assert len((out / "results.jsonl").read_text().splitlines()) == 6
+    after = _cli(*args, "--report")
+    assert "different code" not in after.stdout and after.stdout.count("code: ") == 1
 
 
 def die_once_then_run(job: dict) -> dict:
@@ -138,7 +152,9 @@ def test_the_novelty_and_hdr_tables_on_a_tiny_dataset(tmp_path):
         assert (tmp_path / f"{kind}.json").is_file() and "*paper*" in (tmp_path / f"table_{kind}.md").read_text()
     res = json.loads((tmp_path / "novelty.json").read_text())
     assert set(res["l2"]["per_env"]) == {"forest", "warehouse", "lot", "dark_lot"}
-    assert 0.0 <= json.loads((tmp_path / "hdr.json").read_text())["all"]["0.1"] <= 1.0
+    hdr = json.loads((tmp_path / "hdr.json").read_text())
+    assert 0.0 <= hdr["all"]["0.1"] <= 1.0
+    assert res["code"].startswith("chungus-bullet ") and hdr["environment"] == res["environment"]   # what made them
 
 
 def test_compare_pairs_two_campaigns_on_their_seeds():
