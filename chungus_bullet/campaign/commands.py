@@ -138,8 +138,10 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             return 130
         print(f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
-    keys = {j.key for j in jobs}
-    mine = {k: r for k, r in results.items() if k in keys}
+    # each job's episode under the job's own row: a finished episode is reused by key from whatever
+    # campaign made it (Table III's Smart rows are Table I's CHUNGUS episodes, recorded as "CHUNGUS a=1")
+    mine = {f"{j.key}/{j.row}": {**results[j.key], "row": j.row, "world": j.world, "task": j.task}
+            for j in jobs if j.key in results}
     labels = [rows[n][0] for n in names]
     from .report import ablation_table, navigation_table
 

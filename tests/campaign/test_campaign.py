@@ -184,3 +184,19 @@ def test_two_worlds_of_one_task_get_their_own_columns(tmp_path):
     assert "| WVN | 0/1 [0-79%] | 1/1 [21-100%], 60.0 s | 0/1 [0-79%] | 0/1 [0-79%] |" in text
     assert [r["successes"] for r in records] == [0, 1, 0, 0]
     assert figure(records, tmp_path / "f.png", "t").is_file()
+
+
+def test_table_iii_reuses_table_i_episodes_under_its_own_row_names(corridor, tmp_path):
+    """Smart a=1 is CHUNGUS a=1: one key, so an ablation campaign seeded with a navigation campaign's
+    results reuses the episode, and its table counts it under "Smart a=1"."""
+    nav = P.plan(P.NAVIGATION_ROWS, ["chungus"], [(corridor, "corridor")], [0], RunConfig(), str(tmp_path))
+    abl = P.plan(P.ABLATION_ROWS, ["smart-a1"], [(corridor, "corridor")], [0], RunConfig().updated({"method": "chungus"}),
+                 str(tmp_path))
+    assert nav[0].key == abl[0].key and nav[0].row == "CHUNGUS a=1" and abl[0].row == "Smart a=1"
+    ResultsLog(tmp_path).append({"key": nav[0].key, "kind": "episode", "row": "CHUNGUS a=1", "world": corridor,
+                                 "task": "corridor", "seed": 0, "error": None, "success": True, "outcome": "success",
+                                 "elapsed_s": 50.0, "labelling_time_s": 9.0, "images_annotated": 3})
+    p = _cli("campaign", "ablation", "--report", "--tasks", f"{corridor}:corridor", "--methods", "smart-a1",
+             "--seeds", "0", "-o", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    assert "| corridor | Smart a=1 | 1/1 [21-100%] | 3 | 50.0 |" in p.stdout and "1 of 1 episodes" in p.stdout
