@@ -85,6 +85,26 @@ def _as_recorded(args, root: Path) -> None:
         args.config, args.overrides = saved.get("config"), list(saved.get("set") or [])
 
 
+def _record(root: Path, spec: dict) -> dict:
+    """Write campaign.json for a run: what this run asks, added to what the folder already records
+    when that is the same kind of campaign under the same config (a run of a few rows or seeds, or a
+    --rerun of one row, leaves the rest of the table in the folder's report); returns what it wrote."""
+    path = root / "campaign.json"
+    try:
+        saved = json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, ValueError):
+        saved = {}
+    if all(saved.get(k) == spec[k] for k in ("kind", "config")) and list(saved.get("set") or []) == spec["set"]:
+        def union(a, b):
+            return list(a) + [x for x in b if x not in a]
+
+        spec = {**spec, "rows": union(saved.get("rows") or [], spec["rows"]),
+                "tasks": union([tuple(t) for t in saved.get("tasks") or []], spec["tasks"]),
+                "seeds": sorted(set(saved.get("seeds") or []) | set(spec["seeds"]))}
+    path.write_text(json.dumps(spec, indent=1) + "\n")
+    return spec
+
+
 def cmd_campaign(args: argparse.Namespace) -> int:
     if args.kind == "compare":
         return _compare(args)
@@ -122,8 +142,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.report:
         results = ResultsLog(root).load()
     else:
-        (root / "campaign.json").write_text(json.dumps({"kind": args.kind, "rows": names, "tasks": tasks, "seeds": seeds,
-                                                        "config": args.config, "set": args.overrides}, indent=1) + "\n")
+        spec = _record(root, {"kind": args.kind, "rows": names, "tasks": [tuple(t) for t in tasks], "seeds": seeds,
+                              "config": args.config, "set": list(args.overrides)})
         from .backends import make_backend
 
         backend = make_backend(args.backend, args.workers, args.address)
@@ -138,6 +158,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             return 130
         print(f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+        names, tasks, seeds = spec["rows"], spec["tasks"], spec["seeds"]      # the report: the whole folder
+        jobs = P.plan(rows, names, tasks, seeds, base, str(root))
     # each job's episode under the job's own row: a finished episode is reused by key from whatever
     # campaign made it (Table III's Smart rows are Table I's CHUNGUS episodes, recorded as "CHUNGUS a=1")
     mine = {f"{j.key}/{j.row}": {**results[j.key], "row": j.row, "world": j.world, "task": j.task}
@@ -166,7 +188,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     print(f"wrote {root / 'table.md'}, {root / 'table.csv'}" + (f", {fig}" if fig else ""))
     missing = len(jobs) - len(mine)
     if missing:
-        print(f"({missing} episodes not run yet: run without --report)", file=sys.stderr)
+        print(f"({missing} episodes of the folder's table not run yet: "
+              + ("run without --report)" if args.report else "run the campaign with those rows and seeds)"),
+              file=sys.stderr)
     return 0
 
 

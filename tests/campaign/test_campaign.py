@@ -85,6 +85,8 @@ def test_a_tiny_navigation_campaign_runs_resumes_and_reports(corridor, tmp_path)
     rerun = _cli(*args[:5], "blind", *args[7:], "--rerun")       # the Blind row again, both seeds
     assert rerun.returncode == 0, rerun.stderr
     assert len((out / "results.jsonl").read_text().splitlines()) == 6
+    assert "| LiDAR | 0/2 [0-66%] |" in rerun.stdout                   # the folder's table keeps the other row
+    assert json.loads((out / "campaign.json").read_text())["rows"] == ["blind", "lidar"]
     after = _cli(*args, "--report")
     assert "different code" not in after.stdout and after.stdout.count("code: ") == 1
 
