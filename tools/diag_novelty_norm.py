@@ -44,14 +44,18 @@ def main(argv=None) -> int:
         print(f"| {env} | {np.percentile(n, 10):.1f} | {np.percentile(n, 50):.1f} | {np.percentile(n, 90):.1f} |")
     print("\n| tokens | distance | " + " | ".join(ds.environments) + " | mean |")
     print("|---|---|" + "---|" * (len(ds.environments) + 1))
-    for name, tok in (("as given", raw), ("unit norm", unit)):
+    norms = np.array([np.linalg.norm(v) for v in raw.values()])
+    already_unit = bool(np.allclose(norms, 1.0, atol=1e-3))
+    variants = (("as given (unit norm)", raw),) if already_unit else (("as given", raw), ("unit norm", unit))
+    for name, tok in variants:
         res = evaluate_novelty(ds, tok, args.alpha)
         for metric in ("l2", "cosine"):
             cells = [f"{res[metric]['per_env'][e]['roc_auc']:.3f} / {res[metric]['per_env'][e]['accuracy']:.3f}"
                      if e in res[metric]["per_env"] else "-" for e in ds.environments]
             m = res[metric]["mean"]
             print(f"| {name} | {metric} | " + " | ".join(cells) + f" | {m['roc_auc']:.3f} / {m['accuracy']:.3f} |")
-    print("\ncells: ROC-AUC / accuracy")
+    print("\ncells: ROC-AUC / accuracy" + ("; the tokens are already unit length (the backbone normalises "
+                                           "them), so there is one row per distance" if already_unit else ""))
     return 0
 
 
