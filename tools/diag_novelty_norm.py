@@ -35,17 +35,17 @@ def main(argv=None) -> int:
     ds = Dataset.load(root)
     with np.load(caches[0], allow_pickle=False) as z:
         raw = dict(zip([str(n) for n in z["names"]], z["tokens"]))
-    unit = {k: v / max(float(np.linalg.norm(v)), 1e-12) for k, v in raw.items()}
+    norm = {k: float(np.linalg.norm(v)) for k, v in raw.items()}
+    unit = {k: v / max(norm[k], 1e-12) for k, v in raw.items()}
     print(f"{root.name}: {len(ds.frames)} images, tokens {caches[0].name}, alpha {args.alpha:g}\n")
     print("| environment | token norm p10 | p50 | p90 |")
     print("|---|---|---|---|")
     for env in ds.environments:
-        n = np.array([np.linalg.norm(raw[f.name]) for f in ds.frames if f.env == env])
+        n = np.array([norm[f.name] for f in ds.frames if f.env == env])
         print(f"| {env} | {np.percentile(n, 10):.1f} | {np.percentile(n, 50):.1f} | {np.percentile(n, 90):.1f} |")
     print("\n| tokens | distance | " + " | ".join(ds.environments) + " | mean |")
     print("|---|---|" + "---|" * (len(ds.environments) + 1))
-    norms = np.array([np.linalg.norm(v) for v in raw.values()])
-    already_unit = bool(np.allclose(norms, 1.0, atol=1e-3))
+    already_unit = bool(np.allclose(list(norm.values()), 1.0, atol=1e-3))
     variants = (("as given (unit norm)", raw),) if already_unit else (("as given", raw), ("unit norm", unit))
     for name, tok in variants:
         res = evaluate_novelty(ds, tok, args.alpha)
