@@ -24,10 +24,11 @@ import cv2
 import numpy as np
 
 from ..errors import UserError
+from .backbone import BACKBONES
 
 
 def _add_backbone_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--backbone", default="auto", choices=("auto", "embedded", "embedded-geo", "dinov2-vits14"),
+    p.add_argument("--backbone", default="auto", choices=("auto",) + BACKBONES,
                    help="feature backbone (auto: DINOv2 if its weights are present, else embedded-geo)")
     p.add_argument("--backbone-weights", default=None, metavar="PATH",
                    help="dinov2_vits14_pretrain.pth (default: the torch hub cache)")
@@ -77,6 +78,8 @@ def register(subparsers) -> None:
     en.add_argument("--alpha", type=float, default=2.0)
     en.add_argument("--no-cache", action="store_true", help="recompute the class tokens")
     en.set_defaults(func=_cmd_eval_novelty)
+    from .feature_eval import add_parser as _add_features
+    _add_features(esub, _add_backbone_args)
     ev.set_defaults(func=lambda a: (ev.print_help(), 2)[1])
 
 
