@@ -7,8 +7,9 @@ learning online (docs/ARCHITECTURE.md, "WVN"; WVN fact sheet sec. 9).
 The scripted operator sees: it plans on the ground truth (sim/planner.py: solid objects inflated
 by 0.5 m, impassable ground blocked) through goals drawn in turn from soft
 or unusual ground (tall grass, mud: ground-truth traversability below 0.8), ground 0.5-1.2 m from
-a solid object, and any free ground, 4-15 m apart, none within 2 m of the task's own route, all
-reachable from the start. It drives WVN's carrot follower (v = min(distance to a carrot 0.6 m
+a solid object, and any free ground, 4-15 m apart, anywhere in the task's area (reachable ground
+within `TASK_AREA` of the task's route, the route's own surroundings included, as an operator shows
+the robot where it is going to drive). It drives WVN's carrot follower (v = min(distance to a carrot 0.6 m
 ahead, 0.5 m/s), w = clip(1.5 x heading error, 0.7 rad/s), turning in place when the carrot is
 more than 0.8 rad off).
 """
@@ -23,7 +24,7 @@ import numpy as np
 from ..seeding import SeedTree
 
 GOAL_MIN, GOAL_MAX = 4.0, 15.0      # [m] from one goal to the next
-ROUTE_CLEAR = 2.0                   # [m] goals keep this far from the task's route
+TASK_AREA = 8.0                     # [m] goals lie at most this far from the task's route
 SOFT_BELOW = 0.8                    # ground-truth traversability of "soft or unusual" free ground
 NEAR_SOLID = (0.5, 1.2)             # [m] from a solid object's footprint
 LOOKAHEAD = 0.6                     # [m] carrot distance along the path
@@ -40,19 +41,17 @@ def _dist_m(mask: np.ndarray, res: float) -> np.ndarray:
     return cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5) * res
 
 
-def demo_tour(spec, task, seed: int, length: float) -> np.ndarray:
-    """(N, 2) world points of a tour from the task's start, at least `length` metres long when
-    the world allows."""
+def goal_pools(spec, task, grid) -> list[np.ndarray]:
+    """The demonstration's goal cells, (M, 2) grid cells each, drawn from in turn: soft or unusual
+    ground, ground near a solid object, any ground; all reachable from the task's start and
+    within `TASK_AREA` of its route. Empty pools when the start is not on free ground."""
     from ..sim import planner
 
-    rng = SeedTree(seed).generator("wvn/demo-tour")
-    grid = planner.plan_grid(spec, robot_radius=CLEARANCE)
     res = grid.resolution
     free = ~grid.blocked
-    start = np.asarray(task.start[:2], float)
-    s_cell = planner._snap(grid, grid.to_cell(start), 1.0)
+    s_cell = planner._snap(grid, grid.to_cell(np.asarray(task.start[:2], float)), 1.0)
     if s_cell is None:
-        return start[None].copy()
+        return [np.zeros((0, 2), int)] * 3
     _, comp = cv2.connectedComponents(free.astype(np.uint8), connectivity=8)
     reach = comp == comp[s_cell]
     route = np.zeros(grid.shape, np.uint8)
@@ -60,10 +59,23 @@ def demo_tour(spec, task, seed: int, length: float) -> np.ndarray:
     for a, b in zip(pts[:-1], pts[1:]):
         ca, cb = grid.to_cell(a)[::-1], grid.to_cell(b)[::-1]
         cv2.line(route, (int(ca[0]), int(ca[1])), (int(cb[0]), int(cb[1])), 1, 1)
-    ok = reach & (_dist_m(route.astype(bool), res) > ROUTE_CLEAR)
+    ok = reach & (_dist_m(route.astype(bool), res) <= TASK_AREA)
     d_solid = _dist_m(grid.solid, res)
     pools = [ok & (grid.traversability < SOFT_BELOW), ok & (d_solid >= NEAR_SOLID[0]) & (d_solid <= NEAR_SOLID[1]), ok]
-    pools = [np.argwhere(p) for p in pools]
+    return [np.argwhere(p) for p in pools]
+
+
+def demo_tour(spec, task, seed: int, length: float) -> np.ndarray:
+    """(N, 2) world points of a tour from the task's start, at least `length` metres long when
+    the world allows."""
+    from ..sim import planner
+
+    rng = SeedTree(seed).generator("wvn/demo-tour")
+    grid = planner.plan_grid(spec, robot_radius=CLEARANCE)
+    start = np.asarray(task.start[:2], float)
+    pools = goal_pools(spec, task, grid)
+    if not any(len(p) for p in pools):
+        return start[None].copy()
     path = [start[None]]
     here, total, kind, fails = start, 0.0, 0, 0
     while total < length and fails < 60:
