@@ -9,11 +9,12 @@ A grid may come in factored form: `basis` (384, d) and `grid` (d, h, w), the 384
 of a d-dimensional filter bank), which lets the model upsample d channels instead of 128 - the
 result is identical because the upsampler is linear.
 
-Registry: `get_backbone("auto" | "embedded" | "embedded-geo" | "dinov2-vits14", weights=None)`.
-"auto" is DINOv2 when its weights are present locally (an explicit file or the torch hub cache),
-else "embedded-geo" (the embedded filter bank plus surface-orientation channels, geometry.py:
-40/50 vs 29/50 preset navigation episodes against the plain filter bank, docs/RESULTS.md).
-"embedded" (the filter bank alone, ~12 ms cheaper per prediction) is chosen by name.
+Registry: `get_backbone("auto" | "embedded" | "embedded-geo" | "embedded-inv" | "dinov2-vits14",
+weights=None)`. "auto" is DINOv2 when its weights are present locally (an explicit file or the
+torch hub cache), else "embedded-inv": embedded-geo's channels (the filter bank plus the
+surface-orientation net, geometry.py) projected onto the directions that read one world point the
+same near and far (invariant.py; `chungus-bullet eval features`, docs/RESULTS.md). "embedded" and
+"embedded-geo" stay as named comparisons.
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ from ..errors import UserError
 from ..seeding import SeedTree
 from .base import FEATURE_DIM, INPUT_SIZE, Backbone, CoarseFeatures  # noqa: F401 (re-exported)
 
-BACKBONES = ("embedded", "embedded-geo", "dinov2-vits14")
+BACKBONES = ("embedded", "embedded-geo", "embedded-inv", "dinov2-vits14")
 
 # --------------------------------------------------------------------------------------------
 # Embedded backbone: a fixed multi-scale colour + texture filter bank (no weights, no download).
@@ -162,8 +163,9 @@ class EmbeddedBackbone(Backbone):
         return np.stack(out).astype(np.float32)
 
     def class_token_from(self, ch: np.ndarray, rgb224: np.ndarray) -> np.ndarray:
+        """The class token from the filter bank's own channels `ch` (every embedded backbone's)."""
         d, h, w = ch.shape
-        names = self._channel_names()
+        names = EmbeddedBackbone._channel_names()
         flat = ch.reshape(d, -1)
         parts = [flat.mean(1) * self._W_MEAN, flat.std(1) * self._W_STD]
         c1 = ch[names.index("c1_0")] / 2
@@ -247,6 +249,52 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
         return np.concatenate([base, self.geometry.channels(base)])
 
 
+class EmbeddedInvBackbone(EmbeddedGeoBackbone):
+    """embedded-geo's 47 channels projected onto the directions that read one world point the same
+    from near and far (invariant.py: learned from the robot's own RGB-D drives, no labels); the
+    class token is the embedded backbone's, so novelty detection is unchanged. RGB in; the depth
+    camera was used only to make the shipped projection."""
+    name = "embedded-inv"
+
+    def __init__(self, weights: str | None = None, geometry_weights: str | None = None):
+        from .invariant import InvariantProjection
+
+        self.projection = InvariantProjection.load(weights)
+        super().__init__(weights=geometry_weights)
+        if self.projection.n_in != len(EmbeddedGeoBackbone._channel_names(self)):
+            raise UserError(f"the invariant projection takes {self.projection.n_in} channels, "
+                            f"the geometry weights give {len(EmbeddedGeoBackbone._channel_names(self))}")
+
+    def _channel_names(self) -> list[str]:
+        return [f"inv{i}" for i in range(self.projection.k)]
+
+    def geo_channels(self, rgb224: np.ndarray) -> np.ndarray:
+        """embedded-geo's channels, the projection's input."""
+        return EmbeddedGeoBackbone.channels(self, rgb224)
+
+    def channels(self, rgb224: np.ndarray) -> np.ndarray:
+        return self.projection.apply(self.geo_channels(rgb224))
+
+    def __call__(self, rgb224: np.ndarray) -> CoarseFeatures:
+        rgb224 = self.prepare(rgb224)
+        base = EmbeddedBackbone.channels(self, rgb224)
+        token = self.class_token_from(base, rgb224)
+        inv = self.projection.apply(self._with_geometry(base))
+        return CoarseFeatures(torch.from_numpy(inv), token.astype(np.float32), self.basis)
+
+    @property
+    def signature(self) -> str:
+        """The name and a digest of the geometry weights and the projection."""
+        if self._signature is None:
+            import hashlib
+
+            h = hashlib.sha1(EmbeddedGeoBackbone.signature.fget(self).encode())
+            for a in (self.projection.mean, self.projection.std, self.projection.W):
+                h.update(np.ascontiguousarray(a).tobytes())
+            self._signature = f"{self.name}:{h.hexdigest()[:12]}"
+        return self._signature
+
+
 # --------------------------------------------------------------------------------------------
 # registry
 # --------------------------------------------------------------------------------------------
@@ -254,8 +302,8 @@ class EmbeddedGeoBackbone(EmbeddedBackbone):
 def get_backbone(name: str = "auto", weights: str | None = None, allow_download: bool = False,
                  dinov2_precision: str = "auto", dinov2_input: tuple[int, int] = (INPUT_SIZE, INPUT_SIZE)) -> Backbone:
     """Backbone by name. "auto": DINOv2 ViT-S/14 if weights are given or in the torch hub cache,
-    else embedded-geo. `weights`: the DINOv2 file, or for embedded-geo another geometry weights
-    file. `dinov2_precision` (auto | bf16 | fp32) and `dinov2_input` ((H, W), multiples of 14):
+    else embedded-inv. `weights`: the DINOv2 file, for embedded-geo another geometry weights file,
+    for embedded-inv another projection file. `dinov2_precision` (auto | bf16 | fp32) and `dinov2_input` ((H, W), multiples of 14):
     DinoV2Backbone's precision and input_shape."""
     from . import dinov2
 
@@ -263,11 +311,13 @@ def get_backbone(name: str = "auto", weights: str | None = None, allow_download:
     if name == "auto":
         if weights is not None or dinov2.cached_weights_path() is not None:
             return dinov2.DinoV2Backbone(weights=weights, **opts)
-        return EmbeddedGeoBackbone()
+        return EmbeddedInvBackbone()
     if name == "embedded":
         return EmbeddedBackbone()
     if name == "embedded-geo":
         return EmbeddedGeoBackbone(weights=weights)
+    if name == "embedded-inv":
+        return EmbeddedInvBackbone(weights=weights)
     if name in ("dinov2-vits14", "dinov2"):
         return dinov2.DinoV2Backbone(weights=weights, allow_download=allow_download, **opts)
     raise UserError(f"unknown backbone {name!r} (known: auto, {', '.join(BACKBONES)})")

@@ -1,7 +1,7 @@
 """CLI: `dataset make`, `train`, `eval hdr`, `eval novelty` (paper Sec. III-A, III-B, IV).
 
     chungus-bullet dataset make -o data/big [--images 4858] [--seed 0]
-    chungus-bullet train data/big -o big_chungus.pt [--backbone auto|embedded|embedded-geo|dinov2-vits14]
+    chungus-bullet train data/big -o big_chungus.pt [--backbone auto|embedded|embedded-geo|embedded-inv|dinov2-vits14]
     chungus-bullet train runs/my-labels -o my_head.pt          # a `label` session (or a folder with labels.csv)
     chungus-bullet eval hdr --dataset data/big --checkpoint big_chungus.pt [--strips DIR]
     chungus-bullet eval hdr --dataset runs/other-labels --checkpoint my_head.pt
@@ -29,7 +29,7 @@ from .backbone import BACKBONES
 
 def _add_backbone_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backbone", default="auto", choices=("auto",) + BACKBONES,
-                   help="feature backbone (auto: DINOv2 if its weights are present, else embedded-geo)")
+                   help="feature backbone (auto: DINOv2 if its weights are present, else embedded-inv)")
     p.add_argument("--backbone-weights", default=None, metavar="PATH",
                    help="dinov2_vits14_pretrain.pth (default: the torch hub cache)")
 

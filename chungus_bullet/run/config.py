@@ -40,7 +40,7 @@ from ..perception.visibility import MIN_SNR
 from ..wvn.config import WvnConfig
 
 NONE = "none"                    # how a config file writes an unset (None) value
-BACKBONE_CHOICES = ("auto", "embedded", "embedded-geo", "dinov2-vits14")
+BACKBONE_CHOICES = ("auto", "embedded", "embedded-geo", "embedded-inv", "dinov2-vits14")
 
 
 @dataclass(frozen=True)
@@ -65,9 +65,10 @@ class SimSection:
 
 @dataclass(frozen=True)
 class PerceptionSection:
-    backbone: str = "auto"          # auto | embedded | embedded-geo | dinov2-vits14; auto: DINOv2 when
-                                    # its weights are on this machine, else embedded-geo (ours: the
-                                    # filter bank plus a self-supervised surface-orientation net)
+    backbone: str = "auto"          # auto | embedded | embedded-geo | embedded-inv | dinov2-vits14; auto:
+                                    # DINOv2 when its weights are on this machine, else embedded-inv
+                                    # (ours: the filter bank and a self-supervised surface-orientation
+                                    # net, projected onto what reads the same near and far)
     checkpoint: str | None = None   # big-chungus: the head checkpoint (none: the one shipped for the
                                     # backbone, else one trained on a generated dataset, and says so)
     familiarity_gate: bool = True   # ours: a pixel the head's reconstruction marks as unlike anything
