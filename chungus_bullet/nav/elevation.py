@@ -111,6 +111,21 @@ def occlusion_shadow(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, 
     return nearest < d - np.maximum(np.float32(ab), np.float32(rel) * d)
 
 
+@dataclass(frozen=True)
+class TravReads:
+    """Where `ElevationMap.fuse_traversability` reads an image (`ElevationMap.trav_reads`)."""
+    image_shape: tuple[int, int]       # (H, W) of the image
+    window: tuple[int, int, int, int]  # (r0, r1, q0, q1): the map cells around the camera
+    pixels: np.ndarray                 # (P,) int64 distinct flat pixel indices (row * W + col) read
+    cells: np.ndarray                  # (M,) flat window cells read at their height ...
+    index: np.ndarray                  # ... (M,) which of `pixels` each reads (-1: a shadowed pixel)
+    top: tuple[np.ndarray, np.ndarray] | None   # the same for the readings at a cell's top
+
+    @property
+    def rows_cols(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.divmod(self.pixels, self.image_shape[1])
+
+
 class ElevationMap:
     """World-fixed 2.5D grid: `elevation`, `variance` (inf = never measured), `traversability`."""
 
@@ -212,25 +227,37 @@ class ElevationMap:
         occluded (its camera depth is at most the depth image's value there plus a tolerance).
         A NaN pixel is no reading (a pixel too dark to show anything, perception/visibility.py).
         With `shadow_px`, pixels just beyond an occluding edge (`occlusion_shadow`) are no reading
-        either.
+        either. The same as `fuse_reads(reads, trav.reshape(-1)[reads.pixels])` with
+        `reads = trav_reads(depth, K, T_world_cam)`.
         """
-        c = self.config
         trav = np.asarray(trav, dtype=np.float32)
         depth = np.asarray(depth, dtype=np.float32)
         self._check_frame(depth, K, T_world_cam)
         if trav.shape != depth.shape:
             raise UserError(f"traversability image {trav.shape} and depth {depth.shape} differ in shape")
-        if c.shadow_px > 0:
-            trav = np.where(occlusion_shadow(depth, K, T_world_cam, c.shadow_px, c.ground_height),
-                            np.float32(np.nan), trav)
+        reads = self.trav_reads(depth, K, T_world_cam)
+        return self.fuse_reads(reads, trav.reshape(-1)[reads.pixels])
+
+    def trav_reads(self, depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> "TravReads":
+        """Where `fuse_traversability` reads the image for this camera pose and the current height
+        layer (call it after `update_depth`): the pixels it reads, and which cell each reading
+        goes to. A prediction need only be evaluated at `reads.pixels` (docs/ARCHITECTURE.md,
+        "Perception speed")."""
+        c = self.config
+        depth = np.asarray(depth, dtype=np.float32)
+        self._check_frame(depth, K, T_world_cam)
+        H, W = depth.shape
+        shadow = (occlusion_shadow(depth, K, T_world_cam, c.shadow_px, c.ground_height).reshape(-1)
+                  if c.shadow_px > 0 else None)
         cam = T_world_cam[:3, 3]
         # window of cells around the camera
         r0, q0 = self.world_to_cell(cam[:2] - c.trav_range)
         r1, q1 = self.world_to_cell(cam[:2] + c.trav_range)
         r0, q0 = max(int(r0), 0), max(int(q0), 0)
         r1, q1 = min(int(r1) + 1, self.height), min(int(q1) + 1, self.width)
+        empty = np.zeros(0, np.int64)
         if r0 >= r1 or q0 >= q1:
-            return 0
+            return TravReads((H, W), (0, 0, 0, 0), empty, empty, empty, None)
         xs = self._cx[q0:q1]
         ys = self._cy[r0:r1]
         known = np.isfinite(self.variance[r0:r1, q0:q1])
@@ -241,14 +268,45 @@ class ElevationMap:
         t = T_world_cam[:3, 3].astype(np.float32)
         dx, dy = X - t[0], Y - t[1]
         in_range = dx * dx + dy * dy <= c.trav_range ** 2
-        pix = self._read(trav, depth, K, R, t, X, Y, mean, in_range)
+        cells_m, pix_m = self._locate(depth, K, R, t, X, Y, mean, in_range)
+        cells_t = pix_t = empty
         if c.project_at_top:
             top = self.top[r0:r1, q0:q1]
             raised = in_range & known & (top > mean + TOP_ABOVE_MEAN)
             if raised.any():
-                # read again at the top; the lower (more cautious) reading wins
+                # read again at the top; the lower (more cautious) reading wins (fuse_reads)
                 zt = np.where(raised, top, mean)
-                pix = np.fmin(pix, self._read(trav, depth, K, R, t, X, Y, zt, raised))
+                cells_t, pix_t = self._locate(depth, K, R, t, X, Y, zt, raised)
+        pixels, inv = np.unique(np.concatenate([pix_m, pix_t]), return_inverse=True)
+        inv = inv.reshape(-1)
+        if shadow is not None:            # a shadowed pixel is no reading: it is not evaluated
+            inv = np.where(shadow[pixels][inv], -1, inv)
+            keep = ~shadow[pixels]
+            remap = np.cumsum(keep) - 1
+            inv = np.where(inv >= 0, remap[np.maximum(inv, 0)], -1)
+            pixels = pixels[keep]
+        n = pix_m.size
+        top_reads = (cells_t, inv[n:]) if cells_t.size else None
+        return TravReads((H, W), (r0, r1, q0, q1), pixels, cells_m, inv[:n], top_reads)
+
+    def fuse_reads(self, reads: "TravReads", values: np.ndarray) -> int:
+        """Fuse `values` (P,), the prediction at `reads.pixels` (NaN: no reading), into the
+        layer as `fuse_traversability` fuses a whole image; returns the cells updated."""
+        c = self.config
+        values = np.asarray(values, dtype=np.float32).reshape(-1)
+        if values.size != reads.pixels.size:
+            raise ValueError(f"{values.size} values for {reads.pixels.size} pixels")
+        r0, r1, q0, q1 = reads.window
+        if r0 >= r1 or q0 >= q1:
+            return 0
+        vals = np.clip(np.append(values, np.float32(np.nan)), 0.0, 1.0)   # index -1: no reading
+        pix = np.full((r1 - r0) * (q1 - q0), np.nan, dtype=np.float32)
+        pix[reads.cells] = vals[reads.index]
+        if reads.top is not None:
+            at_top = np.full(pix.shape, np.nan, dtype=np.float32)
+            at_top[reads.top[0]] = vals[reads.top[1]]
+            pix = np.fmin(pix, at_top)
+        pix = pix.reshape(r1 - r0, q1 - q0)
         fused = ~np.isnan(pix)
         if not fused.any():
             return 0
@@ -264,9 +322,9 @@ class ElevationMap:
         self.trav_stale[ii, jj] = False
         return int(ii.size)
 
-    def _read(self, image, depth, K, R, t, X, Y, zs, where) -> np.ndarray:
-        """The (H, W) image's value at each window cell projected at height zs (NaN: not in the
-        image, behind the camera, occluded, or not in `where`), clipped to [0, 1]."""
+    def _locate(self, depth, K, R, t, X, Y, zs, where) -> tuple[np.ndarray, np.ndarray]:
+        """(flat window cells, flat image pixels) of the readings of the window cells projected
+        at height zs that count: in the image, in front of the camera, not occluded, in `where`."""
         c = self.config
         H, W = depth.shape
         dx, dy, dz = X - t[0], Y - t[1], zs - t[2]
@@ -274,14 +332,13 @@ class ElevationMap:
         xc = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
         yc = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
         zc = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
-        out = np.full(zs.shape, np.nan, dtype=np.float32)
         front = where & (zc > c.min_depth)
         zc_safe = np.where(front, zc, 1.0)
         u = np.rint(K[0, 0] * xc / zc_safe + K[0, 2]).astype(np.int64)
         v = np.rint(K[1, 1] * yc / zc_safe + K[1, 2]).astype(np.int64)
         ok = front & (u >= 0) & (u < W) & (v >= 0) & (v < H)
         if not ok.any():
-            return out
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
         ii, jj = np.nonzero(ok)
         uu, vv = u[ok], v[ok]
         z_img = depth[vv, uu]
@@ -297,8 +354,8 @@ class ElevationMap:
             pw = R[:2].astype(np.float64) @ ray + t[:2, None]
             near = np.hypot(pw[0] - X[ok][hidden], pw[1] - Y[ok][hidden]) <= c.occluder_radius
             visible[hidden[near]] = True
-        out[ii[visible], jj[visible]] = np.clip(image[vv[visible], uu[visible]], 0.0, 1.0)
-        return out
+        cells = ii[visible] * zs.shape[1] + jj[visible]
+        return cells, vv[visible] * W + uu[visible]
 
     def height_at(self, xy) -> float:
         """Fused height [m] of the cell holding world point `xy` (`ground_height` if never measured

@@ -285,6 +285,12 @@ class TraversabilityModel:
     def predict(self, rgb) -> Prediction:
         return self.predict_features(self.features(rgb))
 
+    def predict_deferred(self, feats: ImageFeatures) -> "DeferredPrediction":
+        """The prediction evaluated where it is read (`.at(pixels)`), the whole frame on first
+        read of `.traversability` / `.novelty` (perception/pointwise.py)."""
+        from .pointwise import DeferredPrediction
+        return DeferredPrediction(self, feats)
+
     def predict_at(self, feats: ImageFeatures, xy) -> np.ndarray:
         """Head's traversability at pixels xy, from the exact upsampled features (N,)."""
         f = torch.from_numpy(self.features_at(feats, xy))

@@ -22,6 +22,8 @@ once per image and `apply(plan, src)` reuses them (prediction and `features_at` 
 """
 from __future__ import annotations
 
+import threading
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -41,6 +43,30 @@ def _shares(elements: int) -> int:
     return n_workers() if elements >= SPLIT_MIN_ELEMENTS else 1
 
 
+class StageWeights(Sequence):
+    """The (49, H_k, W_k) weights of each JBU stage, each computed from its guidance the first
+    time it is read (a prediction read only where the map reads it never needs the last stage's
+    whole-image weights: `JBU.stage_at` takes them at its pixels; docs/ARCHITECTURE.md,
+    "Perception speed")."""
+
+    def __init__(self, fn, guides: list, eager: int):
+        self._fn, self._guides = fn, guides
+        self._w = [fn(g) if k < eager else None for k, g in enumerate(guides)]
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._guides)
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        k = range(len(self))[k]
+        with self._lock:
+            if self._w[k] is None:
+                self._w[k] = self._fn(self._guides[k])
+            return self._w[k]
+
+
 @dataclass
 class UpsamplePlan:
     """Per-image upsampling weights: one (49, H_k, W_k) tensor per JBU stage (empty for bilinear)."""
@@ -48,7 +74,8 @@ class UpsamplePlan:
     src_size: tuple[int, int]
     out_size: tuple[int, int]
     stage_sizes: list = field(default_factory=list)      # output (H, W) of each stage
-    stage_weights: list = field(default_factory=list)    # (49, H, W) float32, normalised over taps
+    stage_weights: Sequence = field(default_factory=list)   # (49, H, W) float32, normalised over taps
+    stage_guides: list = field(default_factory=list)     # (3, H, W) standardised guidance of each stage
 
 
 def _guidance(rgb: torch.Tensor) -> torch.Tensor:
@@ -128,12 +155,13 @@ class JBU(Upsampler):
         w = logits.exp_()
         return w.div_(w.sum(0, keepdim=True))
 
-    def plan(self, guidance_rgb: torch.Tensor, src_size) -> UpsamplePlan:
+    def plan(self, guidance_rgb: torch.Tensor, src_size, eager: int | None = None) -> UpsamplePlan:
+        """eager: how many stages' weights are computed now (None: all); the rest when first read."""
         guide = _guidance(guidance_rgb)
         gh, gw = guide.shape[-2:]
         n = self.n_stages(src_size, (gh, gw))
         h, w = src_size
-        sizes, weights = [], []
+        sizes, guides = [], []
         for _ in range(n):
             h, w = 2 * h, 2 * w
             if (h, w) == (gh, gw):
@@ -143,8 +171,24 @@ class JBU(Upsampler):
             else:
                 g = F.interpolate(guide[None], size=(h, w), mode="bilinear", align_corners=False)[0]
             sizes.append((h, w))
-            weights.append(self.stage_weights(g))
-        return UpsamplePlan("jbu", tuple(src_size), (h, w), sizes, weights)
+            guides.append(g)
+        weights = StageWeights(self.stage_weights, guides, n if eager is None else eager)
+        return UpsamplePlan("jbu", tuple(src_size), (h, w), sizes, weights, guides)
+
+    def weights_at(self, guide: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """`stage_weights(guide)` at the output pixels q (N,) (flat indices), as (49, N): the same
+        operators per element, computed only there."""
+        _, H, W = guide.shape
+        gp = F.pad(guide[None], (RADIUS,) * 4, mode="replicate")[0].reshape(3, -1)
+        qy, qx = q // W, q % W
+        base = (qy + RADIUS) * (W + 2 * RADIUS) + qx + RADIUS
+        off = torch.tensor([dy * (W + 2 * RADIUS) + dx for dy, dx in _OFFSETS])
+        taps = gp[:, base[None, :] + off[:, None]]                     # (3, 49, N)
+        diff = taps - gp[:, base][:, None, :]
+        logits = torch.sum(diff.mul_(diff), dim=0)
+        logits.mul_(-1.0 / (2 * self.sigma_range ** 2)).add_(self._log_spatial.view(49, 1))
+        w = logits.exp_()
+        return w.div_(w.sum(0, keepdim=True))
 
     @staticmethod
     def apply_stage(src: torch.Tensor, size, weights: torch.Tensor) -> torch.Tensor:
@@ -176,6 +220,100 @@ class JBU(Upsampler):
         for size, wts in zip(plan.stage_sizes, plan.stage_weights):
             x = self.apply_stage(x, size, wts)
         return x
+
+    @staticmethod
+    def window_sources(q: torch.Tensor, size, src_size) -> torch.Tensor:
+        """The distinct flat source pixels (of a `src_size` grid) that `stage_at` reads for the
+        output pixels q of a `size` stage: each one's 7x7 source window."""
+        H, W = size
+        h, w = src_size
+        k = torch.arange(2 * RADIUS + 1)
+        r0 = torch.div(q // W - RADIUS - 1, 2, rounding_mode="floor") - 1
+        c0 = torch.div(q % W - RADIUS - 1, 2, rounding_mode="floor") - 1
+        rows = (r0[:, None] + k).clamp_(0, h - 1)
+        cols = (c0[:, None] + k).clamp_(0, w - 1)
+        hit = torch.zeros(h * w, dtype=torch.bool)
+        hit[(rows[:, :, None] * w + cols[:, None, :]).reshape(-1)] = True
+        return torch.nonzero(hit)[:, 0]
+
+    @staticmethod
+    def stage_at(src: torch.Tensor, size, weights: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """`apply_stage(src, size, ...)` at the output pixels q (N,) (flat indices into `size`)
+        only, (N, C); weights (49, N) are the stage's weights there (`weights_at`). The bicubic
+        x2 (align_corners=False: output row y reads source rows (y - 1) // 2 - 1 .. + 2, clamped,
+        with the cubic coefficients of its phase) and the 7x7 taps (the output clamped at its
+        border: the replicate pad) make one linear map from a 7x7 source window to each output
+        pixel, applied as a sparse-dense product. Equal to the dense stage up to rounding."""
+        H, W = size
+        C, h, w = src.shape
+        if (H, W) != (2 * h, 2 * w):
+            raise ValueError(f"stage_at needs a x2 stage, got {(h, w)} -> {(H, W)}")
+        n = q.shape[0]
+        K = 2 * RADIUS + 1
+        qy, qx = q // W, q % W
+        r0, c0 = torch.div(qy - RADIUS - 1, 2, rounding_mode="floor") - 1, torch.div(qx - RADIUS - 1, 2, rounding_mode="floor") - 1
+        # away from the border a window's source weights depend only on the output pixel's
+        # parity: one GEMM per parity class (_WINDOW); at the border the taps are clamped
+        inner = (qy >= RADIUS) & (qy < H - RADIUS) & (qx >= RADIUS) & (qx < W - RADIUS)
+        group = torch.where(inner, (qy % 2) * 2 + qx % 2, 4)
+        order = torch.argsort(group)
+        counts = torch.bincount(group, minlength=5).tolist()
+        qy, qx, r0, c0 = qy[order], qx[order], r0[order], c0[order]
+        Wq = weights.T[order]                                            # (N, 49 taps)
+        parts, at = [], 0
+        for g, cnt in enumerate(counts):
+            if cnt == 0:
+                continue
+            sl = slice(at, at + cnt)
+            if g < 4:
+                parts.append(Wq[sl] @ _WINDOW[g])
+            else:
+                parts.append(torch.bmm(_source_rows(qy[sl], H, r0[sl]).transpose(1, 2),
+                                       torch.bmm(Wq[sl].reshape(-1, K, K), _source_rows(qx[sl], W, c0[sl])))
+                             .reshape(-1, K * K))
+            at += cnt
+        A = torch.cat(parts).reshape(-1)
+        k = torch.arange(K)
+        rows = (r0[:, None] + k).clamp_(0, h - 1)                        # the bicubic's clamped reads
+        cols = (c0[:, None] + k).clamp_(0, w - 1)
+        idx = (rows[:, :, None] * w + cols[:, None, :]).reshape(-1)
+        S = torch.sparse_csr_tensor(torch.arange(0, n * K * K + 1, K * K), idx, A, size=(n, h * w),
+                                    check_invariants=False)
+        out = S @ src.reshape(C, h * w).T.contiguous()                   # (N, C) in `order`
+        return out.index_select(0, torch.argsort(order))
+
+
+def _cubic(t: float, A: float = -0.75) -> torch.Tensor:
+    """torch's bicubic coefficients (A = -0.75) of the 4 source taps at fraction t."""
+    def c1(x):
+        return ((A + 2) * x - (A + 3)) * x * x + 1
+
+    def c2(x):
+        return ((A * x - 5 * A) * x + 8 * A) * x - 4 * A
+    return torch.tensor([c2(t + 1.0), c1(t), c1(1.0 - t), c2(2.0 - t)], dtype=torch.float32)
+
+
+def _source_matrix(parity: int) -> torch.Tensor:
+    """(7 taps, 7 source offsets): the bicubic weights an interior output pixel of this parity
+    gives its window's source pixels through each of the 7 tap offsets of one axis."""
+    q = torch.tensor([2 * RADIUS + parity])
+    return _source_rows(q, 4 * RADIUS, torch.div(q - RADIUS - 1, 2, rounding_mode="floor") - 1)[0]
+
+
+def _source_rows(qc: torch.Tensor, size: int, start: torch.Tensor) -> torch.Tensor:
+    """(N, 7 taps, 7 source offsets from `start`) bicubic weights along one axis for output
+    coordinates qc, the taps clamped to [0, size) (the replicate pad of the upsampled source)."""
+    K = 2 * RADIUS + 1
+    yk = (qc[:, None] + torch.arange(-RADIUS, RADIUS + 1)).clamp_(0, size - 1)
+    i0 = torch.div(yk - 1, 2, rounding_mode="floor")                    # floor(y / 2 - 1 / 4)
+    cf = torch.where((yk % 2 == 0)[..., None], _cubic(0.75), _cubic(0.25))   # (N, 7, 4)
+    R = torch.zeros(qc.shape[0], K, K)
+    return R.scatter_add_(2, (i0 - 1 - start[:, None])[..., None] + torch.arange(4), cf)
+
+
+_SOURCE = (_source_matrix(0), _source_matrix(1))
+# (49 taps, 49 window pixels) for an interior output pixel of row parity g // 2, column parity g % 2
+_WINDOW = tuple(torch.kron(_SOURCE[g // 2], _SOURCE[g % 2]).contiguous() for g in range(4))
 
 
 def make_upsampler(name: str) -> Upsampler:
