@@ -41,8 +41,8 @@ from .annotators import SKIP, AnnotatorError, PairRequest, as_answer
 from .asks import AskRequest, Reason
 from .config import UNFAMILIAR_RAISED, HilConfig
 from .records import Assessment, ObserveResult, PauseRecord, image_id_for  # noqa: F401 (re-exported)
-from .selection import (segment_map, select_cross, select_intra, select_target, select_unfamiliar,
-                        unfamiliar_blob, valid_mask)
+from .selection import (UNFAMILIAR_NEAR, segment_map, select_cross, select_intra, select_target,
+                        select_unfamiliar, unfamiliar_blob, valid_mask)
 
 
 MIN_NEAR_PIXELS = 2000           # fewer near pixels than this: the far ones stay pickable
@@ -231,6 +231,13 @@ class HilLearner:
         (selection.unfamiliar_blob), or None."""
         if getattr(self.model, "familiarity", None) is None:
             return None
+        if hasattr(pred, "at") and depth is not None:    # a deferred prediction: only the near valid
+            near = valid & (np.asarray(depth) <= UNFAMILIAR_NEAR)   # pixels can be the blob, so it
+            px = np.flatnonzero(near)                    # is evaluated there (perception/pointwise.py)
+            nov, trav = np.zeros(near.shape, np.float32), np.zeros(near.shape, np.float32)
+            nov.reshape(-1)[px], trav.reshape(-1)[px] = pred.at(px)[::-1]
+            blob = unfamiliar_blob(self.model.familiarity(nov), self.model.calibrated(trav), near, depth)
+            return None if blob is None else (blob, self._familiarity(pred))
         fam = self._familiarity(pred)
         blob = unfamiliar_blob(fam, self._calibrated(pred), valid, depth)
         return None if blob is None else (blob, fam)
@@ -240,7 +247,8 @@ class HilLearner:
         return self._predict(rgb, self.model.features(rgb))
 
     def _predict(self, rgb, feats):
-        fn = getattr(self.model, "predict_features", None)
+        # deferred: evaluated where it is read (the map's pixels), whole on first full read
+        fn = getattr(self.model, "predict_deferred", None) or getattr(self.model, "predict_features", None)
         if fn is not None:
             return fn(feats)
         return self.model.predict(rgb)

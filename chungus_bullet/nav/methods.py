@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..errors import UserError
 from ..perception.visibility import frame_visible
 from .elevation import ElevationMap, MapConfig, erode_traversability
 from .occupancy import OccupancyConfig, OccupancyGrid
@@ -198,10 +199,19 @@ class VisionMethod:
     def _fuse(self, frame, seen, trav, event, timings: Timings) -> None:
         t0 = time.perf_counter()
         self.map.update_depth(frame.depth, frame.K, frame.T_world_cam)
-        fuse = trav
-        if seen is not None and not seen.all():
-            fuse = np.where(seen, np.asarray(trav, np.float32), np.float32(np.nan))
-        self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam)
+        if hasattr(trav, "at"):           # a deferred prediction: evaluated only where the map reads
+            if tuple(trav.shape) != tuple(np.shape(frame.depth)):     # (perception/pointwise.py)
+                raise UserError(f"traversability image {tuple(trav.shape)} and depth {np.shape(frame.depth)} differ in shape")
+            reads = self.map.trav_reads(frame.depth, frame.K, frame.T_world_cam)
+            vals = trav.at(reads.pixels)
+            if seen is not None and not seen.all():
+                vals = np.where(np.asarray(seen).reshape(-1)[reads.pixels], vals, np.float32(np.nan))
+            self.map.fuse_reads(reads, vals)
+        else:
+            fuse = trav
+            if seen is not None and not seen.all():
+                fuse = np.where(seen, np.asarray(trav, np.float32), np.float32(np.nan))
+            self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam)
         self._raw = self.map.traversability_map()
         self._trav = erode_traversability(self._raw, self.robot_radius, self.map.resolution)
         timings.add("mapping", time.perf_counter() - t0)

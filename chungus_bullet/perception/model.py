@@ -291,6 +291,14 @@ class TraversabilityModel:
         from .pointwise import DeferredPrediction
         return DeferredPrediction(self, feats)
 
+    def navigation_deferred(self, pred, familiarity_gate: bool = True):
+        """`navigation_traversability` of a DeferredPrediction, evaluated where it is read
+        (`.at(pixels)`; `np.asarray` gives the whole image). An eager Prediction gets the array."""
+        from .pointwise import DeferredNavigation, DeferredPrediction
+        if isinstance(pred, DeferredPrediction):
+            return DeferredNavigation(self, pred, familiarity_gate)
+        return self.navigation_traversability(pred, familiarity_gate)
+
     def predict_at(self, feats: ImageFeatures, xy) -> np.ndarray:
         """Head's traversability at pixels xy, from the exact upsampled features (N,)."""
         f = torch.from_numpy(self.features_at(feats, xy))

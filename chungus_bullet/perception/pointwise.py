@@ -217,3 +217,35 @@ class DeferredPrediction:
             return m.head.pixel_mse(x.contiguous())
 
         return self._at_grid(pixels, size, nov)
+
+
+class DeferredNavigation:
+    """What the map fuses of a DeferredPrediction (`TraversabilityModel.navigation_traversability`:
+    the calibrated value, unfamiliar pixels capped), evaluated where it is read: `.at(pixels)`;
+    `np.asarray(nav)` is the whole (H, W) image (a video frame, a caller that wants it all).
+    Calibration and familiarity are per pixel, so `at` equals the whole image's values there."""
+
+    def __init__(self, model, pred: DeferredPrediction, familiarity_gate: bool = True):
+        self._model = copy.copy(model)       # the calibration as it is now (a retrain replaces it)
+        self.prediction = pred
+        self.gate = familiarity_gate
+        self._full = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return tuple(self.prediction.feats.image_size)
+
+    def _nav(self, trav, novelty) -> np.ndarray:
+        from .model import Prediction
+        return self._model.navigation_traversability(Prediction(trav, novelty, self.prediction.class_token), self.gate)
+
+    def at(self, pixels) -> np.ndarray:
+        """(N,) float32 at flat pixel indices (row * W + col)."""
+        if self._full is not None:
+            return self._full.reshape(-1)[np.asarray(pixels, dtype=np.int64).reshape(-1)]
+        return self._nav(*self.prediction.at(pixels))
+
+    def __array__(self, dtype=None, copy=None):
+        if self._full is None:
+            self._full = self._nav(self.prediction.traversability, self.prediction.novelty)
+        return self._full if dtype is None else self._full.astype(dtype)

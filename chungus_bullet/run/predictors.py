@@ -22,7 +22,13 @@ class ModelPredictor:
         self.gate = familiarity_gate
 
     def assess(self, frame, tick, visible=None):
-        return self.model.navigation_traversability(self.model.predict(frame.rgb), self.gate), None
+        return deferred_navigation(self.model, self.model.features(frame.rgb), self.gate), None
+
+
+def deferred_navigation(model, feats, gate: bool):
+    """What the map fuses of one image, evaluated only where the map reads it
+    (perception/pointwise.py; docs/ARCHITECTURE.md, "Perception speed")."""
+    return model.navigation_deferred(model.predict_deferred(feats), gate)
 
 
 def project_point(xyz, frame, tolerance: float = 0.3) -> tuple[float, float] | None:
@@ -72,12 +78,13 @@ class HilPredictor:
         self.pending = req
 
     def _nav(self, pred):
-        return self.learner.model.navigation_traversability(pred, self.gate)
+        return self.learner.model.navigation_deferred(pred, self.gate)   # an eager Prediction: its array
 
     def assess(self, frame, tick, visible=None):
         if self.capped:
             self.pending = None
-            return self._nav(self.learner.model.predict(frame.rgb)), None
+            model = self.learner.model
+            return deferred_navigation(model, model.features(frame.rgb), self.gate), None
         req, pixel = self.pending, None
         if req is not None and req.until is not None and tick >= req.until:
             req = self.pending = None                       # its target never came into view
