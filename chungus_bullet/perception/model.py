@@ -108,19 +108,22 @@ class TraversabilityModel:
         rgb = self._check_rgb(rgb)
         rgb224 = self.backbone.prepare(rgb)          # the network input (224x224 unless the backbone says)
         guide = torch.from_numpy(rgb224).permute(2, 0, 1).float().div_(255.0)
+        # the JBU's last stage weights (the largest) are computed when first read: a prediction
+        # read where the map reads it takes them at its pixels only (perception/pointwise.py)
+        plan = partial(self.upsampler.plan, eager=-1) if isinstance(self.upsampler, JBU) else self.upsampler.plan
         shape = getattr(self.backbone, "grid_shape", None)
         if shape is None and getattr(self.backbone, "grid_size", None) is not None:
             shape = (self.backbone.grid_size, self.backbone.grid_size)
         if shape is not None:                        # known before the backbone runs: its pass
             shape = tuple(shape)                     # and the plan's in parallel
             coarse, plan = run_all([partial(self.backbone, rgb224),
-                                    partial(self.upsampler.plan, guide, shape)])
+                                    partial(plan, guide, shape)])
             if tuple(coarse.grid.shape[-2:]) != shape:
                 raise RuntimeError(f"backbone {self.backbone.name} gave a {tuple(coarse.grid.shape[-2:])} "
                                    f"grid, not its grid shape {shape}")
         else:
             coarse = self.backbone(rgb224)
-            plan = self.upsampler.plan(guide, tuple(coarse.grid.shape[-2:]))
+            plan = plan(guide, tuple(coarse.grid.shape[-2:]))
         return ImageFeatures(coarse, plan, tuple(rgb.shape[:2]))
 
     def features_at(self, feats: ImageFeatures, xy) -> np.ndarray:

@@ -23,7 +23,8 @@ import torch.nn.functional as F
 
 from .upsample import JBU
 
-DENSE_FRACTION = 0.5   # a stage whose needed pixels are more than this share of its grid runs whole
+DENSE_FRACTION = 0.9   # a stage whose needed pixels are more than this share of its grid runs whole
+WEIGHTS_AT_FRACTION = 0.15   # below this share a stage's weights are computed at its pixels only
 
 
 def grid_taps(pixels: np.ndarray, image_size, grid_size) -> tuple[torch.Tensor, torch.Tensor]:
@@ -136,13 +137,22 @@ class DeferredPrediction:
         x = self._dense[ck]
         for k in range(dense_until, stages.stop):
             size, q = plan.stage_sizes[k], needed[k]
-            vals = JBU.stage_at(x, size, up.weights_at(plan.stage_guides[k], q), q)     # (N, C)
+            vals = JBU.stage_at(x, size, self._weights(k, q), q)     # (N, C)
             if k == stages.stop - 1:
                 return vals
             grid = torch.zeros(x.shape[0], size[0] * size[1])
             grid[:, q] = vals.T
             x = grid.reshape(x.shape[0], *size)
         return x
+
+    def _weights(self, k: int, q: torch.Tensor) -> torch.Tensor:
+        """Stage k's weights (49, N) at its output pixels q: computed there for a few pixels (the
+        last stage's whole-grid weights are then never needed), else read from the plan's."""
+        plan = self.feats.plan
+        H, W = plan.stage_sizes[k]
+        if q.numel() < WEIGHTS_AT_FRACTION * H * W:
+            return self._model.upsampler.weights_at(plan.stage_guides[k], q)
+        return plan.stage_weights[k].reshape(49, -1)[:, q]
 
     @staticmethod
     def _take(out: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
@@ -181,8 +191,7 @@ class DeferredPrediction:
             h, w = plan.stage_sizes[-2]
             grid = torch.zeros(h * w)
             grid[s] = lg
-            v = JBU.stage_at(grid.reshape(1, h, w), plan.stage_sizes[-1],
-                             m.upsampler.weights_at(plan.stage_guides[-1], q), q)[:, 0]
+            v = JBU.stage_at(grid.reshape(1, h, w), plan.stage_sizes[-1], self._weights(n - 1, q), q)[:, 0]
             return torch.sigmoid(v)
 
         fn = logit_last if m._logit_last_stage(f) else hidden
