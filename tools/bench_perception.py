@@ -2,14 +2,18 @@
 """Perception benchmark: per-stage tables, medians of several runs, variants alternated.
 
     .venv/bin/python tools/bench_perception.py [--repeats 15] [--worlds lot,forest,warehouse]
-        [--no-predict] [--no-accuracy] [--no-alternatives] [--no-training] [--dataset DIR]
+        [--no-deferred] [--deferred-frames 4] [--no-predict] [--no-accuracy] [--no-alternatives] [--no-training] [--dataset DIR]
         [--train-repeats 7] [--episode WORLDS] [--episode-s 60]
 
 The machine is shared and absolute times swing by +-20% or more, so every table runs its
 variants in turn (one repeat of each, then the next repeat): the ratios in a row are measured
 under the same load. The header prints the load average.
 
-1. One prediction at 240x424 as an episode runs it (torch at 1 thread, the prediction split
+0. One prediction as an episode makes it now, per path (the default backbone, DINOv2 with random
+   weights): the backbone forward, the JBU plan, the traversability and the novelty evaluated at
+   the pixels the map reads (rendered lot frames, the map built along the drive), the total and
+   the whole-frame prediction it replaced, alternated; each total / the backbone forward.
+1. One whole-frame prediction at 240x424 as an episode ran it before the deferred prediction (torch at 1 thread, the prediction split
    across the perception workers, perception/workers.py), per stage, for the default backbone
    (embedded-geo: unchanged, bit-identical) and DINOv2 ViT-S/14 with random weights (the same
    FLOPs as the real ones): "before" is the pipeline as it was before issue 29 (fp32 ViT in one
@@ -194,6 +198,64 @@ def section_predict(rgb, repeats: int) -> None:
     table(f"1. one prediction at 240x424 as in an episode: torch 1 thread, {n_workers()} perception workers "
           f"(DINOv2 precision {dino.backbone.precision})",
           ["embedded-geo", "DINOv2 before", "DINOv2 after"], rows)
+
+
+# ------------------------------------------------------------------------------------------ 0
+def map_reads(world: str = "lot", frames: int = 4):
+    """(rgb, pixels the map reads) of rendered frames along `world`'s drive, the map built as an
+    episode builds it (MapConfig's defaults, update_depth every frame)."""
+    from chungus_bullet.hil.commands import load_world_arg, world_frames
+    from chungus_bullet.nav.elevation import ElevationMap, MapConfig
+    spec = load_world_arg(world)
+    emap = ElevationMap(MapConfig(bounds=tuple(spec.bounds)))
+    out = []
+    for _, fr in world_frames(spec, frames=frames, frame_every=15):
+        emap.update_depth(fr.depth, fr.K, fr.T_world_cam)
+        out.append((fr.rgb, emap.trav_reads(fr.depth, fr.K, fr.T_world_cam).pixels))
+    return out
+
+
+def section_deferred(frames, repeats: int) -> None:
+    """Per path, a prediction as an episode makes it now - the backbone and JBU plan, then the
+    traversability and novelty evaluated at the pixels the map reads (perception/pointwise.py) -
+    beside the whole-frame prediction it replaces, alternated; total / backbone forward."""
+    from chungus_bullet.perception.backbone import get_backbone
+    from chungus_bullet.perception.dinov2 import DinoV2Backbone
+    from chungus_bullet.perception.model import TraversabilityModel
+    from chungus_bullet.perception.workers import n_workers
+
+    paths = {f"default ({get_backbone('auto').name})": TraversabilityModel(get_backbone("auto"), seed=0),
+             "DINOv2 ViT-S/14": TraversabilityModel(DinoV2Backbone.random(0), seed=0)}
+    for label, m in paths.items():
+        res = {}
+        with torch_threads(1):
+            for rgb, px in frames:
+                r224 = m.backbone.prepare(rgb)
+                guide = torch.from_numpy(r224).permute(2, 0, 1).float().div_(255.0)
+                f = m.features(rgb)
+                shape = tuple(f.coarse.grid.shape[-2:])
+                fns = {
+                    "backbone forward": lambda: m.backbone(r224),
+                    "JBU plan (beside the backbone)": lambda: m.upsampler.plan(guide, shape, eager=-1),
+                    "features (backbone, plan)": lambda: m.features(rgb),
+                    "traversability at the map's pixels": lambda: m.predict_deferred(f)._traversability_at(px),
+                    "novelty at the map's pixels": lambda: m.predict_deferred(f)._novelty_at(px),
+                    "both at the map's pixels": lambda: m.predict_deferred(f).at(px),
+                    "after: predict as the map reads it": lambda: m.predict_deferred(m.features(rgb)).at(px),
+                    "before: predict, the whole frame": lambda: m.predict(rgb),
+                }
+                with torch.no_grad():
+                    t = alternated(fns, repeats)
+                for k, v in t.items():
+                    res.setdefault(k, []).append(v)
+        t = {k: statistics.median(v) for k, v in res.items()}
+        fwd = t["backbone forward"]
+        rows = [(k, [v], f"{v / fwd:.2f}x forward" if k.startswith(("after", "before")) else "") for k, v in t.items()]
+        rows.append(("before / after", [f"{t['before: predict, the whole frame'] / t['after: predict as the map reads it']:.2f}x"], ""))
+        npx = int(statistics.median([px.size for _, px in frames]))
+        table(f"0. {label}: one prediction as an episode makes it (torch 1 thread, {n_workers()} perception "
+              f"workers; {len(frames)} rendered lot frames, median {npx} pixels read by the map; "
+              f"medians of {repeats} alternated runs per frame, median over frames)", ["median"], rows)
 
 
 # ------------------------------------------------------------------------------------------ 2
@@ -437,6 +499,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--worlds", default="lot,forest,warehouse",
                     help="worlds whose rendered frames the accuracy table uses ('none': synthetic scenes)")
+    ap.add_argument("--no-deferred", action="store_true", help="skip section 0")
+    ap.add_argument("--deferred-frames", type=int, default=4, help="rendered lot frames of section 0")
     ap.add_argument("--no-predict", action="store_true", help="skip section 1")
     ap.add_argument("--no-accuracy", action="store_true")
     ap.add_argument("--no-alternatives", action="store_true")
@@ -454,6 +518,8 @@ def main(argv=None) -> int:
     print(f"perception benchmark: {os.cpu_count()} CPUs, native bf16 {bf16_supported()}, "
           f"load average {os.getloadavg()[0]:.1f}, medians of {args.repeats} alternated runs")
     rgb = scene(0)[0]
+    if not args.no_deferred:
+        section_deferred(map_reads("lot", args.deferred_frames), args.repeats)
     if not args.no_predict:
         section_predict(rgb, args.repeats)
     if not args.no_accuracy:

@@ -247,8 +247,9 @@ class HilLearner:
         return self._predict(rgb, self.model.features(rgb))
 
     def _predict(self, rgb, feats):
-        # deferred: evaluated where it is read (the map's pixels), whole on first full read
-        fn = getattr(self.model, "predict_deferred", None) or getattr(self.model, "predict_features", None)
+        # evaluate "reads": deferred, evaluated where it is read, whole on the first whole read
+        deferred = getattr(self.model, "evaluate", "frame") == "reads"
+        fn = getattr(self.model, "predict_deferred" if deferred else "predict_features", None)
         if fn is not None:
             return fn(feats)
         return self.model.predict(rgb)

@@ -67,6 +67,11 @@ NEUTRAL_TRAVERSABILITY = 0.5     # calibrated value when the labels carry no sca
 
 class TraversabilityModel:
     LAST_STAGES = ("auto", "hidden", "logit")
+    EVALUATE = ("reads", "frame")
+    # what an episode evaluates (run.config perception.evaluate): "reads", the prediction only where
+    # the map and the unfamiliar trigger read it (DeferredPrediction, 1e-7 from the whole frame);
+    # "frame", the whole frame (predict_features: the numerics of results/ bit for bit)
+    evaluate = "reads"
 
     def __init__(self, backbone: Backbone | None = None, head_config: HeadConfig = HeadConfig(), seed: int = 0,
                  upsampler: str | Upsampler = "jbu", last_stage: str = "auto"):

@@ -9,7 +9,7 @@ nav/elevation.py `trav_reads`). `at` computes the outputs there, as the whole-fr
 them up to rounding: the image pixel is the bilinear (cv2 INTER_LINEAR) mix of four pixels of the
 output grid; those pixels' values come from the JBU run backwards as far as it pays - each stage
 needs its source only in the 7x7 windows of the pixels it must give (`JBU.window_sources`),
-evaluated with `JBU.stage_at`; a stage whose needed pixels are more than DENSE_FRACTION of its
+evaluated with `JBU.stage_rows`; a stage whose needed pixels are more than DENSE_FRACTION of its
 grid runs on the whole grid (`JBU.apply_stage`, its plan weights) and so do all before it. The
 head runs on the needed pixels only. Upsamplers other than the JBU take the whole-frame path.
 """
@@ -123,9 +123,10 @@ class DeferredPrediction:
 
     def _chain(self, x: torch.Tensor, stages: range, needed: dict, key) -> torch.Tensor:
         """Run JBU `stages` on the dense grid x (C, h, w): the whole-grid stages first (their
-        result kept under `key` for the next call), then the sparse ones. Returns (N, C) values at
-        needed[last] when the last stage is sparse, else the dense (C, H, W) output."""
-        plan, up = self.feats.plan, self._model.upsampler
+        result kept under `key` for the next call), then the sparse ones, each from the rows of
+        the pixels the one before gave (JBU.stage_rows). Returns (N, C) values at needed[last]
+        when the last stage is sparse, else the dense (C, H, W) output."""
+        plan = self.feats.plan
         dense_until = stages.start
         while dense_until < stages.stop and dense_until not in needed:
             dense_until += 1
@@ -135,15 +136,17 @@ class DeferredPrediction:
                 x = JBU.apply_stage(x, plan.stage_sizes[k], plan.stage_weights[k])
             self._dense[ck] = x
         x = self._dense[ck]
+        if dense_until == stages.stop:
+            return x
+        c, h, w = x.shape
+        rows, row_of, src_size = x.reshape(c, h * w).T.contiguous(), None, (h, w)
         for k in range(dense_until, stages.stop):
             size, q = plan.stage_sizes[k], needed[k]
-            vals = JBU.stage_at(x, size, self._weights(k, q), q)     # (N, C)
-            if k == stages.stop - 1:
-                return vals
-            grid = torch.zeros(x.shape[0], size[0] * size[1])
-            grid[:, q] = vals.T
-            x = grid.reshape(x.shape[0], *size)
-        return x
+            rows = JBU.stage_rows(rows, src_size, size, self._weights(k, q), q, row_of)     # (N, C)
+            row_of = torch.full((size[0] * size[1],), -1, dtype=torch.int64)
+            row_of[q] = torch.arange(q.numel())
+            src_size = size
+        return rows
 
     def _weights(self, k: int, q: torch.Tensor) -> torch.Tensor:
         """Stage k's weights (49, N) at its output pixels q: computed there for a few pixels (the
@@ -187,11 +190,11 @@ class DeferredPrediction:
                 return self._take(self._logit_grid_dense(x0, n)[None], q)[:, 0]
             s = JBU.window_sources(q, plan.stage_sizes[-1], plan.stage_sizes[-2])
             hp = self._take(self._chain(x0, range(n - 1), self._needed(s, n - 2), "hp"), s)
-            lg = F.linear(F.relu(hp), head.W2(), head.fc2.bias)[:, 0]
+            lg = F.linear(F.relu(hp), head.W2(), head.fc2.bias)                 # (S, 1)
             h, w = plan.stage_sizes[-2]
-            grid = torch.zeros(h * w)
-            grid[s] = lg
-            v = JBU.stage_at(grid.reshape(1, h, w), plan.stage_sizes[-1], self._weights(n - 1, q), q)[:, 0]
+            row_of = torch.full((h * w,), -1, dtype=torch.int64)
+            row_of[s] = torch.arange(s.numel())
+            v = JBU.stage_rows(lg, (h, w), plan.stage_sizes[-1], self._weights(n - 1, q), q, row_of)[:, 0]
             return torch.sigmoid(v)
 
         fn = logit_last if m._logit_last_stage(f) else hidden

@@ -224,18 +224,19 @@ class JBU(Upsampler):
 
     @staticmethod
     def window_sources(q: torch.Tensor, size, src_size) -> torch.Tensor:
-        """The distinct flat source pixels (of a `src_size` grid) that `stage_at` reads for the
-        output pixels q of a `size` stage: each one's 7x7 source window."""
+        """The distinct flat source pixels (of a `src_size` grid), ascending, that `stage_rows`
+        reads for the output pixels q of a `size` stage: each one's 7x7 source window. Source
+        row r is read by output rows 2r - 6 .. 2r + 7 (`window_weights`' r0 = (y - 4) // 2 - 1;
+        the clamped reads at the border fall in the same span), columns alike: one max-pool of
+        the outputs' mask."""
         H, W = size
         h, w = src_size
-        k = torch.arange(2 * RADIUS + 1)
-        r0 = torch.div(q // W - RADIUS - 1, 2, rounding_mode="floor") - 1
-        c0 = torch.div(q % W - RADIUS - 1, 2, rounding_mode="floor") - 1
-        rows = (r0[:, None] + k).clamp_(0, h - 1)
-        cols = (c0[:, None] + k).clamp_(0, w - 1)
-        hit = torch.zeros(h * w, dtype=torch.bool)
-        hit[(rows[:, :, None] * w + cols[:, None, :]).reshape(-1)] = True
-        return torch.nonzero(hit)[:, 0]
+        mask = torch.zeros(H * W)
+        mask[q] = 1.0
+        span = 4 * RADIUS + 2
+        hit = F.max_pool2d(mask.view(1, 1, H, W), (span, 1), (2, 1), (2 * RADIUS, 0))
+        hit = F.max_pool2d(hit, (1, span), (1, 2), (0, 2 * RADIUS))
+        return torch.nonzero(hit.view(-1))[:, 0]
 
     @staticmethod
     def window_weights(size, weights: torch.Tensor, q: torch.Tensor):
@@ -271,32 +272,64 @@ class JBU(Upsampler):
     @staticmethod
     def stage_at(src: torch.Tensor, size, weights: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
         """`apply_stage(src, size, ...)` at the output pixels q (N,) (flat indices into `size`)
-        only, (N, C); weights (49, N) are the stage's weights there (`weights_at`). Each output's
-        7x7 source window (`window_weights`) applied as one sparse-dense product; the output
-        pixels are shared among the perception workers. Equal to the dense stage up to rounding
-        (1e-6); in CPU time 2-3x cheaper than the dense stage even at 90% of its pixels (C >= 47:
-        the dense stage's 49 passes over the whole upsampled grid cost more than the gathers)."""
-        H, W = size
+        only, (N, C); weights (49, N) are the stage's weights there (`weights_at`). Equal to the
+        dense stage up to rounding (1e-6). See `stage_rows`."""
         C, h, w = src.shape
+        return JBU.stage_rows(src.reshape(C, h * w).T.contiguous(), (h, w), size, weights, q)
+
+    @staticmethod
+    def stage_rows(rows: torch.Tensor, src_size, size, weights: torch.Tensor, q: torch.Tensor,
+                   row_of: torch.Tensor | None = None) -> torch.Tensor:
+        """`stage_at` from source pixels given as rows (M, C): the whole (h, w) source grid
+        row-major, or with `row_of` (h * w,) the row of each source pixel (-1: not given; the
+        pixels' windows must not read it, `window_sources`). Each output's 7x7 source window
+        (`window_weights`) is applied as one sparse-dense product; the output pixels are shared
+        among the perception workers. In CPU time 2-3x cheaper than the dense stage even at 90%
+        of its pixels (C >= 47: the dense stage's 49 passes over the whole upsampled grid cost
+        more than the gathers)."""
+        H, W = size
+        h, w = src_size
         if (H, W) != (2 * h, 2 * w):
             raise ValueError(f"stage_at needs a x2 stage, got {(h, w)} -> {(H, W)}")
-        n, K = q.shape[0], 2 * RADIUS + 1
-        srcT = src.reshape(C, h * w).T.contiguous()                     # (source pixels, C)
+        n, K, C = q.shape[0], 2 * RADIUS + 1, rows.shape[1]
+        if C == 1:     # one channel (a logit): the bicubic on the whole grid costs less than composing
+            return JBU._taps_at(rows, src_size, size, weights, q, row_of)
         out = torch.empty(n, C)
         k = torch.arange(K)
 
         def share(p0: int, p1: int) -> None:        # each output row computed as in one pass
             A, r0, c0 = JBU.window_weights(size, weights[:, p0:p1], q[p0:p1])
-            rows = (r0[:, None] + k).clamp_(0, h - 1)                    # the bicubic's clamped reads
-            cols = (c0[:, None] + k).clamp_(0, w - 1)
-            idx = (rows[:, :, None] * w + cols[:, None, :]).reshape(-1)
+            rr = (r0[:, None] + k).clamp_(0, h - 1)                      # the bicubic's clamped reads
+            cc = (c0[:, None] + k).clamp_(0, w - 1)
+            idx = (rr[:, :, None] * w + cc[:, None, :]).reshape(-1)
+            if row_of is not None:
+                idx = row_of[idx]
             m = p1 - p0
-            S = torch.sparse_csr_tensor(torch.arange(0, m * K * K + 1, K * K), idx, A.reshape(-1), size=(m, h * w),
-                                        check_invariants=False)
-            out[p0:p1] = S @ srcT
+            S = torch.sparse_csr_tensor(torch.arange(0, m * K * K + 1, K * K), idx, A.reshape(-1),
+                                        size=(m, rows.shape[0]), check_invariants=False)
+            out[p0:p1] = S @ rows
 
         run_all([partial(share, p0, p1) for p0, p1 in split(n, _shares(n * C * 4))])
         return out
+
+    @staticmethod
+    def _taps_at(rows, src_size, size, weights, q, row_of=None) -> torch.Tensor:
+        """stage_rows for one channel as the dense stage computes it (the bicubic x2 of the
+        source grid, its replicate pad, the 49 taps), the taps read at q only: (N, 1)."""
+        H, W = size
+        h, w = src_size
+        if row_of is None:
+            grid = rows[:, 0]
+        else:
+            grid = torch.zeros(h * w)
+            given = torch.nonzero(row_of >= 0)[:, 0]
+            grid[given] = rows[row_of[given], 0]
+        up = F.interpolate(grid.view(1, 1, h, w), size=(H, W), mode="bicubic", align_corners=False)
+        up = F.pad(up, (RADIUS,) * 4, mode="replicate").view(-1)
+        Wp = W + 2 * RADIUS
+        off = torch.tensor([dy * Wp + dx for dy, dx in _OFFSETS])
+        base = (q // W + RADIUS) * Wp + q % W + RADIUS
+        return (up[base[None, :] + off[:, None]] * weights).sum(0)[:, None]
 
 
 def _cubic(t: float, A: float = -0.75) -> torch.Tensor:

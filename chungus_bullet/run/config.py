@@ -88,7 +88,14 @@ class PerceptionSection:
                                     # head on the 128x128 stage (drift mean 6e-4); auto: logit for
                                     # DINOv2, hidden for the embedded backbones
 
+    evaluate: str = "reads"         # reads | frame: the prediction evaluated only at the pixels the
+                                    # map and the unfamiliar trigger read (1e-7 from the whole
+                                    # frame, the episodes not bit for bit those of results/), or the
+                                    # whole frame every perception tick (the numerics of results/)
+
     def __post_init__(self):
+        if self.evaluate not in ("reads", "frame"):
+            raise UserError(f"evaluate must be reads or frame, got {self.evaluate!r}")
         if self.backbone not in BACKBONE_CHOICES:
             raise UserError(f"backbone must be one of {', '.join(BACKBONE_CHOICES)}, got {self.backbone!r}")
         if not self.min_snr >= 0:

@@ -107,6 +107,7 @@ def make_method(cfg: RunConfig, spec, out_dir: Path | None, log, resume: str | N
         from ..perception.checkpoints import load_big_chungus
 
         model, note = load_big_chungus(pc.checkpoint, log, pc.backbone, pc.backbone_options(), pc.last_stage)
+        model.evaluate = pc.evaluate
         return VisionMethod("big-chungus", ModelPredictor(model, pc.familiarity_gate), mcfg, every, pc.min_snr), [note], None
     if cfg.method in ("wvn", "wvn-5min"):
         from ..perception.backbone import get_backbone
@@ -122,6 +123,7 @@ def make_method(cfg: RunConfig, spec, out_dir: Path | None, log, resume: str | N
 
     hc = replace(cfg.hil, min_snr=pc.min_snr, seed=seeds.int_seed("hil"))
     model = hil_model(seeds.int_seed("perception/head"), pc.backbone, pc.backbone_options(), pc.last_stage)
+    model.evaluate = pc.evaluate
     who = resolve_annotator(hc.annotator)
     if annotator is None:
         annotator = make_annotator(who, label_noise=hc.label_noise, seed=seeds.int_seed("annotator"),

@@ -22,13 +22,16 @@ class ModelPredictor:
         self.gate = familiarity_gate
 
     def assess(self, frame, tick, visible=None):
-        return deferred_navigation(self.model, self.model.features(frame.rgb), self.gate), None
+        return navigation(self.model, frame.rgb, self.gate), None
 
 
-def deferred_navigation(model, feats, gate: bool):
-    """What the map fuses of one image, evaluated only where the map reads it
-    (perception/pointwise.py; docs/ARCHITECTURE.md, "Perception speed")."""
-    return model.navigation_deferred(model.predict_deferred(feats), gate)
+def navigation(model, rgb, gate: bool):
+    """What the map fuses of one image: with the model's `evaluate` "reads", evaluated only where
+    the map reads it (perception/pointwise.py; docs/ARCHITECTURE.md, "Perception speed"), else
+    the whole frame."""
+    if getattr(model, "evaluate", "frame") == "reads":
+        return model.navigation_deferred(model.predict_deferred(model.features(rgb)), gate)
+    return model.navigation_traversability(model.predict(rgb), gate)
 
 
 def project_point(xyz, frame, tolerance: float = 0.3) -> tuple[float, float] | None:
@@ -83,8 +86,7 @@ class HilPredictor:
     def assess(self, frame, tick, visible=None):
         if self.capped:
             self.pending = None
-            model = self.learner.model
-            return deferred_navigation(model, model.features(frame.rgb), self.gate), None
+            return navigation(self.learner.model, frame.rgb, self.gate), None
         req, pixel = self.pending, None
         if req is not None and req.until is not None and tick >= req.until:
             req = self.pending = None                       # its target never came into view
