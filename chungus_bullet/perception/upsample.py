@@ -23,6 +23,7 @@ once per image and `apply(plan, src)` reuses them (prediction and `features_at` 
 from __future__ import annotations
 
 import threading
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import partial
@@ -32,6 +33,9 @@ import torch
 import torch.nn.functional as F
 
 from .workers import n_workers, run_all, split
+
+# the sparse-dense product of JBU.stage_rows is all this uses of torch's sparse CSR tensors
+warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
 
 RADIUS = 3          # 7x7 window
 _OFFSETS = [(dy, dx) for dy in range(-RADIUS, RADIUS + 1) for dx in range(-RADIUS, RADIUS + 1)]

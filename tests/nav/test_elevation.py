@@ -243,3 +243,30 @@ def test_pixel_heights_are_the_world_height_of_each_pixels_point():
     assert not (pixel_heights(sky, K, T)[0, :2] >= 0.05).any()       # no depth: never raised
     with pytest.raises(UserError, match="unfamiliar must be off or raised"):
         Triggers(unfamiliar="flat")
+
+
+def test_trav_reads_are_every_pixel_the_fusion_reads():
+    """`trav_reads` names the pixels `fuse_traversability` reads (a prediction evaluated only there,
+    perception/pointwise.py): whatever the image holds elsewhere, the layer is the same, and
+    `fuse_reads` of the values there fuses what the whole image does - on a block (its top and the
+    shadow beyond it, project_at_top and shadow_px at their defaults) with NaN pixels."""
+    K, T = camera(pitch=0.15)
+    depth = render_depth(K, T, box=(2.0, 2.3, -0.5, 0.5, 0.15))
+    rng = np.random.default_rng(0)
+    trav = rng.random((H, W)).astype(np.float32)
+    trav[rng.random((H, W)) < 0.1] = np.nan
+    maps = [ElevationMap(MapConfig(bounds=(-5, -5, 5, 5), margin=0.0)) for _ in range(3)]
+    for m in maps:
+        m.update_depth(depth, K, T)
+    reads = maps[0].trav_reads(depth, K, T)
+    assert 0 < reads.pixels.size < H * W // 4 and (np.diff(reads.pixels) > 0).all()
+    other = rng.random((H, W)).astype(np.float32)               # garbage wherever it is not read
+    other.reshape(-1)[reads.pixels] = trav.reshape(-1)[reads.pixels]
+    n = [maps[0].fuse_traversability(trav, depth, K, T), maps[1].fuse_traversability(other, depth, K, T),
+         maps[2].fuse_reads(reads, trav.reshape(-1)[reads.pixels])]
+    assert n[0] > 0 and n[0] == n[1] == n[2]
+    for m in maps[1:]:
+        assert np.array_equal(m.traversability, maps[0].traversability)
+        assert np.array_equal(m.trav_seen, maps[0].trav_seen)
+    with pytest.raises(ValueError):
+        maps[2].fuse_reads(reads, np.zeros(3, np.float32))
