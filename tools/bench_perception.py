@@ -65,17 +65,19 @@ def med(fn, repeats: int, warmup: int = 2) -> float:
     return statistics.median(ts)
 
 
-def alternated(fns: dict, repeats: int, warmup: int = 1) -> dict:
-    """Median seconds of each callable, run in turn (one call of each per round)."""
+def alternated(fns: dict, repeats: int, warmup: int = 1, clock=time.perf_counter) -> dict:
+    """Median seconds of each callable, run in turn (one call of each per round). clock
+    time.thread_time: this thread's CPU time (with one perception worker: all of the work),
+    which a loaded machine inflates far less than the wall clock."""
     for _ in range(warmup):
         for f in fns.values():
             f()
     ts = {k: [] for k in fns}
     for _ in range(repeats):
         for k, f in fns.items():
-            t0 = time.perf_counter()
+            t0 = clock()
             f()
-            ts[k].append(time.perf_counter() - t0)
+            ts[k].append(clock() - t0)
     return {k: statistics.median(v) for k, v in ts.items()}
 
 
@@ -202,23 +204,25 @@ def section_predict(rgb, repeats: int) -> None:
 
 # ------------------------------------------------------------------------------------------ 0
 def map_reads(world: str = "lot", frames: int = 4):
-    """(rgb, pixels the map reads) of rendered frames along `world`'s drive, the map built as an
-    episode builds it (MapConfig's defaults, update_depth every frame)."""
+    """(name, rgb, ground truth, pixels the map reads) of rendered frames along `world`'s drive,
+    the map built as an episode builds it (MapConfig's defaults, update_depth every frame)."""
     from chungus_bullet.hil.commands import load_world_arg, world_frames
     from chungus_bullet.nav.elevation import ElevationMap, MapConfig
     spec = load_world_arg(world)
     emap = ElevationMap(MapConfig(bounds=tuple(spec.bounds)))
     out = []
-    for _, fr in world_frames(spec, frames=frames, frame_every=15):
+    for i, fr in world_frames(spec, frames=frames, frame_every=15):
         emap.update_depth(fr.depth, fr.K, fr.T_world_cam)
-        out.append((fr.rgb, emap.trav_reads(fr.depth, fr.K, fr.T_world_cam).pixels))
+        out.append((f"{world}{i}", fr.rgb, fr.traversability, emap.trav_reads(fr.depth, fr.K, fr.T_world_cam).pixels))
     return out
 
 
 def section_deferred(frames, repeats: int) -> None:
     """Per path, a prediction as an episode makes it now - the backbone and JBU plan, then the
     traversability and novelty evaluated at the pixels the map reads (perception/pointwise.py) -
-    beside the whole-frame prediction it replaces, alternated; total / backbone forward."""
+    beside the whole-frame prediction it replaces, alternated; total / backbone forward. Then how
+    far the deferred outputs are from the whole frame's at those pixels (a head trained on the
+    frames' ground-truth pairs)."""
     from chungus_bullet.perception.backbone import get_backbone
     from chungus_bullet.perception.dinov2 import DinoV2Backbone
     from chungus_bullet.perception.model import TraversabilityModel
@@ -227,9 +231,9 @@ def section_deferred(frames, repeats: int) -> None:
     paths = {f"default ({get_backbone('auto').name})": TraversabilityModel(get_backbone("auto"), seed=0),
              "DINOv2 ViT-S/14": TraversabilityModel(DinoV2Backbone.random(0), seed=0)}
     for label, m in paths.items():
-        res = {}
+        res, cpu = {}, {}
         with torch_threads(1):
-            for rgb, px in frames:
+            for _, rgb, _, px in frames:
                 r224 = m.backbone.prepare(rgb)
                 guide = torch.from_numpy(r224).permute(2, 0, 1).float().div_(255.0)
                 f = m.features(rgb)
@@ -246,16 +250,41 @@ def section_deferred(frames, repeats: int) -> None:
                 }
                 with torch.no_grad():
                     t = alternated(fns, repeats)
-                for k, v in t.items():
-                    res.setdefault(k, []).append(v)
+                    with workers_env(1):
+                        c = alternated(fns, repeats, clock=time.thread_time)
+                for k in t:
+                    res.setdefault(k, []).append(t[k])
+                    cpu.setdefault(k, []).append(c[k])
         t = {k: statistics.median(v) for k, v in res.items()}
-        fwd = t["backbone forward"]
-        rows = [(k, [v], f"{v / fwd:.2f}x forward" if k.startswith(("after", "before")) else "") for k, v in t.items()]
-        rows.append(("before / after", [f"{t['before: predict, the whole frame'] / t['after: predict as the map reads it']:.2f}x"], ""))
-        npx = int(statistics.median([px.size for _, px in frames]))
+        c = {k: statistics.median(v) for k, v in cpu.items()}
+        after, before = "after: predict as the map reads it", "before: predict, the whole frame"
+        rows = [(k, [t[k], c[k]], f"{t[k] / t['backbone forward']:.2f}x / {c[k] / c['backbone forward']:.2f}x forward"
+                 if k in (after, before) else "") for k in t]
+        rows.append(("before / after", [f"{t[before] / t[after]:.2f}x", f"{c[before] / c[after]:.2f}x"], ""))
+        npx = int(statistics.median([f[3].size for f in frames]))
         table(f"0. {label}: one prediction as an episode makes it (torch 1 thread, {n_workers()} perception "
               f"workers; {len(frames)} rendered lot frames, median {npx} pixels read by the map; "
-              f"medians of {repeats} alternated runs per frame, median over frames)", ["median"], rows)
+              f"medians of {repeats} alternated runs per frame, median over frames)",
+              [f"wall, {n_workers()} workers", "CPU, 1 worker"], rows)
+    rows = []
+    with torch_threads(1):
+        for label, m in paths.items():
+            trained(m, [f[:3] for f in frames])
+            dt, dn, dv = [], [], []
+            for _, rgb, _, px in frames:
+                f = m.features(rgb)
+                full = m.predict_features(f)
+                trav, nov = m.predict_deferred(f).at(px)
+                dt.append(np.abs(trav - full.traversability.reshape(-1)[px]))
+                ref = full.novelty.reshape(-1)[px]
+                dn.append(float(np.abs(nov - ref).max() / max(float(ref.mean()), 1e-12)))
+                nav = m.navigation_deferred(m.predict_deferred(f)).at(px)
+                dv.append(np.abs(nav - m.navigation_traversability(full).reshape(-1)[px]))
+            d, v = np.concatenate(dt), np.concatenate(dv)
+            rows.append((label, [f"{d.max():.1e}", f"{d.mean():.1e}", f"{np.percentile(d, 99):.1e}", f"{max(dn):.1e}",
+                                 f"{v.max():.1e}"], ""))
+    table("0b. the deferred prediction against the whole frame at the map's pixels (trained heads)",
+          ["trav max", "trav mean", "trav p99", "novelty rel", "fused max"], rows)
 
 
 # ------------------------------------------------------------------------------------------ 2
