@@ -177,8 +177,7 @@ class VisionMethod:
         if pending is not None:           # the runner stops the robot, then calls answer()
             self._held = (frame, seen, t2 - t1)
             return pending
-        timings.add("perception", t2 - t1)
-        self._fuse(frame, seen, trav, None, timings)
+        self._fuse(frame, seen, trav, None, timings, t2 - t1)
         return None
 
     def answer(self, pending, timings: Timings) -> MethodEvent | None:
@@ -190,20 +189,25 @@ class VisionMethod:
         trav, event = self.predictor.ask(pending)
         # a labelling pause is not perception time: take it out of the stage
         pause = (event.annotation_wall_s + event.retrain_s) if event is not None else 0.0
-        timings.add("perception", assess_s + max(0.0, time.perf_counter() - t0 - pause))
+        perception_s = assess_s + max(0.0, time.perf_counter() - t0 - pause)
         if event is not None and event.n_labels and self.refresh_on_retrain:
             self.map.mark_stale()   # the head was retrained: what the old one said is replaced
-        self._fuse(frame, seen, trav, event, timings)
+        self._fuse(frame, seen, trav, event, timings, perception_s)
         return event
 
-    def _fuse(self, frame, seen, trav, event, timings: Timings) -> None:
+    def _fuse(self, frame, seen, trav, event, timings: Timings, perception_s: float) -> None:
+        """Fuse the frame's prediction; a deferred one is evaluated here, at the map's pixels, and
+        that time is perception's (with the `perception_s` of the predictor's call)."""
         t0 = time.perf_counter()
+        at_s = 0.0
         self.map.update_depth(frame.depth, frame.K, frame.T_world_cam)
         if hasattr(trav, "at"):           # a deferred prediction: evaluated only where the map reads
             if tuple(trav.shape) != tuple(np.shape(frame.depth)):     # (perception/pointwise.py)
                 raise UserError(f"traversability image {tuple(trav.shape)} and depth {np.shape(frame.depth)} differ in shape")
             reads = self.map.trav_reads(frame.depth, frame.K, frame.T_world_cam)
+            t_at = time.perf_counter()
             vals = trav.at(reads.pixels)
+            at_s = time.perf_counter() - t_at
             if seen is not None and not seen.all():
                 vals = np.where(np.asarray(seen).reshape(-1)[reads.pixels], vals, np.float32(np.nan))
             self.map.fuse_reads(reads, vals)
@@ -214,7 +218,8 @@ class VisionMethod:
             self.map.fuse_traversability(fuse, frame.depth, frame.K, frame.T_world_cam)
         self._raw = self.map.traversability_map()
         self._trav = erode_traversability(self._raw, self.robot_radius, self.map.resolution)
-        timings.add("mapping", time.perf_counter() - t0)
+        timings.add("perception", perception_s + at_s)
+        timings.add("mapping", time.perf_counter() - t0 - at_s)
         self.last_frame = frame
         self.last_prediction = trav
 
