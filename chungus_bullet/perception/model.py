@@ -67,11 +67,7 @@ NEUTRAL_TRAVERSABILITY = 0.5     # calibrated value when the labels carry no sca
 
 class TraversabilityModel:
     LAST_STAGES = ("auto", "hidden", "logit")
-    EVALUATE = ("reads", "frame")
-    # what an episode evaluates (run.config perception.evaluate): "reads", the prediction only where
-    # the map and the unfamiliar trigger read it (DeferredPrediction, 1e-7 from the whole frame);
-    # "frame", the whole frame (predict_features: the numerics of results/ bit for bit)
-    evaluate = "reads"
+    evaluate = "reads"     # an episode's prediction (run/config.py perception.evaluate): reads | frame
 
     def __init__(self, backbone: Backbone | None = None, head_config: HeadConfig = HeadConfig(), seed: int = 0,
                  upsampler: str | Upsampler = "jbu", last_stage: str = "auto"):
@@ -113,8 +109,7 @@ class TraversabilityModel:
         rgb = self._check_rgb(rgb)
         rgb224 = self.backbone.prepare(rgb)          # the network input (224x224 unless the backbone says)
         guide = torch.from_numpy(rgb224).permute(2, 0, 1).float().div_(255.0)
-        # the JBU's last stage weights (the largest) are computed when first read: a prediction
-        # read where the map reads it takes them at its pixels only (perception/pointwise.py)
+        # the JBU's last (largest) stage weights are computed on first read (perception/pointwise.py)
         plan = partial(self.upsampler.plan, eager=-1) if isinstance(self.upsampler, JBU) else self.upsampler.plan
         shape = getattr(self.backbone, "grid_shape", None)
         if shape is None and getattr(self.backbone, "grid_size", None) is not None:
@@ -294,14 +289,12 @@ class TraversabilityModel:
         return self.predict_features(self.features(rgb))
 
     def predict_deferred(self, feats: ImageFeatures) -> "DeferredPrediction":
-        """The prediction evaluated where it is read (`.at(pixels)`), the whole frame on first
-        read of `.traversability` / `.novelty` (perception/pointwise.py)."""
+        """Evaluated where it is read (`.at(pixels)`; perception/pointwise.py)."""
         from .pointwise import DeferredPrediction
         return DeferredPrediction(self, feats)
 
     def navigation_deferred(self, pred, familiarity_gate: bool = True):
-        """`navigation_traversability` of a DeferredPrediction, evaluated where it is read
-        (`.at(pixels)`; `np.asarray` gives the whole image). An eager Prediction gets the array."""
+        """`navigation_traversability`, deferred for a DeferredPrediction (an array otherwise)."""
         from .pointwise import DeferredNavigation, DeferredPrediction
         if isinstance(pred, DeferredPrediction):
             return DeferredNavigation(self, pred, familiarity_gate)
