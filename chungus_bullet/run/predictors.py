@@ -81,7 +81,8 @@ class HilPredictor:
         self.pending = req
 
     def _nav(self, pred):
-        return self.learner.model.navigation_deferred(pred, self.gate)   # an eager Prediction: its array
+        model = self.learner.model           # deferred for a deferred prediction, else the array
+        return getattr(model, "navigation_deferred", model.navigation_traversability)(pred, self.gate)
 
     def assess(self, frame, tick, visible=None):
         if self.capped:
