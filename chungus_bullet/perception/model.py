@@ -67,6 +67,7 @@ NEUTRAL_TRAVERSABILITY = 0.5     # calibrated value when the labels carry no sca
 
 class TraversabilityModel:
     LAST_STAGES = ("auto", "hidden", "logit")
+    evaluate = "reads"     # an episode's prediction (run/config.py perception.evaluate): reads | frame
 
     def __init__(self, backbone: Backbone | None = None, head_config: HeadConfig = HeadConfig(), seed: int = 0,
                  upsampler: str | Upsampler = "jbu", last_stage: str = "auto"):
@@ -108,19 +109,21 @@ class TraversabilityModel:
         rgb = self._check_rgb(rgb)
         rgb224 = self.backbone.prepare(rgb)          # the network input (224x224 unless the backbone says)
         guide = torch.from_numpy(rgb224).permute(2, 0, 1).float().div_(255.0)
+        # the JBU's last (largest) stage weights are computed on first read (perception/pointwise.py)
+        plan = partial(self.upsampler.plan, eager=-1) if isinstance(self.upsampler, JBU) else self.upsampler.plan
         shape = getattr(self.backbone, "grid_shape", None)
         if shape is None and getattr(self.backbone, "grid_size", None) is not None:
             shape = (self.backbone.grid_size, self.backbone.grid_size)
         if shape is not None:                        # known before the backbone runs: its pass
             shape = tuple(shape)                     # and the plan's in parallel
             coarse, plan = run_all([partial(self.backbone, rgb224),
-                                    partial(self.upsampler.plan, guide, shape)])
+                                    partial(plan, guide, shape)])
             if tuple(coarse.grid.shape[-2:]) != shape:
                 raise RuntimeError(f"backbone {self.backbone.name} gave a {tuple(coarse.grid.shape[-2:])} "
                                    f"grid, not its grid shape {shape}")
         else:
             coarse = self.backbone(rgb224)
-            plan = self.upsampler.plan(guide, tuple(coarse.grid.shape[-2:]))
+            plan = plan(guide, tuple(coarse.grid.shape[-2:]))
         return ImageFeatures(coarse, plan, tuple(rgb.shape[:2]))
 
     def features_at(self, feats: ImageFeatures, xy) -> np.ndarray:
@@ -284,6 +287,18 @@ class TraversabilityModel:
 
     def predict(self, rgb) -> Prediction:
         return self.predict_features(self.features(rgb))
+
+    def predict_deferred(self, feats: ImageFeatures) -> "DeferredPrediction":
+        """Evaluated where it is read (`.at(pixels)`; perception/pointwise.py)."""
+        from .pointwise import DeferredPrediction
+        return DeferredPrediction(self, feats)
+
+    def navigation_deferred(self, pred, familiarity_gate: bool = True):
+        """`navigation_traversability`, deferred for a DeferredPrediction (an array otherwise)."""
+        from .pointwise import DeferredNavigation, DeferredPrediction
+        if isinstance(pred, DeferredPrediction):
+            return DeferredNavigation(self, pred, familiarity_gate)
+        return self.navigation_traversability(pred, familiarity_gate)
 
     def predict_at(self, feats: ImageFeatures, xy) -> np.ndarray:
         """Head's traversability at pixels xy, from the exact upsampled features (N,)."""

@@ -22,7 +22,16 @@ class ModelPredictor:
         self.gate = familiarity_gate
 
     def assess(self, frame, tick, visible=None):
-        return self.model.navigation_traversability(self.model.predict(frame.rgb), self.gate), None
+        return navigation(self.model, frame.rgb, self.gate), None
+
+
+def navigation(model, rgb, gate: bool):
+    """What the map fuses of one image: with the model's `evaluate` "reads", evaluated only where
+    the map reads it (perception/pointwise.py; docs/ARCHITECTURE.md, "Perception speed"), else
+    the whole frame."""
+    if getattr(model, "evaluate", "frame") == "reads":
+        return model.navigation_deferred(model.predict_deferred(model.features(rgb)), gate)
+    return model.navigation_traversability(model.predict(rgb), gate)
 
 
 def project_point(xyz, frame, tolerance: float = 0.3) -> tuple[float, float] | None:
@@ -72,12 +81,13 @@ class HilPredictor:
         self.pending = req
 
     def _nav(self, pred):
-        return self.learner.model.navigation_traversability(pred, self.gate)
+        model = self.learner.model           # deferred for a deferred prediction, else the array
+        return getattr(model, "navigation_deferred", model.navigation_traversability)(pred, self.gate)
 
     def assess(self, frame, tick, visible=None):
         if self.capped:
             self.pending = None
-            return self._nav(self.learner.model.predict(frame.rgb)), None
+            return navigation(self.learner.model, frame.rgb, self.gate), None
         req, pixel = self.pending, None
         if req is not None and req.until is not None and tick >= req.until:
             req = self.pending = None                       # its target never came into view
