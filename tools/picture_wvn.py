@@ -6,7 +6,8 @@ Runs the WVN (5 min) teleoperation tour (wvn/demo.py) with WVN learning online, 
 demonstration's mission node whose footprint labels cover the most pixels, and draws: the frame
 with the footprint labels WVN projected into it, WVN's traversability and confidence, Big
 CHUNGUS's traversability (the shipped head) and the ground truth. Prints, per class seen in the
-frames of the last 30 s of the demonstration, the mean of each.
+demonstration's mission-node frames, the mean of each; per distance band, WVN's mean on free
+ground and the share below the controller's lethal 0.2; and that share on solid objects.
 """
 from __future__ import annotations
 
@@ -18,6 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
+
+
+LETHAL = 0.2          # the controller treats traversability below this as an obstacle
 
 
 def colour(t: np.ndarray) -> np.ndarray:
@@ -105,7 +109,9 @@ def main(argv=None) -> int:
 
     # per class over the frames of the last 30 s of the demonstration, and the ground by distance
     rows: dict[str, list] = {}
-    bands = {b: [0, 0.0, 0.0, 0.0] for b in ((0, 2), (2, 3), (3, 4), (4, 6))}
+    bands = {b: [0, 0.0, 0.0, 0] for b in ((0, 2), (2, 3), (3, 4), (4, 6))}
+    obstacles = [0, 0]                       # solid-object pixels within 6 m, of them below LETHAL
+    SOLID_IDS = [c.id for c in CLASSES_BY_ID.values() if c.kind == "object" and c.solid]
     for n in live:
         f = frames[id(n)]
         t, _ = pred.assess(f, 0)
@@ -117,6 +123,10 @@ def main(argv=None) -> int:
             r[0] += int(m.sum())
             r[1] += float(t[m].sum())
             r[2] += float(c[m].sum())
+            r[3] += int((t[m] < LETHAL).sum())
+        solid = near & np.isin(f.class_ids, SOLID_IDS)
+        obstacles[0] += int(solid.sum())
+        obstacles[1] += int((t[solid] < LETHAL).sum())
         for cid in np.unique(f.class_ids[near]):
             m = near & (f.class_ids == cid)
             r = rows.setdefault(CLASSES_BY_ID[int(cid)].name, [0, 0.0, 0.0, 0.0])
@@ -128,10 +138,12 @@ def main(argv=None) -> int:
     print(f"{'class (pixels within 6 m)':28s} {'pixels':>8s} {'truth':>6s} {'WVN':>6s} {'conf':>6s}")
     for name, (k, g, t, c) in sorted(rows.items(), key=lambda kv: -kv[1][0]):
         print(f"{name:28s} {k:8d} {g / k:6.2f} {t / k:6.2f} {c / k:6.2f}")
-    print(f"{'ground (truth >= 0.6) at depth':30s} {'pixels':>8s} {'WVN':>6s} {'conf':>6s}")
-    for (lo, hi), (k, t, c, _) in bands.items():
+    print(f"{'ground (truth >= 0.6) at depth':30s} {'pixels':>8s} {'WVN':>6s} {'conf':>6s} {'< 0.2':>6s}")
+    for (lo, hi), (k, t, c, low) in bands.items():
         if k:
-            print(f"{lo:g}-{hi:g} m{'':25s} {k:8d} {t / k:6.2f} {c / k:6.2f}")
+            print(f"{lo:g}-{hi:g} m{'':25s} {k:8d} {t / k:6.2f} {c / k:6.2f} {low / k:6.1%}")
+    if obstacles[0]:
+        print(f"{'solid objects within 6 m':30s} {obstacles[0]:8d} {'':6s} {'':6s} {obstacles[1] / obstacles[0]:6.1%}")
     return 0
 
 

@@ -193,8 +193,9 @@ def band_pairs(cells: Cells, mask: np.ndarray, rng: np.random.Generator, per_fra
     return ia, ib, t
 
 
-def head_hdr(cells: Cells, fit_frames: np.ndarray, seed: int = 0) -> dict:
-    """HDR per far band of a head trained on pairs among the fit frames' 0-3 m cells."""
+def head_hdr(cells: Cells, fit_frames: np.ndarray, seed: int = 0, basis: np.ndarray | None = None) -> dict:
+    """HDR per far band of a head trained on pairs among the fit frames' 0-3 m cells. `basis`
+    (384, d): the cells hold a factored backbone's d coefficients; the head reads basis @ them."""
     from .train import train_head
 
     rng = np.random.default_rng(seed)
@@ -204,6 +205,8 @@ def head_hdr(cells: Cells, fit_frames: np.ndarray, seed: int = 0) -> dict:
     if len(t) == 0:
         return out
     X = torch.from_numpy(np.ascontiguousarray(cells.features, np.float32))
+    if basis is not None:
+        X = X @ torch.from_numpy(np.asarray(basis, np.float32)).T
     used = np.unique(np.concatenate([ia, ib]))
     remap = np.full(len(cells.cls), -1)
     remap[used] = np.arange(len(used))
@@ -219,14 +222,16 @@ def head_hdr(cells: Cells, fit_frames: np.ndarray, seed: int = 0) -> dict:
     return out
 
 
-def evaluate_cells(cells: Cells, seed: int = 0) -> dict:
-    """Every figure for one world kind's cells."""
+def evaluate_cells(cells: Cells, seed: int = 0, basis: np.ndarray | None = None) -> dict:
+    """Every figure for one world kind's cells. A factored backbone's cells hold its d coefficients
+    (`basis` (384, d) lifts them): its basis has orthogonal columns of one length, so cosines are
+    the 384-D features' and a probe on them is a probe on those (an invertible linear map)."""
     frames = np.unique(cells.frame)
     fit_frames = frames[::2]
     pr = probe(cells, fit_frames)
     cf = confusion(cells, (4.0, 6.0))
     cf_far = confusion(cells, (6.0, 10.0))
-    hd = head_hdr(cells, fit_frames, seed)
+    hd = head_hdr(cells, fit_frames, seed, basis)
     counts = {band_name(b): int(cells.band(b).sum()) for b in BANDS}
     return {"probe_ratio_4_6": pr.get("probe_ratio_4_6", float("nan")), "confusion_4_6": cf["share"],
             "confusion_6_10": cf_far["share"], "probe": pr, "head": hd, "cells": counts,

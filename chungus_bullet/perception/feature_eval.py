@@ -72,23 +72,26 @@ def world_specs(args) -> list:
 
 
 def collect_cells(spec, backbone, frames: int, renderer: str = "auto", frame0: int = 0):
-    """The pure cells of `frames` frames along the world's routes, and the last frame's rgb."""
+    """The pure cells of `frames` frames along the world's routes, the last frame's rgb, and the
+    backbone's basis (384, d) when its grid is factored (the cells then hold d coefficients)."""
     from ..sim.simulator import SimConfig, Simulator
     from .train import torch_threads
 
     sim = Simulator(spec, SimConfig(renderer=renderer), seed=spec.seed)
-    parts, rgb = [], None
+    parts, rgb, basis = [], None, None
     try:
         sim.reset()
         with torch_threads(1):
             for k, pose in enumerate(route_poses(spec, frames)):
                 fr = sim.camera_at(pose)
-                grid = backbone(backbone.prepare(fr.rgb)).full_grid().numpy()
+                cf = backbone(backbone.prepare(fr.rgb))
+                grid = cf.grid.numpy()                  # factored: d coefficients
+                basis = None if cf.basis is None else cf.basis.numpy()
                 parts.append(drift.frame_cells(grid, fr.class_ids, fr.depth, fr.traversability, fr.sky, frame0 + k))
                 rgb = fr.rgb
     finally:
         sim.close()
-    return parts, rgb
+    return parts, rgb, basis
 
 
 def ms_per_prediction(backbone, rgb: np.ndarray, repeats: int = 7) -> float:
@@ -109,18 +112,19 @@ def ms_per_prediction(backbone, rgb: np.ndarray, repeats: int = 7) -> float:
 
 def evaluate(specs, backbone, frames: int = 40, renderer: str = "auto", progress=None) -> dict:
     by_kind: dict[str, list] = {}
-    rgb = None
+    rgb = basis = None
     worlds = []
     for spec in specs:
-        parts, last = collect_cells(spec, backbone, frames, renderer, frame0=len(by_kind.get(spec.kind, [])))
+        parts, last, b = collect_cells(spec, backbone, frames, renderer, frame0=len(by_kind.get(spec.kind, [])))
         by_kind.setdefault(spec.kind, []).extend(parts)
         worlds.append({"name": spec.name, "kind": spec.kind, "seed": spec.seed, "frames": len(parts)})
         rgb = last if last is not None else rgb
+        basis = b if b is not None else basis
         if progress is not None:
             progress.update(1, note=spec.name)
     if rgb is None:
         raise UserError("no frames: the worlds have no routes to render")
-    kinds = {k: drift.evaluate_cells(drift.Cells.concat(v)) for k, v in by_kind.items()}
+    kinds = {k: drift.evaluate_cells(drift.Cells.concat(v), basis=basis) for k, v in by_kind.items()}
     return {"backbone": backbone.name, "signature": backbone.signature, "kinds": kinds,
             "ms_per_prediction": ms_per_prediction(backbone, rgb), "worlds": worlds}
 
