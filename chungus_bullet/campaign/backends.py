@@ -33,8 +33,38 @@ class WorkerLost(Exception):
     """The process that ran a job died (killed, out of memory): the job may be retried."""
 
 
-def _init_worker(env: dict) -> None:
+PARENT_WATCH_S = 1.0        # [s] how often a worker looks whether its campaign process is still there
+
+
+def _init_worker(env: dict, parent: int | None = None) -> None:
+    """A pool worker's set-up: its environment, and its death with the campaign process. A `kill -9`
+    of the campaign leaves no worker behind: on Linux the kernel sends the worker SIGKILL when its
+    parent dies (prctl PR_SET_PDEATHSIG); everywhere a daemon thread sees the parent gone (the
+    worker re-parented) within PARENT_WATCH_S and ends the process."""
+    import signal
+    import threading
+    import time
+
     os.environ.update(env)
+    if parent is None:
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)           # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass                                                   # not Linux: the watch below
+    if os.getppid() != parent:                                 # it died before the prctl
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(PARENT_WATCH_S)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 class LocalBackend:
@@ -50,7 +80,7 @@ class LocalBackend:
         import multiprocessing
 
         self.pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=_init_worker, initargs=(worker_env(self.workers),))
+                                        initializer=_init_worker, initargs=(worker_env(self.workers), os.getpid()))
 
     def submit(self, fn, arg):
         return self.pool.submit(fn, arg)

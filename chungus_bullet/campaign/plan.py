@@ -73,7 +73,7 @@ def plan(rows: dict, names, tasks, seeds, base: RunConfig, root: str = ".") -> l
             label, keys = rows[name]
             for world, task in tasks:
                 cfg = base.updated({**keys, "world": world, "task": task, "seed": int(seed), "hil.annotator": "oracle",
-                                    "output.status": False})
+                                    "output.status": False, "output.snapshots": False})
                 key = job_key(cfg)
                 place = Path(world).stem if str(world).endswith(".json") else world    # a world file: its name
                 folder = f"episodes/{place}-{task}/{slug(label)}-{key[:8]}/seed{seed}"

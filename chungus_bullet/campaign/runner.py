@@ -43,10 +43,42 @@ class ResultsLog:
                     rows[row["key"]] = row
         return rows
 
+    def repair(self, warn=None) -> int:
+        """Drop a torn last line (a write cut by a crash or a kill), so the next row is never glued
+        onto it; the bytes dropped. Its job has no row and runs again (its episode folder's
+        result.json, if the episode had finished, is read back, not run again)."""
+        if not self.path.is_file():
+            return 0
+        data = self.path.read_bytes()
+        keep = len(data)
+        if data and not data.endswith(b"\n"):
+            keep = data.rfind(b"\n") + 1             # the unterminated tail
+        else:
+            last = data.rstrip(b"\n").rsplit(b"\n", 1)[-1]
+            try:
+                json.loads(last or b"{}")
+            except ValueError:                        # a terminated line that is not JSON: torn too
+                keep = len(data.rstrip(b"\n")) - len(last)
+        if keep == len(data):
+            return 0
+        with open(self.path, "r+b") as f:
+            f.truncate(keep)
+            f.flush()
+            os.fsync(f.fileno())
+        if warn is not None:
+            warn(f"warning: {self.path}: dropped a torn last line ({len(data) - keep} bytes, cut off by a "
+                 f"crash); its episode is read back or run again")
+        return len(data) - keep
+
     def append(self, row: dict) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "a") as f:
-            f.write(json.dumps(row, default=str) + "\n")
+        with open(self.path, "a+b") as f:
+            f.seek(0, os.SEEK_END)
+            lead = b""
+            if f.tell():                              # never glued onto an unterminated line
+                f.seek(-1, os.SEEK_END)
+                lead = b"" if f.read(1) == b"\n" else b"\n"
+            f.write(lead + (json.dumps(row, default=str) + "\n").encode())
             f.flush()
             os.fsync(f.fileno())
 
@@ -93,10 +125,11 @@ def run_jobs(jobs, backend, root: str | Path, execute=execute_episode, retries: 
     """Run every job that has no good row in <root>/results.jsonl (rerun: every job, its new row
     replacing the old); every row by key."""
     log = ResultsLog(root)
+    stream = stream or sys.stderr
+    log.repair(warn=lambda msg: print(msg, file=stream, flush=True))
     rows = log.load()
     unique = list({j.key: j for j in jobs}.values())
     todo = deque(j for j in unique if rerun or not (j.key in rows and rows[j.key].get("error") is None))
-    stream = stream or sys.stderr
     bar = Progress(len(unique), desc, initial=len(unique) - len(todo), unit="episode", stream=stream)
     if not todo:
         bar.close()

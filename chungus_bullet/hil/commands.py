@@ -211,7 +211,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
     if frames is not None and frames < 1:
         raise UserError(f"--frames must be >= 1, got {frames}")
     if resume:
-        store = SessionStore.open(resume)
+        store = SessionStore.open(resume, kind="label")
         cfg = store.config
         if source is not None and str(source) != cfg.get("source"):
             raise UserError(f"{resume} labels {cfg.get('source')!r}; drop SOURCE or start a new --session")

@@ -309,9 +309,11 @@ class HilLearner:
 
         # pairs of this image already confirmed (a resumed session) are not asked again
         have: dict[int, PairLabel] = {}
+        earlier = 0.0                               # ... and the time they were charged then
         if self.store is not None:
             for rec in self.store.state.labels_of(image):
                 have[rec.pair] = rec.label
+                earlier += rec.annotation_s
         pending = [r for r in reqs if r.index not in have]
 
         charged = 0.0
@@ -335,7 +337,7 @@ class HilLearner:
         answers = self._annotate(image, pending, on_confirm, on_undo) if pending else []
         wall = time.perf_counter() - t0
         cost = getattr(self.annotator, "cost_per_label", None)
-        annotation_s = wall if cost is None else charged
+        annotation_s = (wall if cost is None else charged) + earlier
         if answers is None:
             # quit: the labels confirmed on this image are in the store (a resume asks only the rest)
             # and count as given, though the head has not learned them yet
@@ -351,7 +353,7 @@ class HilLearner:
 
         # add the image and its labels to the training set, retrain from scratch
         self._add_labelled(image, rgb, valid, gt, feats, pred.class_token, labels, a.depth)
-        if self.store is not None:
+        if self.store is not None and image not in self.store.done_images():   # (asked again on a resume)
             self.store.mark_done(image, image)
         self.log(f"frame {image}: retraining the head on {len(self.labels)} label(s)...")
         t1 = time.perf_counter()

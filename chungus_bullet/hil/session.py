@@ -163,6 +163,12 @@ def labels_digest(labels: list[PairLabel]) -> str:
     return h.hexdigest()
 
 
+def session_kind(config: dict) -> str:
+    """"run" (the session a `chungus-bullet run` records) or "label" (a world's scripted drive or an
+    image folder, `chungus-bullet label`)."""
+    return "run" if config.get("source") == "run" else "label"
+
+
 class SessionStore:
     """A session folder (see the module docstring). Use `SessionStore.create` or `.open`."""
 
@@ -191,7 +197,9 @@ class SessionStore:
         return cls(root, meta["config"], SessionState(), 0)
 
     @classmethod
-    def open(cls, root: str | os.PathLike) -> "SessionStore":
+    def open(cls, root: str | os.PathLike, kind: str | None = None) -> "SessionStore":
+        """The session in `root`; `kind` ("run" or "label"): the wrong kind of session is refused
+        before anything in the folder is touched."""
         root = Path(root)
         meta_path = root / "session.json"
         if not meta_path.exists():
@@ -202,6 +210,13 @@ class SessionStore:
             raise UserError(f"{meta_path}: unreadable session settings") from None
         if meta.get("version") != SESSION_VERSION:
             raise UserError(f"{meta_path}: session version {meta.get('version')!r}, this build reads {SESSION_VERSION}")
+        if kind is not None and session_kind(meta.get("config", {})) != kind:
+            src = meta.get("config", {}).get("source")
+            if kind == "run":
+                raise UserError(f"{root}: a `label` session of {src!r}, not a run's; continue it with "
+                                f"`chungus-bullet label --resume {root}`")
+            raise UserError(f"{root}: the session of a `chungus-bullet run`, not a `label` session; continue it "
+                            f"with `chungus-bullet run --resume {root}`")
         journal = root / "labels.jsonl"
         if not journal.exists():
             journal.touch()

@@ -33,6 +33,20 @@ class NoveltyIndex:
     def __len__(self) -> int:
         return int(self.index.ntotal)
 
+    def __getstate__(self) -> dict:
+        """Picklable (a resume snapshot): the faiss index as its vectors, which a flat index adds
+        back bit for bit."""
+        state = dict(self.__dict__)
+        state["index"] = self.vectors().copy()
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        vectors = state.pop("index")
+        self.__dict__.update(state)
+        self.index = faiss.IndexFlatL2(self.dim) if self.metric == "l2" else faiss.IndexFlatIP(self.dim)
+        if len(vectors):
+            self.index.add(np.ascontiguousarray(vectors, dtype=np.float32))
+
     def _prep(self, tokens) -> np.ndarray:
         x = np.ascontiguousarray(np.asarray(tokens, dtype=np.float32).reshape(-1, self.dim))
         if not np.all(np.isfinite(x)):

@@ -76,36 +76,76 @@ def _resume_paths(resume: str) -> tuple[Path, Path]:
 
 
 def resolve_args(args: argparse.Namespace):
-    """(RunConfig, session folder or None) from the flags, the config file and the overrides."""
+    """(RunConfig, session folder or None) from the flags, the config file and the overrides; on
+    --resume, laid over the config the session's run recorded (so a resume after a kill, with no
+    printed command, goes on with the same settings)."""
     flags = [(key, getattr(args, name)) for name, key in FLAG_KEYS.items() if getattr(args, name) is not None]
-    cfg = load_config(args.config, [*flags, *args.overrides])
-    session = None
-    if args.resume:
-        from ..sim.presets import PRESETS
+    if not args.resume:
+        cfg = load_config(args.config, [*flags, *args.overrides])
+        if args.world is None and cfg.task is not None and cfg.world == "lot":
+            from ..sim.presets import preset_for_task
 
-        if cfg.method != "chungus":
-            raise UserError("--resume continues a CHUNGUS labelling session; use it with --method chungus")
-        run_dir, session = _resume_paths(args.resume)
+            found = preset_for_task(cfg.task)              # `--task dark_lot_star`: the preset that has it
+            if found is not None:
+                cfg = cfg.updated({"world": found})
+        return cfg, None
+    from ..hil.session import session_kind
+    from ..sim.presets import PRESETS
+
+    run_dir, session = _resume_paths(args.resume)
+    try:
         meta = json.loads((session / "session.json").read_text()).get("config", {})
-        for key, val in (("seed", cfg.seed), ("alpha", cfg.hil.alpha), ("selection", cfg.hil.selection)):
-            if key in meta and meta[key] != val:
-                raise UserError(f"--resume {args.resume}: the session used {key} {meta[key]}, not {val}")
-        extra = {"output.dir": cfg.output.dir or str(run_dir)}
-        if args.world is None and args.task is None and meta.get("world") in PRESETS:
-            extra["world"] = meta["world"]       # the session's own world and task, unless given
-        if args.task is None and (run_dir / "result.json").is_file():
-            try:
-                extra["task"] = json.loads((run_dir / "result.json").read_text()).get("task")
-            except (OSError, ValueError):
-                pass
-        cfg = cfg.updated(extra)
-    elif args.world is None and cfg.task is not None and cfg.world == "lot":
-        from ..sim.presets import preset_for_task
+    except (OSError, ValueError):
+        raise UserError(f"--resume {args.resume}: unreadable {session / 'session.json'}") from None
+    if session_kind(meta) != "run":              # told apart before anything is written
+        raise UserError(f"--resume {args.resume}: a `label` session of {meta.get('source')!r}, not a run's; "
+                        f"continue it with `chungus-bullet label --resume {session}`")
+    base = meta.get("run_config")
+    if isinstance(base, dict):
+        base = {k: v for k, v in base.items() if k != "output"} | {
+            "output": {k: v for k, v in base.get("output", {}).items() if k != "dir"}}
+    cfg = load_config(args.config, [*flags, *args.overrides], base=base if isinstance(base, dict) else None)
+    if cfg.method != "chungus":
+        raise UserError("--resume continues a CHUNGUS labelling session; use it with --method chungus")
+    for key, val in (("seed", cfg.seed), ("alpha", cfg.hil.alpha), ("selection", cfg.hil.selection)):
+        if key in meta and meta[key] != val:
+            raise UserError(f"--resume {args.resume}: the session used {key} {meta[key]}, not {val}")
+    extra = {"output.dir": args.out or str(run_dir)}
+    if args.world is None and args.task is None and meta.get("world") in PRESETS:
+        extra["world"] = meta["world"]           # the session's own world and task, unless given
+    if args.task is None and meta.get("task"):
+        extra["task"] = meta["task"]
+    elif args.task is None and (run_dir / "result.json").is_file():
+        try:
+            extra["task"] = json.loads((run_dir / "result.json").read_text()).get("task")
+        except (OSError, ValueError):
+            pass
+    return cfg.updated(extra), session
 
-        found = preset_for_task(cfg.task)              # `--task dark_lot_star`: the preset that has it
-        if found is not None:
-            cfg = cfg.updated({"world": found})
-    return cfg, session
+
+def resume_command(args: argparse.Namespace, cfg, out: str) -> list[str]:
+    """The `run --resume` command that continues `out`: every option the user gave, as given
+    (the annotator, --show-image, --ascii, the config file and overrides, ...), -o aside."""
+    from ..sim.presets import PRESETS
+
+    prog = sys.argv[0] if Path(sys.argv[0]).name == "chungus-bullet" else "chungus-bullet"   # as launched
+    again = [prog, "run", "--resume", str(out)]
+    if args.world is None and cfg.world not in PRESETS:
+        again += ["--world", str(cfg.world)]
+    for name in FLAG_KEYS:
+        val = getattr(args, name, None)
+        if name == "out" or val is None or val is False:
+            continue
+        flag = "--" + name.replace("_", "-")
+        if val is True:
+            again.append(flag)
+        else:
+            again += [flag, f"{val:g}" if isinstance(val, float) else str(val)]
+    if args.config:
+        again += ["--config", args.config]
+    for item in args.overrides:
+        again += ["--set", item]
+    return again
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -136,13 +176,19 @@ def cmd_run(args: argparse.Namespace) -> int:
         out = str(Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{spec.name}-{cfg.method}-s{cfg.seed}")
         cfg = cfg.updated({"output.dir": out})
     check_output_dir(out, resume=session is not None)
-    if session is not None and (Path(out) / "result.json").is_file():
+    from .snapshot import DriveSnapshot
+
+    if session is not None and DriveSnapshot(session).exists():
+        print("resuming: the drive goes on from where it stopped (result.json will hold the whole episode)",
+              file=sys.stderr)
+    elif session is not None and (Path(out) / "result.json").is_file():
         k = 1
         while (Path(out) / f"result.{k}.json").exists():
             k += 1
         (Path(out) / "result.json").rename(Path(out) / f"result.{k}.json")
-        print(f"resuming: the drive starts again at the task's start with every image the session labelled "
-              f"(the earlier result is kept as {Path(out) / f'result.{k}.json'})", file=sys.stderr)
+        print(f"resuming: the episode had ended (or its session has no drive snapshot), so the drive starts "
+              f"again at the task's start with every image the session labelled (the earlier result is kept "
+              f"as {Path(out) / f'result.{k}.json'})", file=sys.stderr)
     annotator = None
     if cfg.method == "chungus" and ":" in cfg.hil.annotator:      # a user's class: loaded before anything runs
         from ..hil.annotators import load_annotator
@@ -165,18 +211,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("interrupted: result.json and trajectory.png hold the drive so far", file=sys.stderr)
         return 130
     if result.outcome in ("quit", "error"):   # quit: the user's choice, not a failure; say how to go on
-        prog = sys.argv[0] if Path(sys.argv[0]).name == "chungus-bullet" else "chungus-bullet"   # as launched
-        again = [prog, "run", "--resume", str(out)]
-        if cfg.world not in PRESETS:
-            again += ["--world", str(cfg.world)]
-        if args.config:
-            again += ["--config", args.config]
-        for item in args.overrides:
-            again += ["--set", item]
-        for flag, val, default in (("--seed", cfg.seed, 0), ("--alpha", cfg.hil.alpha, 1.0),
-                                   ("--selection", cfg.hil.selection, "smart")):
-            if val != default:
-                again += [flag, f"{val:g}" if isinstance(val, float) else str(val)]
+        again = resume_command(args, cfg, out)
         print(f"every label so far is saved in {Path(out) / 'session'}; continue with: {shlex.join(again)}")
         if result.outcome == "error":
             print(f"error: {result.failure_reason}", file=sys.stderr)

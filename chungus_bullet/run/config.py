@@ -132,6 +132,9 @@ class OutputSection:
     show_image: str | None = None   # terminal annotator: also write every prompt as a full-size PNG here
                                     # (open it in an image viewer, e.g. over SSH)
     ascii: bool = False             # terminal annotator: plain ASCII drawing (terminals without colour)
+    snapshots: bool = True          # chungus: before every ask and after every label event, save what
+                                    # `run --resume` needs to drive on from there (session/drive/;
+                                    # docs/ARCHITECTURE.md, "Resume"); false: a resume starts the drive again
 
 
 @dataclass(frozen=True)

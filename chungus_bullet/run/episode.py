@@ -36,6 +36,7 @@ from .config import RunConfig, outcome_record
 from .observers import NoveltyRecord, TickView, TrajectoryPicture, Video
 from .predictors import HilPredictor, ModelPredictor
 from .result import EpisodeResult
+from .snapshot import DriveSnapshot
 
 STAGES = ("render", "perception", "mapping", "control", "physics")
 REROUTE_LOOK_S = 5.0        # [s] a re-route ask waits this long for a frame that shows its cell
@@ -90,8 +91,10 @@ def resolve_annotator(name: str) -> str:
     return "terminal" if sys.stdin.isatty() and sys.stdout.isatty() else "oracle"
 
 
-def make_method(cfg: RunConfig, spec, out_dir: Path | None, log, resume: str | None = None, annotator=None):
-    """(method, notes, HiL learner or None) for `cfg.method` in the world `spec`."""
+def make_method(cfg: RunConfig, spec, out_dir: Path | None, log, resume: str | None = None, annotator=None,
+                restore: bool = True):
+    """(method, notes, HiL learner or None) for `cfg.method` in the world `spec`; `restore`: a
+    resumed session's learner is rebuilt from its labels (False: a drive snapshot replaces it)."""
     seeds = SeedTree(cfg.seed)
     mcfg = replace(cfg.map, bounds=tuple(spec.bounds))
     pc = cfg.perception
@@ -129,14 +132,15 @@ def make_method(cfg: RunConfig, spec, out_dir: Path | None, log, resume: str | N
                                    show_image=cfg.output.show_image)
     store = None
     if resume:
-        store = SessionStore.open(resume)
+        store = SessionStore.open(resume, kind="run")
     elif out_dir is not None:
         store = SessionStore.create(out_dir / "session", {
-            "source": "run", "world": spec.name, "method": cfg.method, "seed": cfg.seed, "alpha": hc.alpha,
-            "selection": hc.selection, "annotator": who, "backbone": model.backbone.name})
+            "source": "run", "world": spec.name, "task": spec.task(cfg.task).name, "method": cfg.method, "seed": cfg.seed, "alpha": hc.alpha,
+            "selection": hc.selection, "annotator": who, "backbone": model.backbone.name,
+            "run_config": _recorded(cfg.updated({"hil.annotator": who}))})
     learner = HilLearner(model, annotator, hc, store=store, log=None)   # the runner logs each pause
     notes = []
-    if resume:
+    if resume and restore:
         n = learner.restore()
         notes.append(f"resumed session {resume} with {n} labelled images")
         log(f"resumed {resume}: {n} labelled images, {len(learner.labels)} labels")
@@ -221,20 +225,17 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
                 st = physics(0.0, 0.0)
             return st
 
-        method, notes, learner = make_method(cfg, spec, out_dir, log, resume=resume, annotator=annotator)
+        drive = DriveSnapshot(resume) if resume else None
+        resumed = drive is not None and drive.exists()       # False: an older session, the drive starts again
+        method, notes, learner = make_method(cfg, spec, out_dir, log, resume=resume, annotator=annotator,
+                                             restore=not resumed)
+        if drive is None and learner is not None and learner.store is not None:
+            drive = DriveSnapshot(learner.store.root)
         if cfg.method == "wvn-5min":
             state = _wvn_demo(cfg, spec, tsk, sim, method.predictor, log)
         predictor = method.predictor if learner is not None else None
         # a resumed session counts on from what it had (status line, image numbers)
         n_images, n_labels = (len(learner.known), len(learner.labels)) if learner is not None else (0, 0)
-        obs = list(observers)
-        if out_dir is not None:
-            obs.append(TrajectoryPicture(out_dir / "trajectory.png"))
-            if cfg.output.video:
-                obs.append(Video(out_dir / "episode.mp4", 1.0 / (sc.control_dt * sc.perception_every),
-                                 sc.perception_every))
-            if cfg.output.record_novelty and learner is not None:
-                obs.append(NoveltyRecord(out_dir / "novelty.npz", predictor, learner))
 
         route_len = tsk.length()
         shortest = shortest_feasible_length(spec, tsk)
@@ -252,21 +253,65 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
         reroute = (RerouteDetector(radius=cfg.map.robot_radius, lethal=mcfg.lethal_threshold,
                                    risky=mcfg.trav_threshold) if learner is not None and triggers.reroute else None)
         last_reroute = -math.inf
+        phase = pending = None
+
+        def save(phase: str, pending=None) -> None:
+            """The drive snapshot (run/snapshot.py): before an ask and after its label event."""
+            nonlocal pause_wall
+            if drive is None or not cfg.output.snapshots:
+                return
+            t0 = time.perf_counter()
+            drive.save(phase, {
+                "tick": tick, "state": state, "traj": traj, "label_events": label_events, "timings": timings,
+                "pause_wall": pause_wall, "labelling": labelling, "retrain": retrain, "crash_info": crash_info,
+                "n_images": n_images, "n_labels": n_labels, "stuck_since": stuck_since,
+                "last_reroute": last_reroute, "t_start": t_start, "notes": notes, "method": method,
+                "ctrl": ctrl, "follower": follower, "reroute": reroute, "pending": pending,
+                "wall": time.perf_counter() - wall0, "sim": sim.snapshot()}, _externals(sim, learner), learner)
+            pause_wall += time.perf_counter() - t0          # a pause of the drive, as the ask is
+
+        if resumed:                                  # drive on from the last ask or label event
+            phase, L = drive.load(_externals(sim, learner), learner.model)
+            method, ctrl, follower, reroute, pending = L["method"], L["ctrl"], L["follower"], L["reroute"], L["pending"]
+            traj, label_events, timings, crash_info = L["traj"], L["label_events"], L["timings"], L["crash_info"]
+            pause_wall, labelling, retrain = L["pause_wall"], L["labelling"], L["retrain"]
+            n_images, n_labels, stuck_since, last_reroute = L["n_images"], L["n_labels"], L["stuck_since"], L["last_reroute"]
+            tick, t_start = L["tick"], L["t_start"]
+            predictor = method.predictor
+            learner = predictor.learner
+            state = sim.restore(L["sim"])
+            wall0 = time.perf_counter() - L["wall"]
+            notes = [*L["notes"], f"resumed at t={float(state.t) - t_start:.1f} s (tick {tick}) from {resume}"]
+            log(f"resumed {resume}: the drive goes on at t={float(state.t) - t_start:.1f} s, "
+                f"({float(state.pose[0]):.2f}, {float(state.pose[1]):.2f}), {len(learner.known)} labelled "
+                f"images, {len(learner.labels)} labels" + ("; the interrupted ask first" if phase == "ask" else ""))
+        obs = list(observers)
+        if out_dir is not None:
+            obs.append(TrajectoryPicture(out_dir / "trajectory.png"))
+            if cfg.output.video:
+                obs.append(Video(out_dir / "episode.mp4", 1.0 / (sc.control_dt * sc.perception_every),
+                                 sc.perception_every))
+            if cfg.output.record_novelty and learner is not None:
+                obs.append(NoveltyRecord(out_dir / "novelty.npz", predictor, learner))
         view = TickView(method, state, follower, ctrl, tick, t_start, spec, tsk)
         try:
             while outcome is None:
                 view.state, view.tick = state, tick
-                for o in obs:
-                    o.before(view)
-                pending = method.update(sim, state, tick, timings)
                 event = None
-                if pending is not None:                      # the learner asks: stop, then ask
-                    state = brake(state)
+                if phase is None:
+                    for o in obs:
+                        o.before(view)
+                    pending = method.update(sim, state, tick, timings)
+                    if pending is not None:                  # the learner asks: stop, then ask
+                        state = brake(state)
+                        save("ask", pending)
+                if phase != "event" and pending is not None:
                     try:
                         event = method.answer(pending, timings)
                     except AnnotatorError as exc:            # its confirmed labels are in the session
                         outcome, reason = "error", str(exc)
                         break
+                phase = pending = None
                 if event is not None:
                     pause_wall += event.annotation_wall_s + event.retrain_s
                     labelling += event.annotation_s
@@ -285,6 +330,7 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
                     log(f"  t={state.t - t_start:6.1f} s  labelled image {n_images} (frame {event.frame_id}): "
                         f"{event.n_labels} label(s), annotation {event.annotation_s:.1f} s, retrain "
                         f"{event.retrain_s:.2f} s ({_log_reason(event, predictor)})")
+                    save("event")
                 if crash_info:
                     outcome, reason = "crash", f"collision with {crash_info.get('with') or 'an obstacle'}"
                     break
@@ -374,6 +420,8 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
             o.end(view, result)
         if learner is not None and learner.store is not None:
             learner.store.close()
+        if drive is not None and outcome not in ("quit", "error"):
+            drive.remove()                    # the episode is over: nothing to drive on from
         return result
     finally:
         sim.close()
@@ -423,6 +471,24 @@ def _labels_text(method, n_labels: int, n_images: int) -> str:
     if graph is not None:
         return f"self-labelled {len(graph.valid_nodes())} img"
     return f"labels {n_labels} ({n_images} img)"
+
+
+def _recorded(cfg: RunConfig) -> dict:
+    """The run's config for its session (run --resume lays its flags over it); a world file by
+    its absolute path, so a resume from another folder finds it."""
+    rec = outcome_record(cfg)
+    if str(cfg.world).endswith(".json") and Path(cfg.world).is_file():
+        rec["world"] = str(Path(cfg.world).resolve())
+    return rec
+
+
+def _externals(sim, learner) -> dict:
+    """What a drive snapshot names instead of pickling: a resumed run builds them afresh."""
+    if learner is None:
+        return {"sim": sim}
+    return {"sim": sim, "annotator": learner.annotator, "store": learner.store,
+            "backbone": getattr(learner.model, "backbone", None), "log": learner.log,
+            "on_pause": learner.on_pause, "on_resume": learner.on_resume, "position": learner.position}
 
 
 def _method_stats(method) -> dict:

@@ -71,16 +71,19 @@ class NoveltyRecord(Observer):
         self.path = path
         self.predictor = predictor
         self.learner = learner
-        predictor.frames = []
-        self.prior = learner.index.vectors()        # a resumed session's images
+        if predictor.frames is None:               # a drive snapshot brings back the rows so far
+            predictor.frames = []
+            predictor.frames_prior = learner.index.vectors().copy()   # a restarted session's images
+        self.prior = predictor.frames_prior
 
     def before(self, view: TickView) -> None:
         st = view.state
         self.predictor.at = (float(st.t) - view.t_start, *(float(v) for v in st.pose))
 
     def end(self, view: TickView, result) -> None:
-        write_novelty_record(self.path, self.predictor.frames, self.learner.config.alpha, self.prior,
-                             self.learner.config.second_gap)
+        learner = self.predictor.learner           # (a resumed drive's, from its snapshot)
+        write_novelty_record(self.path, self.predictor.frames, learner.config.alpha, self.prior,
+                             learner.config.second_gap)
 
 
 class TrajectoryPicture(Observer):

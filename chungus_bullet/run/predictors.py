@@ -55,6 +55,7 @@ class HilPredictor:
         self.pending: AskRequest | None = None   # the one pending request
         self.last_result = None                  # the last frame's ObserveResult (the log's threshold)
         self.frames: list[NoveltyRow] | None = None   # record_novelty: a row per frame looked at
+        self.frames_prior = None                 # ... and the tokens the index held before the first
         self.at = None                           # ... (t, x, y, yaw) of this tick, set by the runner
         self._known = False                      # the frame being assessed was labelled already
         self._tick = 0                           # ... and its tick

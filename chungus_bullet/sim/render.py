@@ -24,17 +24,16 @@ Lighting (spec.lighting, schema in sim/worldspec.py):
 """
 from __future__ import annotations
 
-import contextlib
 import importlib.util
 import logging
 import os
-import sys
 from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
 
 from ..errors import UserError
+from .quiet import quiet_c_output
 
 log = logging.getLogger(__name__)
 RENDERERS = ("auto", "egl", "tiny")
@@ -50,32 +49,12 @@ STREET_POOL_GAIN = 1.5    # light under a street light (intensity 1), fading to 
 STREET_GLOW_GAIN = 0.3    # inverse-square-like glow beyond the pool
 
 
-@contextlib.contextmanager
-def _quiet_stdout():
-    """Silence C-level stdout (the EGL plugin prints its GL strings on load, first frame and
-    unload) so commands and the terminal UI keep a clean output."""
-    try:
-        sys.stdout.flush()
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):   # no real file descriptor (captured stream)
-        yield
-        return
-    saved = os.dup(fd)
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), fd)
-            yield
-    finally:
-        os.dup2(saved, fd)
-        os.close(saved)
-
-
 def _load_egl_plugin(client: int) -> int:
     """Load the EGL renderer plugin into `client`; its plugin id, or RuntimeError."""
     spec = importlib.util.find_spec("eglRenderer")
     if spec is None or not spec.origin:
         raise RuntimeError("the eglRenderer module is not installed with pybullet")
-    with _quiet_stdout():
+    with quiet_c_output():
         plugin = p.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=client)
     if plugin < 0:
         raise RuntimeError("pybullet could not load the EGL plugin")
@@ -137,7 +116,7 @@ class Renderer:
             if key in light:
                 kwargs[key] = light[key]
         if self.active == "egl" and self._rendered < 3:   # the plugin prints on its first frames
-            with _quiet_stdout():
+            with quiet_c_output():
                 _, _, rgba, zbuf, seg = p.getCameraImage(**kwargs)
             self._rendered += 1
         else:
@@ -152,7 +131,7 @@ class Renderer:
         global _egl_owner
         if self.plugin >= 0:
             try:
-                with _quiet_stdout():
+                with quiet_c_output():
                     p.unloadPlugin(self.plugin, physicsClientId=self.client)
             except Exception:  # noqa: BLE001 - client already gone
                 pass

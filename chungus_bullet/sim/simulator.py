@@ -35,6 +35,7 @@ import pybullet as p
 from ..errors import UserError
 from ..seeding import SeedTree
 from .classes import CLASSES, CLASSES_BY_ID, ROBOT_ID, SKY_ID, traction_lut, traversability_lut
+from .quiet import quiet_c_output
 from .render import Lighting, NoiseSource, Renderer, night_pass, noisy_day_image, paint_sky
 from .robot import Jackal, Odometry, RobotConfig
 from .sensors import Camera, CameraConfig, Lidar2D, LidarConfig, LidarScan, pixels_to_world
@@ -102,7 +103,8 @@ class Simulator:
         self.spec = spec
         self.config = config
         self.seed = int(seed)
-        self.client = p.connect(p.DIRECT)
+        with quiet_c_output():                   # (sim/quiet.py)
+            self.client = p.connect(p.DIRECT)
         if self.client < 0:
             raise RuntimeError("pybullet could not open a DIRECT client")
         try:
@@ -157,6 +159,50 @@ class Simulator:
         self._stuck_time = 0.0
         self._contacts: list[str] = []
         self._noise = NoiseSource(SeedTree(self.seed).generator("sim/camera_noise"))
+        return self.state()
+
+    def snapshot(self) -> dict:
+        """Everything needed to go on from here in another process (docs/ARCHITECTURE.md, "Resume"):
+        pybullet's own state as a .bullet file (positions, velocities and the contact cache the
+        solver warm-starts from, so a restored world steps bit for bit as this one would), the
+        clocks, the odometry, the latched flags, the yaw loop and the camera noise generator."""
+        import os
+        import tempfile
+
+        fd, tmp = tempfile.mkstemp(suffix=".bullet")
+        os.close(fd)
+        try:
+            p.saveBullet(tmp, physicsClientId=self.client)
+            with open(tmp, "rb") as f:
+                bullet = f.read()
+        finally:
+            os.unlink(tmp)
+        return {"bullet": bullet, "t": self.t, "odometry": self.odometry, "cmd": self.cmd.copy(),
+                "crashed": self.crashed, "crash_with": self.crash_with, "stuck_time": self._stuck_time,
+                "contacts": list(self._contacts), "noise": self._noise, "yaw_i": self.robot._yaw_i,
+                "wheel_targets": tuple(self.robot.wheel_targets)}
+
+    def restore(self, snap: dict) -> RobotState:
+        """Put this simulator (same spec and config) in the state `snapshot` saved; the state there."""
+        import os
+        import tempfile
+
+        fd, tmp = tempfile.mkstemp(suffix=".bullet")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(snap["bullet"])
+            p.restoreState(fileName=tmp, physicsClientId=self.client)
+        finally:
+            os.unlink(tmp)
+        self.t = float(snap["t"])
+        self.odometry = snap["odometry"]
+        self.cmd = np.array(snap["cmd"], float)
+        self.crashed, self.crash_with = bool(snap["crashed"]), snap["crash_with"]
+        self._stuck_time = float(snap["stuck_time"])
+        self._contacts = list(snap["contacts"])
+        self._noise = snap["noise"]
+        self.robot._yaw_i = float(snap["yaw_i"])
+        self.robot.wheel_targets = tuple(snap["wheel_targets"])
         return self.state()
 
     def _check_pose(self, pose) -> tuple[float, float, float]:
@@ -294,7 +340,8 @@ class Simulator:
         if getattr(self, "renderer", None) is not None:
             self.renderer.close()
         try:
-            p.disconnect(physicsClientId=self.client)
+            with quiet_c_output():
+                p.disconnect(physicsClientId=self.client)
         except Exception:  # noqa: BLE001 - already disconnected
             pass
         self.client = -1

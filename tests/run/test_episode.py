@@ -212,23 +212,34 @@ def test_quitting_a_run_saves_exits_0_and_says_how_to_resume(tmp_path, monkeypat
                  "--seed", "3", "-o", str(out)]) == 0
     said = capsys.readouterr().out
     assert json.loads((out / "result.json").read_text())["outcome"] == "quit"
-    assert (f"continue with: chungus-bullet run --resume {out} --world {world} --set output.status=false --seed 3"
-            in said)
+    assert (f"continue with: chungus-bullet run --resume {out} --world {world} --annotator oracle --seed 3 "
+            f"--set output.status=false" in said)
     assert (out / "session" / "labels.jsonl").read_text().strip()          # the first image's label is kept
-    assert main(["run", "--resume", str(out), "--seed", "3"]) == 2            # without --world: the lot, not its world
+    assert main(["run", "--resume", str(out), "--world", "lot", "--seed", "3"]) == 2    # another world
     assert "the session was recorded in" in capsys.readouterr().err
 
 
 @pytest.mark.slow
-def test_chungus_resume_continues_the_session(tmp_path):
+def test_a_quit_at_a_prompt_resumes_into_the_uninterrupted_episode_twice_the_same(tmp_path):
+    """Quit on the 3rd image with one of its pairs confirmed; resumed (twice, from copies): the
+    episode, the labels (the quit image's confirmed pair too) and the trajectory of the run that
+    was never interrupted, bit for bit."""
+    import shutil
+
     spec = corridor_spec()
-    first = run_episode(cfg("chungus", tmp_path), spec, annotator=QuitAfter(3))
-    assert first.outcome == "quit" and first.images_annotated == 3
-    again = run_episode(cfg("chungus", tmp_path), spec, resume=str(tmp_path / "session"))
-    assert any("resumed" in n for n in again.notes)
-    assert again.images_annotated >= 3
-    # the first three images were not asked again: the resumed run asked for fewer new images
-    assert len(again.label_events) <= again.images_annotated - 3 + 1
+    full = run_episode(cfg("chungus", tmp_path / "full", hil__annotator="oracle"), spec)
+    first = run_episode(cfg("chungus", tmp_path / "q"), spec, annotator=OracleQuitsMidImage(2))
+    assert first.outcome == "quit" and first.labels == 4            # 1 + 2 + the quit image's one
+    shutil.copytree(tmp_path / "q", tmp_path / "q2")
+    runs = [run_episode(cfg("chungus", tmp_path / d, hil__annotator="oracle"), spec,
+                        resume=str(tmp_path / d / "session")) for d in ("q", "q2")]
+    for again in runs:
+        assert any("resumed at t=" in n for n in again.notes)
+        assert again.outcome == full.outcome and again.labels == full.labels
+        assert again.images_annotated == full.images_annotated
+        assert again.labelling_time_s == full.labelling_time_s
+        assert again.trajectory == full.trajectory
+    assert runs[0].trajectory == runs[1].trajectory
 
 
 @pytest.mark.parametrize("backbone", ["embedded", "embedded-geo"])
@@ -389,10 +400,26 @@ def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
     bad = subprocess.run([sys.executable, "tools/diag_novelty.py", str(tmp_path / "nope")], capture_output=True,
                          text=True, cwd=REPO)
     assert bad.returncode == 2 and bad.stderr.startswith("error:") and "Traceback" not in bad.stderr
-    # a resumed run records the session's images as the index it starts from
-    again = tmp_path / "again"
     import shutil
+
+    # a resumed drive (its snapshot) goes on recording: the quit frame's row once, then on
+    cont = tmp_path / "cont"
+    shutil.copytree(tmp_path / "session", cont / "session")
+    run_episode(cfg("chungus", cont, seed=3, output__record_novelty=True, hil__second_gap=3), corridor_spec(),
+                resume=str(cont / "session"), annotator=QuitAfter(1))
+    with np.load(cont / "novelty.npz") as z:
+        rec1 = {k: z[k] for k in z.files}
+    assert len(rec1["tick"]) > n and np.array_equal(rec1["token"][:n], rec["token"])
+    assert np.all(np.diff(rec1["tick"]) > 0) and len(rec1["prior"]) == 0
+    asked1 = list(np.flatnonzero(rec1["asked"]))
+    assert asked1[:len(asked)] == asked and len(asked1) == len(asked) + 1
+    assert replay(rec1["token"], 1.0, forced=[i for i in asked1 if rec1["reason"][i] != "novel"],
+                  second_gap=gap) == asked1
+    # a session without its drive snapshot starts the drive again: the session's images are the index
+    # it starts from
+    again = tmp_path / "again"
     shutil.copytree(tmp_path / "session", again / "session")
+    shutil.rmtree(again / "session" / "drive")
     run_episode(cfg("chungus", again, seed=3, output__record_novelty=True), corridor_spec(),
                 resume=str(again / "session"), annotator=QuitAfter(2))
     with np.load(again / "novelty.npz") as z:
@@ -450,6 +477,16 @@ class ConfirmOneThenQuit(QuitAfter):
         return super().annotate_image(requests, on_confirm, on_undo)
 
 
+class OracleQuitsMidImage(QuitAfter):
+    """The oracle for `n` images, then the oracle's answer to the next image's first pair, then quit."""
+
+    def annotate_image(self, requests, on_confirm=None, on_undo=None):
+        if self.images >= self.n:
+            self.oracle.annotate_image(requests[:1], on_confirm=on_confirm, on_undo=on_undo)
+            return None
+        return super().annotate_image(requests, on_confirm, on_undo)
+
+
 def test_a_quit_counts_every_confirmed_label_and_ctrl_c_while_driving_is_a_quit(tmp_path):
     r = run_episode(cfg("chungus", tmp_path / "q", seed=3), corridor_spec(), annotator=ConfirmOneThenQuit(2))
     journal = [json.loads(x) for x in (tmp_path / "q" / "session" / "labels.jsonl").read_text().splitlines()]
@@ -473,7 +510,9 @@ def test_a_quit_counts_every_confirmed_label_and_ctrl_c_while_driving_is_a_quit(
     assert (tmp_path / "c" / "trajectory.png").is_file()
 
 
-def test_resume_keeps_the_earlier_result(tmp_path, monkeypatch):
+def test_resume_without_a_drive_snapshot_keeps_the_earlier_result(tmp_path, monkeypatch):
+    """An episode run with output.snapshots=false (or a session from before them): the drive starts
+    again, the earlier result kept beside."""
     import chungus_bullet.hil.annotators as annotators
     from chungus_bullet.cli import main
 
@@ -482,7 +521,7 @@ def test_resume_keeps_the_earlier_result(tmp_path, monkeypatch):
     out = tmp_path / "run"
     monkeypatch.setattr(annotators, "make_annotator", lambda *a, **k: QuitAfter(1))
     base = ["run", "--world", str(world), "--annotator", "oracle", "--set", "output.status=false",
-            "--set", "limits.timeout_s=3"]
+            "--set", "limits.timeout_s=3", "--set", "output.snapshots=false"]
     assert main([*base, "-o", str(out)]) == 0
     first = (out / "result.json").read_text()
     main([*base, "--resume", str(out)])

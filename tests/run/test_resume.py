@@ -1,0 +1,116 @@
+"""`run --resume` drives on: a `chungus-bullet run` killed with SIGKILL (or quit at a prompt) and
+resumed is one episode - one result.json, one trajectory - that matches the uninterrupted run."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ..nav.worlds import corridor_world
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _env():
+    env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
+    return env
+
+
+def _cmd(world, out, *extra):
+    return [sys.executable, "-m", "chungus_bullet.cli", "run", "--world", str(world), "--annotator", "oracle",
+            "--set", "output.status=false", "--set", "perception.torch_threads=1", *extra, "-o", str(out)]
+
+
+def _labels(out) -> int:
+    p = Path(out) / "session" / "labels.jsonl"
+    try:
+        return sum(1 for line in p.read_text().splitlines() if '"op": "label"' in line)
+    except OSError:
+        return 0
+
+
+def run_killed(world, out, kill_after_labels: int, *extra, timeout=240):
+    """Start `run`, SIGKILL it once the session holds `kill_after_labels` labels; True if it was
+    killed (False: it ended first)."""
+    proc = subprocess.Popen(_cmd(world, out, *extra), env=_env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    t0 = time.monotonic()
+    try:
+        while proc.poll() is None and time.monotonic() - t0 < timeout:
+            if _labels(out) >= kill_after_labels:
+                proc.send_signal(signal.SIGKILL)
+                proc.wait()
+                return True
+            time.sleep(0.02)
+        return False
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def run_resume(out, *extra):
+    return subprocess.run([sys.executable, "-m", "chungus_bullet.cli", "run", "--resume", str(out),
+                           "--set", "output.status=false", "--set", "perception.torch_threads=1", *extra],
+                          env=_env(), capture_output=True, text=True, timeout=300)
+
+
+def run_full(world, out, *extra):
+    return subprocess.run(_cmd(world, out, *extra), env=_env(), capture_output=True, text=True, timeout=300)
+
+
+def check_one_episode(out):
+    """One result.json whose trajectory runs from t = 0 without a restart, every journal label counted."""
+    r = json.loads((Path(out) / "result.json").read_text())
+    t = np.array([row[0] for row in r["trajectory"]])
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0), "the trajectory restarted"
+    assert not list(Path(out).glob("result.*.json"))
+    assert r["labels"] == _labels(out)
+    assert not (Path(out) / "session" / "drive").exists()       # the finished episode left no snapshot
+    return r
+
+
+def test_sigkill_then_resume_drives_on_as_the_uninterrupted_run(tmp_path):
+    world = tmp_path / "corridor.json"
+    world.write_text(json.dumps(corridor_world()))
+    short = ("--set", "limits.timeout_s=3")
+    full = run_full(world, tmp_path / "full", *short)
+    assert full.returncode == 1, full.stderr                      # the timeout
+    want = json.loads((tmp_path / "full" / "result.json").read_text())
+    assert want["labels"] >= 4
+    out = tmp_path / "killed"
+    assert run_killed(world, out, 3, *short)
+    assert not (out / "result.json").exists()
+    again = run_resume(out)
+    assert again.returncode == 1, again.stderr
+    assert "the drive goes on" in again.stderr
+    got = check_one_episode(out)
+    assert got["outcome"] == want["outcome"] and got["labels"] == want["labels"]
+    assert got["images_annotated"] == want["images_annotated"]
+    assert np.array_equal(np.array(got["trajectory"]), np.array(want["trajectory"]))   # bit for bit
+
+
+@pytest.mark.slow
+def test_sigkill_at_several_moments(tmp_path):
+    """Killed after the 1st, 4th, 9th and 15th label (twice at 4: the resumed run is deterministic),
+    each resumed to the goal: the same outcome and trajectory as the uninterrupted run."""
+    world = tmp_path / "corridor.json"
+    world.write_text(json.dumps(corridor_world()))
+    assert run_full(world, tmp_path / "full").returncode == 0
+    want = json.loads((tmp_path / "full" / "result.json").read_text())
+    traj = np.array(want["trajectory"])
+    for k, n in enumerate((1, 4, 4, 9, 15)):
+        out = tmp_path / f"k{k}"
+        killed = run_killed(world, out, n)
+        if killed:
+            again = run_resume(out)
+            assert again.returncode == 0, again.stderr
+        got = check_one_episode(out)
+        assert got["outcome"] == want["outcome"] == "success" and got["labels"] == want["labels"]
+        mine = np.array(got["trajectory"])
+        assert mine.shape == traj.shape and np.abs(mine - traj).max() == 0.0, (n, np.abs(mine - traj).max())
