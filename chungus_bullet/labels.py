@@ -58,7 +58,9 @@ def write_csv(labels: Iterable[PairLabel], path: str | os.PathLike, width: int =
     """Group labels by (image_a, image_b) and write the reference CSV (W-RIZZ): a row per image pair,
     with image A's width and height (`sizes`: name -> (width, height); else the camera's) and its
     labels `(i1, x1, y1, i2, x2, y2, t)` in that image's own pixels; t = 1: the second pixel is more
-    traversable, -1: the first, 0: equal."""
+    traversable, -1: the first, 0: equal. Two more columns after the reference's five, widthB and
+    heightB, give image B's size (a cross-image row's second image may differ; readers of the
+    five-column format ignore them)."""
     groups: dict[tuple[str, str], list[PairLabel]] = defaultdict(list)
     for lab in labels:
         groups[(lab.image_a, lab.image_b)].append(lab)
@@ -66,11 +68,12 @@ def write_csv(labels: Iterable[PairLabel], path: str | os.PathLike, width: int =
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["imageA", "imageB", "width", "height", "labels"])
+        w.writerow(["imageA", "imageB", "width", "height", "labels", "widthB", "heightB"])
         for (a, b), labs in groups.items():
             cells = ";".join(f"(0,{l.xa},{l.ya},{0 if a == b else 1},{l.xb},{l.yb},{l.t})" for l in labs)
             wa, ha = (sizes or {}).get(a, (width, height))
-            w.writerow([a, b, wa, ha, cells])
+            wb, hb = (sizes or {}).get(b, (width, height))
+            w.writerow([a, b, wa, ha, cells, wb, hb])
     return path
 
 

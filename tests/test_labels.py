@@ -25,12 +25,16 @@ def test_csv_roundtrip_intra_and_cross(tmp_path):
         PairLabel("a.png", 11, 21, "a.png", 31, 41, 0),
         PairLabel("b.png", 5, 6, "a.png", 7, 8, -1),
     ]
-    path = write_csv(labels, tmp_path / "labels.csv")
+    path = write_csv(labels, tmp_path / "labels.csv", sizes={"a.png": (64, 48), "b.png": (1920, 1080)})
     text = path.read_text().splitlines()
-    assert text[0] == "imageA,imageB,width,height,labels"
-    assert "(0,10,20,0,30,40,1);(0,11,21,0,31,41,0)" in text[1]
-    assert "(0,5,6,1,7,8,-1)" in text[2]
+    assert text[0] == "imageA,imageB,width,height,labels,widthB,heightB"
+    assert "(0,10,20,0,30,40,1);(0,11,21,0,31,41,0)" in text[1] and text[1].endswith(",64,48")
+    assert text[2].startswith("b.png,a.png,1920,1080,") and text[2].endswith('"(0,5,6,1,7,8,-1)",64,48')
     assert read_csv(path) == labels
+    # the reference's five columns alone read the same
+    five = tmp_path / "five.csv"
+    five.write_text("\n".join(",".join(r.rsplit(",", 2)[0:1]) for r in text) + "\n")
+    assert read_csv(five) == labels
 
 
 def test_bad_label_value_and_bad_csv(tmp_path):

@@ -36,7 +36,7 @@ from .selection import STRATEGIES
 
 IMAGE_SIZE = (240, 424)
 WORLD_KINDS = ("forest", "warehouse", "lot", "dark_lot")
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+from .session import IMAGE_SUFFIXES
 
 
 @dataclass
@@ -145,14 +145,18 @@ def _imread_quiet(path: Path):
         logging.setLogLevel(level)
 
 
-def image_names(files: list[Path]) -> list[str]:
-    """Each image's id in the session: its file name without the suffix (with it where two share a stem)."""
+def image_names(files: list[Path], by_file: bool = True) -> list[str]:
+    """Each image's id in the session: its file name, extension included (labels.csv names it so,
+    images/ keeps it under that name); by_file=False, a session from before: the name without the
+    suffix (with it where two share a stem)."""
+    if by_file:
+        return [p.name for p in files]
     stems = [p.stem for p in files]
     return [p.stem if stems.count(p.stem) == 1 else p.name.replace(".", "_") for p in files]
 
 
 def folder_frames(folder: Path, start: int = 0, frames: int | None = None, need_gt: bool = False,
-                  log=None, unreadable: list | None = None) -> Iterator[tuple[str, Frame]]:
+                  log=None, unreadable: list | None = None, by_file: bool = True) -> Iterator[tuple[str, Frame]]:
     """(name, Frame) of every image of a folder at its own size (never stretched), named by its file:
     the session's images, labels.jsonl and labels.csv keep the original names and pixel coordinates.
     Optional ground truth gt/<name>.npy (for the oracle) and sky masks sky/<name>.png. A file that
@@ -168,7 +172,7 @@ def folder_frames(folder: Path, start: int = 0, frames: int | None = None, need_
     if need_gt and not gt_dir.is_dir():
         raise UserError(f"{folder}: images have no ground truth (no {gt_dir}/<name>.npy), so --annotator oracle "
                         "cannot answer; use --annotator terminal or replay, or label a world")
-    for i, (p, name) in enumerate(zip(files, image_names(files))):
+    for i, (p, name) in enumerate(zip(files, image_names(files, by_file))):
         if frames is not None and i >= frames:
             return
         if i < start:
@@ -248,7 +252,8 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
         store = SessionStore.create(session, {"source": str(source), "selection": selection, "alpha": float(alpha),
                                               "metric": metric, "seed": int(seed), "frame_every": int(frame_every),
                                               "frames": frames, "renderer": renderer, "annotator": annotator,
-                                              "label_noise": float(label_noise), "every_image": bool(every_image)})
+                                              "label_noise": float(label_noise), "every_image": bool(every_image),
+                                              **({"ids": "file"} if is_folder else {})})
     import torch
     from ..perception.backbone import get_backbone
     from ..perception.head import HIL_HEAD_CONFIG
@@ -272,7 +277,9 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
             log(f"resumed {store.root}: {n} labelled image(s), {len(learner.labels)} label(s); from frame {start}")
         if is_folder:
             files, _ = folder_files(src_path)
-            names = image_names(files)
+            by_file = store.config.get("ids") == "file"     # (older sessions: ids without the suffix)
+            names = image_names(files, by_file)
+            store.originals = dict(zip(names, files))
             total = min(len(names), frames) if frames is not None else len(names)
             index = {n: k for k, n in enumerate(names)}
             bad_at = {n: k for k, n in enumerate(p.name for p in files)}
@@ -285,7 +292,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
                 return f"{index[image] + 1 - before} of {total - len(unreadable)}"
             learner.position = _position
             it = folder_frames(src_path, start=start, frames=frames, need_gt=annotator == "oracle", log=log,
-                               unreadable=unreadable)
+                               unreadable=unreadable, by_file=by_file)
         else:
             it = world_frames(spec, seed=int(seed), frames=frames, frame_every=int(frame_every), renderer=renderer,
                               start=start, log=log)

@@ -3,7 +3,8 @@
 Layout of a session folder::
 
     session.json        settings of the session (source, seed, selection, alpha, ...), atomic
-    images/<id>.png     every image shown to the annotator (lossless), written before asking
+    images/<id>.png     every image shown to the annotator (lossless), written before asking; an
+                        image of a folder (`label DIR`) is its file's own bytes, images/<file name>
     images/<id>.sky.png sky mask (when known), images/<id>.gt.npy ground truth (when known)
     labels.jsonl        append-only journal, one JSON object a line, flushed + fsynced per line:
                           {"op": "label", "seq", "frame", "image", "pair", "image_a", "xa", "ya",
@@ -34,6 +35,8 @@ import numpy as np
 
 from ..errors import UserError
 from ..labels import PairLabel, write_csv
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")      # a folder's images (hil/commands.py)
 
 SESSION_VERSION = 1
 
@@ -93,6 +96,14 @@ def png_size(path: Path) -> tuple[int, int] | None:
     if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
         return None
     return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def image_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) of a session image (a PNG from its header, any other by decoding it)."""
+    if path.suffix.lower() == ".png":
+        return png_size(path)
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    return None if img is None else (int(img.shape[1]), int(img.shape[0]))
 
 
 def _parse_journal(path: Path) -> tuple[list[dict], int]:
@@ -177,6 +188,7 @@ class SessionStore:
         self.config = config
         self.state = state
         self._seq = next_seq
+        self.originals: dict[str, Path] = {}      # image id -> its file (a folder session), copied as is
         self._journal = open(root / "labels.jsonl", "ab", buffering=0)
 
     # -- opening ----------------------------------------------------------------------------
@@ -288,12 +300,17 @@ class SessionStore:
 
     # -- images -----------------------------------------------------------------------------
     def image_path(self, image: str) -> Path:
+        if Path(image).suffix.lower() in IMAGE_SUFFIXES:       # a folder's file, by its own name
+            return self.root / "images" / image
         return self.root / "images" / f"{image}.png"
 
     def save_image(self, image: str, rgb: np.ndarray, sky: np.ndarray | None = None,
                    gt: np.ndarray | None = None) -> None:
         p = self.image_path(image)
-        if not p.exists():
+        original = self.originals.get(image)
+        if not p.exists() and original is not None:          # the file's own bytes, never re-encoded
+            atomic_write_bytes(p, Path(original).read_bytes())
+        elif not p.exists():
             ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
             if not ok:
                 raise UserError(f"could not encode image {image} as PNG")
@@ -346,8 +363,8 @@ class SessionStore:
         path = Path(path) if path else self.root / "labels.csv"
         tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
         sizes = {}
-        for name in {lab.image_a for lab in self.labels}:
-            size = png_size(self.root / "images" / f"{name}.png")
+        for name in {n for lab in self.labels for n in (lab.image_a, lab.image_b)}:
+            size = image_size(self.image_path(name))
             if size is not None:
                 sizes[name] = size                               # each image's own (width, height)
         write_csv(self.labels, tmp, sizes=sizes)

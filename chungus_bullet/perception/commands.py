@@ -69,7 +69,8 @@ def register(subparsers) -> None:
     eh.add_argument("--split", default=None, choices=("val", "train"),
                     help="a dataset's split (default: val); a labelled folder has one set of labels")
     eh.add_argument("--strips", default=None, metavar="DIR",
-                    help="write a PNG strip per environment here (default: DATASET/strips)")
+                    help="write a PNG strip per environment here (default: DATASET/strips; for a labelled "
+                         "folder or session, runs/strips-<its name>, outside it)")
     eh.set_defaults(func=_cmd_eval_hdr)
     en = esub.add_parser("novelty", help="per-environment novelty detection on the validation split")
     en.add_argument("--dataset", required=True, metavar="DIR")
@@ -113,7 +114,9 @@ class LabelledFolder:
         images: dict[str, Path] = {}
         for name in dict.fromkeys(n for l in labels for n in (l.image_a, l.image_b)):
             for d in (root / "images", root):
-                hit = next((d / f"{name}{x}" for x in IMAGE_SUFFIXES if (d / f"{name}{x}").is_file()), None)
+                hit = next((d / f"{name}{x}" for x in ("", *IMAGE_SUFFIXES)    # (a file name has its own)
+                            if (d / f"{name}{x}").is_file() and (x or Path(name).suffix.lower() in IMAGE_SUFFIXES)),
+                           None)
                 if hit is not None:
                     images[name] = hit
                     break
@@ -416,7 +419,12 @@ def _cmd_eval_hdr(args) -> int:
     print(f"{'':10s} {'HDR_0.1':>8s} {'HDR_0.25':>9s} {'HDR_0.5':>8s}")
     for key in ("all", "equal", "unequal"):
         print(f"{key:10s} {tab[0.1][key]:8.3f} {tab[0.25][key]:9.3f} {tab[0.5][key]:8.3f}")
-    strips = Path(args.strips) if args.strips else ds.root / "strips"
+    if args.strips:
+        strips = Path(args.strips)
+    elif isinstance(ds, LabelledFolder):       # never into the user's photos or their session
+        strips = Path("runs") / f"strips-{ds.root.resolve().name}"
+    else:
+        strips = ds.root / "strips"
     for p in write_strips(ds, model, strips, split=split):
         print(f"wrote {p}")
     return 0

@@ -36,19 +36,23 @@ def folder(tmp_path):
     return d
 
 
-def test_folder_round_trip_label_train_eval(folder, tmp_path, capsys):
+def test_folder_round_trip_label_train_eval(folder, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)                  # (eval's default output folder, runs/, goes here)
     session, ckpt = tmp_path / "session", tmp_path / "head.pt"
     assert main(["label", str(folder), "--annotator", "oracle", "--every-image", "--session", str(session)]) == 0
     out, err = capsys.readouterr()
     assert "label: 3 images (1 unreadable, skipped: broken.png), asked on 3" in out
     assert "skipped 1 other entries: notes.txt" in err and "broken.png: not a readable image; skipped" in err
 
-    # labels.csv: W-RIZZ rows named by the files, each image's own width and height, coordinates in its pixels
-    sizes = {name: (w, h) for name, w, h, _ in IMAGES}
+    # labels.csv: W-RIZZ rows named by the files (with their extensions), each image's own width and
+    # height (image B's too), coordinates in its pixels
+    sizes = {name + suffix: (w, h) for name, w, h, suffix in IMAGES}
     with open(session / "labels.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert {r["imageA"] for r in rows} == set(sizes)
     assert all((int(r["width"]), int(r["height"])) == sizes[r["imageA"]] for r in rows)
+    assert all((int(r["widthB"]), int(r["heightB"])) == sizes[r["imageB"]] for r in rows)
+    assert any(r["imageA"] != r["imageB"] for r in rows)
     labels = read_csv(session / "labels.csv")
     journal = [json.loads(line) for line in (session / "labels.jsonl").read_text().splitlines()]
     assert [(l.image_a, l.xa, l.ya, l.image_b, l.xb, l.yb, l.t) for l in labels] == sorted(
@@ -58,29 +62,32 @@ def test_folder_round_trip_label_train_eval(folder, tmp_path, capsys):
     for l in labels:
         (wa, ha), (wb, hb) = sizes[l.image_a], sizes[l.image_b]
         assert 0 <= l.xa < wa and 0 <= l.ya < ha and 0 <= l.xb < wb and 0 <= l.yb < hb
-        gt_a = np.load(folder / "gt" / f"{l.image_a}.npy")[l.ya, l.xa]
-        gt_b = np.load(folder / "gt" / f"{l.image_b}.npy")[l.yb, l.xb]
+        gt_a = np.load(folder / "gt" / f"{l.image_a.rsplit('.', 1)[0]}.npy")[l.ya, l.xa]
+        gt_b = np.load(folder / "gt" / f"{l.image_b.rsplit('.', 1)[0]}.npy")[l.yb, l.xb]
         assert l.t == relation_from_values(gt_a, gt_b)   # t = 1: pixel 2 is more traversable
-    for name, w, h, _ in IMAGES:                  # the session keeps each image at its own size
-        assert cv2.imread(str(session / "images" / f"{name}.png")).shape[:2] == (h, w)
+    for name, w, h, suffix in IMAGES:             # the session keeps each file as it is (never re-encoded)
+        kept = session / "images" / f"{name}{suffix}"
+        assert kept.read_bytes() == (folder / f"{name}{suffix}").read_bytes()
+        assert cv2.imread(str(kept)).shape[:2] == (h, w)
 
     # train a head on the labelled session, then score it on those labels
     assert main(["train", str(session), "-o", str(ckpt)]) == 0
     out, _ = capsys.readouterr()
     assert f"features: 5 labels of {session}: 3 images" in out and "trained head on 5 pairs" in out
     assert ckpt.is_file()
-    assert main(["eval", "hdr", "--dataset", str(session), "--checkpoint", str(ckpt),
-                 "--strips", str(tmp_path / "strips")]) == 0
+    before = sorted(p.relative_to(session) for p in session.rglob("*"))
+    assert main(["eval", "hdr", "--dataset", str(session), "--checkpoint", str(ckpt)]) == 0
     out, _ = capsys.readouterr()
     assert f"HDR on the labels of {session} (5 pairs:" in out and "HDR_0.5" in out
-    assert (tmp_path / "strips" / "strip_session.png").is_file()
+    assert (tmp_path / "runs" / "strips-session" / "strip_session.png").is_file()    # outside the session
+    assert sorted(p.relative_to(session) for p in session.rglob("*")) == before
 
     # a folder of W-RIZZ labels beside its images (no session) trains too
     plain = tmp_path / "plain"
     plain.mkdir()
     (plain / "labels.csv").write_bytes((session / "labels.csv").read_bytes())
-    for name, *_ in IMAGES:
-        (plain / f"{name}.png").write_bytes((session / "images" / f"{name}.png").read_bytes())
+    for name, _, _, suffix in IMAGES:
+        (plain / f"{name}{suffix}").write_bytes((session / "images" / f"{name}{suffix}").read_bytes())
     assert main(["train", str(plain), "-o", str(tmp_path / "plain.pt")]) == 0
     capsys.readouterr()
 
@@ -131,7 +138,7 @@ def test_prompt_says_image_n_of_the_folder(folder, tmp_path):
                   session=str(tmp_path / "s"), log=lambda m: None)
     assert s["unreadable"] == ["broken.png"]
     firsts = [c.split(" | ")[0] for c in ann.contexts]
-    assert firsts[0] == "image 1 of 3 (road_640x480)" and firsts[-1] == "image 3 of 3 (zz_tall)"
+    assert firsts[0] == "image 1 of 3 (road_640x480.png)" and firsts[-1] == "image 3 of 3 (zz_tall.jpeg)"
 
 
 def _request(rgb_a, rgb_b, xa=5, ya=5, xb=7, yb=7, strategy="smart"):

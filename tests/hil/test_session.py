@@ -93,7 +93,8 @@ def test_export_csv_is_the_reference_format(tmp_path):
         st.append_label("a", "a", 1, PairLabel("a", 5, 6, "b", 7, 8, -1))
         p = st.export_csv()
     assert read_csv(p) == [PairLabel("a", 1, 2, "a", 3, 4, 1), PairLabel("a", 5, 6, "b", 7, 8, -1)]
-    assert p.read_text().splitlines()[0] == "imageA,imageB,width,height,labels"
+    # the reference's five columns, then image B's size (a cross-image row's second image)
+    assert p.read_text().splitlines()[0] == "imageA,imageB,width,height,labels,widthB,heightB"
 
 
 # ----------------------------------------------------------------------------- kill -9 and resume
