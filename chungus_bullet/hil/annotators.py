@@ -80,6 +80,8 @@ class PairRequest:
     context: str = ""                    # what the prompt says about the ask (image n, labels so far, why)
     reason: str = "novel"                # why the robot asked (hil.asks.Reason's value): novel |
                                          #     unfamiliar | reroute (pixel a closed the robot's way)
+    labels_before: int | None = None     # the session's labels before this image's first pair (the
+                                         #     prompt counts on with each pair confirmed here)
 
     @property
     def intra(self) -> bool:

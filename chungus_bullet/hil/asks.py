@@ -45,6 +45,11 @@ class AskRequest:
     until: int | None = None
 
 
+def counted(n: int, word: str) -> str:
+    """"1 label", "2 labels", "0 images": a count and its noun, singular or plural."""
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
 class _Skip:
     def __repr__(self) -> str:
         return "SKIP"

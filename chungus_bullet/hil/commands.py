@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import UserError
 from .annotators import ANNOTATORS, make_annotator
-from .asks import AskRequest, Reason
+from .asks import AskRequest, Reason, counted
 from .selection import STRATEGIES
 
 IMAGE_SIZE = (240, 424)
@@ -328,8 +328,8 @@ def _cmd_label(args) -> int:
     how = "stopped by the annotator; " if s["quit"] else ""
     what = "images" if Path(s["source"]).is_dir() else "frames"
     bad = f" ({len(s['unreadable'])} unreadable, skipped: {', '.join(s['unreadable'][:3])})" if s["unreadable"] else ""
-    print(f"label: {how}{s['frames']} {what}{bad}, asked on {s['pauses']}, {s['images_labelled']} images / "
-          f"{s['labels']} labels; annotation {s['annotation_s']:.1f} s, retrain {s['retrain_s']:.1f} s; "
+    print(f"label: {how}{s['frames']} {what}{bad}, asked on {s['pauses']}, {counted(s['images_labelled'], 'image')} / "
+          f"{counted(s['labels'], 'label')}; annotation {s['annotation_s']:.1f} s, retrain {s['retrain_s']:.1f} s; "
           f"session {s['session']} (resume with --resume {s['session']}), labels {s['labels_csv']}")
     return 0
 

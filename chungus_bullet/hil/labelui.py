@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from ..labels import PairLabel, relation_from_values
-from .asks import SKIP, Reason
+from .asks import SKIP, Reason, counted
 from .termimage import (LABEL_COLOURS, ROLE_CHARS, Crosshair, annotate_png, fit_cells, grid_fragments,
                         overlay_prediction, render_cells, roles)
 
@@ -20,8 +20,8 @@ MIN_COLS = 40     # smallest terminal that shows an image worth labelling
 MIN_ROWS = 12
 LABEL_ORDER = (-1, 0, 1)
 LABEL_TEXT = {-1: "1 is more traversable", 0: "equal", 1: "2 is more traversable"}
-HELP = "1/2/= label  Enter ok  s skip  u undo  ? help  q quit"
-HELP_MANUAL = "arrows/hjkl move  Tab switch  1/2/= label  Enter ok  s skip  ? help  q quit"
+HELP = "1/2/= label  Enter ok  s skip  u undo  p overlay  ? help  q quit"
+HELP_MANUAL = "arrows/hjkl move  Tab switch  1/2/= label  Enter ok  s skip  u undo  p overlay  ? help  q quit"
 HELP_TEXT = (  # the `?` overlay
     "Which crosshair is on ground the robot can drive over more easily?",
     "",
@@ -31,7 +31,8 @@ HELP_TEXT = (  # the `?` overlay
     "  space, left / right   step through those three answers",
     "  Enter    confirm the answer (the answer starts as the network's guess)",
     "  s        skip this pair: you cannot tell (no label is saved)",
-    "  u        undo the last confirmed pair of this image",
+    "  u        undo the last confirmed pair of this image (an earlier image's labels are final:",
+    "           the head has learned them)",
     "  p        show the network's prediction over the image",
     "  q        save every confirmed label and quit (resume later)",
     "  manual mode: arrows or h/j/k/l move the active crosshair (H/J/K/L: faster), Tab switches",
@@ -208,7 +209,7 @@ class LabelUI:
 
     def undo(self) -> None:
         if not self.confirmed:
-            self.changed("nothing to undo for this image")
+            self.changed("nothing to undo on this image yet (earlier images' labels are final)")
             return
         k, label = self.confirmed.pop()
         self.i = k
@@ -327,16 +328,28 @@ class LabelUI:
 
     def header_text(self, width: int = 200) -> str:
         """The ask's context line (image n of N, labels so far, sim time, why), in fewer words when narrow."""
-        text = self.req.context
+        text = self._live_count(self.req.context)
         if len(text) <= width:
             return text
         for r in Reason:                                    # "why: novel: unlike every ..." -> "why: novel"
             text = text.replace(r.words, r.short)
-        for long, short in ((" labels so far", " labels"), ("sim time ", "t "), ("why: ", "")):
+        for long, short in ((" so far", ""), ("sim time ", "t "), ("why: ", "")):
             if len(text) <= width:
                 break
             text = text.replace(long, short)
         return text[:width]
+
+    def _live_count(self, context: str) -> str:
+        """The context's "N labels so far", counting the pairs confirmed on this image."""
+        before = getattr(self.req, "labels_before", None)
+        if before is None:
+            return context
+        n = before + sum(1 for _, lab in self.confirmed if isinstance(lab, PairLabel))
+        parts = context.split(" | ")
+        for k, part in enumerate(parts):
+            if part.endswith(" so far") and part.split(" ", 1)[0].isdigit():
+                parts[k] = f"{counted(n, 'label')} so far"
+        return " | ".join(parts)
 
     def status_text(self, width: int = 200) -> str:
         """Pair i/n, kind, strategy, elapsed time and help; shortened to fit `width` columns."""

@@ -38,7 +38,7 @@ from ..perception.visibility import frame_visible
 from ..seeding import SeedTree
 from ..sim.pixels import pixel_heights
 from .annotators import SKIP, AnnotatorError, PairRequest, as_answer
-from .asks import AskRequest, Reason
+from .asks import AskRequest, Reason, counted
 from .config import UNFAMILIAR_RAISED, HilConfig
 from .records import Assessment, ObserveResult, PauseRecord, image_id_for  # noqa: F401 (re-exported)
 from .selection import (segment_map, select_cross, select_intra, select_target, select_unfamiliar,
@@ -96,7 +96,8 @@ class HilLearner:
         return list(self.known)
 
     def totals(self) -> dict:
-        return {"frames": self.frames_seen, "images_labelled": len(self.known),
+        # an image the annotator quit on with some of its pairs confirmed counts as labelled
+        return {"frames": self.frames_seen, "images_labelled": len(self.known) + (self.partial_labels > 0),
                 "labels": len(self.labels) + self.partial_labels,
                 "annotation_s": sum(p.annotation_s for p in self.pauses),
                 "annotation_wall_s": sum(p.annotation_wall_s for p in self.pauses),
@@ -303,9 +304,11 @@ class HilLearner:
         if self.store is not None:
             self.store.save_image(image, rgb, sky=sky, gt=gt)
         reqs = self._requests(image, rgb, pred, gt, valid, a.segments, a.depth, a.reason, a.unfamiliar, a.target)
-        context = self._context(image, a)
+        before = len(self.labels) + (len(self.store.state.labels_of(image)) if self.store is not None else 0)
+        context = self._context(image, a, before)
         for r in reqs:
             r.context = context
+            r.labels_before = before
 
         # pairs of this image already confirmed (a resumed session) are not asked again
         have: dict[int, PairLabel] = {}
@@ -371,10 +374,11 @@ class HilLearner:
         return ObserveResult(image, True, novel, dist, thr, labels, annotation_s, wall, retrain_s, pred_after,
                              reason=reason)
 
-    def _context(self, image: str, a: "Assessment") -> str:
-        """What the prompt says about this ask: which image, the labels so far, the sim time, why."""
+    def _context(self, image: str, a: "Assessment", n_labels: int) -> str:
+        """What the prompt says about this ask: which image, the labels so far (this image's
+        confirmed ones included; the terminal UI counts on as pairs are confirmed), the sim time, why."""
         where = self.position(image) if self.position is not None else None
-        parts = [f"image {where or len(self.known) + 1} ({image})", f"{len(self.labels)} labels so far"]
+        parts = [f"image {where or len(self.known) + 1} ({image})", f"{counted(n_labels, 'label')} so far"]
         if a.sim_time is not None:
             parts.append(f"sim time {a.sim_time:.1f} s")
         why = a.reason.words if a.reason is not None else ""

@@ -187,7 +187,7 @@ def test_a_folder_of_mixed_size_images_keeps_names_sizes_and_pixels(user_module,
     assert p.returncode == 0, p.stderr
     assert "3 image files; skipped 1 other entries: notes.txt" in p.stderr
     rows = list(csv.DictReader(open(s / "labels.csv")))
-    sizes = {"wide_640x480": (640, 480), "cam_424x240": (424, 240), "tall": (200, 300)}
+    sizes = {"wide_640x480.jpg": (640, 480), "cam_424x240.png": (424, 240), "tall.png": (200, 300)}
     assert {r["imageA"] for r in rows} == set(sizes)                     # every image asked, original names
     for r in rows:
         w, h = sizes[r["imageA"]]

@@ -377,4 +377,4 @@ def test_every_request_says_which_image_how_many_labels_and_why(frames):
     L.observe(1, *frames[1])
     first, second = spy.requests[0][0], spy.requests[1][0]
     assert first.context == "image 1 (000000) | 0 labels so far | sim time 12.3 s | why: " + Reason.NOVEL.words
-    assert second.context.startswith("image 2 (000001) | 1 labels so far") and "sim time" not in second.context
+    assert second.context.startswith("image 2 (000001) | 1 label so far") and "sim time" not in second.context
