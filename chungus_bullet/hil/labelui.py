@@ -14,7 +14,7 @@ import numpy as np
 from ..labels import PairLabel, relation_from_values
 from .asks import SKIP, Reason, counted
 from .termimage import (LABEL_COLOURS, ROLE_CHARS, Crosshair, annotate_png, fit_cells, grid_fragments,
-                        overlay_prediction, render_cells, roles)
+                        overlay_prediction, render_cells, roles, traversability_colours)
 
 MIN_COLS = 40     # smallest terminal that shows an image worth labelling
 MIN_ROWS = 12
@@ -36,16 +36,15 @@ HELP_TEXT = (  # the `?` overlay
     "  p        show the network's prediction over the image",
     "  q        save every confirmed label and quit (resume later)",
     "  manual mode: arrows or h/j/k/l move the active crosshair (H/J/K/L: faster), Tab switches",
+    "  --ascii: R Y G C B M a strongly coloured cell (red, yellow/brown, green, cyan, blue, magenta),",
+    "           | / \\ _ an edge, .:-~*#%&@ dark to light",
     "",
     "  press ? again to go back to the image",
 )
 STEP_PX = 4       # manual mode: display pixels per key press (x4 with H/J/K/L)
-DISPLAY_MAX = 1280  # [px] longest side of the copy an image is drawn from (terminal and saved PNG): a
-                    # 4000x3000 photo is shown letterboxed at its aspect, never stretched, and every
-                    # crosshair and label stays in the original image's pixels
-
-
-PNG_PAIR_HEIGHT = 720  # [px] a cross pair's two images in the saved PNG
+DISPLAY_MAX = 1280  # [px] longest side of the copy the terminal draws an image from: a 4000x3000
+                    # photo is shown letterboxed at its aspect, never stretched, and every crosshair
+                    # and label stays in the original image's pixels (the saved PNG is full size)
 
 
 def display_scale(h: int, w: int) -> float:
@@ -309,11 +308,22 @@ class LabelUI:
         return [blank] * top + body + [blank] * (height - top - len(body))
 
     def legend_fragments(self, width: int = 200) -> list:
-        """Colour key (ASCII: character key), the current label and the last message."""
+        """Colour key (ASCII: character key), the current label and the last message; with the
+        prediction overlay on, its colour scale instead of the key."""
         short = width < 110
         names = (("more", "more" if short else "more traversable"), ("less", "less" if short else "less traversable"),
                  ("equal", "equal"))
         frags = []
+        if self.overlay:
+            frags.append(("", " predicted 0 " if short else " predicted traversability 0 "))
+            if self.mode == "ascii":        # the overlay's colours come out as hue letters (termimage)
+                frags.append(("", "R Y G"))
+            else:
+                for v in np.linspace(0.0, 1.0, 8):
+                    frags.append(("fg:#%02x%02x%02x" % tuple(int(c) for c in traversability_colours(
+                        np.array([[v]]))[0, 0]), "\u2588"))
+            frags.append(("", " 1"))
+            names = ()
         for role, text in names:
             if self.mode == "ascii":
                 frags.append(("", f" {ROLE_CHARS[role]} {text}"))
@@ -373,30 +383,45 @@ class LabelUI:
                 return text
         return parts[-1][:width]
 
+    def _full(self, which: int) -> np.ndarray:
+        """Image a or b at its own size (the saved PNG), with the prediction over it when `p` is on."""
+        r = self.req
+        rgb = r.rgb_a if which == 0 else r.rgb_b
+        pred = r.pred_a if which == 0 else r.pred_b
+        if not (self.overlay and pred is not None):
+            return rgb
+        key = ("full", id(rgb), id(pred))
+        out = self._scaled.get(key)
+        if out is None:
+            if len(self._scaled) > 8:
+                self._scaled.clear()
+            out = self._scaled[key] = overlay_prediction(rgb, np.asarray(pred, np.float32))
+        return out
+
     def write_png(self) -> None:
+        """The saved-image PNG (--show-image): the image at its own size, full resolution (a cross
+        pair: both at the taller one's height, each at its own aspect)."""
         if self.show_image is None:
             return
         from .session import atomic_write_bytes
         r = self.req
         cha, chb = self.crosshairs()
         status = f"pair {r.index + 1}/{r.total} | {LABEL_TEXT[self.t[self.i]]}"
-        (pa, sa), (pb, sb) = self._picture(0), self._picture(1)
+        pa, pb = self._full(0), self._full(1)
         if r.intra:
-            png = annotate_png([pa], [[self._at(cha, sa), self._at(chb, sa)]], status)
+            png = annotate_png([pa], [[cha, chb]], status, overlay=self.overlay)
         else:
             # the two images at one height (each at its own aspect), so a small one is not lost beside a big one
-            hh = min(PNG_PAIR_HEIGHT, max(pa.shape[0], pb.shape[0]))
-            wide = sum(p.shape[1] * hh / p.shape[0] for p in (pa, pb))       # and at most 2 x DISPLAY_MAX wide
-            hh = max(1, int(hh * min(1.0, 2 * DISPLAY_MAX / wide)))
+            hh = max(pa.shape[0], pb.shape[0])
             tiles, chs = [], []
-            for p, sc, ch in ((pa, sa, cha), (pb, sb, chb)):
+            for p, ch in ((pa, cha), (pb, chb)):
                 f = hh / p.shape[0]
                 if f != 1.0:
                     p = cv2.resize(p, (max(1, round(p.shape[1] * f)), hh),
                                    interpolation=cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR)
                 tiles.append(p)
-                chs.append([self._at(ch, sc * f)])
-            png = annotate_png(tiles, chs, status)
+                chs.append([self._at(ch, f)])
+            png = annotate_png(tiles, chs, status, overlay=self.overlay)
         ok, buf = cv2.imencode(".png", cv2.cvtColor(png, cv2.COLOR_RGB2BGR))
         if ok:
             self.show_image.parent.mkdir(parents=True, exist_ok=True)

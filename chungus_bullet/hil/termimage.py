@@ -4,12 +4,17 @@ Half-block modes draw two image rows per terminal row with ``▀``: foreground =
 background = the bottom pixel (a terminal cell is about twice as tall as wide, so the pixels come
 out square). 256-colour mode is the same picture; prompt_toolkit maps each ``#rrggbb`` to the
 nearest xterm-256 colour when the application runs at ``ColorDepth.DEPTH_8_BIT``. ASCII mode
-writes one character per cell from a luminance ramp and no colour at all.
+writes one character per cell and no colour at all: a strongly coloured cell by its hue
+(``HUE_CHARS``: R red, Y orange/yellow/brown, G green, C cyan, B blue, M magenta), an edge of
+the picture by its direction (``| / \\ _``), the rest by a luminance ramp - so a brown box or a
+red barrel on a grey road stays apart from it although their brightness is the same.
 
 Crosshairs are drawn into the scaled picture: coloured arms (colour = the pixel's role in the
-current label, see ``LABEL_COLOURS``) with a dark outline, a gap at the centre so the labelled
-pixel itself stays visible, and the crosshair's number (1 or 2) beside it. In ASCII mode the arms
-are drawn with the role's character (``ROLE_CHARS``) so the label reads without colour.
+current label, see ``LABEL_COLOURS``) with an outline that contrasts with what is under them (black
+on light ground, white on dark or on the arms' own colour, e.g. a red crosshair on a red curb), a
+gap at the centre so the labelled pixel itself stays visible, and the crosshair's number (1 or 2)
+beside it. In ASCII mode the arms are drawn with the role's character (``ROLE_CHARS``) so the
+label reads without colour.
 
 Everything here is pure numpy + strings: ``render_cells`` returns a ``CellGrid`` and
 ``grid_fragments`` turns it into prompt_toolkit ``(style, text)`` fragments per row.
@@ -29,6 +34,12 @@ ASCII_RAMP = " .:-~*#%&@"
 LABEL_COLOURS = {"more": (40, 220, 40), "less": (235, 40, 40), "equal": (250, 210, 0)}
 ROLE_CHARS = {"more": "+", "less": "x", "equal": "="}
 OUTLINE = (0, 0, 0)
+OUTLINE_LIGHT = (255, 255, 255)
+# ASCII mode: (hue upper bound in degrees, character) for cells of saturation >= ASCII_SAT
+HUE_CHARS = ((20, "R"), (70, "Y"), (170, "G"), (200, "C"), (260, "B"), (335, "M"), (360, "R"))
+ASCII_SAT = 0.35        # a cell this saturated (HSV S) and ...
+ASCII_VAL = 0.2         # ... this bright is drawn by its hue
+ASCII_EDGE = 0.12       # luminance step (0..1, Sobel, per cell) drawn as an edge
 
 
 def roles(t: int) -> tuple[str, str]:
@@ -90,15 +101,55 @@ def _arm_length(size_px: int) -> int:
     return max(2, int(round(size_px / 28)))
 
 
+def outline_for(img: np.ndarray, cx: int, cy: int, arm: int, colour) -> tuple[int, int, int]:
+    """The outline colour that stands out around a crosshair at (cx, cy): black on light ground,
+    white on dark ground or on ground of the arms' own colour (a red crosshair on a red curb)."""
+    h, w = img.shape[:2]
+    patch = img[max(0, cy - arm):min(h, cy + arm + 1), max(0, cx - arm):min(w, cx + arm + 1)]
+    if patch.size == 0:
+        return OUTLINE
+    mean = patch.reshape(-1, 3).astype(np.float32).mean(axis=0)
+    lum = float(0.299 * mean[0] + 0.587 * mean[1] + 0.114 * mean[2]) / 255.0
+    near = float(np.abs(mean - np.asarray(colour, np.float32)).max()) < 90.0     # the arms' own colour
+    return OUTLINE_LIGHT if lum < 0.45 or near else OUTLINE
+
+
 def _draw_cross_pixels(img: np.ndarray, cx: int, cy: int, colour, arm: int, gap: int = 1, thick: int = 1) -> None:
-    """Draw a crosshair (outlined, open centre; arms `thick` pixels wide) into an RGB uint8 image in place."""
+    """Draw a crosshair (outlined in a contrasting colour, open centre; arms `thick` pixels wide)
+    into an RGB uint8 image in place."""
     h, w = img.shape[:2]
     segs = [((cx - arm, cy), (cx - gap - 1, cy)), ((cx + gap + 1, cy), (cx + arm, cy)),
             ((cx, cy - arm), (cx, cy - gap - 1)), ((cx, cy + gap + 1), (cx, cy + arm))]
+    edge = outline_for(img, cx, cy, arm, colour)
     for p, q in segs:
-        cv2.line(img, p, q, OUTLINE, thick + (2 if min(h, w) >= 60 else 1), lineType=cv2.LINE_8)
+        cv2.line(img, p, q, edge, thick + (2 if min(h, w) >= 60 else 1), lineType=cv2.LINE_8)
     for p, q in segs:
         cv2.line(img, p, q, tuple(int(c) for c in colour), thick, lineType=cv2.LINE_8)
+
+
+def ascii_chars(rgb: np.ndarray, cols: int, rows: int) -> np.ndarray:
+    """(rows, cols) characters for `rgb`: hue letters where the colour is strong, edge strokes where
+    the brightness steps, a luminance ramp elsewhere (module docstring)."""
+    small = cv2.resize(rgb, (cols, rows), interpolation=cv2.INTER_AREA)
+    lum = (0.299 * small[..., 0] + 0.587 * small[..., 1] + 0.114 * small[..., 2]) / 255.0
+    idx = np.clip((lum * len(ASCII_RAMP)).astype(int), 0, len(ASCII_RAMP) - 1)
+    chars = np.array(list(ASCII_RAMP), dtype="<U1")[idx]
+    if rows >= 3 and cols >= 3:
+        gx = cv2.Sobel(lum.astype(np.float32), cv2.CV_32F, 1, 0, ksize=3) / 4.0     # a step of d: d
+        gy = cv2.Sobel(lum.astype(np.float32), cv2.CV_32F, 0, 1, ksize=3) / 4.0
+        mag = np.hypot(gx, gy)
+        ang = (np.degrees(np.arctan2(gy, gx)) + 180.0) % 180.0     # the gradient's direction
+        stroke = np.select([(ang < 22.5) | (ang >= 157.5), ang < 67.5, ang < 112.5],
+                           ["|", "/", "_"], "\\")                  # an edge runs across its gradient (y down)
+        edge = mag >= ASCII_EDGE
+        chars = np.where(edge, stroke, chars)
+    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV_FULL).astype(np.float32)
+    hue = hsv[..., 0] * (360.0 / 256.0)
+    strong = (hsv[..., 1] / 255.0 >= ASCII_SAT) & (hsv[..., 2] / 255.0 >= ASCII_VAL)
+    letters = np.full(chars.shape, "R", dtype="<U1")
+    for top, c in reversed(HUE_CHARS):
+        letters[hue < top] = c
+    return np.where(strong, letters, chars).astype("<U1")
 
 
 def render_cells(rgb: np.ndarray, cols: int, rows: int, mode: str = "truecolor",
@@ -108,10 +159,7 @@ def render_cells(rgb: np.ndarray, cols: int, rows: int, mode: str = "truecolor",
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     h, w = rgb.shape[:2]
     if mode == "ascii":
-        small = cv2.resize(rgb, (cols, rows), interpolation=cv2.INTER_AREA)
-        lum = (0.299 * small[..., 0] + 0.587 * small[..., 1] + 0.114 * small[..., 2]) / 255.0
-        idx = np.clip((lum * len(ASCII_RAMP)).astype(int), 0, len(ASCII_RAMP) - 1)
-        chars = np.array(list(ASCII_RAMP), dtype="<U1")[idx]
+        chars = ascii_chars(rgb, cols, rows)
         sx, sy = cols / w, rows / h
         arm = max(1, int(round(cols / 40)))
         for ch in crosshairs:
@@ -214,9 +262,11 @@ def grid_to_ansi(grid: CellGrid) -> str:
     return "\n".join(lines)
 
 
-def annotate_png(images: list[np.ndarray], crosshairs: list[list[Crosshair]], status: str = "") -> np.ndarray:
+def annotate_png(images: list[np.ndarray], crosshairs: list[list[Crosshair]], status: str = "",
+                 overlay: bool = False) -> np.ndarray:
     """Full-resolution picture for saved-image mode: the image(s) side by side with their
-    crosshairs, and a legend strip below. Returns RGB uint8."""
+    crosshairs, and a legend strip below (overlay: the prediction's colour bar instead of the
+    crosshairs' colour key). Returns RGB uint8."""
     tiles = []
     for img, chs in zip(images, crosshairs):
         tile = np.ascontiguousarray(img.copy())
@@ -241,7 +291,17 @@ def annotate_png(images: list[np.ndarray], crosshairs: list[list[Crosshair]], st
         body = np.concatenate([body, sep, t], axis=1)
     strip = np.zeros((44, body.shape[1], 3), np.uint8)
     x = 6
-    for role, text in (("more", "more traversable"), ("less", "less traversable"), ("equal", "equal")):
+    if overlay:                                  # the colour scale of the prediction drawn over the image
+        grey = (230, 230, 230)
+        cv2.putText(strip, "predicted traversability  0", (x, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.42, grey, 1,
+                    cv2.LINE_AA)
+        x0, width = x + 200, max(40, min(240, body.shape[1] - x - 230))
+        bar = traversability_colours(np.linspace(0.0, 1.0, width)[None, :].repeat(12, axis=0))
+        if x0 + width <= strip.shape[1]:
+            strip[6:18, x0:x0 + width] = bar
+            cv2.putText(strip, "1", (x0 + width + 6, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.42, grey, 1, cv2.LINE_AA)
+    for role, text in () if overlay else (("more", "more traversable"), ("less", "less traversable"),
+                                          ("equal", "equal")):
         cv2.rectangle(strip, (x, 6), (x + 12, 18), LABEL_COLOURS[role], -1)
         cv2.putText(strip, text, (x + 16, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (230, 230, 230), 1, cv2.LINE_AA)
         x += 16 + 8 * len(text) + 14
