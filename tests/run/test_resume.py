@@ -75,6 +75,28 @@ def check_one_episode(out):
     return r
 
 
+def test_a_quit_mid_image_resumes_into_the_uninterrupted_episode(tmp_path):
+    """In process and short (the default suite): quit on the 3rd image with one of its pairs
+    confirmed, resume: one episode, bit for bit the uninterrupted one, the quit pair used."""
+    from chungus_bullet.run.episode import run_episode
+
+    from .test_episode import OracleQuitsMidImage, cfg, corridor_spec
+
+    spec = corridor_spec()
+    short = {"limits__timeout_s": 3.0}
+    full = run_episode(cfg("chungus", tmp_path / "full", hil__annotator="oracle", **short), spec)
+    first = run_episode(cfg("chungus", tmp_path / "q", **short), spec, annotator=OracleQuitsMidImage(2))
+    assert first.outcome == "quit" and first.images_annotated == 3 and first.labels == 4   # the quit image's one
+    assert (tmp_path / "q" / "session" / "drive" / "state.pkl").is_file()
+    again = run_episode(cfg("chungus", tmp_path / "q", hil__annotator="oracle", **short), spec,
+                        resume=str(tmp_path / "q" / "session"))
+    assert again.outcome == full.outcome and again.labels == full.labels >= 5
+    assert again.images_annotated == full.images_annotated and again.labelling_time_s == full.labelling_time_s
+    assert again.trajectory == full.trajectory and again.ticks == full.ticks
+    assert not (tmp_path / "q" / "session" / "drive").exists()        # the finished episode: no snapshot
+
+
+@pytest.mark.slow
 def test_sigkill_then_resume_drives_on_as_the_uninterrupted_run(tmp_path):
     world = tmp_path / "corridor.json"
     world.write_text(json.dumps(corridor_world()))
