@@ -82,6 +82,7 @@ class PairRequest:
                                          #     unfamiliar | reroute (pixel a closed the robot's way)
     labels_before: int | None = None     # the session's labels before this image's first pair (the
                                          #     prompt counts on with each pair confirmed here)
+    redraw: Callable[[], "PairRequest"] | None = None   # a fresh pair for this slot (the UI's `n`)
 
     @property
     def intra(self) -> bool:

@@ -20,8 +20,8 @@ MIN_COLS = 40     # smallest terminal that shows an image worth labelling
 MIN_ROWS = 12
 LABEL_ORDER = (-1, 0, 1)
 LABEL_TEXT = {-1: "1 is more traversable", 0: "equal", 1: "2 is more traversable"}
-HELP = "1/2/= label  Enter ok  s skip  u undo  p overlay  ? help  q quit"
-HELP_MANUAL = "arrows/hjkl move  Tab switch  1/2/= label  Enter ok  s skip  u undo  p overlay  ? help  q quit"
+HELP = "1/2/= label  Enter ok  s skip  n new points  u undo  p overlay  ? help  q quit"
+HELP_MANUAL = "arrows/hjkl move  Tab switch  1/2/= label  Enter ok  s skip  n new  u undo  p overlay  ? help  q quit"
 HELP_TEXT = (  # the `?` overlay
     "Which crosshair is on ground the robot can drive over more easily?",
     "",
@@ -31,6 +31,7 @@ HELP_TEXT = (  # the `?` overlay
     "  space, left / right   step through those three answers",
     "  Enter    confirm the answer (the answer starts as the network's guess)",
     "  s        skip this pair: you cannot tell (no label is saved)",
+    "  n        new points for this pair: both are useless (sky, glare, a mask missed them)",
     "  u        undo the last confirmed pair of this image (an earlier image's labels are final:",
     "           the head has learned them)",
     "  p        show the network's prediction over the image",
@@ -164,6 +165,19 @@ class LabelUI:
     def skip(self) -> bool:
         """No label for the current pair ("can't tell"); True when every pair is done."""
         return self._advance(SKIP, self.clock(), "skipped")
+
+    def redraw(self) -> None:
+        """`n`: both points useless - a fresh pair of points for this pair (the learner draws it)."""
+        fresh = getattr(self.req, "redraw", None)
+        if fresh is None:
+            self.changed("this pair cannot be drawn again: s skips it")
+            return
+        r = self.requests[self.i] = fresh()
+        self.t[self.i] = int(r.predicted_t)
+        self.touched[self.i] = False
+        self.pos[self.i] = [[int(r.xa), int(r.ya)], [int(r.xb), int(r.yb)]]
+        self.active = 0
+        self.changed(f"new points for pair {r.index + 1}")
 
     def toggle_overlay(self) -> None:
         self.overlay = not self.overlay

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -286,7 +286,29 @@ class HilLearner:
                                     gt_b=g(k.gt, xo, yo), pred_a=trav, pred_b=otrav, valid_a=valid,
                                     valid_b=k.valid, gt_map_a=gt, gt_map_b=k.gt, depth_a=depth, depth_b=k.depth,
                                     frame_id=image))
+            reqs[1].redraw = self._redrawer(reqs[1], segments)
+        reqs[0].redraw = self._redrawer(reqs[0], segments)
         return reqs
+
+    def _redrawer(self, req: PairRequest, segments):
+        """The terminal UI's `n` (both points useless): a fresh pair for `req`'s slot, anywhere among
+        the pickable pixels (the random strategy: the smart ones would pick the same novel pixels
+        again), from its own random stream, so a session that never redraws asks what it asked before."""
+        cfg = self.config
+        rng = self.rngs.generator(f"hil/redraw/{req.frame_id}/{req.index}")
+        g = (lambda m, x, y: None if m is None else float(m[y, x]))
+
+        def redraw() -> PairRequest:
+            if req.intra:
+                xa, ya, xb, yb = select_intra("random", rng, req.valid_a, segments=segments,
+                                              min_distance=cfg.min_distance)
+            else:
+                xa, ya, xb, yb = select_cross("random", rng, req.valid_a, req.valid_b)
+            t = relation_from_values(float(req.pred_a[ya, xa]), float(req.pred_b[yb, xb]), EQUAL_TOLERANCE)
+            return replace(req, xa=int(xa), ya=int(ya), xb=int(xb), yb=int(yb), predicted_t=t,
+                           gt_a=g(req.gt_map_a, xa, ya), gt_b=g(req.gt_map_b, xb, yb),
+                           reason=Reason.NOVEL.value if req.intra else req.reason)
+        return redraw
 
     def ask(self, a: "Assessment") -> ObserveResult:
         """Ask the annotator about an assessed frame (`assess` said why), add its labels, retrain the

@@ -11,6 +11,7 @@ red = less, yellow = equal; ASCII mode: ``+`` / ``x`` / ``=``), a legend line an
 Keys (hil/labelui.HELP is what the status line shows, HELP_TEXT what `?` shows):
   1 / 2               that crosshair is more traversable      = or e   equal
   left/right, space   cycle the answer         Enter   confirm     s   skip (no label)
+  n                   new points for this pair (both useless)
   u                   undo the last confirmed pair of this image     p   prediction overlay
   ?                   the keys on screen       q, Ctrl-C   save and quit
   manual selection:   arrows or h/j/k/l move the active crosshair (H/J/K/L: 4x faster), Tab switches
@@ -170,6 +171,11 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
         """Skip the pair: no label."""
         if ui.skip():
             event.app.exit(result=ui.result)
+
+    @kb.add("n")
+    def _new(event):
+        """New points for this pair (both useless)."""
+        ui.redraw()
 
     @kb.add("?")
     def _help(event):

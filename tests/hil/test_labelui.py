@@ -66,3 +66,24 @@ def test_the_saved_png_is_the_image_at_its_own_size(tmp_path):
     LabelUI([_req(big, small)], show_image=tmp_path / "x.png")               # a cross pair: the taller's height
     png = cv2.imread(str(tmp_path / "x.png"))
     assert png.shape[1] == 1920 + 4 + 1440 and png.shape[0] > 1080
+
+
+def test_n_draws_fresh_points_for_the_pair_from_the_learner(tmp_path):
+    from .test_tui import ENTER, _run
+
+    rgb = np.full((60, 80, 3), 100, np.uint8)
+    draws = []
+
+    def fresh():
+        draws.append(1)
+        return PairRequest("a.jpg", rgb, 10 + len(draws), 12, "a.jpg", rgb, 70, 50, -1, 0, 1, "smart",
+                           redraw=fresh)
+
+    first = _req(rgb, total=1)
+    first.redraw = fresh
+    result, confirmed, _, ui = _run("n" + "n" + ENTER, requests=[first])
+    assert len(draws) == 2 and ui.message.startswith("saved") is False
+    assert [(l.xa, l.ya, l.xb, l.yb, l.t) for l in result] == [(12, 12, 70, 50, -1)]    # the second draw's
+    plain = LabelUI([_req(rgb)])
+    plain.redraw()
+    assert "cannot be drawn again" in plain.message

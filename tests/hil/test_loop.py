@@ -378,3 +378,22 @@ def test_every_request_says_which_image_how_many_labels_and_why(frames):
     first, second = spy.requests[0][0], spy.requests[1][0]
     assert first.context == "image 1 (000000) | 0 labels so far | sim time 12.3 s | why: " + Reason.NOVEL.words
     assert second.context.startswith("image 2 (000001) | 1 label so far") and "sim time" not in second.context
+
+
+def test_each_request_can_draw_fresh_points_without_changing_what_is_asked(frames):
+    """The UI's `n`: a request's redraw gives a new valid pair of its slot from its own random
+    stream; the learner's own draws (what an oracle session asks) stay as they were."""
+    L, spy, _ = _learner("smart")
+    L2, spy2, _ = _learner("smart")
+    for k in range(3):
+        L.observe(k, *frames[k])
+        L2.observe(k, *frames[k])
+    reqs = spy.requests[-1]
+    assert len(reqs) == 2
+    for r in reqs:
+        again = r.redraw()
+        assert again.index == r.index and again.image_b == r.image_b
+        assert (again.xa, again.ya, again.xb, again.yb) != (r.xa, r.ya, r.xb, r.yb)
+        assert r.valid_a[again.ya, again.xa] and r.valid_b[again.yb, again.xb]
+        assert again.gt_a == float(r.gt_map_a[again.ya, again.xa])
+    assert [(q.xa, q.ya, q.xb, q.yb) for q in spy2.requests[-1]] == [(q.xa, q.ya, q.xb, q.yb) for q in reqs]

@@ -136,3 +136,32 @@ def test_sigkill_at_several_moments(tmp_path):
         assert got["outcome"] == want["outcome"] == "success" and got["labels"] == want["labels"]
         mine = np.array(got["trajectory"])
         assert mine.shape == traj.shape and np.abs(mine - traj).max() == 0.0, (n, np.abs(mine - traj).max())
+
+
+def _tree(d: Path) -> dict:
+    return {str(p.relative_to(d)): (p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(d.rglob("*"))}
+
+
+def test_a_session_of_the_wrong_kind_is_refused_before_anything_is_written(tmp_path, capsys):
+    """`run --resume` of a `label` session (own photos) and `label --resume` of a run's session: one
+    error line, exit 2, the folder as it was."""
+    from chungus_bullet.cli import main
+    from chungus_bullet.hil.session import SessionStore
+    from chungus_bullet.labels import PairLabel
+
+    mine = tmp_path / "mine"
+    with SessionStore.create(mine, {"source": str(tmp_path / "photos"), "selection": "smart", "alpha": 1.0,
+                                    "seed": 0, "ids": "file"}) as st:
+        st.append_label("a.jpg", "a.jpg", 0, PairLabel("a.jpg", 1, 2, "a.jpg", 3, 4, 1))
+    run = tmp_path / "run"
+    with SessionStore.create(run / "session", {"source": "run", "world": "lot", "seed": 0, "alpha": 1.0,
+                                               "selection": "smart"}) as st:
+        st.append_label("000001", "000001", 0, PairLabel("000001", 1, 2, "000001", 3, 4, 1))
+    for argv, says in ((["run", "--resume", str(mine)], "a `label` session of"),
+                       (["label", "--resume", str(run / "session")], "the session of a `chungus-bullet run`")):
+        target = mine if argv[0] == "run" else run
+        before = _tree(target)
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and says in err and len(err.strip().splitlines()) == 1, err
+        assert _tree(target) == before
