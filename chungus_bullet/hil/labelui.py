@@ -20,7 +20,7 @@ MIN_COLS = 40     # smallest terminal that shows an image worth labelling
 MIN_ROWS = 12
 LABEL_ORDER = (-1, 0, 1)
 LABEL_TEXT = {-1: "1 is more traversable", 0: "equal", 1: "2 is more traversable"}
-HELP = "1/2/= label  Enter ok  s skip  n new points  u undo  p overlay  ? help  q quit"
+HELP = "1/2/= label  Enter ok  s skip  n new  u undo  p overlay  ? help  q quit"
 HELP_MANUAL = "arrows/hjkl move  Tab switch  1/2/= label  Enter ok  s skip  n new  u undo  p overlay  ? help  q quit"
 HELP_TEXT = (  # the `?` overlay
     "Which crosshair is on ground the robot can drive over more easily?",
@@ -387,9 +387,9 @@ class LabelUI:
         side = "intra" if r.intra else "cross"
         parts = [f" pair {r.index + 1}/{r.total} {kind} | {r.strategy}{why and ' | ' + why} | "
                  f"{now - self.shown_at:4.1f} s on it (session {_fmt_elapsed(now - self.session_started)}) |{mv} {help_}",
-                 f" {r.index + 1}/{r.total} {side} {r.strategy}{short and ' | ' + short} "
+                 f" pair {r.index + 1}/{r.total} {side} {r.strategy}{short and ' | ' + short} "
                  f"{now - self.shown_at:.0f}s |{mv} {help_}",
-                 f" {r.index + 1}/{r.total} {side} {r.strategy} "
+                 f" pair {r.index + 1}/{r.total} {side} {r.strategy} "
                  f"{now - self.shown_at:.0f}s |{mv} {help_}",
                  f" {r.index + 1}/{r.total} {now - self.shown_at:.0f}s |{mv} {help_}"]
         for text in parts:

@@ -36,7 +36,7 @@ from .config import RunConfig, outcome_record
 from .observers import NoveltyRecord, TickView, TrajectoryPicture, Video
 from .predictors import HilPredictor, ModelPredictor
 from .result import EpisodeResult
-from .snapshot import DriveSnapshot
+from .snapshot import DriveSnapshot, drive_externals, recorded_config
 
 STAGES = ("render", "perception", "mapping", "control", "physics")
 REROUTE_LOOK_S = 5.0        # [s] a re-route ask waits this long for a frame that shows its cell
@@ -137,7 +137,7 @@ def make_method(cfg: RunConfig, spec, out_dir: Path | None, log, resume: str | N
         store = SessionStore.create(out_dir / "session", {
             "source": "run", "world": spec.name, "task": spec.task(cfg.task).name, "method": cfg.method, "seed": cfg.seed, "alpha": hc.alpha,
             "selection": hc.selection, "annotator": who, "backbone": model.backbone.name,
-            "run_config": _recorded(cfg.updated({"hil.annotator": who}))})
+            "run_config": recorded_config(cfg.updated({"hil.annotator": who}))})
     learner = HilLearner(model, annotator, hc, store=store, log=None)   # the runner logs each pause
     notes = []
     if resume and restore:
@@ -267,11 +267,11 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
                 "n_images": n_images, "n_labels": n_labels, "stuck_since": stuck_since,
                 "last_reroute": last_reroute, "t_start": t_start, "notes": notes, "method": method,
                 "ctrl": ctrl, "follower": follower, "reroute": reroute, "pending": pending,
-                "wall": time.perf_counter() - wall0, "sim": sim.snapshot()}, _externals(sim, learner), learner)
+                "wall": time.perf_counter() - wall0, "sim": sim.snapshot()}, drive_externals(sim, learner), learner)
             pause_wall += time.perf_counter() - t0          # a pause of the drive, as the ask is
 
         if resumed:                                  # drive on from the last ask or label event
-            phase, L = drive.load(_externals(sim, learner), learner.model)
+            phase, L = drive.load(drive_externals(sim, learner), learner.model)
             method, ctrl, follower, reroute, pending = L["method"], L["ctrl"], L["follower"], L["reroute"], L["pending"]
             traj, label_events, timings, crash_info = L["traj"], L["label_events"], L["timings"], L["crash_info"]
             pause_wall, labelling, retrain = L["pause_wall"], L["labelling"], L["retrain"]
@@ -471,24 +471,6 @@ def _labels_text(method, n_labels: int, n_images: int) -> str:
     if graph is not None:
         return f"self-labelled {len(graph.valid_nodes())} img"
     return f"labels {n_labels} ({n_images} img)"
-
-
-def _recorded(cfg: RunConfig) -> dict:
-    """The run's config for its session (run --resume lays its flags over it); a world file by
-    its absolute path, so a resume from another folder finds it."""
-    rec = outcome_record(cfg)
-    if str(cfg.world).endswith(".json") and Path(cfg.world).is_file():
-        rec["world"] = str(Path(cfg.world).resolve())
-    return rec
-
-
-def _externals(sim, learner) -> dict:
-    """What a drive snapshot names instead of pickling: a resumed run builds them afresh."""
-    if learner is None:
-        return {"sim": sim}
-    return {"sim": sim, "annotator": learner.annotator, "store": learner.store,
-            "backbone": getattr(learner.model, "backbone", None), "log": learner.log,
-            "on_pause": learner.on_pause, "on_resume": learner.on_resume, "position": learner.position}
 
 
 def _method_stats(method) -> dict:

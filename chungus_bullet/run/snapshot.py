@@ -125,3 +125,23 @@ class DriveSnapshot:
             raise UserError(f"{self.path}: snapshot version {data.get('version')!r}, this build reads "
                             f"{SNAPSHOT_VERSION}")
         return data["phase"], data["loop"]
+
+
+def recorded_config(cfg) -> dict:
+    """The run's config for its session (run --resume lays its flags over it); a world file by
+    its absolute path, so a resume from another folder finds it."""
+    from .config import outcome_record
+
+    rec = outcome_record(cfg)
+    if str(cfg.world).endswith(".json") and Path(cfg.world).is_file():
+        rec["world"] = str(Path(cfg.world).resolve())
+    return rec
+
+
+def drive_externals(sim, learner) -> dict:
+    """What a drive snapshot names instead of pickling: a resumed run builds them afresh."""
+    if learner is None:
+        return {"sim": sim}
+    return {"sim": sim, "annotator": learner.annotator, "store": learner.store,
+            "backbone": getattr(learner.model, "backbone", None), "log": learner.log,
+            "on_pause": learner.on_pause, "on_resume": learner.on_resume, "position": learner.position}
