@@ -165,3 +165,22 @@ def test_a_session_of_the_wrong_kind_is_refused_before_anything_is_written(tmp_p
         err = capsys.readouterr().err
         assert err.startswith("error: ") and says in err and len(err.strip().splitlines()) == 1, err
         assert _tree(target) == before
+
+
+def test_the_resume_command_repeats_every_option_given(tmp_path):
+    from chungus_bullet.cli import build_parser
+    from chungus_bullet.run.commands import resolve_args, resume_command
+
+    world = tmp_path / "corridor.json"
+    world.write_text(json.dumps(corridor_world()))
+    argv = ["run", "--world", str(world), "--annotator", "terminal", "--show-image", "view.png", "--ascii",
+            "--alpha", "2", "--seed", "3", "--set", "limits.timeout_s=30", "-o", str(tmp_path / "r")]
+    args = build_parser().parse_args(argv)
+    cfg, _ = resolve_args(args)
+    again = resume_command(args, cfg, str(tmp_path / "r"))
+    assert again[1:4] == ["run", "--resume", str(tmp_path / "r")]
+    text = " ".join(again)
+    for part in (f"--world {world}", "--annotator terminal", "--show-image view.png", "--ascii", "--alpha 2",
+                 "--seed 3", "--set limits.timeout_s=30"):
+        assert part in text, (part, text)
+    assert "-o" not in again
