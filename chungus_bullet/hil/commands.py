@@ -279,7 +279,8 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
             files, _ = folder_files(src_path)
             by_file = store.config.get("ids") == "file"     # (older sessions: ids without the suffix)
             names = image_names(files, by_file)
-            store.originals = dict(zip(names, files))
+            if by_file:                                 # images/<file name>: the file's own bytes
+                store.originals = dict(zip(names, files))
             total = min(len(names), frames) if frames is not None else len(names)
             index = {n: k for k, n in enumerate(names)}
             bad_at = {n: k for k, n in enumerate(p.name for p in files)}

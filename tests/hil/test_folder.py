@@ -188,3 +188,27 @@ def test_context_line_shortens_to_fit():
     assert ui.header_text(200) == req.context
     assert ui.header_text(80) == "image 3 of 12 (IMG_2041) | 17 labels so far | sim time 12.3 s | why: novel"
     assert ui.header_text(50) == "image 3 of 12 (IMG_2041) | 17 labels | t 12.3 s | novel"[:50]
+
+
+def test_a_session_from_before_file_names_resumes_under_its_stems(folder, tmp_path, capsys):
+    """A folder session recorded when ids were the names without their suffix goes on as it was:
+    its done images are not asked again and new ones get stem ids too (PNG copies)."""
+    from chungus_bullet.hil.session import SessionStore
+    from chungus_bullet.labels import PairLabel
+
+    s = tmp_path / "old"
+    with SessionStore.create(s, {"source": str(folder), "selection": "smart", "alpha": 1.0, "metric": "l2",
+                                 "seed": 0, "frame_every": 5, "frames": None, "renderer": "auto",
+                                 "annotator": "oracle", "label_noise": 0.0, "every_image": True}) as st:
+        rgb = cv2.cvtColor(cv2.imread(str(folder / "road_640x480.png")), cv2.COLOR_BGR2RGB)
+        st.save_image("road_640x480", rgb, gt=np.load(folder / "gt" / "road_640x480.npy"))
+        st.append_label("road_640x480", "road_640x480", 0, PairLabel("road_640x480", 5, 60, "road_640x480", 100, 100, 0))
+        st.mark_done("road_640x480", "road_640x480")
+    assert main(["label", "--resume", str(s), "--annotator", "oracle"]) == 0
+    capsys.readouterr()
+    names = {r["imageA"] for r in csv.DictReader(open(s / "labels.csv"))}
+    assert names == {"road_640x480", "yard_wide", "zz_tall"}
+    assert sorted(p.name for p in (s / "images").glob("*") if ".gt" not in p.name) == [
+        "road_640x480.png", "yard_wide.png", "zz_tall.png"]
+    journal = [json.loads(x) for x in (s / "labels.jsonl").read_text().splitlines()]
+    assert sum(1 for r in journal if r["op"] == "label" and r["image"] == "road_640x480") == 1   # not asked again
