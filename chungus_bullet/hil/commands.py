@@ -11,8 +11,10 @@ pure pursuit along the ground-truth planner's path through its task's waypoints,
 folder gives its *.png / *.jpg / *.jpeg images in name order, each at its own size (never resized;
 the screen draws a huge one from a smaller copy), named by its file; other files and images that do
 not decode are skipped and counted. `--every-image` asks about every image, not only the novel
-ones. A folder has no ground truth, so the oracle needs DIR/gt/<name>.npy beside the images
-(float32 HxW traversability in [0, 1]); an optional DIR/sky/<name>.png marks sky pixels.
+ones. A folder has no ground truth, so the oracle needs DIR/gt/<stem>.npy beside the images
+(float32 HxW traversability in [0, 1]); an optional DIR/sky/<stem>.png (white: sky, or anything
+else never to put a crosshair on) is the ignore mask. In the session an image is named by its
+file name with its extension and kept as the file's own bytes (images/<file name>).
 
 The session folder (--session, default runs/label-<time>) holds the images, labels.jsonl, the
 feature cache, the head and labels.csv (the W-RIZZ pair-label format, in each image's own pixels);
