@@ -490,7 +490,9 @@ class OracleQuitsMidImage(QuitAfter):
 def test_a_quit_counts_every_confirmed_label_and_ctrl_c_while_driving_is_a_quit(tmp_path):
     r = run_episode(cfg("chungus", tmp_path / "q", seed=3), corridor_spec(), annotator=ConfirmOneThenQuit(2))
     journal = [json.loads(x) for x in (tmp_path / "q" / "session" / "labels.jsonl").read_text().splitlines()]
-    assert r.outcome == "quit" and r.labels == sum(1 for x in journal if x["op"] == "label") and r.images_annotated == 2
+    # the image quit with one pair confirmed counts as labelled (its label is used); the asks that ended
+    # in a label event are the two before it
+    assert r.outcome == "quit" and r.labels == sum(1 for x in journal if x["op"] == "label") and r.images_annotated == 3
     assert sum(r.asks.values()) == 2
 
     class CtrlC:                                    # an observer that presses Ctrl-C on tick 5
