@@ -12,7 +12,8 @@ the camera noise generator). What a fresh run builds the same way is not pickled
 on load (`externals`: the simulator, the annotator, the session store, the frozen backbone, the
 learner's callbacks). Each labelled image's arrays are written once, beside the snapshot
 (`known/<image>.npz`), and its backbone features are computed again on load (the backbone is
-deterministic), so a snapshot stays the size of one frame however many images were labelled.
+deterministic), as are the interrupted ask's, so a snapshot stays about the size of one frame's
+prediction however many images were labelled.
 
 Files, in the session folder: `drive/state.pkl` (atomic: a kill leaves the previous one) and
 `drive/known/`. `phase` is "ask" (the robot has braked, the ask `pending` is about to be put to
@@ -32,6 +33,7 @@ from ..hil.session import atomic_write_bytes
 
 SNAPSHOT_VERSION = 1
 FOLDER = "drive"
+PENDING_FEATS = "\0pending"       # the interrupted ask's image features: computed again on load
 
 
 class _Pickler(pickle.Pickler):
@@ -97,6 +99,10 @@ class DriveSnapshot:
                     arrays.update({n: v for n, v in (("gt", k.gt), ("depth", k.depth)) if v is not None})
                     np.savez(bio, **arrays)
                     atomic_write_bytes(p, bio.getvalue())
+        pending = loop.get("pending")
+        if getattr(pending, "feats", None) is not None and getattr(pending, "rgb", None) is not None:
+            known[id(pending.feats)] = PENDING_FEATS   # (the bulk of an ask's snapshot; the backbone is
+                                                        # deterministic, and the learner computed them so)
         self.root.mkdir(parents=True, exist_ok=True)
         bio = io.BytesIO()
         _Pickler(bio, ext, known).dump({"version": SNAPSHOT_VERSION, "phase": phase, "loop": loop})
@@ -107,6 +113,8 @@ class DriveSnapshot:
         from ..hil.loop import _Known
 
         def load_known(image: str):
+            if image == PENDING_FEATS:
+                return PENDING_FEATS
             try:
                 with np.load(self._known_path(image)) as z:
                     arrays = {n: z[n] for n in z.files}
@@ -124,6 +132,9 @@ class DriveSnapshot:
         if data.get("version") != SNAPSHOT_VERSION:
             raise UserError(f"{self.path}: snapshot version {data.get('version')!r}, this build reads "
                             f"{SNAPSHOT_VERSION}")
+        pending = data["loop"].get("pending")
+        if getattr(pending, "feats", None) is PENDING_FEATS:
+            pending.feats = model.features(pending.rgb)
         return data["phase"], data["loop"]
 
 
