@@ -11,8 +11,10 @@ pure pursuit along the ground-truth planner's path through its task's waypoints,
 folder gives its *.png / *.jpg / *.jpeg images in name order, each at its own size (never resized;
 the screen draws a huge one from a smaller copy), named by its file; other files and images that do
 not decode are skipped and counted. `--every-image` asks about every image, not only the novel
-ones. A folder has no ground truth, so the oracle needs DIR/gt/<name>.npy beside the images
-(float32 HxW traversability in [0, 1]); an optional DIR/sky/<name>.png marks sky pixels.
+ones. A folder has no ground truth, so the oracle needs DIR/gt/<stem>.npy beside the images
+(float32 HxW traversability in [0, 1]); an optional DIR/sky/<stem>.png (white: sky, or anything
+else never to put a crosshair on) is the ignore mask. In the session an image is named by its
+file name with its extension and kept as the file's own bytes (images/<file name>).
 
 The session folder (--session, default runs/label-<time>) holds the images, labels.jsonl, the
 feature cache, the head and labels.csv (the W-RIZZ pair-label format, in each image's own pixels);
@@ -31,12 +33,12 @@ import numpy as np
 
 from ..errors import UserError
 from .annotators import ANNOTATORS, make_annotator
-from .asks import AskRequest, Reason
+from .asks import AskRequest, Reason, counted
 from .selection import STRATEGIES
 
 IMAGE_SIZE = (240, 424)
 WORLD_KINDS = ("forest", "warehouse", "lot", "dark_lot")
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+from .session import IMAGE_SUFFIXES
 
 
 @dataclass
@@ -145,14 +147,18 @@ def _imread_quiet(path: Path):
         logging.setLogLevel(level)
 
 
-def image_names(files: list[Path]) -> list[str]:
-    """Each image's id in the session: its file name without the suffix (with it where two share a stem)."""
+def image_names(files: list[Path], by_file: bool = True) -> list[str]:
+    """Each image's id in the session: its file name, extension included (labels.csv names it so,
+    images/ keeps it under that name); by_file=False, a session from before: the name without the
+    suffix (with it where two share a stem)."""
+    if by_file:
+        return [p.name for p in files]
     stems = [p.stem for p in files]
     return [p.stem if stems.count(p.stem) == 1 else p.name.replace(".", "_") for p in files]
 
 
 def folder_frames(folder: Path, start: int = 0, frames: int | None = None, need_gt: bool = False,
-                  log=None, unreadable: list | None = None) -> Iterator[tuple[str, Frame]]:
+                  log=None, unreadable: list | None = None, by_file: bool = True) -> Iterator[tuple[str, Frame]]:
     """(name, Frame) of every image of a folder at its own size (never stretched), named by its file:
     the session's images, labels.jsonl and labels.csv keep the original names and pixel coordinates.
     Optional ground truth gt/<name>.npy (for the oracle) and sky masks sky/<name>.png. A file that
@@ -168,7 +174,7 @@ def folder_frames(folder: Path, start: int = 0, frames: int | None = None, need_
     if need_gt and not gt_dir.is_dir():
         raise UserError(f"{folder}: images have no ground truth (no {gt_dir}/<name>.npy), so --annotator oracle "
                         "cannot answer; use --annotator terminal or replay, or label a world")
-    for i, (p, name) in enumerate(zip(files, image_names(files))):
+    for i, (p, name) in enumerate(zip(files, image_names(files, by_file))):
         if frames is not None and i >= frames:
             return
         if i < start:
@@ -211,7 +217,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
     if frames is not None and frames < 1:
         raise UserError(f"--frames must be >= 1, got {frames}")
     if resume:
-        store = SessionStore.open(resume)
+        store = SessionStore.open(resume, kind="label")
         cfg = store.config
         if source is not None and str(source) != cfg.get("source"):
             raise UserError(f"{resume} labels {cfg.get('source')!r}; drop SOURCE or start a new --session")
@@ -248,7 +254,8 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
         store = SessionStore.create(session, {"source": str(source), "selection": selection, "alpha": float(alpha),
                                               "metric": metric, "seed": int(seed), "frame_every": int(frame_every),
                                               "frames": frames, "renderer": renderer, "annotator": annotator,
-                                              "label_noise": float(label_noise), "every_image": bool(every_image)})
+                                              "label_noise": float(label_noise), "every_image": bool(every_image),
+                                              **({"ids": "file"} if is_folder else {})})
     import torch
     from ..perception.backbone import get_backbone
     from ..perception.head import HIL_HEAD_CONFIG
@@ -272,7 +279,10 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
             log(f"resumed {store.root}: {n} labelled image(s), {len(learner.labels)} label(s); from frame {start}")
         if is_folder:
             files, _ = folder_files(src_path)
-            names = image_names(files)
+            by_file = store.config.get("ids") == "file"     # (older sessions: ids without the suffix)
+            names = image_names(files, by_file)
+            if by_file:                                 # images/<file name>: the file's own bytes
+                store.originals = dict(zip(names, files))
             total = min(len(names), frames) if frames is not None else len(names)
             index = {n: k for k, n in enumerate(names)}
             bad_at = {n: k for k, n in enumerate(p.name for p in files)}
@@ -285,7 +295,7 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
                 return f"{index[image] + 1 - before} of {total - len(unreadable)}"
             learner.position = _position
             it = folder_frames(src_path, start=start, frames=frames, need_gt=annotator == "oracle", log=log,
-                               unreadable=unreadable)
+                               unreadable=unreadable, by_file=by_file)
         else:
             it = world_frames(spec, seed=int(seed), frames=frames, frame_every=int(frame_every), renderer=renderer,
                               start=start, log=log)
@@ -321,8 +331,8 @@ def _cmd_label(args) -> int:
     how = "stopped by the annotator; " if s["quit"] else ""
     what = "images" if Path(s["source"]).is_dir() else "frames"
     bad = f" ({len(s['unreadable'])} unreadable, skipped: {', '.join(s['unreadable'][:3])})" if s["unreadable"] else ""
-    print(f"label: {how}{s['frames']} {what}{bad}, asked on {s['pauses']}, {s['images_labelled']} images / "
-          f"{s['labels']} labels; annotation {s['annotation_s']:.1f} s, retrain {s['retrain_s']:.1f} s; "
+    print(f"label: {how}{s['frames']} {what}{bad}, asked on {s['pauses']}, {counted(s['images_labelled'], 'image')} / "
+          f"{counted(s['labels'], 'label')}; annotation {s['annotation_s']:.1f} s, retrain {s['retrain_s']:.1f} s; "
           f"session {s['session']} (resume with --resume {s['session']}), labels {s['labels_csv']}")
     return 0
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -38,7 +38,7 @@ from ..perception.visibility import frame_visible
 from ..seeding import SeedTree
 from ..sim.pixels import pixel_heights
 from .annotators import SKIP, AnnotatorError, PairRequest, as_answer
-from .asks import AskRequest, Reason
+from .asks import AskRequest, Reason, counted
 from .config import UNFAMILIAR_RAISED, HilConfig
 from .records import Assessment, ObserveResult, PauseRecord, image_id_for  # noqa: F401 (re-exported)
 from .selection import (UNFAMILIAR_NEAR, segment_map, select_cross, select_intra, select_target,
@@ -96,7 +96,8 @@ class HilLearner:
         return list(self.known)
 
     def totals(self) -> dict:
-        return {"frames": self.frames_seen, "images_labelled": len(self.known),
+        # an image the annotator quit on with some of its pairs confirmed counts as labelled
+        return {"frames": self.frames_seen, "images_labelled": len(self.known) + (self.partial_labels > 0),
                 "labels": len(self.labels) + self.partial_labels,
                 "annotation_s": sum(p.annotation_s for p in self.pauses),
                 "annotation_wall_s": sum(p.annotation_wall_s for p in self.pauses),
@@ -294,7 +295,29 @@ class HilLearner:
                                     gt_b=g(k.gt, xo, yo), pred_a=trav, pred_b=otrav, valid_a=valid,
                                     valid_b=k.valid, gt_map_a=gt, gt_map_b=k.gt, depth_a=depth, depth_b=k.depth,
                                     frame_id=image))
+            reqs[1].redraw = self._redrawer(reqs[1], segments)
+        reqs[0].redraw = self._redrawer(reqs[0], segments)
         return reqs
+
+    def _redrawer(self, req: PairRequest, segments):
+        """The terminal UI's `n` (both points useless): a fresh pair for `req`'s slot, anywhere among
+        the pickable pixels (the random strategy: the smart ones would pick the same novel pixels
+        again), from its own random stream, so a session that never redraws asks what it asked before."""
+        cfg = self.config
+        rng = self.rngs.generator(f"hil/redraw/{req.frame_id}/{req.index}")
+        g = (lambda m, x, y: None if m is None else float(m[y, x]))
+
+        def redraw() -> PairRequest:
+            if req.intra:
+                xa, ya, xb, yb = select_intra("random", rng, req.valid_a, segments=segments,
+                                              min_distance=cfg.min_distance)
+            else:
+                xa, ya, xb, yb = select_cross("random", rng, req.valid_a, req.valid_b)
+            t = relation_from_values(float(req.pred_a[ya, xa]), float(req.pred_b[yb, xb]), EQUAL_TOLERANCE)
+            return replace(req, xa=int(xa), ya=int(ya), xb=int(xb), yb=int(yb), predicted_t=t,
+                           gt_a=g(req.gt_map_a, xa, ya), gt_b=g(req.gt_map_b, xb, yb),
+                           reason=Reason.NOVEL.value if req.intra else req.reason)
+        return redraw
 
     def ask(self, a: "Assessment") -> ObserveResult:
         """Ask the annotator about an assessed frame (`assess` said why), add its labels, retrain the
@@ -312,15 +335,19 @@ class HilLearner:
         if self.store is not None:
             self.store.save_image(image, rgb, sky=sky, gt=gt)
         reqs = self._requests(image, rgb, pred, gt, valid, a.segments, a.depth, a.reason, a.unfamiliar, a.target)
-        context = self._context(image, a)
+        before = len(self.labels) + (len(self.store.state.labels_of(image)) if self.store is not None else 0)
+        context = self._context(image, a, before)
         for r in reqs:
             r.context = context
+            r.labels_before = before
 
         # pairs of this image already confirmed (a resumed session) are not asked again
         have: dict[int, PairLabel] = {}
+        earlier = 0.0                               # ... and the time they were charged then
         if self.store is not None:
             for rec in self.store.state.labels_of(image):
                 have[rec.pair] = rec.label
+                earlier += rec.annotation_s
         pending = [r for r in reqs if r.index not in have]
 
         charged = 0.0
@@ -344,7 +371,7 @@ class HilLearner:
         answers = self._annotate(image, pending, on_confirm, on_undo) if pending else []
         wall = time.perf_counter() - t0
         cost = getattr(self.annotator, "cost_per_label", None)
-        annotation_s = wall if cost is None else charged
+        annotation_s = (wall if cost is None else charged) + earlier
         if answers is None:
             # quit: the labels confirmed on this image are in the store (a resume asks only the rest)
             # and count as given, though the head has not learned them yet
@@ -360,7 +387,7 @@ class HilLearner:
 
         # add the image and its labels to the training set, retrain from scratch
         self._add_labelled(image, rgb, valid, gt, feats, pred.class_token, labels, a.depth)
-        if self.store is not None:
+        if self.store is not None and image not in self.store.done_images():   # (asked again on a resume)
             self.store.mark_done(image, image)
         self.log(f"frame {image}: retraining the head on {len(self.labels)} label(s)...")
         t1 = time.perf_counter()
@@ -378,10 +405,11 @@ class HilLearner:
         return ObserveResult(image, True, novel, dist, thr, labels, annotation_s, wall, retrain_s, pred_after,
                              reason=reason)
 
-    def _context(self, image: str, a: "Assessment") -> str:
-        """What the prompt says about this ask: which image, the labels so far, the sim time, why."""
+    def _context(self, image: str, a: "Assessment", n_labels: int) -> str:
+        """What the prompt says about this ask: which image, the labels so far (this image's
+        confirmed ones included; the terminal UI counts on as pairs are confirmed), the sim time, why."""
         where = self.position(image) if self.position is not None else None
-        parts = [f"image {where or len(self.known) + 1} ({image})", f"{len(self.labels)} labels so far"]
+        parts = [f"image {where or len(self.known) + 1} ({image})", f"{counted(n_labels, 'label')} so far"]
         if a.sim_time is not None:
             parts.append(f"sim time {a.sim_time:.1f} s")
         why = a.reason.words if a.reason is not None else ""
