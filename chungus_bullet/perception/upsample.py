@@ -61,6 +61,16 @@ class StageWeights(Sequence):
     def __len__(self) -> int:
         return len(self._guides)
 
+    def __getstate__(self) -> dict:
+        """Picklable (a resume snapshot holds the last prediction): the lock is made anew."""
+        state = dict(self.__dict__)
+        del state["_lock"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
+
     def __getitem__(self, k):
         if isinstance(k, slice):
             return [self[i] for i in range(*k.indices(len(self)))]

@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import UserError
 from ..hil.session import atomic_write_bytes
 
-SNAPSHOT_VERSION = 1
+SNAPSHOT_VERSION = 2
 FOLDER = "drive"
 PENDING_FEATS = "\0pending"       # the interrupted ask's image features: computed again on load
 
@@ -100,11 +100,16 @@ class DriveSnapshot:
                     np.savez(bio, **arrays)
                     atomic_write_bytes(p, bio.getvalue())
         pending = loop.get("pending")
+        pending_rgb = None
         if getattr(pending, "feats", None) is not None and getattr(pending, "rgb", None) is not None:
             known[id(pending.feats)] = PENDING_FEATS   # (the bulk of an ask's snapshot; the backbone is
                                                         # deterministic, and the learner computed them so)
+            pending_rgb = pending.rgb
         self.root.mkdir(parents=True, exist_ok=True)
         bio = io.BytesIO()
+        # a header first: the pending image, so that loading computes its features once and every
+        # reference to them (the ask, a deferred prediction) gets that one object back
+        pickle.dump({"version": SNAPSHOT_VERSION, "pending_rgb": pending_rgb}, bio)
         _Pickler(bio, ext, known).dump({"version": SNAPSHOT_VERSION, "phase": phase, "loop": loop})
         atomic_write_bytes(self.path, bio.getvalue())
 
@@ -112,9 +117,11 @@ class DriveSnapshot:
         """(phase, loop) of the snapshot; labelled images get their features from `model` again."""
         from ..hil.loop import _Known
 
+        pending_feats = []
+
         def load_known(image: str):
             if image == PENDING_FEATS:
-                return PENDING_FEATS
+                return pending_feats[0]
             try:
                 with np.load(self._known_path(image)) as z:
                     arrays = {n: z[n] for n in z.files}
@@ -126,15 +133,15 @@ class DriveSnapshot:
 
         try:
             with open(self.path, "rb") as f:
+                head = pickle.load(f)
+                if head.get("version") == SNAPSHOT_VERSION and head.get("pending_rgb") is not None:
+                    pending_feats.append(model.features(head["pending_rgb"]) if model is not None else None)
                 data = _Unpickler(f, externals, load_known).load()
         except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, TypeError) as exc:
             raise UserError(f"{self.path}: unreadable drive snapshot ({type(exc).__name__}: {exc})") from None
         if data.get("version") != SNAPSHOT_VERSION:
             raise UserError(f"{self.path}: snapshot version {data.get('version')!r}, this build reads "
                             f"{SNAPSHOT_VERSION}")
-        pending = data["loop"].get("pending")
-        if getattr(pending, "feats", None) is PENDING_FEATS:
-            pending.feats = model.features(pending.rgb)
         return data["phase"], data["loop"]
 
 
