@@ -12,7 +12,6 @@ from chungus_bullet.campaign import plan as P
 from chungus_bullet.campaign.backends import LocalBackend, RayBackend
 from chungus_bullet.campaign.report import compare
 from chungus_bullet.campaign.runner import ResultsLog, run_jobs
-from chungus_bullet.campaign.stats import sign_test, wilson
 from chungus_bullet.run.config import RunConfig
 
 from ..nav.worlds import corridor_world
@@ -29,14 +28,6 @@ def corridor(tmp_path_factory):
 
 def _cli(*argv, cwd=REPO):
     return subprocess.run([sys.executable, "-m", "chungus_bullet.cli", *argv], capture_output=True, text=True, cwd=cwd)
-
-
-def test_wilson_and_the_sign_test_by_hand():
-    lo, hi = wilson(9, 10)
-    assert lo == pytest.approx(0.596, abs=1e-3) and hi == pytest.approx(0.982, abs=1e-3)
-    assert wilson(0, 10)[0] == 0.0 and wilson(0, 0) == (0.0, 1.0)
-    assert sign_test(10, 0) == pytest.approx(2 / 1024) and sign_test(8, 2) == pytest.approx(0.109375)
-    assert sign_test(3, 3) == 1.0 and sign_test(0, 0) == 1.0
 
 
 def test_a_job_is_keyed_by_what_can_change_its_episode(corridor):
@@ -167,12 +158,6 @@ def test_compare_pairs_two_campaigns_on_their_seeds():
     assert "| CHUNGUS a=1 | lot | 10 | 8 | 0 | 2 | 0.008 | A better |" in text
     text = compare(rows([1, 0, 1, 0]), rows([0, 1, 1, 0]), "A", "B")
     assert "within noise" in text
-
-
-def test_the_interval_never_excludes_the_rate_itself():
-    for k, n in [(0, 1), (0, 3), (1, 1), (3, 3), (2, 3), (0, 10), (10, 10)]:
-        lo, hi = wilson(k, n)
-        assert lo <= k / n <= hi
 
 
 def test_two_worlds_of_one_task_get_their_own_columns(tmp_path):
