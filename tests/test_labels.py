@@ -40,3 +40,35 @@ def test_bad_label_value_and_bad_csv(tmp_path):
     bad.write_text("x,y\n")
     with pytest.raises(UserError):
         read_csv(bad)
+
+
+def test_reads_a_hand_written_w_rizz_row_with_image_b_first(tmp_path):
+    """W-RIZZ rows name each pixel's image: i = 0 is imageA, 1 is imageB, either one first."""
+    path = tmp_path / "wrizz.csv"
+    path.write_text("imageA,imageB,width,height,labels\n"
+                    'left.png,right.png,424,240,"(1,5,6,0,7,8,1);( 0 , 9 ,10, 1,11,12,-1);(1,1,2,1,3,4,0)"\n'
+                    "\n"
+                    "solo.png,solo.png,424,240,\"(0,20,30,0,40,50,-1)\"\n")
+    assert read_csv(path) == [
+        PairLabel("right.png", 5, 6, "left.png", 7, 8, 1),
+        PairLabel("left.png", 9, 10, "right.png", 11, 12, -1),
+        PairLabel("right.png", 1, 2, "right.png", 3, 4, 0),
+        PairLabel("solo.png", 20, 30, "solo.png", 40, 50, -1),
+    ]
+
+
+def test_short_rows_and_missing_files_are_user_errors(tmp_path):
+    short = tmp_path / "short.csv"
+    short.write_text("imageA,imageB,width,height,labels\na.png,b.png,424,240\n")
+    with pytest.raises(UserError, match=":2: expected 5 columns, got 4"):
+        read_csv(short)
+    with pytest.raises(UserError, match="no such label file"):
+        read_csv(tmp_path / "absent.csv")
+
+
+def test_written_rows_carry_each_image_size(tmp_path):
+    labels = [PairLabel("a.png", 1, 2, "b.png", 3, 4, 1)]
+    text = write_csv(labels, tmp_path / "l.csv", sizes={"a.png": (640, 480)}).read_text().splitlines()
+    assert text[1] == "a.png,b.png,640,480,\"(0,1,2,1,3,4,1)\""
+    text = write_csv(labels, tmp_path / "m.csv").read_text().splitlines()
+    assert text[1] == "a.png,b.png,424,240,\"(0,1,2,1,3,4,1)\""

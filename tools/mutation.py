@@ -30,6 +30,7 @@ import json
 import os
 import random
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -65,7 +66,8 @@ NAMED = [
      "KalmanFilter1D(c.kf_measurement_noise, c.kf_process_noise, c.kf_initial_cov)",
      "SupervisionGenerator's Kalman Q and R swapped", ["tests/wvn/test_supervision.py"]),
     ("sim/taskcheck.py", "    if not hit.blocked:\n", "    if False:\n",
-     "the task check's 'the straight line is clear' rule disabled", ["tests/sim/test_taskcheck.py"]),
+     "the task check's 'the straight line is clear' rule disabled",
+     ["tests/sim/test_taskcheck.py", "tests/sim/test_generate.py"]),
     ("labels.py", "PairLabel(names[i1], x1, y1, names[i2], x2, y2, t)",
      "PairLabel(names[0], x1, y1, names[i2], x2, y2, t)",
      "the CSV reader takes image A for every first pixel", ["tests/test_labels.py"]),
@@ -193,8 +195,9 @@ def mutant(src: str, k: int) -> tuple[str, dict]:
     return ast.unparse(tree) + "\n", info
 
 
-def scratch_copy() -> Path:
-    """A copy of the repository's files (tracked and untracked, not ignored) in a temp folder."""
+def scratch_copy(tests_at: str | None = None) -> Path:
+    """A copy of the repository's files (tracked and untracked, not ignored) in a temp folder; with
+    `tests_at` (a commit), its tests/ folder as it was at that commit (the score "before")."""
     root = Path(tempfile.mkdtemp(prefix="chungus-mutation-"))
     files = subprocess.run(["git", "-C", str(REPO), "ls-files", "-co", "--exclude-standard", "-z"],
                            capture_output=True, text=True, check=True).stdout.split("\0")
@@ -204,11 +207,18 @@ def scratch_copy() -> Path:
             dst = root / rel
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dst)
+    if tests_at:
+        shutil.rmtree(root / "tests")
+        tar = subprocess.run(["git", "-C", str(REPO), "archive", tests_at, "tests"], capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(root)], input=tar, check=True)
     return root
 
 
 def run_tests(root: Path, tests: list[str], timeout: float | None) -> tuple[str, float]:
     """('pass' | 'fail' | 'timeout', seconds) of the test files on the scratch copy."""
+    tests = [t for t in tests if (root / t).exists()]       # --tests-at: a file added since is absent
+    if not tests:
+        return "error", 0.0
     env = dict(os.environ, PYTHONPATH=str(root), PYTHONDONTWRITEBYTECODE="1")
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-m", "not slow", "-p", "no:cacheprovider",
            "-o", "addopts=", *tests]
@@ -217,7 +227,13 @@ def run_tests(root: Path, tests: list[str], timeout: float | None) -> tuple[str,
         p = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return "timeout", time.perf_counter() - t0
-    return ("pass" if p.returncode == 0 else "fail"), time.perf_counter() - t0
+    # pytest's exit codes: 0 passed; 1 a test failed, 2 a collection error (a mutant that breaks the
+    # import), 3 an internal error: failures; 4 (a test file missing) and 5 (nothing collected) say
+    # nothing about the mutant
+    res = {0: "pass", 1: "fail", 2: "fail", 3: "fail"}.get(p.returncode, "error")
+    if res == "error":
+        print(f"  pytest exit {p.returncode}: {p.stdout.strip().splitlines()[-1:] or p.stderr[-200:]}", flush=True)
+    return res, time.perf_counter() - t0
 
 
 def _write(root: Path, module: str, text: str) -> None:
@@ -238,7 +254,7 @@ def run_named(root: Path) -> list[dict]:
         _write(root, module, src.replace(old, new))
         res, secs = run_tests(root, tests, timeout=600)
         _write(root, module, src)
-        caught = {"fail": "caught", "timeout": "caught", "pass": "MISSED"}[res]
+        caught = {"fail": "caught", "timeout": "caught", "pass": "MISSED", "error": "error"}[res]
         rows.append({"module": module, "bug": what, "result": caught, "seconds": round(secs, 1)})
         print(f"{module:22s} {caught:8s} {what} ({secs:.0f} s)", flush=True)
     return rows
@@ -254,6 +270,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="seed of the draw (default 0)")
     ap.add_argument("--list", action="store_true", help="print the drawn mutants, run nothing")
     ap.add_argument("--named", action="store_true", help="run issue 41's named bugs instead")
+    ap.add_argument("--tests-at", metavar="COMMIT", default=None,
+                    help="run the tests as they were at COMMIT on today's modules (a score before)")
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)
 
@@ -277,7 +295,15 @@ def main(argv=None) -> int:
                 print(f"  #{k:<4d} line {info['line']:<4d} {info['kind']:10s} {info['before'][:60]}  ->  {info['after'][:60]}")
         return 0
 
-    root = scratch_copy()
+    if args.tests_at:
+        ok = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", "-q", args.tests_at + "^{commit}"],
+                            capture_output=True).returncode == 0
+        if not ok:
+            print(f"error: --tests-at: no such commit {args.tests_at!r}", file=sys.stderr)
+            return 2
+    # a kill (SIGTERM) unwinds like Ctrl-C: the running pytest is stopped and the scratch copy removed
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    root = scratch_copy(args.tests_at)
     try:
         if args.named:
             rows = run_named(root)
@@ -299,7 +325,8 @@ def main(argv=None) -> int:
                 text, info = mutant(src, k)
                 _write(root, m, text)
                 res, secs = run_tests(root, tests, timeout)
-                info["result"] = {"fail": "killed", "timeout": "killed (timeout)", "pass": "survived"}[res]
+                info["result"] = {"fail": "killed", "timeout": "killed (timeout)", "pass": "survived",
+                                  "error": "error"}[res]
                 info["seconds"] = round(secs, 1)
                 rows.append(info)
                 print(f"{m:22s} #{k:<4d} line {info['line']:<4d} {info['result']:16s} "

@@ -95,6 +95,34 @@ def test_second_gap_asks_the_second_image_that_many_frames_after_the_first(frame
         HilConfig(second_gap=0)
 
 
+def test_a_higher_alpha_asks_fewer_images_on_the_same_frames():
+    """tau = mu + alpha sigma (paper Sec. III-B, Table III): with three labelled images (sigma > 0) a
+    frame 1.3 from the nearest is novel at alpha 1 (tau 1.12) and not at alpha 3 (tau 2.33)."""
+    from chungus_bullet.perception.novelty import replay
+
+    dim = lambda rgb, b: (rgb.astype(float) * b).astype(np.uint8)
+    frames = [scene(0), scene(1), scene(0), scene(0)]
+    frames = [(rgb if i < 2 else dim(rgb, (0.15, 0.3)[i - 2]), gt, sky) for i, (rgb, gt, sky, _) in enumerate(frames)]
+    asked = {}
+    for alpha in (1.0, 3.0):
+        L = HilLearner(TraversabilityModel(head_config=HeadConfig(steps=5), seed=0), OracleAnnotator(),
+                       HilConfig(alpha=alpha, seed=0))      # the class token does not need a good head
+        res = [L.observe(i, rgb, gt=gt, sky=sky) for i, (rgb, gt, sky) in enumerate(frames)]
+        asked[alpha] = [i for i, r in enumerate(res) if r.asked]
+        tokens = np.stack([r.prediction.class_token for r in res])
+        assert asked[alpha] == replay(tokens, alpha)
+    assert asked == {1.0: [0, 1, 2, 3], 3.0: [0, 1, 2]}
+
+
+def test_the_threshold_is_mu_plus_alpha_sigma_of_the_labelled_tokens():
+    L, _, _ = _learner(alpha=3.0)
+    e = np.zeros((3, 384), np.float32)
+    e[1, 0], e[2, 0] = 1.0, 3.0                 # nearest-other distances 1, 1, 2
+    L.index.add(e)
+    mu, sigma = 4 / 3, np.sqrt(2) / 3
+    assert L.threshold == pytest.approx(mu + 3 * sigma, rel=1e-6)     # 2.7475; alpha 1 would be 1.8047
+
+
 def test_time_accounting_charges_the_papers_human_cost(frames):
     L, _, _ = _learner()
     res = _run(L, frames[:2])

@@ -52,6 +52,25 @@ def test_smart_both_intra_is_highest_vs_lowest_error():
     assert nov[yb, xb] == nov[far].min()
 
 
+def test_smart_both_skips_a_minimum_next_to_the_maximum():
+    """The lowest-error pixel is searched among the pixels at least min_distance from the highest:
+    a planted minimum 10 px from the maximum is passed over for the far one."""
+    m = valid_mask((H, W), None, 16)
+    nov = np.full((H, W), 0.5, np.float32)
+    nov[100, 200] = 1.0                 # the highest
+    nov[100, 210] = 0.0                 # the lowest, too close
+    nov[180, 60] = 0.1                  # the lowest 40 px or more away
+    xa, ya, xb, yb = select_intra("smart-both", np.random.default_rng(0), m, novelty=nov, min_distance=40)
+    assert (xa, ya, xb, yb) == (200, 100, 60, 180)
+    # no pixel that far in a 20 x 20 patch (its diagonal is 27 px): the distance halves to 20 px
+    small = np.zeros((H, W), bool)
+    small[100:120, 200:220] = True
+    nov[101, 201] = 0.05                # 1.4 px away: too close at 20 px too
+    nov[115, 215] = 0.2                 # 21 px away
+    xa, ya, xb, yb = select_intra("smart-both", np.random.default_rng(0), small, novelty=nov, min_distance=40)
+    assert (xa, ya, xb, yb) == (200, 100, 215, 115)
+
+
 @pytest.mark.parametrize("strategy", ["smart", "smart-both"])
 def test_smart_cross_is_new_highest_vs_old_lowest(strategy):
     _, _, sky_new, _ = scene(0)

@@ -1,4 +1,4 @@
-import time
+import math
 
 import numpy as np
 import pytest
@@ -40,6 +40,18 @@ def test_lookup_outside_and_weights():
     assert lookup(m, ORIGIN, RES, np.array([50.0]), np.array([0.0]), outside=0.0)[0] == 0.0
     w = mppi_weights(np.array([0.0, 1.0, 100.0]), 1.0)
     assert w.sum() == pytest.approx(1.0) and w[0] > w[1] > w[2]
+
+
+def test_mppi_weights_at_the_default_temperature_by_hand():
+    """w_k = exp(-(S_k - min S) / lambda) / sum (docs/ARCHITECTURE.md, "Navigation API"); at lambda = 0.3,
+    costs 0.3 and 0.6 above the best weigh e^-1 and e^-2 of it."""
+    assert MPPIConfig().temperature == 0.3
+    w = mppi_weights(np.array([2.6, 2.0, 2.3, 5.0]), 0.3)
+    z = np.array([math.exp(-2), 1.0, math.exp(-1), math.exp(-10)])
+    assert np.allclose(w, z / z.sum(), rtol=1e-12, atol=0)
+    assert w[1] == pytest.approx(0.665221, abs=1e-6)
+    w = mppi_weights(np.array([0.0, 1.0]), 2.0)                     # a hotter temperature: flatter
+    assert w[1] / w[0] == pytest.approx(math.exp(-0.5), rel=1e-12)
 
 
 def test_cost_to_go_goes_around_a_wall():
@@ -91,17 +103,17 @@ def test_mppi_deterministic_with_seed():
     assert a == b
 
 
-def test_mppi_solve_is_fast():
-    ctrl = MPPI(MPPIConfig(guide="euclidean"))
+def test_the_euclidean_guide_steers_toward_a_goal_on_the_left():
+    """Solve time is tools/bench_mppi.py's; here the command: forward and turning left (+w) toward
+    a goal at (3, 1) from the origin facing +x, and to the right for its mirror image."""
     m = open_map()
-    ctrl.solve((0, 0, 0), (3, 1), m, ORIGIN, RES)
-    times = []
-    for _ in range(15):
-        t0 = time.perf_counter()
-        ctrl.solve((0, 0, 0), (3, 1), m, ORIGIN, RES)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 0.25          # sanity bound only: the 20 ms target is tools/bench_mppi.py
-                                            # (CI machines are shared and loaded)
+    left = MPPI(MPPIConfig(guide="euclidean", seed=0))
+    right = MPPI(MPPIConfig(guide="euclidean", seed=0))
+    for _ in range(3):
+        vl, wl = left.solve((0, 0, 0), (3, 1), m, ORIGIN, RES)
+        vr, wr = right.solve((0, 0, 0), (3, -1), m, ORIGIN, RES)
+    assert vl > 0.3 and vr > 0.3
+    assert wl > 0.05 and wr < -0.05
 
 
 def test_waypoint_follower_and_config_checks():

@@ -57,10 +57,48 @@ def test_make_train_eval(tmp_path, capsys):
         assert "error: --" in capsys.readouterr().err and not (tmp_path / "bad.pt").exists()
     assert main(["eval", "hdr", "--dataset", str(out), "--checkpoint", str(ck), "--strips", str(tmp_path / "s")]) == 0
     text = capsys.readouterr().out
-    assert "HDR_0.1" in text and (tmp_path / "s" / "strip_dark_lot.png").is_file()
+    assert (tmp_path / "s" / "strip_dark_lot.png").is_file()
+    _check_hdr_text(text, read_csv(out / "labels_val.csv"))
     assert main(["eval", "novelty", "--dataset", str(out), "--backbone", "embedded"]) == 0
-    text = capsys.readouterr().out
-    assert "L2" in text and "Cosine" in text and "ROC-AUC" in text
+    _check_novelty_text(capsys.readouterr().out, set(ds.environments))
+
+
+def _numbers(line: str) -> list[float]:
+    return [float(v) for v in line.split()[1:]]
+
+
+def _check_hdr_text(text: str, labels) -> None:
+    """The pair counts are the validation labels'; each HDR is a rate, and the all-pairs row is
+    the pair-weighted mean of the equal and unequal rows (HDR_delta: paper Sec. IV)."""
+    import re
+    n, n_eq, n_un = map(int, re.search(r"\((\d+) pairs: (\d+) equal, (\d+) unequal\)", text).groups())
+    assert (n, n_eq) == (len(labels), sum(l.t == 0 for l in labels)) and n_eq + n_un == n
+    lines = text.splitlines()
+    head = next(i for i, line in enumerate(lines) if "HDR_0.1" in line)
+    assert lines[head].split() == ["HDR_0.1", "HDR_0.25", "HDR_0.5"]
+    rows = {line.split()[0]: _numbers(line) for line in lines[head + 1: head + 4]}
+    assert list(rows) == ["all", "equal", "unequal"]
+    for k in range(3):
+        assert all(0.0 <= rows[r][k] <= 1.0 for r in rows)
+        assert rows["all"][k] == pytest.approx((rows["equal"][k] * n_eq + rows["unequal"][k] * n_un) / n, abs=1e-3)
+    # a wider band predicts "equal" more often: fewer errors on equal pairs, more on unequal ones
+    assert rows["equal"][0] >= rows["equal"][1] >= rows["equal"][2]
+    assert rows["unequal"][0] <= rows["unequal"][1] <= rows["unequal"][2]
+
+
+def _check_novelty_text(text: str, envs: set) -> None:
+    """Accuracy, F1, ROC-AUC and PR-AUC are rates; the L2 row is the mean of the per-environment rows."""
+    lines = text.splitlines()
+    head = next(i for i, line in enumerate(lines) if "ROC-AUC" in line)
+    assert lines[head].split() == ["Distance", "Accuracy", "F1", "ROC-AUC", "PR-AUC"]
+    mean = {line.split()[0]: _numbers(line) for line in lines[head + 1: head + 3]}
+    assert list(mean) == ["L2", "Cosine"]
+    per = lines[lines.index("per environment (L2):") + 1:]
+    per_env = {line.split()[0]: [float(v) for v in line.split()[1:5]] for line in per if "tau=" in line}
+    assert set(per_env) == envs
+    for vals in [*mean.values(), *per_env.values()]:
+        assert len(vals) == 4 and all(0.0 <= v <= 1.0 for v in vals)
+    assert np.allclose(mean["L2"], np.mean(list(per_env.values()), axis=0), atol=1.5e-3)
 
 
 def test_bad_dataset_dir(tmp_path):

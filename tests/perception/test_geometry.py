@@ -119,8 +119,14 @@ def test_geo_model_predicts_and_checkpoints(tmp_path):
     rgb, _, _ = scene(4)
     p = m.predict(rgb)
     assert p.traversability.shape == rgb.shape[:2]
+    assert 0.0 <= p.traversability.min() and p.traversability.max() <= 1.0
     path = m.save(tmp_path / "geo.pt")
-    assert TraversabilityModel.load(path).backbone.name == "embedded-geo"
+    back = TraversabilityModel.load(path)
+    assert back.backbone.name == "embedded-geo" and back.backbone.signature == m.backbone.signature
+    q = back.predict(rgb)                                # the same head on the same features
+    np.testing.assert_allclose(q.traversability, p.traversability, atol=1e-6)
+    np.testing.assert_allclose(q.novelty, p.novelty, atol=1e-6)
+    np.testing.assert_allclose(q.class_token, p.class_token, atol=1e-6)
 
 
 def test_a_checkpoint_refuses_other_geometry_weights(tmp_path):

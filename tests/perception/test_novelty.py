@@ -1,5 +1,4 @@
 import math
-import time
 
 import numpy as np
 import pytest
@@ -70,18 +69,19 @@ def test_bad_metric():
         NoveltyIndex("manhattan")
 
 
-def test_query_under_a_millisecond():
+def test_a_4000_entry_index_answers_the_brute_force_nearest():
+    """The query's time is tools/bench_perception.py's (table 4, "novelty query"); here its value."""
     rng = np.random.default_rng(2)
+    x = rng.normal(size=(4000, 384)).astype(np.float32)
     idx = NoveltyIndex()
-    idx.add(rng.normal(size=(4000, 384)).astype(np.float32))
-    idx.threshold(2)
-    q = rng.normal(size=384).astype(np.float32)
-    ts = []
-    for _ in range(50):
-        t0 = time.perf_counter()
-        idx.distance(q)
-        ts.append(time.perf_counter() - t0)
-    assert np.median(ts) < 2e-3      # ~0.3 ms on a quiet core; slack for a shared machine
+    idx.add(x)
+    q = rng.normal(size=(3, 384)).astype(np.float32)
+    q[0] *= 3                                                   # far from every entry
+    q[2] = x[1234] + 0.01                                       # next to one entry
+    d = np.sqrt(((x[None].astype(np.float64) - q[:, None]) ** 2).sum(-1)).min(1)
+    assert np.allclose(idx.distances(q), d, rtol=1e-4)
+    assert idx.distance(q[2]) == pytest.approx(0.01 * math.sqrt(384), rel=1e-3)
+    assert idx.is_novel(q[0], 2) and not idx.is_novel(q[2], 2)
 
 
 def test_replay_is_the_index_rule_frame_by_frame():

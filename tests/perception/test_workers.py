@@ -91,4 +91,12 @@ def test_exception_in_a_share_reaches_the_caller(monkeypatch):
 def test_embedded_backbone_grid_size_matches_its_output():
     rgb = scene(0)[0]
     bb = EmbeddedBackbone()
-    assert tuple(bb(bb.prepare(rgb)).grid.shape[-2:]) == (bb.grid_size, bb.grid_size)
+    assert tuple(bb(bb.prepare(rgb)).grid.shape[-2:]) == (bb.grid_size, bb.grid_size) == (56, 56)
+    # on a flat grey image every colour, contrast and gradient channel is 0; the last channel is
+    # each cell row's image height in [-1, 1], (r + 0.5) / 56 * 2 - 1
+    names = EmbeddedBackbone._channel_names()
+    g = bb(np.full((240, 424, 3), 128, np.uint8)).grid.numpy()
+    for name in ("c1_0", "c2_0", "lc_0", "c1_s0", "gxx_f", "gyy_f", "cgrad", "dog1"):
+        assert np.abs(g[names.index(name)]).max() < 1e-5, name
+    rows = (np.arange(56) + 0.5) / 56 * 2 - 1
+    assert np.allclose(g[-1], rows[:, None]) and names[-1] == "row"

@@ -43,7 +43,13 @@ def test_preview_map_only(tmp_path, capsys):
     assert main(["worlds", "generate", "--kind", "warehouse", "--seed", "0", "-o", str(world)]) == 0
     out = tmp_path / "prev"
     assert main(["worlds", "preview", str(world), "-o", str(out), "--no-views"]) == 0
-    assert (out / "warehouse_map.png").is_file()
+    assert sorted(p.name for p in out.iterdir()) == ["warehouse_map.png"]          # no start views
+    # the map the preview module draws for that world, pixel for pixel
+    import cv2
+    from chungus_bullet.sim.preview import write_preview
+    direct = write_preview(load_world(world), tmp_path / "direct", views=False)[0]
+    a, b = cv2.imread(str(out / "warehouse_map.png")), cv2.imread(str(direct))
+    assert a is not None and a.shape == b.shape and (a == b).all() and a.std() > 20
 
 
 def test_preview_missing_world_is_one_error_line(tmp_path, capsys):

@@ -163,7 +163,7 @@ def test_check_task_rejects_a_clear_straight_line():
     from chungus_bullet.sim.worldspec import Task
     t = Task("x", (-28.0, 28.0, 0.0), ((-27.5, 28.0),))
     chk = check_task(spec, t)
-    assert not chk.ok
+    assert (chk.ok, chk.reason) == (False, "the straight line is clear")
 
 
 def test_bad_kind_and_seed():

@@ -39,14 +39,32 @@ def test_write_preview_map_only(tmp_path, warehouse):
     assert img is not None and img.std() > 20
 
 
-def test_start_view_panel_layout():
+def test_start_view_panels_show_the_frame():
+    """RGB | 4 px white | depth (turbo, 0..15 m, sky black) | 4 px white | traversability (red 0,
+    yellow 0.5, green 1; sky grey-blue) under a 22 px white caption row."""
     class Frame:
-        rgb = np.zeros((240, 424, 3), np.uint8)
-        depth = np.linspace(0.2, 20, 240 * 424, dtype=np.float32).reshape(240, 424)
+        rgb = np.full((240, 424, 3), (10, 20, 30), np.uint8)
+        depth = np.full((240, 424), 7.5, np.float32)
         sky = np.zeros((240, 424), bool)
         traversability = np.ones((240, 424), np.float32)
+    Frame.sky[:40] = True
+    Frame.depth[200:] = 30.0                              # beyond 15 m: the top of the colour map
+    Frame.traversability[:, :100] = 0.0
+    Frame.traversability[:, 100:200] = 0.5
     img = PV.render_start_view(Frame(), "x")
     assert img.shape == (240 + 22, 3 * 424 + 8, 3)
+    body = img[22:]
+    rgb, dep, trv = body[:, :424], body[:, 428:852], body[:, 856:]
+    assert (rgb == (10, 20, 30)).all()
+    assert (body[:, 424:428] == 255).all() and (body[:, 852:856] == 255).all()
+    assert (dep[:40] == 0).all()                                          # the sky
+    turbo = lambda v: cv2.applyColorMap(np.array([[v]], np.uint8), cv2.COLORMAP_TURBO)[0, 0, ::-1]
+    assert (dep[100] == turbo(127)).all() and (dep[220] == turbo(255)).all()    # 7.5 m is half way
+    assert (trv[:40] == (40, 40, 60)).all()
+    assert (trv[100, :100] == (170, 20, 20)).all() and (trv[100, 100:200] == (240, 210, 40)).all()
+    assert (trv[100, 200:] == (30, 160, 60)).all()
+    cap = img[:22]
+    assert (cap > 200).mean() > 0.8 and (cap < 60).any()                  # black captions on white
 
 
 @pytest.mark.slow

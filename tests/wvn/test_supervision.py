@@ -44,6 +44,41 @@ def test_the_kalman_filter_smooths_over_about_ten_updates():
     assert tracking_error(0.8, 0.8) == 0.0 and math.isclose(tracking_error(0.8, 0.0), 1.0)
 
 
+def test_one_stalled_tick_through_the_configured_generator_by_hand():
+    """The generator's filter takes Q, R and P0 from the config: one tick of a stall at the
+    commanded speed (error 1) from x = 0, P = P0 (docs/ARCHITECTURE.md, "WVN")."""
+    gen = SupervisionGenerator()            # Q 0.1, R 10, P0 0.1, slope 20, cutoff 0.25
+    label = gen.update(0.8, 0.0)
+    # P = 0.1 + 0.1 = 0.2; |nu| / sqrt(R) = 0.316 <= 0.5: weight 1; K = 0.2 / 10.2
+    assert gen.kf.x == pytest.approx(0.2 / 10.2, rel=1e-12)
+    assert label == pytest.approx(1 / (1 + math.exp(-20 * (0.25 - 0.2 / 10.2))), rel=1e-12)   # 0.99013
+    assert gen.kf.p == pytest.approx((1 - 0.2 / 10.2) * 0.2, rel=1e-12)
+    # another configuration: Q 0.3, R 5, P0 0.1 -> P = 0.4, K = 0.4 / 5.4
+    gen = SupervisionGenerator(WvnConfig(kf_process_noise=0.3, kf_measurement_noise=5.0, kf_initial_cov=0.1))
+    gen.update(0.8, 0.0)
+    assert gen.kf.x == pytest.approx(0.4 / 5.4, rel=1e-12)
+
+
+def test_the_huber_weight_shrinks_a_large_innovation():
+    # Q 1, R 1, P0 0: P = 1, |nu| = 2 > 0.5 -> w = 0.5 / 2 = 0.25, K = 0.25 * 1 / 2 = 0.125
+    kf = KalmanFilter1D(1.0, 1.0, 0.0)
+    assert kf.update(2.0) == pytest.approx(0.25, rel=1e-12)
+    assert kf.p == pytest.approx(0.875, rel=1e-12)
+    kf = KalmanFilter1D(1.0, 4.0, 0.0)                 # |nu| / sqrt(R) = 0.5: at the bound, weight 1
+    assert kf.update(1.0) == pytest.approx(0.2, rel=1e-12)
+
+
+def test_the_label_is_the_clamped_sigmoid_and_the_error_its_normalisations():
+    assert label_from_error(0.25, 20.0, 0.25) == 0.5
+    assert label_from_error(0.3, 20.0, 0.25) == pytest.approx(1 / (1 + math.e), rel=1e-12)
+    assert label_from_error(0.5, 20.0, 0.25) == pytest.approx(1 / (1 + math.exp(5)), rel=1e-12)   # 0.00669
+    assert label_from_error(0.6, 20.0, 0.25) == 0.001                                            # clamped
+    assert tracking_error(0.8, 0.4) == pytest.approx(0.25)                # (0.4 / 0.8)^2
+    assert tracking_error(0.1, 0.0) == pytest.approx(0.25)                # floor 0.2: (0.1 / 0.2)^2
+    assert tracking_error(-0.8, 0.0) == pytest.approx(1.0)                # reversing: |v_cmd|
+    assert tracking_error(0.8, 0.2, "fixed") == pytest.approx(0.18)       # 0.6^2 / 2
+
+
 @pytest.fixture(scope="module")
 def sim():
     zones = LANES_ZONES + [{"class": "tall_grass", "shape": "rect", "center": [7.0, 12.0], "size": [10.0, 2.0]}]
