@@ -72,3 +72,11 @@ def test_written_rows_carry_each_image_size(tmp_path):
     assert text[1] == "a.png,b.png,640,480,\"(0,1,2,1,3,4,1)\""
     text = write_csv(labels, tmp_path / "m.csv").read_text().splitlines()
     assert text[1] == "a.png,b.png,424,240,\"(0,1,2,1,3,4,1)\""
+
+
+def test_a_label_is_an_immutable_value():
+    import dataclasses
+    a, b = PairLabel("a.png", 1, 2, "b.png", 3, 4, -1), PairLabel("a.png", 1, 2, "b.png", 3, 4, -1)
+    assert a == b and len({a, b}) == 1 and not a.intra and PairLabel("a", 0, 0, "a", 1, 1, 0).intra
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.t = 1

@@ -1,4 +1,4 @@
-"""Mutation testing of the core algorithm modules (docs/ARCHITECTURE.md, "Testing"): does the
+"""Mutation testing of the core algorithm modules (docs/ARCHITECTURE.md, "Conventions"): does the
 default test suite notice a small wrong change to the code?
 
     python tools/mutation.py                       # every module, 10 sampled mutants each

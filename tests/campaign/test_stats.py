@@ -42,3 +42,9 @@ def test_median_of_even_and_odd_counts():
     assert median([5, None, 1]) == 3.0                               # a missing value is left out
     assert median([7]) == 7.0
     assert math.isnan(median([])) and math.isnan(median([None]))
+
+
+def test_the_interval_stays_in_0_1_where_rounding_would_leave_it():
+    # 16 / 16: c + h is 1 + 2.2e-16 in floating point; the interval's top is 1 exactly
+    assert wilson(16, 16)[1] == 1.0 and wilson(40, 40)[1] == 1.0
+    assert wilson(0, 16)[0] == 0.0 and wilson(0, 0) == (0.0, 1.0)

@@ -406,3 +406,33 @@ def test_every_request_says_which_image_how_many_labels_and_why(frames):
     first, second = spy.requests[0][0], spy.requests[1][0]
     assert first.context == "image 1 (000000) | 0 labels so far | sim time 12.3 s | why: " + Reason.NOVEL.words
     assert second.context.startswith("image 2 (000001) | 1 labels so far") and "sim time" not in second.context
+
+
+def test_resume_frame_is_the_one_after_the_last_done(tmp_path):
+    """A resumed session starts at the frame after its last fully labelled one; without a store, or
+    with frame ids that are not integers, there is none (the restore itself: the slow tests)."""
+    L, _, _ = _learner()
+    assert L.restore() == 0 and L.resume_frame() is None                 # no store
+    with SessionStore.create(tmp_path / "s") as st:
+        L.store = st
+        assert L.resume_frame() is None                                   # a fresh store
+        st.mark_done("img_a", "7")
+        st.mark_done("img_b", "12")
+        assert L.resume_frame() == 13
+        st.mark_done("img_c", "left")
+        assert L.resume_frame() is None
+
+
+def test_an_annotator_that_quits_pauses_without_a_retrain(frames):
+    class Quits:
+        cost_per_label = HUMAN_COST_S
+
+        def annotate_image(self, requests, on_confirm=None, on_undo=None):
+            return None
+
+    L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), Quits(), HilConfig(seed=0))
+    rgb, gt, sky, _ = frames[0]
+    r = L.observe(0, rgb, gt=gt, sky=sky)
+    assert r.asked and r.quit and r.labels == [] and L.retrain_count == 0 and not L.known
+    p = L.pauses[-1]
+    assert (p.n_labels, p.retrain_s, p.annotation_s) == (0, 0.0, 0.0)

@@ -146,3 +146,29 @@ def test_select_target_snaps_to_the_target_and_pairs_it_with_free_ground():
     assert select_target(rng, mask, trav, (200.0, 56.0))[:2] == (200, 60)    # just above: snapped down
     assert select_target(rng, mask, trav, (200.0, 20.0)) is None               # in the sky
     assert select_target(rng, mask, trav, (-50.0, 100.0)) is None              # off the image
+
+
+def test_the_blob_is_the_largest_connected_one_and_min_pixels_is_inclusive():
+    from chungus_bullet.hil.selection import unfamiliar_blob
+
+    h, w = 240, 424
+    mask = valid_mask((h, w), None, 16)
+    trav = np.full((h, w), 0.9, np.float32)
+    fam = np.ones((h, w), np.float32)
+    fam[100:110, 100:110] = 0.0                       # 100 px
+    fam[100:104, 200:205] = 0.0                       # 20 px, apart from it
+    blob = unfamiliar_blob(fam, trav, mask, None, min_pixels=100)
+    assert blob is not None and blob.sum() == 100 and blob[105, 105] and not blob[102, 202]
+    fam[100:110, 100:110] = 1.0
+    fam[100:110, 100:105] = 0.0                       # blobs of 50, 20 and 20 px (90 in all): none of 60
+    fam[150:154, 300:305] = 0.0
+    assert unfamiliar_blob(fam, trav, mask, None, min_pixels=60) is None
+    assert unfamiliar_blob(fam, trav, mask, None, min_pixels=50).sum() == 50
+
+
+def test_selection_config_bounds():
+    assert SelectionConfig(margin=0, min_distance=0.0).min_distance == 0.0
+    assert SelectionConfig(min_distance=0.5).min_distance == 0.5
+    for bad in ({"margin": -1}, {"min_distance": -0.5}):
+        with pytest.raises(UserError):
+            SelectionConfig(**bad)

@@ -243,3 +243,43 @@ def test_pixel_heights_are_the_world_height_of_each_pixels_point():
     assert not (pixel_heights(sky, K, T)[0, :2] >= 0.05).any()       # no depth: never raised
     with pytest.raises(UserError, match="unfamiliar must be off or raised"):
         Triggers(unfamiliar="flat")
+
+
+def test_a_7_cm_edge_stands_up_and_a_3_cm_one_does_not():
+    """SHADOW_RAISED = 5 cm: a curb 7 cm high casts the shadow band, a 3 cm lip does not."""
+    from chungus_bullet.nav.elevation import SHADOW_RAISED, occlusion_shadow
+
+    K, T = camera(pitch=0.15)
+    assert SHADOW_RAISED == pytest.approx(0.05)
+    assert occlusion_shadow(render_depth(K, T, box=(2.0, 2.3, -0.5, 0.5, 0.07)), K, T, 8).sum() > 100
+    assert not occlusion_shadow(render_depth(K, T, box=(2.0, 2.3, -0.5, 0.5, 0.03)), K, T, 8).any()
+
+
+def _one_point(m, cell, z, d):
+    """A 1-pixel camera looking straight up from d below a point at height z over `cell`."""
+    K = np.eye(3)
+    T = np.eye(4)
+    T[:3, 3] = (m._cx[cell[1]], m._cy[cell[0]], z - d)
+    return m.update_depth(np.full((1, 1), d, np.float32), K, T)
+
+
+def test_a_first_point_sets_the_cell_to_its_height_and_its_depths_variance():
+    """A never-measured cell takes the point's height and variance noise_factor d^2 (0.05 x 2^2 = 0.2);
+    points beyond max_depth (10 m) are not used."""
+    m = ElevationMap(MapConfig(bounds=(-1, -1, 1, 1), margin=0.0, depth_stride=1))
+    assert _one_point(m, (10, 10), 0.3, 2.0) == 1
+    assert m.elevation[10, 10] == pytest.approx(0.3, abs=1e-6) and m.variance[10, 10] == pytest.approx(0.2, rel=1e-6)
+    assert _one_point(m, (5, 5), 0.3, 9.5) == 1 and _one_point(m, (6, 6), 0.3, 10.5) == 0
+    assert not np.isfinite(m.variance[6, 6])
+
+
+def test_a_camera_facing_plus_y_sees_the_ground_on_that_side():
+    m = ElevationMap(MapConfig(bounds=(-5, -5, 5, 5), margin=0.0))
+    K, T = camera(yaw=math.pi / 2)
+    depth = render_depth(K, T)
+    m.update_depth(depth, K, T)
+    assert m.fuse_traversability(np.full((H, W), 0.8, np.float32), depth, K, T) > 100
+    r0, _ = m.world_to_cell(np.array([0.0, 0.0]))
+    seen = m.trav_seen
+    assert seen[r0 + 5:].any() and not seen[: r0 - 1].any()          # y > 0 ahead, nothing behind
+    assert np.allclose(m.traversability[seen], 0.8)

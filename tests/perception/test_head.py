@@ -152,3 +152,32 @@ def test_training_learns_an_ordering():
     pred = torch.sign(p[ib] - p[ia])
     unequal = t != 0
     assert float((pred[unequal] == t[unequal]).float().mean()) > 0.95
+
+
+def test_config_bounds_and_the_defaults_loss():
+    """steps 0 (no training) and one-pair batches are allowed; the default loss is L_RIZZ with margin
+    0.5 plus 0.1 x the mean reconstruction MSE (paper Sec. III-A)."""
+    from chungus_bullet.perception.head import evaluate_loss
+    assert HeadConfig(steps=0).steps == 0 and HeadConfig(batch_pairs=1).batch_pairs == 1
+    for bad in ({"steps": -1}, {"lr": 0.0}, {"batch_pairs": 0}, {"margin": -0.1}, {"gamma": -1.0}, {"hidden": 0}):
+        with pytest.raises(ValueError):
+            HeadConfig(**bad)
+    h = TraversabilityHead().init_seeded(torch.Generator().manual_seed(0))
+    X = torch.randn(3, 384, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        p, r = h.forward_pixels(X)
+    mse = ((r - X) ** 2).mean(1)
+    d = p[1] - p[0]                                     # one pair (0, 1) labelled 1: hinge (0.5 - d)^2
+    want = max(0.5 - float(d), 0.0) ** 2 + 0.1 * (float(mse[0]) + float(mse[1]))
+    assert evaluate_loss(h, X.numpy(), [0], [1], [1]) == pytest.approx(want, rel=1e-5)
+
+
+def test_traversability_from_the_hidden_pre_activation_is_the_pixel_forward():
+    h = TraversabilityHead().init_seeded(torch.Generator().manual_seed(2))
+    X = torch.randn(6, 384, generator=torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        p, _ = h.forward_pixels(X)
+        hpre = (X @ h.W1().T + h.fc1.bias).T.reshape(128, 2, 3)
+        q = h.traversability_from_hidden_pre(hpre)
+    assert q.shape == (2, 3)
+    np.testing.assert_allclose(q.reshape(-1).numpy(), p.numpy(), rtol=1e-5, atol=1e-6)

@@ -44,3 +44,18 @@ def test_novelty_metrics_perfect_separation():
     y = np.array([0, 0, 0, 1, 1, 1])
     m = novelty_metrics(s, y, 0.5)
     assert m["accuracy"] == 1.0 and m["f1"] == 1.0 and m["roc_auc"] == 1.0 and m["pr_auc"] == 1.0
+
+
+def test_accuracy_f1_and_the_small_cases_by_hand():
+    from chungus_bullet.perception.metrics import accuracy_f1
+    # scores >= 0.5 are called novel: predicted T T F F, truth T F T F -> tp 1, fp 1, fn 1
+    acc, f1 = accuracy_f1([0.9, 0.5, 0.4, 0.1], [True, False, True, False], 0.5)
+    assert acc == 0.5 and f1 == pytest.approx(2 / 4)
+    assert accuracy_f1([0.1, 0.2], [False, False], 0.5) == (1.0, 0.0)      # nothing novel, nothing called
+    # one positive, ranked first: AP 1 and AUC 1; ranked last: AP = its precision 1/3, AUC 0
+    assert average_precision([0.9, 0.2, 0.1], [1, 0, 0]) == 1.0 and roc_auc([0.9, 0.2, 0.1], [1, 0, 0]) == 1.0
+    assert average_precision([0.1, 0.2, 0.9], [1, 0, 0]) == pytest.approx(1 / 3)
+    assert roc_auc([0.1, 0.2, 0.9], [1, 0, 0]) == 0.0
+    assert roc_auc([0.5, 0.5], [1, 0]) == 0.5                               # a tie counts one half
+    assert np.isnan(roc_auc([0.1, 0.2], [1, 1])) and np.isnan(average_precision([0.1], [0]))
+    assert np.isnan(hdr([], [], [], 0.1))

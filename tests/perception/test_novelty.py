@@ -106,3 +106,25 @@ def test_replay_is_the_index_rule_frame_by_frame():
     assert later[:2] == [0, 4] and not set(later) & {1, 2, 3}
     with pytest.raises(ValueError):
         replay(tok[0], 1.0)
+
+
+def test_reset_and_an_empty_index():
+    idx = NoveltyIndex()
+    assert idx.vectors().shape == (0, 384) and math.isinf(idx.distance(np.zeros(384, np.float32)))
+    idx.add(np.eye(3, 384, dtype=np.float32))
+    assert idx.threshold(1.0) == pytest.approx(math.sqrt(2))           # every entry sqrt(2) from the others
+    idx.reset()
+    assert len(idx) == 0 and idx.nearest_other_distances().size == 0 and idx.vectors().shape == (0, 384)
+    assert math.isinf(idx.threshold(1.0)) and idx.is_novel(np.ones(384, np.float32), 1.0)
+
+
+def test_replay_second_gap_and_default_alpha():
+    """With one image in the index, the next second_gap - 1 frames are not looked at (HilConfig.second_gap);
+    alpha defaults to 1 (hil.alpha's default)."""
+    from chungus_bullet.perception.novelty import replay
+
+    rng = np.random.default_rng(1)
+    tok = np.cumsum(rng.normal(size=(40, 8)), axis=0).astype(np.float32)
+    assert replay(tok, 1.0, second_gap=3)[:2] == [0, 3]
+    assert replay(tok, 1.0)[:2] == [0, 1]
+    assert replay(tok) == replay(tok, 1.0) != replay(tok, 3.0)

@@ -97,3 +97,32 @@ def test_old_nodes_freeze_and_keep_their_labels(drive):
     labels = node.labels.copy()
     g.freeze(node.t + g.config.freeze_after_s + 1.0)
     assert node.mask is None and np.array_equal(node.labels, labels) and node.valid
+
+
+def test_a_node_freezes_only_once_older_than_freeze_after_s():
+    """The 30 s memory rule (docs/ARCHITECTURE.md, "WVN"): at exactly freeze_after_s a node keeps its
+    mask, just after it drops it; new_chain freezes every node at once."""
+    g = WvnGraph(WvnConfig(segmentation="grid"), (240, 424))
+    K = np.array([[300.0, 0, 211.5], [0, 300.0, 119.5], [0, 0, 1]])
+    seg = grid_segments(g.config.label_grid, g.config.grid_cell)
+    a = g.add_mission(10.0, (0.0, 0.0, 0.0), np.eye(4), K, seg, torch.zeros(int(seg.max()) + 1, 4))
+    b = g.add_mission(20.0, (1.0, 0.0, 0.0), np.eye(4), K, seg, torch.zeros(int(seg.max()) + 1, 4))
+    assert a.mask is not None
+    g.freeze(10.0 + g.config.freeze_after_s)
+    assert a.mask is not None and b.mask is not None
+    g.freeze(10.0 + g.config.freeze_after_s + 1e-6)
+    assert a.mask is None and b.mask is not None
+    g.new_chain()
+    assert b.mask is None and g.s == 0.0
+
+
+def test_a_supervision_node_needs_the_spacing_and_keeps_the_lower_label():
+    g = WvnGraph(WvnConfig(segmentation="grid"), (240, 424))
+    assert g.add_supervision(0.0, (0.0, 0.0, 0.0), 0.9)
+    assert not g.add_supervision(0.1, (0.05, 0.0, 0.0), 0.4)             # 5 cm < 10 cm: merged, min label
+    assert not g.add_supervision(0.2, (0.08, 0.0, 0.0), 0.6)
+    assert g._last_sup[1] == 0.4 and g.supervision_nodes == 1
+    assert g.add_supervision(0.3, (0.1, 0.0, 0.0), 0.8) and g.supervision_nodes == 2
+    g.move(0.0, (0.0, 0.0, 0.0))
+    g.move(1.0, (3.0, 4.0, 0.0))
+    assert g.s == pytest.approx(5.0)                                      # the odometer
