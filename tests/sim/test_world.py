@@ -1,4 +1,3 @@
-import time
 from pathlib import Path
 
 import numpy as np
@@ -115,20 +114,20 @@ def test_ground_texture_shows_terrain_and_markings():
 
 
 @pytest.mark.parametrize("name", ["lot", *(pytest.param(n, marks=pytest.mark.slow) for n in ("forest", "warehouse", "dark_lot"))])
-def test_presets_load_quickly_from_a_warm_cache(client, name, tmp_path_factory):
+def test_presets_build_the_same_bodies_from_a_warm_cache(client, name, tmp_path_factory):
+    """The load time from a warm cache is tools/bench_sim.py's ("load s"); here what it builds."""
     spec = load_world(ROOT / "worlds" / f"{name}.json")
     cache = W.default_cache_dir()
     c0 = p.connect(p.DIRECT)
     try:
-        W.build_world(c0, spec, cache_dir=cache)         # warm the cache (no-op when warm)
+        first = W.build_world(c0, spec, cache_dir=cache)         # warm the cache (no-op when warm)
+        first_classes = sorted(first.body_class.values())
     finally:
         p.disconnect(c0)
-    t = time.perf_counter()
     h = W.build_world(client, spec, cache_dir=cache)
-    dt = time.perf_counter() - t
-    assert dt < 5.0
     n = len(h.body_class)
     assert 60 <= n <= 260, n
+    assert sorted(h.body_class.values()) == first_classes
 
 
 def test_same_world_gives_the_same_first_camera_frame(tmp_path):
