@@ -436,3 +436,25 @@ def test_an_annotator_that_quits_pauses_without_a_retrain(frames):
     assert r.asked and r.quit and r.labels == [] and L.retrain_count == 0 and not L.known
     p = L.pauses[-1]
     assert (p.n_labels, p.retrain_s, p.annotation_s) == (0, 0.0, 0.0)
+
+
+def test_far_pixels_join_the_sky_only_with_min_near_pixels_left(frames):
+    """Pixels beyond max_label_depth (6 m) are never picked unless that leaves fewer than
+    MIN_NEAR_PIXELS (2000) near ones: 2000 near pixels are enough, 1999 are not."""
+    from types import SimpleNamespace
+    from chungus_bullet.hil.loop import MIN_NEAR_PIXELS
+
+    rgb, gt, _, _ = frames[0]
+    h, w = rgb.shape[:2]
+    L, _, _ = _learner()
+    for n_near, far_joins in ((MIN_NEAR_PIXELS, True), (MIN_NEAR_PIXELS - 1, False)):
+        depth = np.full((h, w), 20.0, np.float32)
+        flat = depth[100:200, 50:350].reshape(-1)          # inside the 16 px margin
+        flat[:n_near] = 2.0
+        depth[100:200, 50:350] = flat.reshape(100, 300)
+        cls = np.zeros((h, w), np.uint8)
+        cls[100:200, 50:60] = 4                            # two regions among the near pixels
+        frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=np.zeros((h, w), bool), depth=depth,
+                                segmentation=np.zeros((h, w), np.int32), class_ids=cls)
+        a = L.assess_frame(0, frame)
+        assert a.sky.sum() == ((depth > 6.0).sum() if far_joins else 0), n_near
