@@ -212,14 +212,16 @@ def test_cost_to_go_pooling_and_cached_graph_match_the_direct_construction():
 
 
 def test_bilinear_by_hand_and_at_the_edges():
+    """Cell centres at +0.5; clamped at the edges (a quadratic map: extrapolating past the last
+    centre would not give its value back)."""
     from chungus_bullet.nav.mppi import bilinear
-    g = np.arange(5.0)[None, :] ** 2 + 10.0 * np.arange(4)[:, None]       # g[r, c] = c^2 + 10 r, cell centres
+    g = np.arange(5.0)[None, :] ** 2 + 10.0 * np.arange(4.0)[:, None] ** 2    # g[r, c] = c^2 + 10 r^2
     o = np.array([0.0, 0.0])
     at = lambda x, y: float(bilinear(g, o, 1.0, np.array([x]), np.array([y]))[0])
-    assert at(2.5, 1.5) == g[1, 2]                                  # a cell centre
+    assert at(2.5, 1.5) == g[1, 2] == 14.0                          # a cell centre
     assert at(3.0, 1.5) == pytest.approx(0.5 * (4 + 9) + 10)       # half way between columns 2 and 3
-    assert at(2.5, 2.25) == pytest.approx(4 + 10 * 1.75)           # a quarter of the way rows 1 -> 2
-    assert at(4.5, 3.5) == g[3, 4] and at(9.0, 9.0) == g[3, 4]      # the last centre, and clamped past it
+    assert at(2.5, 2.25) == pytest.approx(4 + 10 * (0.25 * 1 + 0.75 * 4))   # 3/4 of the way, rows 1 -> 2
+    assert at(4.5, 3.5) == g[3, 4] == 106.0 and at(9.0, 9.0) == 106.0       # the last centre, and past it
     assert at(-3.0, 0.5) == g[0, 0]
     one = np.full((1, 1), 0.7)
     assert float(bilinear(one, o, 1.0, np.array([3.0]), np.array([-2.0]))[0]) == pytest.approx(0.7)
