@@ -442,12 +442,11 @@ def test_far_pixels_join_the_sky_only_with_min_near_pixels_left(frames):
     """Pixels beyond max_label_depth (6 m) are never picked unless that leaves fewer than
     MIN_NEAR_PIXELS (2000) near ones: 2000 near pixels are enough, 1999 are not."""
     from types import SimpleNamespace
-    from chungus_bullet.hil.loop import MIN_NEAR_PIXELS
 
     rgb, gt, _, _ = frames[0]
     h, w = rgb.shape[:2]
     L, _, _ = _learner()
-    for n_near, far_joins in ((MIN_NEAR_PIXELS, True), (MIN_NEAR_PIXELS - 1, False)):
+    for n_near, far_joins in ((2000, True), (1999, False)):
         depth = np.full((h, w), 20.0, np.float32)
         flat = depth[100:200, 50:350].reshape(-1)          # inside the 16 px margin
         flat[:n_near] = 2.0
