@@ -1,10 +1,12 @@
 """Mutation testing of the core algorithm modules (docs/ARCHITECTURE.md, "Conventions"): does the
 default test suite notice a small wrong change to the code?
 
-    python tools/mutation.py                       # every module, 10 sampled mutants each
+    python tools/mutation.py                       # every module, 8 sampled mutants each (~20 min)
     python tools/mutation.py --modules hil/selection.py,campaign/stats.py --per-module 20
     python tools/mutation.py --list                # the mutation sites, nothing run
     python tools/mutation.py --named               # the bugs of issue 41, each applied alone
+    python tools/mutation.py --tests-at 539fa35    # today's mutants against the tests of a commit
+    python tools/mutation.py --seed 1 --per-module 5 --out m.json   # another draw, results as JSON
 
 A mutant is one small change to one module, made on its syntax tree (an operator swapped: + -, * /,
 < <=, == !=, and or; `not` or a unary minus dropped; a number changed: n -> n + 1, x -> 2 x;
@@ -21,6 +23,11 @@ mutant fails the default suite too; a survivor might still be killed by another 
 and says whether the module's tests catch it.
 
 Not part of CI's default run: about 10-20 s a mutant on two busy cores (hil/loop.py's much more).
+Survivors worth knowing (issue 41's run, seed 0, 8 a module) are equivalent mutants: a bound that
+never meets its value (`d >= 1.0` when d halves from 40; `z > -60` where the sigmoid clamps anyway;
+a continuous Huber weight at its knee), a slice end that is `hc` for every neighbour, a search
+window widened past where its distance check rejects, a dataclass default every solve overwrites,
+and project_polygon's off-image early-out and overflow clip.
 """
 from __future__ import annotations
 
@@ -266,7 +273,7 @@ def main(argv=None) -> int:
                                  epilog="\n\n".join(__doc__.split("\n\n")[1:]))
     ap.add_argument("--modules", default=",".join(MODULES),
                     help="comma-separated modules under chungus_bullet/ (default: all of MODULES)")
-    ap.add_argument("--per-module", type=int, default=10, help="mutants drawn per module (default 10)")
+    ap.add_argument("--per-module", type=int, default=8, help="mutants drawn per module (default 8)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the draw (default 0)")
     ap.add_argument("--list", action="store_true", help="print the drawn mutants, run nothing")
     ap.add_argument("--named", action="store_true", help="run issue 41's named bugs instead")
