@@ -282,6 +282,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)
 
+    if args.per_module < 1:
+        ap.error(f"--per-module must be >= 1, got {args.per_module}")
     mods = [m.strip() for m in args.modules.split(",") if m.strip()]
     unknown = [m for m in mods if m not in MODULES]
     if unknown:
