@@ -95,6 +95,34 @@ def test_second_gap_asks_the_second_image_that_many_frames_after_the_first(frame
         HilConfig(second_gap=0)
 
 
+def test_a_higher_alpha_asks_fewer_images_on_the_same_frames():
+    """tau = mu + alpha sigma (paper Sec. III-B, Table III): with three labelled images (sigma > 0) a
+    frame 1.3 from the nearest is novel at alpha 1 (tau 1.12) and not at alpha 3 (tau 2.33)."""
+    from chungus_bullet.perception.novelty import replay
+
+    dim = lambda rgb, b: (rgb.astype(float) * b).astype(np.uint8)
+    frames = [scene(0), scene(1), scene(0), scene(0)]
+    frames = [(rgb if i < 2 else dim(rgb, (0.15, 0.3)[i - 2]), gt, sky) for i, (rgb, gt, sky, _) in enumerate(frames)]
+    asked = {}
+    for alpha in (1.0, 3.0):
+        L = HilLearner(TraversabilityModel(head_config=HeadConfig(steps=5), seed=0), OracleAnnotator(),
+                       HilConfig(alpha=alpha, seed=0))      # the class token does not need a good head
+        res = [L.observe(i, rgb, gt=gt, sky=sky) for i, (rgb, gt, sky) in enumerate(frames)]
+        asked[alpha] = [i for i, r in enumerate(res) if r.asked]
+        tokens = np.stack([r.prediction.class_token for r in res])
+        assert asked[alpha] == replay(tokens, alpha)
+    assert asked == {1.0: [0, 1, 2, 3], 3.0: [0, 1, 2]}
+
+
+def test_the_threshold_is_mu_plus_alpha_sigma_of_the_labelled_tokens():
+    L, _, _ = _learner(alpha=3.0)
+    e = np.zeros((3, 384), np.float32)
+    e[1, 0], e[2, 0] = 1.0, 3.0                 # nearest-other distances 1, 1, 2
+    L.index.add(e)
+    mu, sigma = 4 / 3, np.sqrt(2) / 3
+    assert L.threshold == pytest.approx(mu + 3 * sigma, rel=1e-6)     # 2.7475; alpha 1 would be 1.8047
+
+
 def test_time_accounting_charges_the_papers_human_cost(frames):
     L, _, _ = _learner()
     res = _run(L, frames[:2])
@@ -397,3 +425,54 @@ def test_each_request_can_draw_fresh_points_without_changing_what_is_asked(frame
         assert r.valid_a[again.ya, again.xa] and r.valid_b[again.yb, again.xb]
         assert again.gt_a == float(r.gt_map_a[again.ya, again.xa])
     assert [(q.xa, q.ya, q.xb, q.yb) for q in spy2.requests[-1]] == [(q.xa, q.ya, q.xb, q.yb) for q in reqs]
+
+
+def test_resume_frame_is_the_one_after_the_last_done(tmp_path):
+    """A resumed session starts at the frame after its last fully labelled one; without a store, or
+    with frame ids that are not integers, there is none (the restore itself: the slow tests)."""
+    L, _, _ = _learner()
+    assert L.restore() == 0 and L.resume_frame() is None                 # no store
+    with SessionStore.create(tmp_path / "s") as st:
+        L.store = st
+        assert L.resume_frame() is None                                   # a fresh store
+        st.mark_done("img_a", "7")
+        st.mark_done("img_b", "12")
+        assert L.resume_frame() == 13
+        st.mark_done("img_c", "left")
+        assert L.resume_frame() is None
+
+
+def test_an_annotator_that_quits_pauses_without_a_retrain(frames):
+    class Quits:
+        cost_per_label = HUMAN_COST_S
+
+        def annotate_image(self, requests, on_confirm=None, on_undo=None):
+            return None
+
+    L = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), Quits(), HilConfig(seed=0))
+    rgb, gt, sky, _ = frames[0]
+    r = L.observe(0, rgb, gt=gt, sky=sky)
+    assert r.asked and r.quit and r.labels == [] and L.retrain_count == 0 and not L.known
+    p = L.pauses[-1]
+    assert (p.n_labels, p.retrain_s, p.annotation_s) == (0, 0.0, 0.0)
+
+
+def test_far_pixels_join_the_sky_only_with_min_near_pixels_left(frames):
+    """Pixels beyond max_label_depth (6 m) are never picked unless that leaves fewer than
+    MIN_NEAR_PIXELS (2000) near ones: 2000 near pixels are enough, 1999 are not."""
+    from types import SimpleNamespace
+
+    rgb, gt, _, _ = frames[0]
+    h, w = rgb.shape[:2]
+    L, _, _ = _learner()
+    for n_near, far_joins in ((2000, True), (1999, False)):
+        depth = np.full((h, w), 20.0, np.float32)
+        flat = depth[100:200, 50:350].reshape(-1)          # inside the 16 px margin
+        flat[:n_near] = 2.0
+        depth[100:200, 50:350] = flat.reshape(100, 300)
+        cls = np.zeros((h, w), np.uint8)
+        cls[100:200, 50:60] = 4                            # two regions among the near pixels
+        frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=np.zeros((h, w), bool), depth=depth,
+                                segmentation=np.zeros((h, w), np.int32), class_ids=cls)
+        a = L.assess_frame(0, frame)
+        assert a.sky.sum() == ((depth > 6.0).sum() if far_joins else 0), n_near

@@ -52,6 +52,25 @@ def test_smart_both_intra_is_highest_vs_lowest_error():
     assert nov[yb, xb] == nov[far].min()
 
 
+def test_smart_both_skips_a_minimum_next_to_the_maximum():
+    """The lowest-error pixel is searched among the pixels at least min_distance from the highest:
+    a planted minimum 10 px from the maximum is passed over for the far one."""
+    m = valid_mask((H, W), None, 16)
+    nov = np.full((H, W), 0.5, np.float32)
+    nov[100, 200] = 1.0                 # the highest
+    nov[100, 210] = 0.0                 # the lowest, too close
+    nov[180, 60] = 0.1                  # the lowest 40 px or more away
+    xa, ya, xb, yb = select_intra("smart-both", np.random.default_rng(0), m, novelty=nov, min_distance=40)
+    assert (xa, ya, xb, yb) == (200, 100, 60, 180)
+    # no pixel that far in a 20 x 20 patch (its diagonal is 27 px): the distance halves to 20 px
+    small = np.zeros((H, W), bool)
+    small[100:120, 200:220] = True
+    nov[101, 201] = 0.05                # 1.4 px away: too close at 20 px too
+    nov[115, 215] = 0.2                 # 21 px away
+    xa, ya, xb, yb = select_intra("smart-both", np.random.default_rng(0), small, novelty=nov, min_distance=40)
+    assert (xa, ya, xb, yb) == (200, 100, 215, 115)
+
+
 @pytest.mark.parametrize("strategy", ["smart", "smart-both"])
 def test_smart_cross_is_new_highest_vs_old_lowest(strategy):
     _, _, sky_new, _ = scene(0)
@@ -127,3 +146,29 @@ def test_select_target_snaps_to_the_target_and_pairs_it_with_free_ground():
     assert select_target(rng, mask, trav, (200.0, 56.0))[:2] == (200, 60)    # just above: snapped down
     assert select_target(rng, mask, trav, (200.0, 20.0)) is None               # in the sky
     assert select_target(rng, mask, trav, (-50.0, 100.0)) is None              # off the image
+
+
+def test_the_blob_is_the_largest_connected_one_and_min_pixels_is_inclusive():
+    from chungus_bullet.hil.selection import unfamiliar_blob
+
+    h, w = 240, 424
+    mask = valid_mask((h, w), None, 16)
+    trav = np.full((h, w), 0.9, np.float32)
+    fam = np.ones((h, w), np.float32)
+    fam[100:110, 100:110] = 0.0                       # 100 px
+    fam[100:104, 200:205] = 0.0                       # 20 px, apart from it
+    blob = unfamiliar_blob(fam, trav, mask, None, min_pixels=100)
+    assert blob is not None and blob.sum() == 100 and blob[105, 105] and not blob[102, 202]
+    fam[100:110, 100:110] = 1.0
+    fam[100:110, 100:105] = 0.0                       # blobs of 50, 20 and 20 px (90 in all): none of 60
+    fam[150:154, 300:305] = 0.0
+    assert unfamiliar_blob(fam, trav, mask, None, min_pixels=60) is None
+    assert unfamiliar_blob(fam, trav, mask, None, min_pixels=50).sum() == 50
+
+
+def test_selection_config_bounds():
+    assert SelectionConfig(margin=0, min_distance=0.0).min_distance == 0.0
+    assert SelectionConfig(min_distance=0.5).min_distance == 0.5
+    for bad in ({"margin": -1}, {"min_distance": -0.5}):
+        with pytest.raises(UserError):
+            SelectionConfig(**bad)

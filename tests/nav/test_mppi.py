@@ -1,4 +1,4 @@
-import time
+import math
 
 import numpy as np
 import pytest
@@ -40,6 +40,18 @@ def test_lookup_outside_and_weights():
     assert lookup(m, ORIGIN, RES, np.array([50.0]), np.array([0.0]), outside=0.0)[0] == 0.0
     w = mppi_weights(np.array([0.0, 1.0, 100.0]), 1.0)
     assert w.sum() == pytest.approx(1.0) and w[0] > w[1] > w[2]
+
+
+def test_mppi_weights_at_the_default_temperature_by_hand():
+    """w_k = exp(-(S_k - min S) / lambda) / sum (docs/ARCHITECTURE.md, "Navigation API"); at lambda = 0.3,
+    costs 0.3 and 0.6 above the best weigh e^-1 and e^-2 of it."""
+    assert MPPIConfig().temperature == 0.3
+    w = mppi_weights(np.array([2.6, 2.0, 2.3, 5.0]), 0.3)
+    z = np.array([math.exp(-2), 1.0, math.exp(-1), math.exp(-10)])
+    assert np.allclose(w, z / z.sum(), rtol=1e-12, atol=0)
+    assert w[1] == pytest.approx(0.665221, abs=1e-6)
+    w = mppi_weights(np.array([0.0, 1.0]), 2.0)                     # a hotter temperature: flatter
+    assert w[1] / w[0] == pytest.approx(math.exp(-0.5), rel=1e-12)
 
 
 def test_cost_to_go_goes_around_a_wall():
@@ -91,17 +103,17 @@ def test_mppi_deterministic_with_seed():
     assert a == b
 
 
-def test_mppi_solve_is_fast():
-    ctrl = MPPI(MPPIConfig(guide="euclidean"))
+def test_the_euclidean_guide_steers_toward_a_goal_on_the_left():
+    """Solve time is tools/bench_mppi.py's; here the command: forward and turning left (+w) toward
+    a goal at (3, 1) from the origin facing +x, and to the right for its mirror image."""
     m = open_map()
-    ctrl.solve((0, 0, 0), (3, 1), m, ORIGIN, RES)
-    times = []
-    for _ in range(15):
-        t0 = time.perf_counter()
-        ctrl.solve((0, 0, 0), (3, 1), m, ORIGIN, RES)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 0.25          # sanity bound only: the 20 ms target is tools/bench_mppi.py
-                                            # (CI machines are shared and loaded)
+    left = MPPI(MPPIConfig(guide="euclidean", seed=0))
+    right = MPPI(MPPIConfig(guide="euclidean", seed=0))
+    for _ in range(3):
+        vl, wl = left.solve((0, 0, 0), (3, 1), m, ORIGIN, RES)
+        vr, wr = right.solve((0, 0, 0), (3, -1), m, ORIGIN, RES)
+    assert vl > 0.3 and vr > 0.3
+    assert wl > 0.05 and wr < -0.05
 
 
 def test_waypoint_follower_and_config_checks():
@@ -197,3 +209,27 @@ def test_cost_to_go_pooling_and_cached_graph_match_the_direct_construction():
             want[~fin] = want[fin].max() + 1.0
             assert np.array_equal(got, want)
         assert r == res * f
+
+
+def test_bilinear_by_hand_and_at_the_edges():
+    """Cell centres at +0.5; clamped at the edges (a quadratic map: extrapolating past the last
+    centre would not give its value back)."""
+    from chungus_bullet.nav.mppi import bilinear
+    g = np.arange(5.0)[None, :] ** 2 + 10.0 * np.arange(4.0)[:, None] ** 2    # g[r, c] = c^2 + 10 r^2
+    o = np.array([0.0, 0.0])
+    at = lambda x, y: float(bilinear(g, o, 1.0, np.array([x]), np.array([y]))[0])
+    assert at(2.5, 1.5) == g[1, 2] == 14.0                          # a cell centre
+    assert at(3.0, 1.5) == pytest.approx(0.5 * (4 + 9) + 10)       # half way between columns 2 and 3
+    assert at(2.5, 2.25) == pytest.approx(4 + 10 * (0.25 * 1 + 0.75 * 4))   # 3/4 of the way, rows 1 -> 2
+    assert at(4.5, 3.5) == g[3, 4] == 106.0 and at(9.0, 9.0) == 106.0       # the last centre, and past it
+    assert at(-3.0, 0.5) == g[0, 0]
+    one = np.full((1, 1), 0.7)
+    assert float(bilinear(one, o, 1.0, np.array([3.0]), np.array([-2.0]))[0]) == pytest.approx(0.7)
+
+
+def test_each_guide_setting_is_checked_alone():
+    for bad in ({"guide_downsample": 0}, {"guide_period": 0}, {"zero_mean_fraction": 1.0},
+                {"zero_mean_fraction": -0.1}):
+        with pytest.raises(UserError):
+            MPPIConfig(**bad)
+    assert MPPIConfig(guide_downsample=1, guide_period=1, zero_mean_fraction=0.0).guide_period == 1
