@@ -142,7 +142,8 @@ class _Problem:
         hpre += b1
         h = np.maximum(hpre, 0.0)
         z = h @ w2 + b2
-        p = 1.0 / (1.0 + np.exp(-z))
+        with np.errstate(over="ignore"):      # a line search's far trial: exp -> inf, p -> 0 exactly
+            p = 1.0 / (1.0 + np.exp(-z))
         l_rizz, gz = self._rizz_and_gz(p)
         e = h @ Wr.T + br - self.X
         rec = float(c @ np.einsum("ij,ij->i", e, e)) / D
@@ -169,7 +170,8 @@ class _Problem:
         b2 = float(np.asarray(prm["b2"]).reshape(-1)[0])
         h = torch.addmm(b1, phi, (W1 @ B).T).clamp_min_(0.0)
         z = torch.mv(h, w2).numpy() + b2
-        p = 1.0 / (1.0 + np.exp(-z))
+        with np.errstate(over="ignore"):      # a line search's far trial: exp -> inf, p -> 0 exactly
+            p = 1.0 / (1.0 + np.exp(-z))
         l_rizz, gz = self._rizz_and_gz(p)
         tgz = torch.from_numpy(gz)
         G = Wr.T @ Wr
@@ -211,7 +213,8 @@ class _Problem:
         np.maximum(_mm(Zpb, A), 0.0, out=Zh)                                 # h
         h = Zh
         z = h @ w2 + b2
-        p = 1.0 / (1.0 + np.exp(-z))
+        with np.errstate(over="ignore"):      # a line search's far trial: exp -> inf, p -> 0 exactly
+            p = 1.0 / (1.0 + np.exp(-z))
         l_rizz, gz = self._rizz_and_gz(p)
         Z[:, H + d + 1] = gz * self.inv_c2
         G = _mm(Wr.T, Wr)
