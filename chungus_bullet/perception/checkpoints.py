@@ -36,8 +36,8 @@ def default_checkpoint_path(backbone: str = "embedded") -> Path:
 
 
 def shipped_checkpoint_path(backbone: str = "embedded") -> Path:
-    """The Big CHUNGUS head shipped with the repository for a backbone (embedded and embedded-geo:
-    trained by `train --steps 2000 --lr 0.005` on a 4858-image dataset from fresh seeds; the
+    """The Big CHUNGUS head shipped with the repository for a backbone (embedded, embedded-geo and
+    embedded-inv: trained by `train --steps 2000 --lr 0.005` on a 4858-image dataset from fresh seeds; the
     validation HDR is in docs/RESULTS.md)."""
     return ASSETS / "big_chungus" / f"big_chungus_{backbone}.pt"
 

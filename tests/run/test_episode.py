@@ -242,7 +242,7 @@ def test_a_quit_at_a_prompt_resumes_into_the_uninterrupted_episode_twice_the_sam
     assert runs[0].trajectory == runs[1].trajectory
 
 
-@pytest.mark.parametrize("backbone", ["embedded", "embedded-geo"])
+@pytest.mark.parametrize("backbone", ["embedded", "embedded-geo", "embedded-inv"])
 def test_shipped_big_chungus_checkpoint_is_present_and_loads(backbone):
     from chungus_bullet.perception.checkpoints import load_big_chungus, shipped_checkpoint_path
 
