@@ -87,7 +87,7 @@ def episode_head(run: str | os.PathLike, world=None):
     session's head retrained from its feature cache - all its labels, the head the robot had at
     the end (retraining is seeded and deterministic). `world`: a WorldSpec, a preset or a world
     .json (default: the one result.json names; a generated world's file must be given). For the
-    diagnosis tools (tools/diag_*.py)."""
+    diagnosis tools (git history; tools/diag_*.py until issue 37's stop)."""
     from ..sim.presets import resolve_world
     from .cache import FeatureCache
 

@@ -25,7 +25,7 @@ ground-truth traversability or class ids.
 The weights ship as `assets/embedded_geo/geometry.pt` (~80 KB, groundness only), made by
 `tools/train_geometry.py` (deterministic: one seed).
 
-Measured (docs/RESULTS.md): heads trained on HiL-sized label sets (tools/diag_fewshot.py, 15
+Measured (docs/RESULTS.md): heads trained on HiL-sized label sets (tools/diag_fewshot.py at 709ed89, 15
 images x 2 pairs per environment) disagree with the oracle about half as often as on the filter
 bank alone (HDR_0.1 0.131 vs 0.252; unequal pairs' HDR_0.5 0.282 vs 0.586), so it is what "auto"
 takes when no DINOv2 weights are present. The raisedness output cuts the unequal pairs' HDR_0.5

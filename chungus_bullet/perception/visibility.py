@@ -22,7 +22,7 @@ cars), so daylight runs are unchanged. A stricter min_snr = 2 (L* = 0.18 at nigh
 dim fringe of the flashlight cone, where the young head is worst (88-96% of free ground at 0.05 -
 0.15 fused as an obstacle in the first 8 s) - but with it the dim flanks of parked cars and most
 of a curb are dropped too, and the robot drove into cars (docs/RESULTS.md).
-tools/diag_visibility.py prints the per-world and per-class table.
+tools/diag_visibility.py (git 709ed89) printed the per-world and per-class table.
 
 Used by the navigation map (a pixel that is not visible is not fused: its cells keep what they
 had, the prior if nothing) and by the HiL selection (not visible: not asked about, like the sky).
