@@ -487,15 +487,21 @@ def section_episode(worlds: str, timeout_s: float = 60.0) -> None:
 
     from chungus_bullet.perception.dinov2 import DinoViTS14
 
+    from chungus_bullet.perception.backbone import get_backbone
+
     stages = ("render", "perception", "mapping", "control", "physics")
-    variants = (("embedded-geo", "embedded-geo", {}),
-                ("DINOv2 before (fp32, hidden)", "dinov2-vits14",
-                 {"perception.dinov2_precision": "fp32", "perception.last_stage": "hidden"}),
-                ("DINOv2 after (defaults)", "dinov2-vits14", {}))
+    default = get_backbone("auto").name
+    # (label, method, backbone, extra settings)
+    variants = ((f"CHUNGUS, {default} (default)", "chungus", default, {}),
+                (f"Big CHUNGUS, {default}", "big-chungus", default, {}),
+                ("CHUNGUS, DINOv2 before (fp32, whole frame)", "chungus", "dinov2-vits14",
+                 {"perception.dinov2_precision": "fp32", "perception.last_stage": "hidden",
+                  "perception.evaluate": "frame"}),
+                ("CHUNGUS, DINOv2 (defaults)", "chungus", "dinov2-vits14", {}))
     cli = Path(sys.executable).with_name("chungus-bullet")
     for world in worlds.split(","):
         rows = []
-        for label, backbone, extra in variants:
+        for label, method, backbone, extra in variants:
             with tempfile.TemporaryDirectory() as tmp:
                 env = dict(os.environ)
                 if backbone.startswith("dinov2"):            # random weights: the real ones' FLOPs
@@ -505,7 +511,7 @@ def section_episode(worlds: str, timeout_s: float = 60.0) -> None:
                     torch.save(DinoViTS14().init_random(torch.Generator().manual_seed(0)).state_dict(),
                                ck / "dinov2_vits14_pretrain.pth")
                 sets = {"perception.backbone": backbone, "limits.timeout_s": timeout_s, **extra}
-                cmd = [str(cli), "run", "--world", world, "--method", "chungus", "--annotator", "oracle",
+                cmd = [str(cli), "run", "--world", world, "--method", method, "--annotator", "oracle",
                        "--seed", "0", "-o", str(Path(tmp) / "ep")]
                 for k, v in sets.items():
                     cmd += ["--set", f"{k}={v}"]
@@ -519,7 +525,7 @@ def section_episode(worlds: str, timeout_s: float = 60.0) -> None:
                          + [f"RTF {r['real_time_factor']:.2f}"], f"{r['ticks']} ticks, {r['images_annotated']} asks"))
             rows.append((f"{label}: ms per tick", [r["stage_ms_per_tick"].get(s, 0.0) / 1000 for s in stages]
                          + [f"{r['stage_ms_per_tick'].get('total', 0.0):.1f} ms"], ""))
-        table(f"5. one CHUNGUS episode on {world} ({timeout_s:g} s of driving, oracle, seed 0; "
+        table(f"5. one episode on {world} ({timeout_s:g} s of driving, oracle, seed 0; "
               "a fresh `run` process each)", list(stages) + ["episode"], rows)
 
 
