@@ -1,5 +1,6 @@
 """Progress for long commands (campaigns, `dataset make`, `train`, the evals): a tqdm bar with its
-ETA on a terminal; elsewhere (CI, a log file) a plain line every few percent."""
+ETA on a terminal; elsewhere (CI, a log file) a plain line every few percent. `StatusLine`: an
+episode's one live line (it has no total to count to)."""
 from __future__ import annotations
 
 import sys
@@ -72,3 +73,46 @@ def _hms(s: float) -> str:
     h, rem = divmod(s, 3600)
     m, sec = divmod(rem, 60)
     return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
+
+
+class StatusLine:
+    """One live status line on a terminal (carriage return), a plain line every 10 s of simulated
+    time otherwise; `message` prints a line above it."""
+
+    def __init__(self, enabled: bool, stream=None):
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.tty = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last_wall = 0.0
+        self._last_sim = -1e9
+        self._width = 0
+
+    def update(self, text: str, sim_t: float) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if self.tty:
+            if now - self._last_wall < 0.25:
+                return
+            self._last_wall = now
+            self.stream.write("\r" + text + " " * max(0, self._width - len(text)))
+            self.stream.flush()
+            self._width = len(text)
+        elif sim_t - self._last_sim >= 10.0:
+            self._last_sim = sim_t
+            self.stream.write(text + "\n")
+            self.stream.flush()
+
+    def message(self, text: str) -> None:
+        if not self.enabled:
+            return
+        if self.tty and self._width:
+            self.stream.write("\r" + " " * self._width + "\r")
+            self._width = 0
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.tty and self._width:
+            self.stream.write("\n")
+            self.stream.flush()

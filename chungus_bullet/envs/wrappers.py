@@ -3,8 +3,9 @@
     env = TraversabilityMap(gym.make("chungus_bullet/JackalNav-v0"), method="chungus", annotator="oracle")
     obs, info = env.reset(seed=0)       # obs["map"]: (n, n) float32 in [0, 1] around the robot
 
-The wrapper runs the method of the episode runner (run/episode.make_method: CHUNGUS learning from
-an annotator, Big CHUNGUS, LiDAR, ...) on the env's own sensor frames. A CHUNGUS ask happens
+The wrapper runs the method of the episode runner (run/factory.make_method: CHUNGUS learning from
+an annotator, Big CHUNGUS, LiDAR, ...) on the env's own sensor frames (`env.unwrapped.sensors`),
+at the method's own cadence (a camera method every `sim.perception_every` steps). A CHUNGUS ask happens
 between two steps: the simulated clock stands still while the annotator answers (the episode
 runner brakes first; here the policy decides how to drive) and `info["asked"]` says so.
 `obs["map"]` is the method's map (the controller's input: eroded by the robot's radius; 0.5
@@ -16,24 +17,6 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-
-from ..nav.methods import Timings
-
-
-class _FrameSim:
-    """The env's simulator, whose camera() and lidar() give what the env already sensed this step."""
-
-    def __init__(self, sim, frame, scan):
-        self._sim, self._frame, self._scan = sim, frame, scan
-
-    def camera(self):
-        return self._frame
-
-    def lidar(self):
-        return self._scan
-
-    def __getattr__(self, name):
-        return getattr(self._sim, name)
 
 
 class TraversabilityMap(gym.Wrapper):
@@ -52,34 +35,27 @@ class TraversabilityMap(gym.Wrapper):
                                               "map": spaces.Box(0.0, 1.0, (self.size, self.size), np.float32)})
         self.method = None
         self.learner = None
-        self.tick = 0
-        self.timings = Timings()
 
     def reset(self, *, seed=None, options=None):
-        from ..run.episode import make_method
+        from ..run.factory import make_method
 
         obs, info = self.env.reset(seed=seed, options=options)
         base = self.env.unwrapped
-        cfg = self.run_config.updated({"seed": base._key[2] % (2 ** 31)})
+        cfg = self.run_config.updated({"seed": base.seed_used % (2 ** 31)})
         self.method, _, self.learner = make_method(cfg, base.world_spec, None, lambda msg: None, annotator=self.annotator)
-        self.tick = 0
         info["asked"] = self._update()
         return self._with_map(obs), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self.tick += 1
         info["asked"] = self._update()
         return self._with_map(obs), reward, terminated, truncated, info
 
     def _update(self):
         """The method's sensors on this step; a CHUNGUS ask answered at once. The MethodEvent, or None."""
         base = self.env.unwrapped
-        sim = _FrameSim(base.sim, base.frame, base.scan)
-        pending = self.method.update(sim, base.state, self.tick, self.timings)
-        if pending is None:
-            return None
-        return self.method.answer(pending, self.timings)
+        ask = self.method.update(base.sensors, base.state)
+        return None if ask is None else self.method.answer(ask)
 
     def _with_map(self, obs: dict) -> dict:
         trav, origin, res = self.method.bev()

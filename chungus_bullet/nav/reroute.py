@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..hil.asks import AskRequest, Reason
 from .mppi import bilinear, lookup
 
 _STEPS = ((0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))
@@ -178,3 +179,30 @@ class RerouteDetector:
             self._fields = self._fields[-1:]                # fire once per closing
             self.asked.append((float(c[0]), float(c[1])))
         return c
+
+
+class RerouteTrigger:
+    """The episode's re-route trigger: after each controller solve, an AskRequest (hil/asks.py)
+    for the cell that closed the way, to be asked in the first frame of the next `look_ticks`
+    ticks that shows it; at most one per `interval_s` s of driving."""
+
+    def __init__(self, detector: RerouteDetector, interval_s: float, look_ticks: int):
+        self.detector = detector
+        self.interval_s = float(interval_s)
+        self.look_ticks = int(look_ticks)
+        self.last = -math.inf          # drive time of the last request
+
+    def update(self, drive_t: float, tick: int, ctrl, xy, method):
+        """`ctrl`: the controller after its solve (its guide); `method`: a vision method (its map).
+        The AskRequest, or None."""
+        mp = method.map
+        trav, origin, res = method.bev()
+        can_ask = method.can_request and drive_t - self.last >= self.interval_s
+        culprit = self.detector.update(drive_t, ctrl.guide, ctrl.guide_goal, xy, trav, method.traction(), origin, res,
+                                       lambda: flat_ground(mp.elevation, mp.known_mask(), mp.config.ground_height),
+                                       can_ask=can_ask)
+        if culprit is None:
+            return None
+        self.last = drive_t
+        target = (float(culprit[0]), float(culprit[1]), mp.height_at(culprit))
+        return AskRequest(Reason.REROUTE, target, tick + self.look_ticks)

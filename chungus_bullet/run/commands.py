@@ -150,7 +150,8 @@ def resume_command(args: argparse.Namespace, cfg, out: str) -> list[str]:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from ..sim.presets import PRESETS, resolve_world
-    from .episode import check_output_dir, resolve_annotator, run_episode
+    from .episode import check_output_dir, run_episode
+    from .factory import resolve_annotator
 
     cfg, session = resolve_args(args)
     if args.print_config:

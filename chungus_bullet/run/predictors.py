@@ -1,8 +1,8 @@
 """What feeds a camera map its per-pixel traversability: a fixed head (Big CHUNGUS) or the HiL
-learner (CHUNGUS), behind `VisionMethod`'s predictor protocol (nav/methods.py):
+learner (CHUNGUS), each a `nav.methods.Predictor`:
 
-    trav, pending = predictor.assess(frame, tick, visible)   # pending: ask first (the runner brakes)
-    trav, event = predictor.ask(pending)                     # label, retrain, predict again
+    trav, pending = predictor.assess(frame, tick, visible, at)   # pending: ask first (the episode brakes)
+    trav, event = predictor.ask(pending)                         # label, retrain, predict again
 """
 from __future__ import annotations
 
@@ -11,18 +11,38 @@ import numpy as np
 from ..hil.asks import AskRequest
 from ..hil.loop import image_id_for
 from ..nav.methods import MethodEvent
-from .observers import NoveltyRow
+from .records import NoveltyRow
 
 
 class ModelPredictor:
     """Big CHUNGUS: a fixed head, no labels asked."""
+    can_request = False
 
     def __init__(self, model, familiarity_gate: bool = True):
         self.model = model
         self.gate = familiarity_gate
 
-    def assess(self, frame, tick, visible=None):
+    @property
+    def backbone_name(self) -> str:
+        return self.model.backbone.name
+
+    def on_tick(self, state) -> None:
+        pass
+
+    def assess(self, frame, tick, visible=None, at=None):
         return navigation(self.model, frame.rgb, self.gate), None
+
+    def ask(self, assessment):
+        raise RuntimeError("Big CHUNGUS never asks")
+
+    def request(self, req) -> None:
+        pass
+
+    def stats(self) -> dict:
+        return {}
+
+    def status(self) -> str:
+        return ""
 
 
 def navigation(model, rgb, gate: bool):
@@ -53,21 +73,37 @@ def project_point(xyz, frame, tolerance: float = 0.3) -> tuple[float, float] | N
 
 
 class HilPredictor:
-    """CHUNGUS: the HiL learner assesses every frame; a trigger outside it (the runner's re-route
-    detector) hands it at most one AskRequest at a time (`request`), asked about in the first
-    frame that shows its target, up to the request's `until` tick."""
+    """CHUNGUS: the HiL learner assesses every frame; a trigger outside it (nav/reroute.py) hands
+    it at most one AskRequest at a time (`request`), asked about in the first frame that shows its
+    target, up to the request's `until` tick. With `record_novelty`, a NoveltyRow per frame looked
+    at (`novelty_rows`, and `novelty_prior`: the tokens the index held before the first; novelty.npz)."""
 
-    def __init__(self, learner, max_images: int | None = None, familiarity_gate: bool = True):
+    def __init__(self, learner, max_images: int | None = None, familiarity_gate: bool = True,
+                 record_novelty: bool = False):
         self.learner = learner
         self.max_images = max_images
         self.gate = familiarity_gate
         self.pending: AskRequest | None = None   # the one pending request
         self.last_result = None                  # the last frame's ObserveResult (the log's threshold)
-        self.frames: list[NoveltyRow] | None = None   # record_novelty: a row per frame looked at
-        self.frames_prior = None                 # ... and the tokens the index held before the first
-        self.at = None                           # ... (t, x, y, yaw) of this tick, set by the runner
-        self._known = False                      # the frame being assessed was labelled already
+        self.novelty_rows: list[NoveltyRow] | None = [] if record_novelty else None
+        self.novelty_prior = learner.index.vectors().copy() if record_novelty else None
+        self._at = None                          # (t, x, y, yaw) of the frame being assessed
+        self._known = False                      # ... it was labelled already
         self._tick = 0                           # ... and its tick
+
+    @property
+    def backbone_name(self) -> str:
+        return self.learner.model.backbone.name
+
+    def on_tick(self, state) -> None:
+        pass
+
+    def stats(self) -> dict:
+        return {}
+
+    def status(self) -> str:
+        tot = self.learner.totals()
+        return f"labels {tot['labels']} ({tot['images_labelled']} img)"
 
     @property
     def capped(self) -> bool:
@@ -85,7 +121,8 @@ class HilPredictor:
         model = self.learner.model           # deferred for a deferred prediction, else the array
         return getattr(model, "navigation_deferred", model.navigation_traversability)(pred, self.gate)
 
-    def assess(self, frame, tick, visible=None):
+    def assess(self, frame, tick, visible=None, at=None):
+        self._at = at
         if self.capped:
             self.pending = None
             return navigation(self.learner.model, frame.rgb, self.gate), None
@@ -98,7 +135,7 @@ class HilPredictor:
                 req = None                                  # out of this view: look again next frame
             else:
                 self.pending = None
-        self._known = self.frames is not None and image_id_for(tick) in self.learner.known
+        self._known = self.novelty_rows is not None and image_id_for(tick) in self.learner.known
         a = self.learner.assess_frame(int(tick), frame, request=req, visible=visible, target=pixel)
         if a.reason is None:
             return self._nav(a.prediction), self._done(int(tick), a.result())
@@ -107,8 +144,8 @@ class HilPredictor:
 
     def _done(self, tick: int, res):
         self.last_result = res
-        if self.frames is not None:
-            self.frames.append(NoveltyRow.of(tick, self.at, res, self._known))
+        if self.novelty_rows is not None:
+            self.novelty_rows.append(NoveltyRow.of(tick, self._at, res, self._known))
         return None
 
     def ask(self, a):

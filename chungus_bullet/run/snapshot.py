@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import UserError
 from ..hil.session import atomic_write_bytes
 
-SNAPSHOT_VERSION = 2
+SNAPSHOT_VERSION = 3
 FOLDER = "drive"
 PENDING_FEATS = "\0pending"       # the interrupted ask's image features: computed again on load
 
@@ -99,12 +99,13 @@ class DriveSnapshot:
                     arrays.update({n: v for n, v in (("gt", k.gt), ("depth", k.depth)) if v is not None})
                     np.savez(bio, **arrays)
                     atomic_write_bytes(p, bio.getvalue())
-        pending = loop.get("pending")
+        pending = loop.get("pending")                  # a nav.methods.Ask, or None
         pending_rgb = None
-        if getattr(pending, "feats", None) is not None and getattr(pending, "rgb", None) is not None:
-            known[id(pending.feats)] = PENDING_FEATS   # (the bulk of an ask's snapshot; the backbone is
+        a = pending.assessment if pending is not None else None
+        if a is not None and a.feats is not None and a.rgb is not None:
+            known[id(a.feats)] = PENDING_FEATS          # (the bulk of an ask's snapshot; the backbone is
                                                         # deterministic, and the learner computed them so)
-            pending_rgb = pending.rgb
+            pending_rgb = a.rgb
         self.root.mkdir(parents=True, exist_ok=True)
         bio = io.BytesIO()
         # a header first: the pending image, so that loading computes its features once and every

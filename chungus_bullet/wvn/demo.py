@@ -2,7 +2,7 @@
 learning online (docs/ARCHITECTURE.md, "WVN"; WVN fact sheet sec. 9).
 
     tour = demo_tour(spec, task, seed)               # (N, 2) world path, the same for a world + seed
-    stats = run_demo(sim, predictor, tour, ...)      # drives it for demo_s of simulated time
+    stats = run_demo(env, predictor, tour, ...)      # drives it in a JackalNavEnv for demo_s of simulated time
 
 The scripted operator sees: it plans on the ground truth (sim/planner.py: solid objects inflated
 by 0.5 m, impassable ground blocked) through goals drawn in turn from soft
@@ -132,29 +132,30 @@ class CarrotFollower:
         self.i = min(int(np.searchsorted(self.s, self.s[self.i] + metres)), len(self.path) - 1)
 
 
-def run_demo(sim, predictor, tour: np.ndarray, start, duration: float, v_max: float, w_max: float,
-             control_dt: float, perception_every: int) -> dict:
-    """Drive the tour for `duration` s of simulated time with WVN learning online; the stats."""
+def run_demo(env, predictor, tour: np.ndarray, duration: float, v_max: float, w_max: float) -> dict:
+    """Drive the tour in `env` (a JackalNavEnv of the world, without the task's endings: a
+    teleoperation) for `duration` s of simulated time with WVN learning online; the stats."""
     predictor.begin_demo()
     wall0 = time.perf_counter()
-    st = sim.reset(start)
-    t0 = float(st.t)
+    env.reset(options={"endings": False})
+    base = env.unwrapped
+    st = base.state
+    t0, dt = float(st.t), base.config.sim.control_dt
     follow = CarrotFollower(tour, v_max, w_max)
-    tick, best_i, best_t, path = 0, 0, t0, 0.0
+    best_i, best_t, path = 0, t0, 0.0
     contacts = set()
     terrain: dict[str, float] = {}                      # [s] driven on each terrain class
     last = np.asarray(st.pose[:2], float)
     while float(st.t) - t0 < duration:
         predictor.on_tick(st)
-        if tick % perception_every == 0:
-            predictor.observe(sim.camera())
+        if base.sensors.camera is not None:
+            predictor.observe(base.sensors.camera)
         if follow.done:
             break
-        v, w = follow.command(st.pose)
-        st = sim.step(v, w, control_dt)
-        tick += 1
+        env.step(follow.command(st.pose))
+        st = base.state
         contacts.update(c for c in st.contacts if c)
-        terrain[st.terrain] = terrain.get(st.terrain, 0.0) + control_dt
+        terrain[st.terrain] = terrain.get(st.terrain, 0.0) + dt
         xy = np.asarray(st.pose[:2], float)
         path += float(np.hypot(*(xy - last)))
         last = xy

@@ -30,6 +30,10 @@ TRACE_S = 5.0              # [s] of simulated time between two rows of the stats
 
 
 class WvnPredictor:
+    """WVN as a `nav.methods.Predictor`: it learns online from the drive's proprioception
+    (`on_tick`) and never asks a person."""
+    can_request = False
+
     def __init__(self, config: WvnConfig, backbone, seed: int, image_size: tuple[int, int] = (240, 424)):
         self.config = config
         self.backbone = backbone
@@ -80,7 +84,20 @@ class WvnPredictor:
         self._time("features", t0)
         return dense
 
-    def assess(self, frame, tick, visible=None):
+    @property
+    def backbone_name(self) -> str:
+        return self.backbone.name
+
+    def request(self, req) -> None:
+        pass
+
+    def ask(self, assessment):
+        raise RuntimeError("WVN never asks")
+
+    def status(self) -> str:
+        return f"self-labelled {len(self.graph.valid_nodes())} img"
+
+    def assess(self, frame, tick, visible=None, at=None):
         dense = self.observe(frame)
         t0 = time.perf_counter()
         trav, conf = self.learner.predict(dense)

@@ -263,20 +263,20 @@ def _frame():
 def test_vision_map_does_not_fuse_pixels_too_dark_to_see():
     """The vision methods' map skips pixels that show nothing (perception/visibility.py): a head
     that calls the unlit half of a night view an obstacle leaves those cells unknown."""
+    from chungus_bullet.envs.jackal_nav import Sensors
     from chungus_bullet.nav.elevation import MapConfig
-    from chungus_bullet.nav.methods import FixedPredictor, Timings, VisionMethod
+    from chungus_bullet.nav.methods import FixedPredictor, VisionMethod
 
     frame, H, W = _frame()
     rgb = np.full((H, W, 3), 110, np.uint8)
     rgb[:, : W // 2] = 3                                   # the left half is unlit
     frame.rgb, frame.noise = rgb, (0.04, 0.03)             # the dark lot's sensor
-    sim = SimpleNamespace(camera=lambda: frame)
     pred = np.where(np.arange(W)[None, :] < W // 2, 0.0, 1.0).astype(np.float32) * np.ones((H, 1), np.float32)
     seen, lethal = {}, {}
     for mb in (0.0, 1.0):
         m = VisionMethod("chungus", FixedPredictor(lambda fr: pred), MapConfig((-5, -5, 10, 5), robot_radius=0.0),
                          min_snr=mb)
-        assert m.update(sim, None, 0, Timings()) is None
+        assert m.update(Sensors(0, 0.0, frame), None) is None
         seen[mb], lethal[mb] = m.map.trav_seen.copy(), m.traction() < 0.2
     assert seen[1.0].sum() < 0.7 * seen[0.0].sum()
     # what is left of the dark side is the few pixels at the light's edge that the blur lifts
@@ -286,15 +286,15 @@ def test_vision_map_does_not_fuse_pixels_too_dark_to_see():
 def test_a_pending_ask_is_held_until_the_runner_has_stopped_the_robot():
     """VisionMethod.update returns the predictor's pending ask without fusing the frame (nor
     stepping anything); answer() asks, marks the old head's cells stale and fuses the new values."""
+    from chungus_bullet.envs.jackal_nav import Sensors
     from chungus_bullet.nav.elevation import MapConfig
-    from chungus_bullet.nav.methods import MethodEvent, Timings, VisionMethod
+    from chungus_bullet.nav.methods import FixedPredictor, MethodEvent, VisionMethod
 
     frame, H, W = _frame()
-    sim = SimpleNamespace(camera=lambda: frame)
     calls = []
 
-    class Asking:
-        def assess(self, fr, tick, visible=None):
+    class Asking(FixedPredictor):
+        def assess(self, fr, tick, visible=None, at=None):
             calls.append("assess")
             return None, "pending"
 
@@ -302,10 +302,11 @@ def test_a_pending_ask_is_held_until_the_runner_has_stopped_the_robot():
             calls.append(("ask", pending))
             return np.zeros((H, W), np.float32), MethodEvent("000000", 2, 3.0, 0.01, 0.02)
 
-    m = VisionMethod("chungus", Asking(), MapConfig((-5, -5, 10, 5), robot_radius=0.0))
-    assert m.update(sim, None, 0, Timings()) == "pending" and not m.map.trav_seen.any()
-    assert m.update(sim, None, 1, Timings()) is None and calls == ["assess"]     # off the camera's cadence
-    ev = m.answer("pending", Timings())
+    m = VisionMethod("chungus", Asking(None), MapConfig((-5, -5, 10, 5), robot_radius=0.0))
+    ask = m.update(Sensors(0, 0.0, frame), None)
+    assert ask.assessment == "pending" and ask.frame is frame and not m.map.trav_seen.any()
+    assert m.update(Sensors(1, 0.1, frame), None) is None and calls == ["assess"]     # off the camera's cadence
+    ev = m.answer(ask)
     assert ev.n_labels == 2 and calls[-1] == ("ask", "pending") and m.map.trav_seen.any()
     assert float(m.map.traversability[m.map.trav_seen].max()) == 0.0
 
@@ -495,18 +496,19 @@ def test_a_quit_counts_every_confirmed_label_and_ctrl_c_while_driving_is_a_quit(
     assert r.outcome == "quit" and r.labels == sum(1 for x in journal if x["op"] == "label") and r.images_annotated == 3
     assert sum(r.asks.values()) == 2
 
-    class CtrlC:                                    # an observer that presses Ctrl-C on tick 5
-        def before(self, view):
-            if view.tick == 5:
+    import gymnasium as gym
+
+    class CtrlC(gym.Wrapper):                       # presses Ctrl-C as tick 5 begins
+        def step(self, action):
+            out = self.env.step(action)
+            if self.env.unwrapped.tick == 5:
                 raise KeyboardInterrupt
+            return out
 
-        def tick(self, view):
-            pass
+        def brake(self):
+            return self.env.brake()
 
-        def end(self, view, result):
-            pass
-
-    r = run_episode(cfg("lidar", tmp_path / "c"), corridor_spec(), observers=[CtrlC()])
+    r = run_episode(cfg("lidar", tmp_path / "c"), corridor_spec(), wrappers=[CtrlC])
     assert r.outcome == "quit" and r.failure_reason == "interrupted (Ctrl-C)" and r.ticks == 5
     assert json.loads((tmp_path / "c" / "result.json").read_text())["outcome"] == "quit"
     assert (tmp_path / "c" / "trajectory.png").is_file()

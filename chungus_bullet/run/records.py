@@ -1,48 +1,24 @@
-"""What an episode leaves besides result.json, written by observers outside the loop (as
-Gymnasium's RecordVideo wraps an env): the trajectory picture, the video and the novelty record.
+"""What an episode records besides result.json. The path and the video are recorded by
+Gymnasium wrappers around JackalNavEnv, outside the loop (as Gymnasium's RecordVideo is):
 
-    observers = [TrajectoryPicture(out), Video(out, fps)]      # run/episode.py makes them
-    for each tick: obs.before(view); sensors, map, control; obs.tick(view)   (view: TickView)
-    at the end:    obs.end(view, result)
+    env = RecordVideo(RecordTrajectory(env), method, ctrl, "episode.mp4", fps)   # run/episode.py
+    env.trajectory                      # every physics step: t, x, y, yaw, v, w commanded, v, w achieved
 
-trajectory.png: the method's BEV map beside the ground truth, with the path, the waypoints, where
-labels were asked and where it failed. episode.mp4: camera | prediction | map around the robot.
-novelty.npz: every frame the HiL learner looked at, with its class token (tools/diag_novelty.py
+trajectory.png (`write_trajectory_png`): the method's BEV map beside the ground truth, with the
+path, the waypoints, where labels were asked and where it failed. episode.mp4: camera |
+prediction | map around the robot. novelty.npz (`write_novelty_record`): every frame the HiL
+learner looked at, with its class token, as its predictor recorded them (tools/diag_novelty.py
 replays the novelty trigger over it).
 """
 from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
+import gymnasium as gym
 import numpy as np
-
-
-@dataclass
-class TickView:
-    """What an observer may look at on a tick (read only)."""
-    method: object
-    state: object
-    follower: object
-    ctrl: object
-    tick: int
-    t_start: float = 0.0          # sim time the episode's driving began at
-    spec: object = None
-    task: object = None
-
-
-class Observer:
-    def before(self, view: TickView) -> None:
-        """The tick begins (before the sensors)."""
-
-    def tick(self, view: TickView) -> None:
-        """The controller has chosen this tick's command (before physics)."""
-
-    def end(self, view: TickView, result) -> None:
-        pass
 
 
 class NoveltyRow(NamedTuple):
@@ -62,38 +38,6 @@ class NoveltyRow(NamedTuple):
         token = None if res.prediction is None else np.asarray(res.prediction.class_token, np.float32).copy()
         return cls(tick, at[0], tuple(at[1:]), float(res.distance), float(res.threshold), bool(res.asked),
                    (res.reason or "") if res.asked else "", bool(known), token)
-
-
-class NoveltyRecord(Observer):
-    """novelty.npz: a NoveltyRow per frame the HiL learner looked at (record_novelty)."""
-
-    def __init__(self, path: Path, predictor, learner):
-        self.path = path
-        self.predictor = predictor
-        self.learner = learner
-        if predictor.frames is None:               # a drive snapshot brings back the rows so far
-            predictor.frames = []
-            predictor.frames_prior = learner.index.vectors().copy()   # a restarted session's images
-        self.prior = predictor.frames_prior
-
-    def before(self, view: TickView) -> None:
-        st = view.state
-        self.predictor.at = (float(st.t) - view.t_start, *(float(v) for v in st.pose))
-
-    def end(self, view: TickView, result) -> None:
-        learner = self.predictor.learner           # (a resumed drive's, from its snapshot)
-        write_novelty_record(self.path, self.predictor.frames, learner.config.alpha, self.prior,
-                             learner.config.second_gap)
-
-
-class TrajectoryPicture(Observer):
-    """trajectory.png at the end of the episode."""
-
-    def __init__(self, path: Path):
-        self.path = path
-
-    def end(self, view: TickView, result) -> None:
-        write_trajectory_png(self.path, view.method, view.spec, view.task, result)
 
 
 def write_novelty_record(path: Path, rows: list[NoveltyRow], alpha: float, prior=None, second_gap: int = 1) -> Path:
@@ -140,7 +84,7 @@ def write_trajectory_png(path: Path, method, spec, task, result) -> Path:
     import cv2
 
     trav, origin, res = method.bev()
-    known = method.known() if hasattr(method, "known") else None
+    known = method.known()
     H, W = trav.shape
     scale = max(1, int(math.ceil(900 / max(H, W))))
     panels = []
@@ -204,39 +148,61 @@ def _draw_run(img, px, task, result, res: float, scale: int, title: str) -> None
     cv2.putText(img, text, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
 
 
-class Video(Observer):
-    """episode.mp4: camera | prediction | map around the robot, 240 px high, mp4v, one frame per
-    perception frame."""
+class RecordTrajectory(gym.Wrapper):
+    """`trajectory`: a row per physics step since the reset (the braking steps included), from the
+    env's info["physics"]; `brake()` passes through."""
 
-    def __init__(self, path: Path, fps: float, every: int):
-        self.path = path
-        self.fps = fps
-        self.every = every
+    def __init__(self, env):
+        super().__init__(env)
+        self.trajectory: list[list[float]] = []
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.trajectory = list(info["physics"])
+        return obs, info
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.trajectory.extend(out[-1]["physics"])
+        return out
+
+    def brake(self):
+        obs, info = self.env.brake()
+        self.trajectory.extend(info["physics"])
+        return obs, info
+
+
+class RecordVideo(gym.Wrapper):
+    """episode.mp4: camera | prediction | map around the robot, 240 px high, mp4v, one video frame
+    per camera frame, drawn before the step that drives on from it."""
+
+    def __init__(self, env, method, ctrl, path: Path, fps: float):
+        super().__init__(env)
+        self.method, self.ctrl, self.path, self.fps = method, ctrl, Path(path), fps
         self.writer = None
 
-    def tick(self, view: TickView) -> None:
-        if view.method.last_frame is not None and view.tick % self.every == 0:
-            self.add(view.method, view.state, view.follower, view.ctrl)
+    def step(self, action):
+        base = self.env.unwrapped
+        if base.sensors.camera is not None and self.method.prediction is not None:
+            self.add(base.sensors.camera, base.state, base.follower.current)
+        return self.env.step(action)
 
-    def end(self, view: TickView, result) -> None:
-        self.close()
+    def brake(self):
+        return self.env.brake()
 
-    def add(self, method, state, follower, ctrl) -> None:
+    def add(self, frame, state, goal) -> None:
         import cv2
 
-        frame = method.last_frame
+        method = self.method
         rgb = np.asarray(frame.rgb)
         h, w = rgb.shape[:2]
         cam = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-        pred = method.last_prediction
-        pred_img = colour_map(np.asarray(pred), None)[::-1] if pred is not None else np.zeros_like(cam)
-        pred_img = cv2.resize(pred_img, (w, h))
+        pred_img = cv2.resize(colour_map(np.asarray(method.prediction), None)[::-1], (w, h))
         trav, origin, res = method.bev()
-        known = method.known() if hasattr(method, "known") else None
         half = int(6.0 / res)
         ci = int((state.pose[1] - origin[1]) / res)
         cj = int((state.pose[0] - origin[0]) / res)
-        pad = np.pad(colour_map(trav, known)[::-1], ((half, half), (half, half), (0, 0)))
+        pad = np.pad(colour_map(trav, method.known())[::-1], ((half, half), (half, half), (0, 0)))
         crop = pad[ci : ci + 2 * half, cj : cj + 2 * half][::-1]
         crop = cv2.resize(np.ascontiguousarray(crop), (h, h), interpolation=cv2.INTER_NEAREST)
         s = h / (2 * half)
@@ -244,15 +210,14 @@ class Video(Observer):
         def px(x, y):
             return (int((x - state.pose[0]) / res * s + h / 2), int(h / 2 - (y - state.pose[1]) / res * s))
 
-        best = getattr(ctrl.info, "best_states", None)
+        best = self.ctrl.info.best_states
         if best is not None:
             pts = np.array([px(x, y) for x, y, _ in best], np.int32)
             cv2.polylines(crop, [pts.reshape(-1, 1, 2)], False, (255, 200, 0), 1, cv2.LINE_AA)
         cv2.circle(crop, (h // 2, h // 2), max(2, int(0.3 / res * s)), (255, 255, 255), 1)
         end = px(state.pose[0] + 0.6 * math.cos(state.pose[2]), state.pose[1] + 0.6 * math.sin(state.pose[2]))
         cv2.line(crop, (h // 2, h // 2), end, (255, 255, 255), 2)
-        gx, gy = follower.current
-        cv2.drawMarker(crop, px(gx, gy), (255, 0, 255), cv2.MARKER_CROSS, 10, 2)
+        cv2.drawMarker(crop, px(*goal), (255, 0, 255), cv2.MARKER_CROSS, 10, 2)
         img = np.concatenate([cam, pred_img, crop], axis=1)
         if self.writer is None:
             self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps,
@@ -262,3 +227,5 @@ class Video(Observer):
     def close(self) -> None:
         if self.writer is not None:
             self.writer.release()
+            self.writer = None
+        super().close()
