@@ -27,10 +27,8 @@ def __getattr__(name):
 
 
 def _register_envs() -> None:
-    try:
-        import gymnasium
-    except ImportError:            # pragma: no cover - gymnasium is a dependency
-        return
+    import gymnasium
+
     if "chungus_bullet/JackalNav-v0" not in gymnasium.registry:
         gymnasium.register(id="chungus_bullet/JackalNav-v0", entry_point="chungus_bullet.envs.jackal_nav:JackalNavEnv",
                            disable_env_checker=False)

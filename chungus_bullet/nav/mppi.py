@@ -176,16 +176,6 @@ def control_costs(controls: np.ndarray, cfg: MPPIConfig) -> np.ndarray:
     return cost
 
 
-def rollout_costs(states: np.ndarray, trav: np.ndarray, controls: np.ndarray,
-                  terminal: np.ndarray, cfg: MPPIConfig, near: np.ndarray | None = None) -> np.ndarray:
-    """S_k (K,) from rollouts; `terminal` (K,) = terminal error of each rollout [m];
-    `near` (K, T + 1) bool = state within `clearance` of a lethal cell (optional)."""
-    running = trav_penalty(trav[:, 1:], cfg).sum(axis=1)
-    if near is not None:
-        running = running + cfg.w_clearance * near[:, 1:].sum(axis=1)
-    return cfg.w_goal * terminal + cfg.dt * running + control_costs(controls, cfg)
-
-
 def clearance_band(trav_map: np.ndarray, resolution: float, cfg: MPPIConfig) -> np.ndarray:
     """(H, W) uint8: 1 within `cfg.clearance` of a lethal cell (lethal cells included)."""
     import cv2
@@ -307,7 +297,6 @@ class MPPI:
         self._guide = None
         self._guide_goal = None
         self._solves_since_guide = 0
-        self._no_scipy = False
         self._rate = None           # per-cell running cost of the last map (the map is not copied:
         self._rate_src = None       # pass a new array when the map changes, as the episode does)
 
@@ -328,19 +317,12 @@ class MPPI:
 
     def _terminal(self, xy: np.ndarray, goal, trav_map, origin, resolution) -> np.ndarray:
         c = self.config
-        if c.guide == "euclidean" or self._no_scipy:
+        if c.guide == "euclidean":
             return np.hypot(xy[:, 0] - goal[0], xy[:, 1] - goal[1])
         goal = (float(goal[0]), float(goal[1]))
         if (self._guide is None or self._guide_goal != goal
                 or self._solves_since_guide >= c.guide_period):
-            try:
-                self._guide = cost_to_go(trav_map, origin, resolution, goal, c)
-            except ImportError:             # scipy missing: the straight-line terminal cost
-                import warnings
-
-                warnings.warn("scipy is not installed: MPPI falls back to a Euclidean terminal cost")
-                self._no_scipy = True
-                return np.hypot(xy[:, 0] - goal[0], xy[:, 1] - goal[1])
+            self._guide = cost_to_go(trav_map, origin, resolution, goal, c)
             self._guide_goal = goal
             self._solves_since_guide = 0
             self.info.guide_recomputed = True

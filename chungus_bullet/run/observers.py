@@ -162,11 +162,9 @@ def write_trajectory_png(path: Path, method, spec, task, result) -> Path:
 
 def ground_truth_on(spec, origin, res: float, shape):
     """(traversability, inside-the-world mask) of the ground truth (terrain; solid objects = 0)
-    sampled on a map grid, or None without the planner."""
-    try:
-        from ..sim.planner import plan_grid
-    except ImportError:
-        return None
+    sampled on a map grid."""
+    from ..sim.planner import plan_grid
+
     g = plan_grid(spec, resolution=res)
     gt = np.where(g.solid, 0.0, g.traversability).astype(np.float32)
     H, W = shape

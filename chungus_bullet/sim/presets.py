@@ -24,10 +24,8 @@ def resolve_world(world: str | os.PathLike | None = None):
         path = WORLDS_DIR / f"{w}.json"
         if path.exists():
             return load_world(path)
-        try:
-            from .generate import generate_world
-        except ImportError:
-            raise UserError(f"preset world {w!r}: {path} is missing and the generator is not available") from None
+        from .generate import generate_world
+
         return generate_world(w, 0)
     if not w.endswith(".json") and not Path(w).exists():
         raise UserError(f"unknown world {w!r}: give a preset ({', '.join(PRESETS)}) or a world .json file")
