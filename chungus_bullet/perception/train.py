@@ -13,9 +13,6 @@ training) in torch; both are checked against autograd (tests/perception/test_hea
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import glob
-import os
 import time
 
 import numpy as np
@@ -267,31 +264,21 @@ def _params_to_head(prm: dict, head: "TraversabilityHead") -> None:
         head.recon.bias.copy_(torch.from_numpy(prm["br"]))
 
 
-@contextlib.contextmanager
+_BLAS = None        # threadpoolctl's controller, made at first use (its library scan takes ms; a limit, us)
+
+
 def _blas_threads(n: int):
-    """Temporarily set numpy's bundled OpenBLAS thread count (no-op where it cannot be found).
+    """Temporarily run the BLAS libraries loaded in the process (numpy's bundled OpenBLAS among
+    them) on `n` threads (a context manager; no-op where threadpoolctl finds none).
 
     Small problems (the HiL retrain) run much faster single-threaded, and on an oversubscribed
     machine OpenBLAS worker threads spin-wait: measured 14.6 s vs 0.16 s for the same retrain."""
-    fn_set = fn_get = None
-    try:
-        libs = glob.glob(os.path.join(os.path.dirname(np.__file__) + ".libs", "libscipy_openblas*.so*"))
-        if libs:
-            lib = ctypes.CDLL(libs[0])
-            fn_set, fn_get = lib.scipy_openblas_set_num_threads64_, lib.scipy_openblas_get_num_threads64_
-            fn_set.argtypes = [ctypes.c_int]
-            fn_get.restype = ctypes.c_int
-    except (OSError, AttributeError):
-        fn_set = fn_get = None
-    if fn_set is None:
-        yield
-        return
-    old = fn_get()
-    fn_set(int(n))
-    try:
-        yield
-    finally:
-        fn_set(old)
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=int(n), user_api="blas")
 
 
 @contextlib.contextmanager

@@ -181,3 +181,18 @@ def test_traversability_from_the_hidden_pre_activation_is_the_pixel_forward():
         q = h.traversability_from_hidden_pre(hpre)
     assert q.shape == (2, 3)
     np.testing.assert_allclose(q.reshape(-1).numpy(), p.numpy(), rtol=1e-5, atol=1e-6)
+
+
+def test_blas_threads_limits_numpys_openblas_and_restores_it():
+    """train_head runs a small problem on one BLAS thread (threadpoolctl) and gives the count back."""
+    from threadpoolctl import threadpool_info
+
+    from chungus_bullet.perception.train import _blas_threads
+
+    def counts():
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    before = counts()
+    with _blas_threads(1):
+        assert counts() and all(n == 1 for n in counts())
+    assert counts() == before
