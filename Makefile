@@ -1,5 +1,6 @@
 # One-command set-up: `make run` (install + run the main job on the default world) and
 # `make test` (install + run the tests). Both create .venv with pip if it is missing.
+# `make bench`: a short pass of the MPPI and perception benchmarks (benchmarks/, each has --help).
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -22,6 +23,10 @@ test: install
 
 test-all: install
 	$(BIN)/python -m pytest -q
+
+bench: install
+	$(BIN)/python benchmarks/bench_mppi.py --solves 50
+	$(BIN)/python benchmarks/bench_perception.py --repeats 3 --worlds none --deferred-frames 1 --no-alternatives --no-training
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -33,7 +33,7 @@ further offline (0.274 -> 0.177, 20 images, mean of 4 environments x 12 subsets;
 validation HDR_0.5 0.053 -> 0.044), but CHUNGUS with it failed more night episodes (night park
 2/4 on seeds 0-3 and dark lot 4/5 on seeds 0-3 and 5, against 9/10 and 10/10 on seeds 0-9
 without it; with the second image at frame 3, 7/10 and 8/10), so it is not shipped. A prediction costs ~12 ms more than the filter bank alone (110 vs 98 ms quiet,
-tools/bench_perception.py).
+benchmarks/bench_perception.py).
 """
 from __future__ import annotations
 

@@ -104,7 +104,7 @@ def test_mppi_deterministic_with_seed():
 
 
 def test_the_euclidean_guide_steers_toward_a_goal_on_the_left():
-    """Solve time is tools/bench_mppi.py's; here the command: forward and turning left (+w) toward
+    """Solve time is benchmarks/bench_mppi.py's; here the command: forward and turning left (+w) toward
     a goal at (3, 1) from the origin facing +x, and to the right for its mirror image."""
     m = open_map()
     left = MPPI(MPPIConfig(guide="euclidean", seed=0))

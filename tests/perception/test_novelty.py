@@ -70,7 +70,7 @@ def test_bad_metric():
 
 
 def test_a_4000_entry_index_answers_the_brute_force_nearest():
-    """The query's time is tools/bench_perception.py's (table 4, "novelty query"); here its value."""
+    """The query's time is benchmarks/bench_perception.py's (table 4, "novelty query"); here its value."""
     rng = np.random.default_rng(2)
     x = rng.normal(size=(4000, 384)).astype(np.float32)
     idx = NoveltyIndex()

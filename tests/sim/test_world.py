@@ -115,7 +115,7 @@ def test_ground_texture_shows_terrain_and_markings():
 
 @pytest.mark.parametrize("name", ["lot", *(pytest.param(n, marks=pytest.mark.slow) for n in ("forest", "warehouse", "dark_lot"))])
 def test_presets_build_the_same_bodies_from_a_warm_cache(client, name, tmp_path_factory):
-    """The load time from a warm cache is tools/bench_sim.py's ("load s"); here what it builds."""
+    """The load time from a warm cache is benchmarks/bench_sim.py's ("load s"); here what it builds."""
     spec = load_world(ROOT / "worlds" / f"{name}.json")
     cache = W.default_cache_dir()
     c0 = p.connect(p.DIRECT)

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Perception benchmark: per-stage tables, medians of several runs, variants alternated.
 
-    .venv/bin/python tools/bench_perception.py [--repeats 15] [--worlds lot,forest,warehouse]
+    .venv/bin/python benchmarks/bench_perception.py [--repeats 15] [--worlds lot,forest,warehouse]
         [--no-deferred] [--deferred-frames 4] [--no-predict] [--no-accuracy] [--no-alternatives] [--no-training] [--dataset DIR]
         [--train-repeats 7] [--episode WORLDS] [--episode-s 60]
 

@@ -1,6 +1,6 @@
 """Labelling UI speed: redraw time at 200x60 and key-to-screen latency (medians).
 
-    .venv/bin/python tools/bench_tui.py [--cols 200] [--rows 60] [--runs 30] [--mode truecolor|256|ascii]
+    .venv/bin/python benchmarks/bench_tui.py [--cols 200] [--rows 60] [--runs 30] [--mode truecolor|256|ascii]
 
 The app runs with prompt_toolkit's real VT100 output into a sink (bytes counted, flush times
 recorded) at a fixed terminal size, on a noisy 424x240 scene (every cell a different colour:

@@ -1,6 +1,6 @@
 """MPPI solve time on a synthetic map (lot-sized, obstacles), medians of many solves.
 
-    .venv/bin/python tools/bench_mppi.py [--samples 1024] [--horizon 30] [--solves 200] [--threads 2]
+    .venv/bin/python benchmarks/bench_mppi.py [--samples 1024] [--horizon 30] [--solves 200] [--threads 2]
 
 Prints one table: median / p90 solve time with the cost-to-go guide cached (9 of 10 ticks),
 its process CPU time (what the solve costs when the 2 cores are not shared: wall time on a loaded

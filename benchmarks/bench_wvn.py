@@ -2,7 +2,7 @@
 """WVN beside CHUNGUS: perception time per camera frame on the same frames, medians of several
 runs, the two alternated so that their ratio is measured under the same load.
 
-    .venv/bin/python tools/bench_wvn.py [--world lot] [--frames 20] [--repeats 5] [--backbone auto]
+    .venv/bin/python benchmarks/bench_wvn.py [--world lot] [--frames 20] [--repeats 5] [--backbone auto]
 
 WVN per frame: backbone features on the label grid, k-means segments when the frame becomes a
 mission node (every 0.2 m: about every frame at 0.8 m/s), per-pixel inference; per control tick

@@ -1,6 +1,6 @@
 """Labels asked over a scripted drive, for alpha = 1, 2, 3 (CHUNGUS novelty threshold).
 
-    .venv/bin/python tools/bench_hil.py [--world lot] [--frames 100] [--frame-every 5]
+    .venv/bin/python benchmarks/bench_hil.py [--world lot] [--frames 100] [--frame-every 5]
                                         [--night-from K] [--alphas 1 2 3] [--selection smart]
 
 One drive (pure pursuit along the ground-truth path), rendered and passed through the backbone

@@ -1,6 +1,6 @@
 """Simulator benchmark: a table per world (every worlds/*.json, else the generator's kinds).
 
-    .venv/bin/python tools/bench_sim.py [WORLD.json ...] [--frames 7] [--renderers egl,tiny]
+    .venv/bin/python benchmarks/bench_sim.py [WORLD.json ...] [--frames 7] [--renderers egl,tiny]
 
 Per world and renderer, "median wall (min wall) cpu median CPU" of --frames runs after one
 warm-up, in ms:
@@ -50,10 +50,8 @@ def _median_ms(fn, n: int) -> tuple[float, float, float]:
 
 
 def _generation_s(spec) -> float | None:
-    try:
-        from chungus_bullet.sim.generate import generate_world
-    except ImportError:
-        return None
+    from chungus_bullet.sim.generate import generate_world
+
     kind = spec.kind
     if kind == "custom":
         return None

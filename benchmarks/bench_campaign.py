@@ -3,7 +3,7 @@
 each in a fresh folder (nothing reused), with wall time, episodes per hour, the speed-up over one
 worker, peak memory per worker, and whether every backend gave the same episodes.
 
-    .venv/bin/python tools/bench_campaign.py [--method big-chungus] [--task warehouse] [--episodes 8]
+    .venv/bin/python benchmarks/bench_campaign.py [--method big-chungus] [--task warehouse] [--episodes 8]
                                              [--workers 2] [--no-ray]
 
 Rows: "1 worker" runs with the whole machine's threads (a lone `run`); "1 worker, 1/N share" runs

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Mapping benchmark: the elevation map's per-frame stages, medians of several runs, as a table.
 
-    .venv/bin/python tools/bench_mapping.py [--world lot] [--frames 30] [--repeats 5]
+    .venv/bin/python benchmarks/bench_mapping.py [--world lot] [--frames 30] [--repeats 5]
 
 Renders `--frames` camera frames along the world's ground-truth route (their ground-truth
 traversability images stand in for a prediction: the mapping's cost does not depend on the values)
