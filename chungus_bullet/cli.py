@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "chungus_bullet.hil.commands",         # label
     "chungus_bullet.run.commands",         # run
     "chungus_bullet.campaign.commands",    # campaign
+    "chungus_bullet.inspect.commands",     # inspect novelty | wvn
 )
 
 

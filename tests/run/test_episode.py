@@ -1,4 +1,5 @@
 """End-to-end episodes on a small hand-written world (tests/nav/worlds.py), one per method."""
+import io
 import json
 import math
 import subprocess
@@ -373,6 +374,8 @@ def test_episode_head_is_the_robots_own_head_bit_for_bit(tmp_path):
 def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
     """record_novelty writes every frame the learner looked at; replaying the trigger over its tokens
     (the other triggers' asks kept as they were) gives back the frames the robot asked about."""
+    from chungus_bullet.cli import main
+    from chungus_bullet.inspect.novelty import novelty_report
     from chungus_bullet.perception.novelty import replay
 
     r = run_episode(cfg("chungus", tmp_path, seed=3, output__record_novelty=True,
@@ -393,13 +396,11 @@ def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
     # the learner's own numbers: each frame after the second image was novel exactly when d_new >= tau
     late = np.isfinite(rec["tau"])
     assert np.array_equal((rec["d_new"] >= rec["tau"])[late], (rec["reason"] == "novel")[late])
-    out = subprocess.run([sys.executable, "tools/diag_novelty.py", str(tmp_path)], capture_output=True, text=True,
-                         cwd=REPO)
+    out = subprocess.run([sys.executable, "-m", "chungus_bullet.cli", "inspect", "novelty", str(tmp_path)],
+                         capture_output=True, text=True, cwd=REPO)
     assert out.returncode == 0, out.stderr
     assert "| yes |" in out.stdout and "2nd at frame 3" in out.stdout
-    bad = subprocess.run([sys.executable, "tools/diag_novelty.py", str(tmp_path / "nope")], capture_output=True,
-                         text=True, cwd=REPO)
-    assert bad.returncode == 2 and bad.stderr.startswith("error:") and "Traceback" not in bad.stderr
+    assert main(["inspect", "novelty", str(tmp_path / "nope")]) == 2
     import shutil
 
     # a resumed drive (its snapshot) goes on recording: the quit frame's row once, then on
@@ -430,9 +431,8 @@ def test_novelty_record_replays_to_the_episodes_own_asks(tmp_path):
     assert rec2["known"].sum() == r.images_annotated and not (rec2["known"] & rec2["asked"]).any()
     assert replay(rec2["token"], 1.0, forced=forced2, prior=rec2["prior"], check=~rec2["known"], second_gap=gap) == asked2
     assert replay(rec2["token"], 1.0, forced=forced2, check=~rec2["known"], second_gap=gap) != asked2   # without: an empty index
-    out = subprocess.run([sys.executable, "tools/diag_novelty.py", str(again)], capture_output=True, text=True,
-                         cwd=REPO)
-    assert out.returncode == 0 and "| yes |" in out.stdout, out.stdout + out.stderr
+    out = io.StringIO()
+    assert novelty_report([again], out) == 0 and "| yes |" in out.getvalue(), out.getvalue()
 
 
 def test_max_images_caps_the_images_asked(tmp_path):
