@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "chungus_bullet.hil.commands",         # label
     "chungus_bullet.run.commands",         # run
     "chungus_bullet.campaign.commands",    # campaign
+    "chungus_bullet.inspect.commands",     # inspect novelty | wvn
 )
 
 
@@ -28,13 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # a stage not built yet
-            if exc.name == name:
-                continue
-            raise
-        module.register(sub)
+        importlib.import_module(name).register(sub)
     return parser
 
 
