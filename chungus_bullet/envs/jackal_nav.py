@@ -9,7 +9,7 @@
 This is the one definition of an episode: `chungus-bullet run` (run/episode.py) steps this env
 with its navigation policy, as an RL agent would with its own (docs/ARCHITECTURE.md, "One episode").
 
-World: a preset or a world .json (`world`), a WorldSpec (`spec`), or a procedural world made
+World: a preset or a world .json (`world`), a WorldSpec (`world_spec`), or a procedural world made
 from the reset's seed (`kind` = forest | warehouse | lot | dark_lot: every seed a new world);
 `task`: one of its tasks (default: its first). `reset(options={"world": ..., "task": ..., "kind":
 ...})` switches; `options={"endings": False}` drives without the task's endings (a demonstration).
@@ -68,7 +68,7 @@ class JackalNavEnv(gym.Env):
 
     def __init__(self, world: str = "lot", task: str | None = None, kind: str | None = None,
                  config: RunConfig | None = None, gt_traversability: bool = False, render_mode: str | None = None,
-                 spec=None, sensors: dict | None = None, sim_factory=None):
+                 world_spec=None, sensors: dict | None = None, sim_factory=None):
         from ..sim.sensors import CameraConfig, LidarConfig
         from ..sim.simulator import SimConfig
 
@@ -76,7 +76,7 @@ class JackalNavEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.config = config or RunConfig()
         self.world, self.task_name, self.kind = world, task, kind
-        self.spec = spec                # a WorldSpec given instead of `world`
+        self.given_spec = world_spec    # a WorldSpec given instead of `world`
         self.sim_factory = sim_factory  # (spec, config) -> a simulator (tests: a kinematic stand-in)
         self.rates = {"camera": 1, "lidar": 1} if sensors is None else {k: int(v) for k, v in sensors.items() if v}
         unknown = set(self.rates) - {"camera", "lidar"}
@@ -105,7 +105,7 @@ class JackalNavEnv(gym.Env):
         self._held = {k: np.zeros(s.shape, s.dtype) for k, s in obs.items() if k in ("rgb", "depth", "lidar",
                                                                                     "traversability")}
         self.sim = None                 # the Simulator (sim/simulator.py) of the current world
-        self.world_spec = None
+        self.world_spec = None          # the WorldSpec of the current world
         self.task = None
         self.state = None               # the RobotState after the last step
         self.frame = None               # the last CameraFrame rendered
@@ -126,7 +126,7 @@ class JackalNavEnv(gym.Env):
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)} (known: world, task, kind, endings)")
         if "world" in opts or "kind" in opts:
-            self.world, self.kind, self.spec = opts.get("world", self.world), opts.get("kind"), None
+            self.world, self.kind, self.given_spec = opts.get("world", self.world), opts.get("kind"), None
         if "task" in opts:
             self.task_name = opts["task"]
         if seed is not None or self.sim is None or self._built_for[:2] != (self.world, self.kind):
@@ -222,8 +222,8 @@ class JackalNavEnv(gym.Env):
 
         self.close()
         seeds = SeedTree(seed)
-        if self.spec is not None:
-            self.world_spec = self.spec
+        if self.given_spec is not None:
+            self.world_spec = self.given_spec
         elif self.kind is not None:
             from ..sim.generate import generate_world
 

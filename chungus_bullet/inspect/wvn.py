@@ -45,8 +45,8 @@ def demonstrate(world: str, seed: int, demo_s: float | None):
     from ..perception.backbone import get_backbone
     from ..run.config import RunConfig
     from ..seeding import SeedTree
+    from ..envs.jackal_nav import JackalNavEnv
     from ..sim.presets import resolve_world
-    from ..sim.simulator import SimConfig, Simulator
     from ..wvn.demo import demo_tour, run_demo
     from ..wvn.online import WvnPredictor
 
@@ -67,14 +67,13 @@ def demonstrate(world: str, seed: int, demo_s: float | None):
 
     seeds, pc, sc, wc = SeedTree(cfg.seed), cfg.perception, cfg.sim, cfg.wvn
     pred = Keeping(wc, get_backbone(pc.backbone, **pc.backbone_options()), seeds.int_seed("wvn"))
-    sim = Simulator(spec, SimConfig(renderer=sc.renderer, max_speed=sc.max_speed,
-                                    max_yaw_rate=max(sc.max_yaw_rate, 0.1)), seed=seeds.int_seed("sim"))
+    env = JackalNavEnv(world_spec=spec, config=cfg, sensors={"camera": sc.perception_every})
     try:
+        env.reset(seed=cfg.seed)
         tour = demo_tour(spec, task, cfg.seed, 1.2 * wc.demo_s * wc.demo_speed)
-        stats = run_demo(sim, pred, tour, task.start, wc.demo_s, wc.demo_speed, wc.demo_yaw_rate,
-                         sc.control_dt, sc.perception_every)
+        stats = run_demo(env, pred, tour, wc.demo_s, wc.demo_speed, wc.demo_yaw_rate)
     finally:
-        sim.close()
+        env.close()
     pred.learner.sync(0.0, force=True)
     return cfg, pred, frames, stats
 

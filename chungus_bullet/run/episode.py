@@ -81,7 +81,7 @@ class Episode:
         seeds, sc = SeedTree(cfg.seed), cfg.sim
         self.ctrl = MPPI(replace(cfg.mppi, v_max=sc.max_speed, w_max=sc.max_yaw_rate, dt=sc.control_dt,
                                  seed=seeds.int_seed("mppi")))
-        self.base = JackalNavEnv(spec=spec, task=cfg.task, config=cfg, sensors=self.method.sensors,
+        self.base = JackalNavEnv(world_spec=spec, task=cfg.task, config=cfg, sensors=self.method.sensors,
                                  sim_factory=sim_factory)
         env = self.record = RecordTrajectory(self.base)
         self.video = None

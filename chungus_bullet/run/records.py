@@ -7,8 +7,8 @@ Gymnasium wrappers around JackalNavEnv, outside the loop (as Gymnasium's RecordV
 trajectory.png (`write_trajectory_png`): the method's BEV map beside the ground truth, with the
 path, the waypoints, where labels were asked and where it failed. episode.mp4: camera |
 prediction | map around the robot. novelty.npz (`write_novelty_record`): every frame the HiL
-learner looked at, with its class token, as its predictor recorded them (tools/diag_novelty.py
-replays the novelty trigger over it).
+learner looked at, with its class token, as its predictor recorded them (`chungus-bullet inspect
+novelty` replays the novelty trigger over it).
 """
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def write_novelty_record(path: Path, rows: list[NoveltyRow], alpha: float, prior
     """novelty.npz (record_novelty): the NoveltyRow fields as arrays, one row per frame the HiL
     learner looked at, in order; alpha and second_gap (HilConfig); prior: the tokens the index held
     before the first frame (a resumed session's images). `perception.novelty.replay` re-runs the trigger over it
-    (tools/diag_novelty.py)."""
+    (`chungus-bullet inspect novelty`)."""
     n = len(rows)
     dim = next((len(r.token) for r in rows if r.token is not None), 0)
     tokens = np.zeros((n, dim), np.float32)

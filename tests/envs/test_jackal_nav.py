@@ -70,13 +70,35 @@ def test_the_time_limit_truncates_and_a_reached_goal_terminates_with_the_bonus(c
     env = JackalNavEnv(world=corridor, config=RunConfig().updated({"limits.timeout_s": 1.0}))
     try:
         env.reset(seed=0)
-        steps = [env.step(np.zeros(2, np.float32)) for _ in range(10)]
-        assert [s[3] for s in steps] == [False] * 9 + [True] and not any(s[2] for s in steps)
+        steps = [env.step(np.zeros(2, np.float32)) for _ in range(11)]      # the limit is passed on step 11
+        assert [s[3] for s in steps] == [False] * 10 + [True] and not any(s[2] for s in steps)
+        assert steps[-1][4]["outcome"] == "timeout" and steps[-1][4]["reason"] == "timeout after 1 s"
         env.reset(seed=0, options={"task": "corridor"})
         env.state = env.sim.reset((9.5, 0.0, 0.0))                   # next to the goal (tolerance 0.8 m)
         env.dist = env._distance()
         obs, r, terminated, truncated, info = env.step(np.array([0.8, 0.0], np.float32))
         assert terminated and info["waypoint"] == 1 and r > REACH_BONUS
+    finally:
+        env.close()
+
+
+def test_standing_still_is_stuck_and_braking_is_not_a_control_step(corridor):
+    """The episode's stuck rule (envs/endings.py): every pose of the last stuck_time s within
+    stuck_radius truncates; a brake steps the physics without advancing the tick or the sensors."""
+    env = JackalNavEnv(world=corridor, sensors={"camera": 3},
+                       config=RunConfig().updated({"limits.stuck_time": 2.0, "limits.timeout_s": 100.0}))
+    try:
+        env.reset(seed=0)
+        for _ in range(5):
+            env.step(np.array([0.8, 0.0], np.float32))
+        _, info = env.brake()
+        assert env.tick == 5 and 1 <= len(info["physics"]) <= 10 and abs(float(env.state.vel[0])) < 0.05
+        assert env.sensors.camera is None
+        _, _, _, _, info = env.step(np.zeros(2, np.float32))                # tick 6: the camera's
+        assert env.sensors.camera is not None and env.sensors.tick == 6
+        out = [env.step(np.zeros(2, np.float32)) for _ in range(30)]
+        done = [i for i, o in enumerate(out) if o[3]]
+        assert done and out[done[0]][4]["outcome"] == "stuck" and not any(o[2] for o in out[:done[0] + 1])
     finally:
         env.close()
 
