@@ -67,3 +67,18 @@ class TraversabilityMap(gym.Wrapper):
         inside = (rows[:, None] >= 0) & (rows[:, None] < H) & (cols[None, :] >= 0) & (cols[None, :] < W)
         crop = np.asarray(trav, np.float32)[np.clip(rows, 0, H - 1)[:, None], np.clip(cols, 0, W - 1)[None, :]]
         return {**obs, "map": np.where(inside, np.clip(crop, 0.0, 1.0), np.float32(0.0)).astype(np.float32)}
+
+
+class NormalizedActions(gym.ActionWrapper):
+    """The action as [-1, 1]^2 (what RL libraries expect, e.g. Stable-Baselines3's policies):
+    -1 .. 1 maps linearly onto the env's (v, w) box."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        box = env.action_space
+        self._low, self._high = np.asarray(box.low, np.float64), np.asarray(box.high, np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, box.shape, np.float32)
+
+    def action(self, action):
+        a = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
+        return (self._low + 0.5 * (a + 1.0) * (self._high - self._low)).astype(np.float32)

@@ -170,3 +170,47 @@ def test_a_generator_kind_makes_a_new_world_per_seed():
         assert env.world_spec.name == "lot"
     finally:
         env.close()
+
+
+def test_normalized_actions_map_the_unit_box_onto_the_command_box(corridor):
+    from chungus_bullet.envs import NormalizedActions
+
+    env = NormalizedActions(JackalNavEnv(world=corridor, sensors={}))
+    try:
+        base = env.unwrapped
+        assert env.action_space.low.tolist() == [-1.0, -1.0] and env.action_space.high.tolist() == [1.0, 1.0]
+        assert env.action(np.array([1.0, -1.0])).tolist() == pytest.approx([base.action_space.high[0],
+                                                                           base.action_space.low[1]])
+        assert env.action(np.array([0.0, 0.0])).tolist() == pytest.approx([0.0, 0.0], abs=1e-6)
+        assert env.action(np.array([5.0, 0.5])).tolist() == pytest.approx([base.action_space.high[0],
+                                                                          0.5 * base.action_space.high[1]])
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_stable_baselines3_checks_the_env_and_ppo_trains_on_it(corridor):
+    """A real RL client: SB3's own env checker takes depth as an image ((H, W, 1); it remarks that
+    a float image in metres is not normalised, so a CNN policy takes `normalize_images=False`) and
+    the normalised action box; then PPO with its MultiInputPolicy trains 128 steps."""
+    import warnings
+
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    from chungus_bullet.envs import NormalizedActions
+
+    env = NormalizedActions(JackalNavEnv(world=corridor, config=RunConfig().updated({"limits.timeout_s": 5.0})))
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            sb3_check(env, warn=True)
+        said = [str(w.message) for w in caught]
+        assert not [m for m in said if "neither an image nor a 1D vector" in m or "symmetric" in m], said
+        assert [m for m in said if "depth is an image" in m]
+        model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu", verbose=0)
+        model.learn(total_timesteps=128)
+        assert model.num_timesteps >= 128
+    finally:
+        env.close()
