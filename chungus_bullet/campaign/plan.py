@@ -8,13 +8,12 @@ share a folder.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..run.config import RunConfig, counts, flatten, outcome_record, to_dict
+from ..run.config import RunConfig, to_dict
+from .identity import job_key
 
 # Table I rows: name -> (label, config keys)
 NAVIGATION_ROWS = {
@@ -54,11 +53,6 @@ class Job:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def job_key(cfg: RunConfig) -> str:
-    rec = {k: v for k, v in flatten(outcome_record(cfg)).items() if counts(k, cfg.method, v)}
-    return hashlib.sha1(json.dumps(rec, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def slug(text: str) -> str:

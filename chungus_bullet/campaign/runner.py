@@ -99,7 +99,8 @@ def episode_row(job: dict, result: dict, reused: bool = False) -> dict:
 def execute_episode(job: dict) -> dict:
     """Run one job's episode in this process (a worker); its results row. An episode folder that
     already holds this config's result.json is read, not run again."""
-    from ..run.config import from_dict, mismatch
+    from ..run.config import from_dict
+    from .identity import mismatch
     from ..run.episode import run_episode
 
     cfg = from_dict(job["config"])

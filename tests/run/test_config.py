@@ -5,9 +5,9 @@ from pathlib import Path
 
 import pytest
 
+from chungus_bullet.campaign.identity import job_key, mismatch, tag
 from chungus_bullet.errors import UserError
-from chungus_bullet.run.config import (RunConfig, diff, load_config, mismatch, outcome_record, parse_override, tag,
-                                       to_toml)
+from chungus_bullet.run.config import RunConfig, diff, load_config, outcome_record, parse_override, to_toml
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -137,9 +137,6 @@ def test_print_config_prints_the_resolved_tree(tmp_path):
 def test_settings_added_later_keep_older_results_matching():
     """A result recorded before the wvn section and the later perception keys existed still
     matches today's config at their defaults (campaign keys too); set away from them, it does not."""
-    from chungus_bullet.campaign.plan import job_key
-    from chungus_bullet.run.config import mismatch, outcome_record
-
     cfg = RunConfig(method="chungus")
     old = outcome_record(cfg)
     del old["wvn"]
