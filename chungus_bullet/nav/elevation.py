@@ -23,51 +23,47 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import UserError
+from ..settings import documented, setting
 from ..sim.pixels import pixel_heights
 
 
+@documented
 @dataclass(frozen=True)
 class MapConfig:
-    bounds: tuple[float, float, float, float] | None = None   # [m] xmin, ymin, xmax, ymax of the
-                                        #     world (from the world file)
-    resolution: float = 0.1             # [m] cell size
-    margin: float = 2.0                 # [m] extra map around the bounds
-    noise_factor: float = 0.05          # per-point height variance = noise_factor * depth^2 [m^2]
-    min_variance: float = 1e-4          # [m^2] floor on a cell's variance (keeps it updatable)
-    max_depth: float = 10.0             # [m] depth points farther than this are ignored
-    min_depth: float = 0.2              # [m]
-    max_height: float = 1.0             # [m] points higher than this above ground_height are not
-                                        #     heights of the ground (canopies, overhangs): ignored
-    depth_stride: int = 2               # use every n-th pixel row/column for the height update
-    trav_range: float = 6.0             # [m] cells farther from the camera keep their value (far
-                                        #     predictions blur ground into the background: 8 m
-                                        #     marked 12-42% of free cells as obstacles, 6 m 8-36%)
-    trav_old_weight: float = 0.3        # new = old_weight * old + (1 - old_weight) * pixel
-    trav_prior: float = 0.5             # traversability of a cell never seen
-    occlusion_tolerance: float = 0.15   # [m] + 0.03 * depth: cell depth vs depth image
-    occluder_radius: float = 0.3        # [m] an occluded cell takes the pixel of what hides it
-                                        #     when that lies this close (the cell's own obstacle)
-    ground_height: float = 0.0          # [m] height assumed for cells the depth never hit
-    project_at_top: bool = True         # a cell is also read at the highest point measured in it
-                                        #     (<= max_height) and the lower reading is fused: a
-                                        #     wall's mean height lands on the camera's horizon at
-                                        #     the wall's foot, where the upsampled prediction bleeds
-                                        #     from the floor in front (grey warehouse walls fused
-                                        #     as floor); its top is the obstacle itself
-    shadow_px: int = 8                  # [px] a pixel this close in the image to a nearer raised
-                                        #     surface (an occluding edge: a curb's or a block's top
-                                        #     against the ground behind it) is not fused; 0: off.
-                                        #     The upsampled prediction bleeds across such edges onto
-                                        #     the far ground (occlusion_shadow below). 8 px is about
-                                        #     one feature cell across at the 424x240 camera; with a
-                                        #     fixed head it cut phantom obstacles in every preset
-                                        #     world and missed ones in all but the dark lot
-                                        #     (ours; docs/RESULTS.md)
-    robot_radius: float = 0.35          # [m] the footprint the map is eroded by (the controller treats
-                                        #     the robot as a point) and the LiDAR grid inflated by;
-                                        #     the Jackal's half diagonal is 0.33 m
-    refresh_on_retrain: bool = True     # after a HiL retrain, a cell seen again takes the new head's
-                                        #     value outright (no blend with what the old head said)
+    """The elevation map and its traversability layer (paper Sec. III-D; this module's docstring)."""
+    bounds: tuple[float, float, float, float] | None = setting(None, "[m] xmin, ymin, xmax, ymax of the world "
+                                                                     "(set by the run from the world file)")
+    resolution: float = setting(0.1, "[m] cell size")
+    margin: float = setting(2.0, "[m] extra map around the bounds")
+    noise_factor: float = setting(0.05, "per-point height variance = noise_factor * depth^2 [m^2]")
+    min_variance: float = setting(1e-4, "[m^2] floor on a cell's variance (keeps it updatable)")
+    max_depth: float = setting(10.0, "[m] depth points farther than this are ignored")
+    min_depth: float = setting(0.2, "[m] depth points nearer than this are ignored")
+    max_height: float = setting(1.0, "[m] points higher than this above ground_height are not heights of the "
+                                     "ground (canopies, overhangs): ignored")
+    depth_stride: int = setting(2, "use every n-th pixel row/column for the height update")
+    trav_range: float = setting(6.0, "[m] cells farther from the camera keep their value (far predictions blur "
+                                     "ground into the background; docs/RESULTS.md)")
+    trav_old_weight: float = setting(0.3, "new = old_weight * old + (1 - old_weight) * pixel")
+    trav_prior: float = setting(0.5, "traversability of a cell never seen")
+    occlusion_tolerance: float = setting(0.15, "[m] + 0.03 * depth: cell depth vs depth image")
+    occluder_radius: float = setting(0.3, "[m] an occluded cell takes the pixel of what hides it when that lies "
+                                          "this close (the cell's own obstacle)")
+    ground_height: float = setting(0.0, "[m] height assumed for cells the depth never hit")
+    project_at_top: bool = setting(True, "ours: a cell is also read at the highest point measured in it (<= "
+                                         "max_height) and the lower reading is fused: a wall's mean height lands on "
+                                         "the camera's horizon at the wall's foot, where the upsampled prediction "
+                                         "bleeds from the floor in front; its top is the obstacle itself")
+    shadow_px: int = setting(8, "[px] ours: a pixel this close in the image to a nearer raised surface (an "
+                                "occluding edge: a curb's or a block's top against the ground behind it) is not "
+                                "fused; 0: off. The upsampled prediction bleeds across such edges onto the far "
+                                "ground (occlusion_shadow in nav/elevation.py); 8 px is about one feature cell "
+                                "across at the 424x240 camera (docs/RESULTS.md)")
+    robot_radius: float = setting(0.35, "[m] the footprint the map is eroded by (the controller treats the robot "
+                                        "as a point) and the LiDAR grid inflated by; the Jackal's half diagonal is "
+                                        "0.33 m")
+    refresh_on_retrain: bool = setting(True, "after a HiL retrain, a cell seen again takes the new head's value "
+                                             "outright (no blend with what the old head said)")
 
     DERIVED: ClassVar[tuple[str, ...]] = ("bounds",)    # set by the run from the world
 

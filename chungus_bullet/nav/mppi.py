@@ -39,45 +39,50 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import UserError
+from ..settings import documented, setting
 
 
+@documented
 @dataclass(frozen=True)
 class MPPIConfig:
-    num_samples: int = 1024             # K
-    horizon: int = 30                   # T steps (3 s at 0.1 s)
-    dt: float = 0.1                     # [s] rollout step = control period (10 Hz)
-    v_min: float = -0.3                 # [m/s] < 0: the robot may back out of a tight spot -
-                                        #     only when it stands in a lethal cell of the map
-                                        #     (inside an obstacle's footprint margin); elsewhere
-                                        #     the camera cannot see where it would reverse to
-    v_max: float = 1.0                  # [m/s]
-    w_max: float = 1.5                  # [rad/s]
-    noise_std: tuple[float, float] = (0.3, 0.6)    # exploration std of (v, w)
-    noise_correlation: float = 0.8      # AR(1) coefficient of the noise between steps
-    zero_mean_fraction: float = 0.05    # fraction of samples drawn around zero control
-    temperature: float = 0.3            # lambda
-    mu_min: float = 0.1                 # traction floor in the model
-    nu: float = 1.0                     # yaw-rate factor
-    w_goal: float = 2.0                 # per metre of terminal cost-to-go
-    w_effort: float = 0.05
-    w_smooth: float = 0.3               # per (rad/s)^2 of yaw-rate change between steps
-    w_reverse: float = 2.0              # per second at full reverse speed
-    block_steps: int = 10               # the plan is "blocked" when its first block_steps states
-    block_lethal: int = 3               #     include at least block_lethal lethal ones
-    w_trav: float = 60.0                # per second at full risk (see trav_risk)
-    trav_threshold: float = 0.45        # no penalty at or above
-    lethal_threshold: float = 0.2       # below: treated as an obstacle
-    w_lethal: float = 300.0             # per second in a lethal cell
-    clearance: float = 0.3              # [m] band around lethal cells with a soft penalty
-    w_clearance: float = 6.0            # per second inside the band
-    guide: str = "dijkstra"             # terminal cost: dijkstra (on the map) | euclidean
-    guide_period: int = 10              # solves between cost-to-go recomputations
-    guide_downsample: int = 2           # cost-to-go grid = map grid / this (min-pooled)
-    guide_trav_weight: float = 4.0      # cell cost = 1 + weight * (1 - trav) + risk_cost * risk per metre
-    guide_risk_cost: float = 100.0
-    lethal_cost: float = 1000.0         # per metre through a lethal cell (only if no other way)
-    guide_clearance_cost: float = 8.0   # per metre through the clearance band
-    seed: int = 0
+    """The MPPI controller: sampling, the model, the cost weights, the terminal guide (this module's
+    docstring; paper Sec. III-D)."""
+    num_samples: int = setting(1024, "K: control sequences sampled per solve")
+    horizon: int = setting(30, "T: steps of a rollout (3 s at 0.1 s)")
+    dt: float = setting(0.1, "[s] rollout step = control period (set by the run from sim.control_dt)")
+    v_min: float = setting(-0.3, "[m/s] < 0: the robot may back out of a tight spot - only when it stands in a "
+                                 "lethal cell of the map (inside an obstacle's footprint margin); elsewhere the "
+                                 "camera cannot see where it would reverse to")
+    v_max: float = setting(1.0, "[m/s] the speed limit (set by the run from sim.max_speed)")
+    w_max: float = setting(1.5, "[rad/s] the yaw-rate limit (set by the run from sim.max_yaw_rate)")
+    noise_std: tuple[float, float] = setting((0.3, 0.6), "exploration std of (v [m/s], w [rad/s])")
+    noise_correlation: float = setting(0.8, "AR(1) coefficient of the noise between steps")
+    zero_mean_fraction: float = setting(0.05, "fraction of samples drawn around zero control")
+    temperature: float = setting(0.3, "lambda of the sample weights exp(-(S_k - min S) / lambda)")
+    mu_min: float = setting(0.1, "traction floor in the model")
+    nu: float = setting(1.0, "yaw-rate factor of the model")
+    w_goal: float = setting(2.0, "per metre of terminal cost-to-go")
+    w_effort: float = setting(0.05, "per second of v^2 / v_max^2 + w^2 / w_max^2 (control effort)")
+    w_smooth: float = setting(0.3, "per (rad/s)^2 of yaw-rate change between steps")
+    w_reverse: float = setting(2.0, "per second at full reverse speed")
+    block_steps: int = setting(10, "the plan is \"blocked\" when its first block_steps states include at least "
+                                   "block_lethal lethal ones")
+    block_lethal: int = setting(3, "lethal states among the first block_steps that make the plan \"blocked\"")
+    w_trav: float = setting(60.0, "per second at full risk (trav_risk in nav/mppi.py)")
+    trav_threshold: float = setting(0.45, "traversability at or above which a state has no risk penalty")
+    lethal_threshold: float = setting(0.2, "traversability below which a cell is treated as an obstacle")
+    w_lethal: float = setting(300.0, "per second in a lethal cell")
+    clearance: float = setting(0.3, "[m] band around lethal cells with a soft penalty")
+    w_clearance: float = setting(6.0, "per second inside the clearance band")
+    guide: str = setting("dijkstra", "terminal cost: dijkstra (on the map) | euclidean")
+    guide_period: int = setting(10, "solves between cost-to-go recomputations")
+    guide_downsample: int = setting(2, "cost-to-go grid = map grid / this (min-pooled)")
+    guide_trav_weight: float = setting(4.0, "cost-to-go cell cost = 1 + weight * (1 - trav) + guide_risk_cost * "
+                                            "risk per metre")
+    guide_risk_cost: float = setting(100.0, "per metre at full risk in the cost-to-go (see guide_trav_weight)")
+    lethal_cost: float = setting(1000.0, "per metre through a lethal cell in the cost-to-go (only if no other way)")
+    guide_clearance_cost: float = setting(8.0, "per metre through the clearance band in the cost-to-go")
+    seed: int = setting(0, "the noise generator's seed (set by the run from its seed)")
 
     DERIVED: ClassVar[tuple[str, ...]] = ("v_max", "w_max", "dt", "seed")   # a run sets them from sim and seed
 

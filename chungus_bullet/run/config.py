@@ -7,8 +7,9 @@ field says it is ours (docs/ARCHITECTURE.md, "The config tree"; docs/RESULTS.md:
 
 Sections: `sim` and `perception`, `limits` and `output` are declared here; `hil` (HilConfig,
 hil/config.py), `map` (MapConfig, nav/elevation.py), `mppi` (MPPIConfig, nav/mppi.py) and `wvn`
-(WvnConfig, wvn/config.py) are the
-stages' own configs, each field documented once, where it is used. A stage config's DERIVED
+(WvnConfig, wvn/config.py) are the stages' own configs. Each field is declared and documented
+once, where it is used: `setting(default, "doc")` (settings.py) keeps the doc as the field's
+metadata, which `to_toml`, `help()` and editors read. A stage config's DERIVED
 fields are set by the run from other settings (the map's bounds from the world, MPPI's speed
 limits from `sim`, every seed from `seed`) and are not in a config file.
 
@@ -19,10 +20,8 @@ Unknown keys, wrong types and bad values raise UserError naming the key, before 
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import json
 import math
-import re
 import textwrap
 import tomllib
 import types
@@ -36,22 +35,25 @@ from ..nav.elevation import MapConfig
 from ..nav.methods import METHODS
 from ..nav.mppi import MPPIConfig
 from ..perception.visibility import MIN_SNR
+from ..settings import documented, field_docs, setting
 from ..wvn.config import WvnConfig
 
 NONE = "none"                    # how a config file writes an unset (None) value
 BACKBONE_CHOICES = ("auto", "embedded", "embedded-geo", "embedded-inv", "dinov2-vits14")
 
 
+@documented
 @dataclass(frozen=True)
 class SimSection:
-    renderer: str = "auto"          # auto | egl | tiny (EGL renders through Mesa on the CPU; tiny:
-                                    # pybullet's TinyRenderer, the fallback)
-    control_dt: float = 0.1         # [s] control period (10 Hz)
-    max_speed: float = 0.8          # [m/s] the robot's and the controller's speed limit (the paper's
-                                    # runs average ~0.8 m/s)
-    max_yaw_rate: float = 1.5       # [rad/s]
-    perception_every: int = 3       # camera + prediction + map fusion every n control ticks (3.3 Hz)
-    lidar_every: int = 1            # LiDAR scan every n control ticks
+    """The simulator: renderer, control period, speed limits, sensor rates."""
+    renderer: str = setting("auto", "auto | egl | tiny (EGL renders through Mesa on the CPU; tiny: pybullet's "
+                                    "TinyRenderer, the fallback)")
+    control_dt: float = setting(0.1, "[s] control period (10 Hz)")
+    max_speed: float = setting(0.8, "[m/s] the robot's and the controller's speed limit (the paper's runs "
+                                    "average ~0.8 m/s)")
+    max_yaw_rate: float = setting(1.5, "[rad/s] the robot's and the controller's yaw-rate limit")
+    perception_every: int = setting(3, "camera + prediction + map fusion every n control ticks (3.3 Hz)")
+    lidar_every: int = setting(1, "LiDAR scan every n control ticks")
 
     def __post_init__(self):
         if self.renderer not in ("auto", "egl", "tiny"):
@@ -62,36 +64,39 @@ class SimSection:
             raise UserError("perception_every and lidar_every must be >= 1")
 
 
+@documented
 @dataclass(frozen=True)
 class PerceptionSection:
-    backbone: str = "auto"          # auto | embedded | embedded-geo | embedded-inv | dinov2-vits14; auto:
-                                    # DINOv2 when its weights are on this machine, else embedded-inv
-                                    # (ours: the filter bank and a self-supervised surface-orientation
-                                    # net, projected onto what reads the same near and far)
-    checkpoint: str | None = None   # big-chungus: the head checkpoint (none: the one shipped for the
-                                    # backbone, else one trained on a generated dataset, and says so)
-    familiarity_gate: bool = True   # ours: a pixel the head's reconstruction marks as unlike anything
-                                    # labelled cannot vouch for more than risky ground on the map
-    min_snr: float = MIN_SNR        # ours: pixels darker than this many of the camera's noise std are
-                                    # neither fused into the map nor asked about (the visibility
-                                    # rule, perception/visibility.py; only night worlds have any); 0: off
-    torch_threads: int | None = 1   # torch intra-op threads during the episode (none: leave torch's
-                                    # choice); 1 is far faster on 2 shared cores
-    dinov2_precision: str = "auto"  # auto | bf16 | fp32: DINOv2's matrix products in bf16 where the
-                                    # CPU has native bf16 (~3x faster; patch tokens within 0.1%,
-                                    # class token 0.5%); fp32 is the official model bit for bit
-    dinov2_input: tuple[int, int] = (224, 224)   # [px] DINOv2's network input H, W (multiples of 14);
-                                    # (224, 392) keeps the camera's aspect (16x28 patches) at
-                                    # 1.6-1.9x the prediction's cost (paper: 224x224)
-    last_stage: str = "auto"        # hidden | logit | auto: what the upsampler's last stage carries
-                                    # for the dense traversability; hidden is exact, logit runs the
-                                    # head on the 128x128 stage (drift mean 6e-4); auto: logit for
-                                    # DINOv2, hidden for the embedded backbones
-
-    evaluate: str = "reads"         # reads | frame: the prediction evaluated only at the pixels the
-                                    # map and the unfamiliar trigger read (1e-7 from the whole
-                                    # frame, the episodes not bit for bit those of results/), or the
-                                    # whole frame every perception tick (the numerics of results/)
+    """The traversability prediction: backbone, head checkpoint, the rules on its pixels, and the
+    CPU threads it runs on (docs/ARCHITECTURE.md, "Perception speed")."""
+    backbone: str = setting("auto", "auto | embedded | embedded-geo | embedded-inv | dinov2-vits14; auto: DINOv2 "
+                                    "when its weights are on this machine, else embedded-inv (ours: the filter bank "
+                                    "and a self-supervised surface-orientation net, projected onto what reads the "
+                                    "same near and far; docs/ARCHITECTURE.md, \"Backbones without DINOv2\")")
+    checkpoint: str | None = setting(None, "big-chungus: the head checkpoint (none: the one shipped for the "
+                                           "backbone, else one trained on a generated dataset, and says so)")
+    familiarity_gate: bool = setting(True, "ours: a pixel the head's reconstruction marks as unlike anything "
+                                           "labelled cannot vouch for more than risky ground on the map")
+    min_snr: float = setting(MIN_SNR, "ours: pixels darker than this many of the camera's noise std are neither "
+                                      "fused into the map nor asked about (the visibility rule, "
+                                      "perception/visibility.py; only night worlds have any); 0: off")
+    torch_threads: int | None = setting(1, "torch intra-op threads during the episode (none: leave torch's "
+                                           "choice); 1 keeps OpenMP's spin-waiting threads off a shared machine")
+    dinov2_precision: str = setting("auto", "auto | bf16 | fp32: DINOv2's matrix products in bf16 (faster, close "
+                                            "to but not bit for bit fp32) or fp32 (the official model bit for "
+                                            "bit); auto: bf16 where the CPU has native bf16, else fp32")
+    dinov2_input: tuple[int, int] = setting((224, 224), "[px] DINOv2's network input H, W (multiples of 14); "
+                                                        "(224, 392) keeps the camera's aspect (16x28 patches) at a "
+                                                        "higher cost (paper: 224x224)")
+    last_stage: str = setting("auto", "hidden | logit | auto: what the upsampler's last stage carries for the "
+                                      "dense traversability; hidden is exact, logit runs the head on the 128x128 "
+                                      "stage (close, not exact); auto: logit for DINOv2, hidden for the embedded "
+                                      "backbones")
+    evaluate: str = setting("reads", "reads | frame: the prediction evaluated only at the pixels the map and the "
+                                     "unfamiliar trigger read (close to the whole frame's, not bit for bit: the "
+                                     "episodes differ slightly from those of results/), or over the whole frame "
+                                     "every perception tick (the numerics of results/; docs/ARCHITECTURE.md, "
+                                     "\"Evaluated where it is read\")")
 
     def __post_init__(self):
         if self.evaluate not in ("reads", "frame"):
@@ -114,12 +119,15 @@ class PerceptionSection:
         return {"dinov2_precision": self.dinov2_precision, "dinov2_input": tuple(self.dinov2_input)}
 
 
+@documented
 @dataclass(frozen=True)
 class LimitsSection:
-    timeout_s: float | None = None  # [s] of driving; none: 60 + 3 x the shortest feasible route at
-                                    # max_speed (the ground-truth planner's, cost-blind)
-    stuck_time: float = 20.0        # [s] of driving that ends within stuck_radius of where it began
-    stuck_radius: float = 1.0       # [m]
+    """When an episode ends without reaching its goal: timeout and stuck rule."""
+    timeout_s: float | None = setting(None, "[s] of driving; none: 60 + 3 x the shortest feasible route at "
+                                            "max_speed (the ground-truth planner's, cost-blind)")
+    stuck_time: float = setting(20.0, "[s] the robot is stuck when this much driving ends within stuck_radius of where "
+                                      "it began")
+    stuck_radius: float = setting(1.0, "[m] the stuck rule's radius")
 
     def __post_init__(self):
         if self.timeout_s is not None and not self.timeout_s > 0:
@@ -128,38 +136,43 @@ class LimitsSection:
             raise UserError("stuck_time and stuck_radius must be positive")
 
 
+@documented
 @dataclass(frozen=True)
 class OutputSection:
-    dir: str | None = None          # the episode folder (none: write nothing; `run` names one
-                                    # runs/<time>-<world>-<method>-s<seed>)
-    video: bool = False             # also write episode.mp4 (camera | prediction | map)
-    record_novelty: bool = False    # chungus: also write novelty.npz (every frame's d_new, tau and
-                                    # class token; tools/diag_novelty.py replays the trigger over it)
-    status: bool = True             # a live status line on stderr
-    show_image: str | None = None   # terminal annotator: also write every prompt as a full-size PNG here
-                                    # (open it in an image viewer, e.g. over SSH)
-    ascii: bool = False             # terminal annotator: plain ASCII drawing (terminals without colour)
-    snapshots: bool = True          # chungus: before every ask and after every label event, save what
-                                    # `run --resume` needs to drive on from there (session/drive/;
-                                    # docs/ARCHITECTURE.md, "Resume"); false: a resume starts the drive again
+    """What the run writes and shows; none of it changes what an episode does."""
+    dir: str | None = setting(None, "the episode folder (none: write nothing; `run` names one "
+                                    "runs/<time>-<world>-<method>-s<seed>)")
+    video: bool = setting(False, "also write episode.mp4 (camera | prediction | map)")
+    record_novelty: bool = setting(False, "chungus: also write novelty.npz (every frame's d_new, tau and class "
+                                          "token; tools/diag_novelty.py replays the trigger over it)")
+    status: bool = setting(True, "a live status line on stderr")
+    show_image: str | None = setting(None, "terminal annotator: also write every prompt as a full-size PNG here "
+                                           "(open it in an image viewer, e.g. over SSH)")
+    ascii: bool = setting(False, "terminal annotator: plain ASCII drawing (terminals without colour)")
+    snapshots: bool = setting(True, "chungus: before every ask and after every label event, save what `run "
+                                    "--resume` needs to drive on from there (session/drive/; docs/ARCHITECTURE.md, "
+                                    "\"Resume\"); false: a resume starts the drive again")
 
 
+@documented
 @dataclass(frozen=True)
 class RunConfig:
-    world: str = "lot"              # a preset (forest | warehouse | lot | dark_lot) or a world .json
-    task: str | None = None         # a task of the world (none: its first)
-    method: str = "chungus"         # blind | lidar | chungus | big-chungus | wvn | wvn-5min |
-                                    # gt-vision (ground-truth pixels: an upper bound of the mapping
-                                    # and control, not a method)
-    seed: int = 0                   # every random stream of the run is split from it (seeding.py)
-    sim: SimSection = SimSection()
-    perception: PerceptionSection = PerceptionSection()
-    hil: HilConfig = HilConfig()
-    map: MapConfig = MapConfig()
-    mppi: MPPIConfig = MPPIConfig()
-    wvn: WvnConfig = WvnConfig()
-    limits: LimitsSection = LimitsSection()
-    output: OutputSection = OutputSection()
+    """One run's every setting: what to drive where, and one section per stage (run/config.py)."""
+    world: str = setting("lot", "a preset (forest | warehouse | lot | dark_lot) or a world .json")
+    task: str | None = setting(None, "a task of the world (none: its first)")
+    method: str = setting("chungus", "blind | lidar | chungus | big-chungus | wvn | wvn-5min | gt-vision "
+                                     "(ground-truth pixels: an upper bound of the mapping and control, not a method)")
+    seed: int = setting(0, "every random stream of the run is split from it (seeding.py)")
+    sim: SimSection = setting(SimSection(), "the simulator")
+    perception: PerceptionSection = setting(PerceptionSection(), "the traversability prediction")
+    hil: HilConfig = setting(HilConfig(), "the human-in-the-loop learner (hil/config.py; paper Sec. III-B, III-C)")
+    map: MapConfig = setting(MapConfig(), "the elevation and traversability map (nav/elevation.py; paper Sec. "
+                                          "III-D)")
+    mppi: MPPIConfig = setting(MPPIConfig(), "the MPPI controller (nav/mppi.py; paper Sec. III-D)")
+    wvn: WvnConfig = setting(WvnConfig(), "wvn, wvn-5min: Wild Visual Navigation (wvn/config.py; "
+                                          "docs/ARCHITECTURE.md, \"WVN\")")
+    limits: LimitsSection = setting(LimitsSection(), "when an episode ends without reaching its goal")
+    output: OutputSection = setting(OutputSection(), "what the run writes and shows")
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -374,47 +387,31 @@ def _toml_value(v) -> str:
     raise TypeError(f"cannot write {v!r} as TOML")
 
 
-def field_docs(cls) -> dict[str, str]:
-    """Each field's comment in the class source (the one place a setting is documented)."""
-    try:
-        lines = inspect.getsource(cls).splitlines()
-    except (OSError, TypeError):
-        return {}
-    docs, current = {}, None
-    pat = re.compile(r"^\s{4}(\w+)\s*:[^#]*?(?:#\s?(.*))?$")
-    for line in lines[1:]:
-        m = pat.match(line)
-        if m and not line.strip().startswith("#"):
-            current = m.group(1)
-            docs[current] = (m.group(2) or "").strip()
-        elif current and line.strip().startswith("#"):
-            docs[current] = (docs[current] + " " + line.strip().lstrip("#").strip()).strip()
-        else:
-            current = None
-    return docs
+def _comment(text: str) -> list[str]:
+    """`text` as TOML comment lines of at most 100 characters."""
+    return textwrap.wrap(text, 100, initial_indent="# ", subsequent_indent="#   ", break_on_hyphens=False)
 
 
 def to_toml(cfg: RunConfig, comments: bool = True) -> str:
-    """The tree as TOML, each key with its documentation as a comment."""
+    """The tree as TOML, each key (and each section) with its documentation (field_docs) as a comment."""
     out: list[str] = []
 
-    def section(obj, name: str | None):
+    def section(obj, name: str | None, doc: str = ""):
         cls = type(obj)
         docs = field_docs(cls) if comments else {}
         data = to_dict(obj)
         subs = []
         if name is not None:
-            out.extend(["", f"[{name}]"])
+            out.extend(["", *_comment(doc), f"[{name}]"])
         for f in _public_fields(cls):
             v = getattr(obj, f.name)
             if is_dataclass(v):
-                subs.append((v, f.name if name is None else f"{name}.{f.name}"))
+                subs.append((v, f.name if name is None else f"{name}.{f.name}", docs.get(f.name, "")))
                 continue
-            if docs.get(f.name):
-                out.extend(textwrap.wrap(docs[f.name], 100, initial_indent="# ", subsequent_indent="#   "))
+            out.extend(_comment(docs.get(f.name, "")))
             out.append(f"{f.name} = {_toml_value(data[f.name])}")
-        for v, n in subs:
-            section(v, n)
+        for v, n, d in subs:
+            section(v, n, d)
 
     section(cfg, None)
     return "\n".join(out).lstrip("\n") + "\n"
@@ -428,4 +425,4 @@ def save_toml(cfg: RunConfig, path: str | Path) -> Path:
 
 __all__ = ["RunConfig", "SimSection", "PerceptionSection", "LimitsSection", "OutputSection", "HilConfig",
            "MapConfig", "MPPIConfig", "WvnConfig", "load_config", "to_toml", "save_toml", "to_dict", "from_dict", "diff",
-           "outcome_record", "parse_override"]
+           "outcome_record", "parse_override", "field_docs"]

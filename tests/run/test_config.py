@@ -1,19 +1,60 @@
 """The config tree: TOML in and out, dotted overrides, and bad input refused before anything runs."""
+import dataclasses
 import subprocess
 import sys
+import typing
 from pathlib import Path
 
 import pytest
 
 from chungus_bullet.campaign.identity import job_key, mismatch, tag
 from chungus_bullet.errors import UserError
-from chungus_bullet.run.config import RunConfig, diff, load_config, outcome_record, parse_override, to_toml
+from chungus_bullet.run.config import RunConfig, diff, field_docs, load_config, outcome_record, parse_override, to_toml
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def test_the_shipped_default_toml_is_the_default_tree():
     assert load_config(REPO / "configs" / "default.toml") == RunConfig()
+
+
+def test_the_shipped_default_toml_is_what_print_config_writes():
+    text = (REPO / "configs" / "default.toml").read_text()
+    body = text.split("\n\n", 1)[1]                                    # after its two-line header
+    assert body == to_toml(RunConfig())
+
+
+def _tree_classes(cls=RunConfig, seen=None) -> list[type]:
+    """Every dataclass reachable from RunConfig through its fields' types."""
+    seen = [] if seen is None else seen
+    if cls not in seen:
+        seen.append(cls)
+        for tp in typing.get_type_hints(cls).values():
+            for t in (tp, *typing.get_args(tp)):
+                if dataclasses.is_dataclass(t):
+                    _tree_classes(t, seen)
+    return seen
+
+
+def test_every_setting_of_the_tree_has_its_doc_in_its_field_metadata():
+    """One source for --print-config, help() and editors: each field's metadata doc, shown in the
+    class docstring's Attributes section; no doc quotes the tallies of past runs."""
+    classes = _tree_classes()
+    assert {c.__name__ for c in classes} >= {"RunConfig", "SimSection", "PerceptionSection", "HilConfig", "Triggers",
+                                             "MapConfig", "MPPIConfig", "WvnConfig", "LimitsSection", "OutputSection"}
+    for cls in classes:
+        docs = field_docs(cls)
+        assert list(docs) == [f.name for f in dataclasses.fields(cls)]
+        for f in dataclasses.fields(cls):
+            doc = f.metadata.get("doc", "")
+            assert doc.strip() and docs[f.name] == doc, f"{cls.__name__}.{f.name} has no doc"
+            assert "->" not in doc and "/15" not in doc and "/50" not in doc, f"{cls.__name__}.{f.name}: a tally"
+            assert f"    {f.name}: {' '.join(doc.split()[:3])}" in cls.__doc__, f"{cls.__name__}.{f.name} not in __doc__"
+        assert "Attributes:" in cls.__doc__ and not cls.__doc__.startswith(cls.__name__ + "(")
+    import pydoc
+
+    shown = pydoc.render_doc(type(RunConfig().hil), renderer=pydoc.plaintext)          # what help() prints
+    assert "novelty threshold tau = mu + alpha * sigma" in shown and "(default: 1.0)" in shown
 
 
 def test_the_paper_config_switches_our_additions_off():
