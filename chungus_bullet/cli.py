@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from .errors import UserError
@@ -44,10 +45,10 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    if "CHUNGUS_PERCEPTION_WORKERS" in os.environ:      # read until the count became a config key
+        print("warning: CHUNGUS_PERCEPTION_WORKERS is not read any more; use --set perception.workers=N",
+              file=sys.stderr)
     try:
-        from .perception.workers import n_workers
-
-        n_workers()                     # a bad $CHUNGUS_PERCEPTION_WORKERS fails here, before any work
         return int(args.func(args) or 0)
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -56,7 +57,6 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:             # `chungus-bullet ... | head`: the reader went away
-        import os
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
 

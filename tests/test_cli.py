@@ -15,9 +15,18 @@ def test_console_script_help_runs():
     assert "chungus-bullet" in out.stdout
 
 
-def test_bad_worker_count_is_a_one_line_error_before_any_work(monkeypatch, capsys, tmp_path):
-    monkeypatch.setenv("CHUNGUS_PERCEPTION_WORKERS", "two")
-    assert main(["run", "--annotator", "oracle", "-o", str(tmp_path / "ep")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["error: CHUNGUS_PERCEPTION_WORKERS='two': expected a whole number of threads (1 = no split)"]
-    assert not (tmp_path / "ep").exists()
+def test_bad_worker_count_is_a_one_line_error_before_any_work(capsys, tmp_path):
+    """perception.workers (the prediction split's threads) is a config key, checked with the rest."""
+    for value, message in (("two", "error: config: perception.workers must be an integer, got 'two'"),
+                           ("0", "error: config [perception]: workers must be >= 1 (1 = no split) or none, got 0")):
+        assert main(["run", "--annotator", "oracle", "--set", f"perception.workers={value}",
+                     "-o", str(tmp_path / "ep")]) == 2
+        assert capsys.readouterr().err.strip().splitlines() == [message]
+        assert not (tmp_path / "ep").exists()
+
+
+def test_the_old_worker_variable_is_named_not_silently_ignored(monkeypatch, capsys):
+    monkeypatch.setenv("CHUNGUS_PERCEPTION_WORKERS", "2")
+    assert main(["run", "--set", "perception.workers=0"]) == 2
+    err = capsys.readouterr().err
+    assert "CHUNGUS_PERCEPTION_WORKERS is not read any more; use --set perception.workers=N" in err

@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from chungus_bullet.campaign import plan as P
-    from chungus_bullet.campaign.backends import LocalBackend, RayBackend, worker_env
+    from chungus_bullet.campaign.backends import LocalBackend, RayBackend, with_share, worker_env
     from chungus_bullet.campaign.runner import run_jobs
     from chungus_bullet.run.config import RunConfig
     from chungus_bullet.sim.presets import preset_for_task
@@ -71,6 +71,9 @@ def main(argv=None) -> int:
 
             self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
                                             initializer=_init_worker, initargs=(worker_env(n),))
+
+        def submit(self, fn, arg):
+            return self.pool.submit(fn, with_share(arg, n))
 
     setups = [("local", "1 worker", lambda: LocalBackend(1)),
               ("local", f"1 worker, 1/{n} share", lambda: ShareBackend(1)),

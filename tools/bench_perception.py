@@ -82,18 +82,11 @@ def alternated(fns: dict, repeats: int, warmup: int = 1, clock=time.perf_counter
 
 
 @contextmanager
-def workers_env(n: int | None):
-    from chungus_bullet.perception.workers import ENV
-    before = os.environ.get(ENV)
-    if n is not None:
-        os.environ[ENV] = str(n)
-    try:
+def split_workers(n: int):
+    """The prediction split across `n` threads (perception.workers) in the block."""
+    from chungus_bullet.perception.workers import using
+    with using(n):
         yield
-    finally:
-        if before is None:
-            os.environ.pop(ENV, None)
-        else:
-            os.environ[ENV] = before
 
 
 @contextmanager
@@ -128,7 +121,7 @@ class Before:
         self.m = model
 
     def backbone(self, r224):
-        with workers_env(1):
+        with split_workers(1):
             return self.m.backbone(r224)
 
     def features(self, rgb):
@@ -250,7 +243,7 @@ def section_deferred(frames, repeats: int) -> None:
                 }
                 with torch.no_grad():
                     t = alternated(fns, repeats)
-                    with workers_env(1):
+                    with split_workers(1):
                         c = alternated(fns, repeats, clock=time.thread_time)
                 for k in t:
                     res.setdefault(k, []).append(t[k])
@@ -380,17 +373,17 @@ def section_alternatives(rgb, repeats: int) -> None:
     int8.model = quantized(int8.model)
     r224 = fp32.prepare(rgb)
     with torch_threads(1):
-        with workers_env(1):
+        with split_workers(1):
             t = alternated({"fp32": lambda: fp32(r224), "bf16": lambda: bf16(r224), "int8": lambda: int8(r224)}, repeats)
         rows = [("ViT forward at 224, one pass, 1 thread", [t["fp32"], t["bf16"], t["int8"]],
                  f"bf16 {t['fp32'] / t['bf16']:.2f}x, int8 {t['fp32'] / t['int8']:.2f}x of fp32")]
 
     def one_thread():
-        with workers_env(1), torch_threads(1):
+        with split_workers(1), torch_threads(1):
             return bf16(r224)
 
     def two_threads():
-        with workers_env(1), torch_threads(2):
+        with split_workers(1), torch_threads(2):
             return bf16(r224)
 
     t = alternated({"one": one_thread, "two": two_threads}, repeats)

@@ -1,6 +1,7 @@
 """Where campaign jobs run: a local process pool, or Ray tasks on a Ray runtime (one machine or a
 cluster). Both give every job a fresh process state: one torch thread, its own pybullet DIRECT
-client and EGL context (one per process), so an episode runs as it would alone.
+client and EGL context (one per process), so an episode runs as it would alone; the threads of its
+prediction split are the worker's share of the cores (`perception.workers` in the job's config).
 
     backend.start(); h = backend.submit(fn, job); handle, value, exc = backend.next_done([h, ...])
 """
@@ -15,18 +16,36 @@ from ..errors import UserError
 BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+def cpu_share(workers: int | None) -> int | None:
+    """Each worker's share of this machine's cores when `workers` run on it at once (None: not
+    shared, e.g. a cluster's nodes)."""
+    return max(1, (os.cpu_count() or 1) // max(1, workers)) if workers else None
+
+
 def worker_env(workers: int | None) -> dict:
-    """The environment of a worker when `workers` share this machine's CPUs. The prediction split
-    (perception/workers.py) and Mesa's llvmpipe rasteriser threads are kept to the worker's share of
-    the cores (both are bit-identical for any count), so workers do not oversubscribe. The BLAS and
-    OpenMP thread counts are left as a lone `run` in this shell has them: they round differently
-    (OPENBLAS_NUM_THREADS=1 changed a corridor episode at the 1e-8 level), and an episode of a
-    campaign must be the episode `run` gives. torch runs on one thread in every episode."""
+    """The environment of a worker when `workers` share this machine's CPUs. Mesa's llvmpipe
+    rasteriser threads are kept to the worker's share of the cores (the prediction split is too,
+    through the job's config: with_share), so workers do not oversubscribe; both are bit-identical
+    for any count. The BLAS and OpenMP thread counts are left as a lone `run` in this shell has
+    them: they round differently (OPENBLAS_NUM_THREADS=1 changed a corridor episode at the 1e-8
+    level), and an episode of a campaign must be the episode `run` gives. torch runs on one thread
+    in every episode."""
     env = {k: os.environ[k] for k in BLAS_ENV if k in os.environ}
-    if workers:
-        share = str(max(1, (os.cpu_count() or 1) // max(1, workers)))
-        env.update(CHUNGUS_PERCEPTION_WORKERS=share, LP_NUM_THREADS=share)
+    share = cpu_share(workers)
+    if share is not None:
+        env["LP_NUM_THREADS"] = str(share)
     return env
+
+
+def with_share(job: dict, workers: int | None) -> dict:
+    """`job` with its config's `perception.workers` (the threads one prediction is split across) at
+    a worker's share of the cores when `workers` share this machine and the config leaves it unset.
+    It cannot change the episode (campaign/identity.py: not in the job's key)."""
+    share, config = cpu_share(workers), job.get("config")
+    perception = config.get("perception") if isinstance(config, dict) else None
+    if share is None or not isinstance(perception, dict) or perception.get("workers", "none") not in (None, "none"):
+        return job
+    return {**job, "config": {**config, "perception": {**perception, "workers": share}}}
 
 
 class WorkerLost(Exception):
@@ -83,7 +102,7 @@ class LocalBackend:
                                         initializer=_init_worker, initargs=(worker_env(self.workers), os.getpid()))
 
     def submit(self, fn, arg):
-        return self.pool.submit(fn, arg)
+        return self.pool.submit(fn, with_share(arg, self.workers))
 
     def next_done(self, handles):
         done, _ = wait(handles, return_when=FIRST_COMPLETED)
@@ -147,7 +166,7 @@ class RayBackend:
         remote = self._remote.get(fn)
         if remote is None:
             remote = self._remote[fn] = ray.remote(num_cpus=1, max_retries=0)(fn)
-        return remote.remote(arg)
+        return remote.remote(with_share(arg, None if self.address else self.workers))   # a cluster: its cores
 
     def next_done(self, handles):
         import ray

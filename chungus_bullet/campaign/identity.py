@@ -18,7 +18,7 @@ import re
 from ..run.config import RunConfig, diff, flatten, outcome_record, to_dict
 
 # settings that cannot change what an episode does: left out when results are compared
-NOT_OUTCOME = ("output.", "perception.torch_threads")
+NOT_OUTCOME = ("output.", "perception.torch_threads", "perception.workers")
 # sections only some methods read: for the others they cannot change an episode
 METHOD_SECTIONS = {"wvn.": ("wvn", "wvn-5min")}
 # settings added after results were recorded, whose default does what the code did before them: at

@@ -82,6 +82,9 @@ class PerceptionSection:
                                       "perception/visibility.py; only night worlds have any); 0: off")
     torch_threads: int | None = setting(1, "torch intra-op threads during the episode (none: leave torch's "
                                            "choice); 1 keeps OpenMP's spin-waiting threads off a shared machine")
+    workers: int | None = setting(None, "Python threads one image's prediction is split across during the "
+                                        "episode (perception/workers.py; bit-identical for any count; 1: one "
+                                        "pass); none: min(2, the CPUs this process may use)")
     dinov2_precision: str = setting("auto", "auto | bf16 | fp32: DINOv2's matrix products in bf16 (faster, close "
                                             "to but not bit for bit fp32) or fp32 (the official model bit for "
                                             "bit); auto: bf16 where the CPU has native bf16, else fp32")
@@ -107,6 +110,8 @@ class PerceptionSection:
             raise UserError(f"min_snr must be >= 0, got {self.min_snr!r}")
         if self.torch_threads is not None and self.torch_threads < 1:
             raise UserError(f"torch_threads must be >= 1 or none, got {self.torch_threads!r}")
+        if self.workers is not None and self.workers < 1:
+            raise UserError(f"workers must be >= 1 (1 = no split) or none, got {self.workers!r}")
         if self.dinov2_precision not in ("auto", "bf16", "fp32"):
             raise UserError(f"dinov2_precision must be auto, bf16 or fp32, got {self.dinov2_precision!r}")
         if any(v < 14 or v % 14 for v in self.dinov2_input):

@@ -30,6 +30,7 @@ from ..hil.asks import AskRequest, Reason
 from ..nav.methods import BlindMethod, FixedPredictor, LidarMethod, Timings, VisionMethod
 from ..nav.mppi import MPPI, WaypointFollower
 from ..nav.reroute import RerouteDetector, flat_ground
+from ..perception import workers as perception_workers
 from ..provenance import code_version, environment
 from ..seeding import SeedTree
 from .config import RunConfig, outcome_record
@@ -196,6 +197,7 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
                                         max_yaw_rate=max(sc.max_yaw_rate, 0.1)), seed=seeds.int_seed("sim"))
     else:
         sim = sim_factory(spec, cfg)
+    restore_workers = perception_workers.use(cfg.perception.workers)    # the prediction's threads, this episode
     try:
         state = sim.reset(tsk.start)
         mcfg = replace(cfg.mppi, v_max=sc.max_speed, w_max=sc.max_yaw_rate, dt=sc.control_dt,
@@ -427,6 +429,7 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
         return result
     finally:
         sim.close()
+        restore_workers()
         if threads_before is not None:
             import torch
 

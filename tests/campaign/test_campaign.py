@@ -9,10 +9,11 @@ from pathlib import Path
 import pytest
 
 from chungus_bullet.campaign import plan as P
-from chungus_bullet.campaign.backends import LocalBackend, RayBackend
+from chungus_bullet.campaign.backends import LocalBackend, RayBackend, cpu_share, with_share, worker_env
+from chungus_bullet.campaign.identity import job_key
 from chungus_bullet.campaign.report import compare
 from chungus_bullet.campaign.runner import ResultsLog, run_jobs
-from chungus_bullet.run.config import RunConfig
+from chungus_bullet.run.config import RunConfig, from_dict
 
 from ..nav.worlds import corridor_world
 
@@ -39,6 +40,21 @@ def test_a_job_is_keyed_by_what_can_change_its_episode(corridor):
     assert c[0].key != a[0].key and c[0].folder != a[0].folder
     assert a[0].config["hil"]["annotator"] == "oracle" and a[0].config["output"]["dir"].startswith("/x/episodes/corridor-")
     assert P.parse_seeds(["0-2", "5"]) == [0, 1, 2, 5]
+
+
+def test_a_worker_splits_predictions_across_its_share_of_the_cores_through_the_jobs_config(corridor):
+    """perception.workers travels in the job's config (Mesa's threads in the environment); it is not
+    part of the key, and a campaign config that sets it keeps its own."""
+    job = P.plan(P.NAVIGATION_ROWS, ["chungus"], [(corridor, "corridor")], [0], RunConfig(), "/x")[0].to_dict()
+    share = cpu_share(4)
+    assert share == max(1, (os.cpu_count() or 1) // 4) and cpu_share(None) is None
+    cfg = from_dict(with_share(job, 4)["config"])
+    assert cfg.perception.workers == share and job["config"]["perception"]["workers"] == "none"   # a copy
+    assert job_key(cfg) == job["key"] and with_share(job, None) is job
+    own = P.plan(P.NAVIGATION_ROWS, ["chungus"], [(corridor, "corridor")], [0],
+                 RunConfig().updated({"perception.workers": 1}), "/x")[0].to_dict()
+    assert own["key"] == job["key"] and from_dict(with_share(own, 4)["config"]).perception.workers == 1
+    assert worker_env(4)["LP_NUM_THREADS"] == str(share) and "CHUNGUS_PERCEPTION_WORKERS" not in worker_env(4)
 
 
 def test_a_tiny_navigation_campaign_runs_resumes_and_reports(corridor, tmp_path):

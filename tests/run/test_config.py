@@ -94,7 +94,7 @@ def test_diff_and_tag_name_what_differs_from_the_defaults():
 
 def test_a_stored_config_is_compared_on_what_can_change_an_episode():
     base = RunConfig(method="chungus")
-    rec = outcome_record(base.updated({"output.video": True, "perception.torch_threads": 2}))
+    rec = outcome_record(base.updated({"output.video": True, "perception.torch_threads": 2, "perception.workers": 1}))
     assert mismatch(rec, base) == []
     assert mismatch(rec, base.updated({"hil.selection": "random"})) == ["hil.selection: 'smart', not 'random'"]
     assert mismatch({"method": "chungus", "alpha": 1.0}, base) == ["it was run before configs were recorded in full"]
