@@ -16,7 +16,7 @@ COMMAND_MODULES = (
     "chungus_bullet.sim.commands",         # worlds generate | preview
     "chungus_bullet.sim.drive",            # drive
     "chungus_bullet.perception.commands",  # dataset make, train, eval hdr | novelty
-    "chungus_bullet.hil.commands",         # label
+    "chungus_bullet.run.label",            # label (hil/commands.py run_label)
     "chungus_bullet.run.commands",         # run
     "chungus_bullet.campaign.commands",    # campaign
 )

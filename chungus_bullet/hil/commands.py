@@ -18,12 +18,14 @@ file name with its extension and kept as the file's own bytes (images/<file name
 
 The session folder (--session, default runs/label-<time>) holds the images, labels.jsonl, the
 feature cache, the head and labels.csv (the W-RIZZ pair-label format, in each image's own pixels);
-see hil/session.py. `chungus-bullet train SESSION -o head.pt` trains a head on it.
+see hil/session.py. `chungus-bullet train SESSION -o head.pt` trains a head on it. The command line
+is run/label.py's (its settings come from the run's config tree).
 """
 from __future__ import annotations
 
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -33,12 +35,11 @@ import numpy as np
 
 from ..errors import UserError
 from .annotators import ANNOTATORS, make_annotator
-from .asks import AskRequest, Reason, counted
-from .selection import STRATEGIES
+from .asks import AskRequest, Reason
 
 IMAGE_SIZE = (240, 424)
 WORLD_KINDS = ("forest", "warehouse", "lot", "dark_lot")
-from .session import IMAGE_SUFFIXES
+from .session import IMAGE_SUFFIXES, SessionStore
 
 
 @dataclass
@@ -204,69 +205,117 @@ def folder_frames(folder: Path, start: int = 0, frames: int | None = None, need_
 
 # ----------------------------------------------------------------------------- the command
 
-def run_label(source: str | None = None, *, annotator: str = "terminal", selection: str = "smart",
-              alpha: float = 1.0, metric: str = "l2", session: str | None = None, resume: str | None = None,
-              show_image: str | None = None, ascii: bool = False, label_noise: float = 0.0,
-              replay_file: str | None = None, seed: int = 0, frames: int | None = None, frame_every: int = 5,
-              renderer: str = "auto", threads: int | None = 1, annotator_obj=None, model=None, log=None,
-              every_image: bool = False) -> dict:
-    """The `label` subcommand as a function; returns a summary dict."""
-    from .session import SessionStore
+# the labelling settings a session records; `--resume` takes them from it (the values below for a
+# session from before a key was recorded: what labelling used then)
+HIL_KEYS = ("selection", "alpha", "metric", "margin", "min_distance", "max_label_depth", "second_gap")
+UNRECORDED = {"metric": "l2", "margin": 16, "min_distance": 40.0, "max_label_depth": 6.0, "second_gap": 1}
 
+
+def _annotator_name(name: str, log) -> str:
+    """hil.annotator as `label` reads it: auto is the terminal on a terminal, else the oracle."""
+    if name == "auto":
+        name = "terminal" if sys.stdin.isatty() and sys.stdout.isatty() else "oracle"
+        if name == "oracle":
+            log("annotator auto: no terminal, so the scripted oracle answers")
+    if name not in ANNOTATORS and ":" not in name:
+        raise UserError(f"unknown annotator {name!r}; choose one of {', '.join(ANNOTATORS)} "
+                        "or package.module:ClassName")
+    return name
+
+
+def _settings(source, config, resume, frames, frame_every: int, every_image: bool, log) -> tuple[dict, object]:
+    """(the session's labelling settings, the open store of `resume` or None). A new session's come
+    from the config tree and the arguments; a resumed one's from what it recorded."""
+    from ..perception.visibility import MIN_SNR
+
+    h = config.hil
+    new = {"source": None if source is None else str(source), **{k: getattr(h, k) for k in HIL_KEYS},
+           "alpha": float(h.alpha), "seed": int(config.seed), "frame_every": int(frame_every), "frames": frames,
+           "renderer": config.sim.renderer, "annotator": _annotator_name(h.annotator, log),
+           "label_noise": float(h.label_noise), "every_image": bool(every_image),
+           "min_snr": float(config.perception.min_snr)}
+    if not resume:
+        if source is None:
+            raise UserError("label needs a world or an image folder (or --resume DIR)")
+        return new, None
+    store = SessionStore.open(resume, kind="label")
+    old = store.config
+    if source is not None and str(source) != old.get("source"):
+        raise UserError(f"{resume} labels {old.get('source')!r}; drop SOURCE or start a new --session")
+    rec = {**new, **UNRECORDED, "min_snr": MIN_SNR,
+           **{k: v for k, v in old.items() if k not in ("annotator", "label_noise")}}   # as given now
+    rec["frames"] = frames if frames is not None else old.get("frames")
+    rec["every_image"] = every_image or bool(old.get("every_image", False))
+    return rec, store
+
+
+def _learner_config(config, rec: dict):
+    """The learner's HilConfig: the session's settings over the tree's `hil`; the novelty trigger
+    alone (the others need a robot that drives and a map); pixels too dark to see never picked
+    (perception/visibility.py; only night frames have any)."""
+    from dataclasses import replace
+
+    from .config import Triggers
+    return replace(config.hil, **{k: rec[k] for k in HIL_KEYS}, seed=int(rec["seed"]), min_snr=float(rec["min_snr"]),
+                   triggers=Triggers(unfamiliar="off", reroute=False))
+
+
+@contextmanager
+def _threads(perception):
+    """perception.torch_threads (none: torch's choice) and perception.workers for the block."""
+    import torch
+
+    from ..perception import workers
+    before = torch.get_num_threads()
+    if perception.torch_threads is not None:
+        # one thread by default: on 2 shared cores a frame took 3-6 s with 2 torch threads vs 0.3 s with 1
+        torch.set_num_threads(int(perception.torch_threads))
+    try:
+        with workers.using(perception.workers):
+            yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def run_label(source: str | None, config, *, session: str | None = None, resume: str | None = None,
+              frames: int | None = None, frame_every: int = 5, every_image: bool = False, annotator_obj=None,
+              model=None, log=None) -> dict:
+    """The `label` subcommand as a function; returns a summary dict. `source`: a world or an image
+    folder; `config`: the run's config tree (run/config.py RunConfig; label reads `hil`, `seed`,
+    `sim.renderer`, `perception`'s min_snr and threads, `output`'s show_image and ascii). `resume`:
+    continue that session with the settings it recorded (the annotator and threads as given).
+    `annotator_obj`: an Annotator instead of hil.annotator's; `model`: a TraversabilityModel."""
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     if frames is not None and frames < 1:
         raise UserError(f"--frames must be >= 1, got {frames}")
-    if resume:
-        store = SessionStore.open(resume, kind="label")
-        cfg = store.config
-        if source is not None and str(source) != cfg.get("source"):
-            raise UserError(f"{resume} labels {cfg.get('source')!r}; drop SOURCE or start a new --session")
-        source, selection, alpha, metric = cfg["source"], cfg["selection"], cfg["alpha"], cfg.get("metric", "l2")
-        seed, frame_every = cfg["seed"], cfg.get("frame_every", frame_every)
-        frames = frames if frames is not None else cfg.get("frames")
-        renderer = cfg.get("renderer", renderer)
-        every_image = every_image or bool(cfg.get("every_image", False))
-    else:
-        if source is None:
-            raise UserError("label needs a world or an image folder (or --resume DIR)")
-    from ..perception.visibility import MIN_SNR
-    from .config import HilConfig, Triggers
-    # pixels too dark to see are never picked (perception/visibility.py; only night frames have any);
-    # the novelty trigger alone (the others need a robot that drives and a map)
-    hil_cfg = HilConfig(alpha=float(alpha), selection=selection, metric=metric, min_snr=MIN_SNR, seed=int(seed),
-                        triggers=Triggers(unfamiliar="off", reroute=False))
-    if annotator not in ANNOTATORS and ":" not in annotator:
-        raise UserError(f"unknown annotator {annotator!r}; choose one of {', '.join(ANNOTATORS)} "
-                        "or package.module:ClassName")
-    src_path = Path(source)
+    rec, store = _settings(source, config, resume, frames, frame_every, every_image, log)
+    src_path = Path(rec["source"])
     is_folder = src_path.is_dir()
-    spec = None
-    if not is_folder:
-        spec = load_world_arg(str(source), seed)
-    elif annotator == "oracle" and not (src_path / "gt").is_dir():
-        raise UserError(f"{source}: images have no ground truth (no {src_path / 'gt'}/<name>.npy), so --annotator "
-                        "oracle cannot answer; use --annotator terminal or replay, or label a world")
+    spec = None if is_folder else load_world_arg(rec["source"], rec["seed"])
+    if is_folder and rec["annotator"] == "oracle" and not (src_path / "gt").is_dir():
+        raise UserError(f"{rec['source']}: images have no ground truth (no {src_path / 'gt'}/<name>.npy), so "
+                        "--annotator oracle cannot answer; use --annotator terminal or replay, or label a world")
     # (the terminal annotator checks for a terminal here, after the inputs: a bad one is named first)
-    ann = annotator_obj or make_annotator(annotator, label_noise=label_noise, seed=seed, replay_file=replay_file,
-                                          mode="ascii" if ascii else "auto", show_image=show_image)
-    if not resume:
-        session = session or f"runs/label-{time.strftime('%Y%m%d-%H%M%S')}"
-        store = SessionStore.create(session, {"source": str(source), "selection": selection, "alpha": float(alpha),
-                                              "metric": metric, "seed": int(seed), "frame_every": int(frame_every),
-                                              "frames": frames, "renderer": renderer, "annotator": annotator,
-                                              "label_noise": float(label_noise), "every_image": bool(every_image),
-                                              **({"ids": "file"} if is_folder else {})})
-    import torch
+    ann = annotator_obj or make_annotator(rec["annotator"], label_noise=config.hil.label_noise, seed=rec["seed"],
+                                          replay_file=config.hil.replay_file, show_image=config.output.show_image,
+                                          mode="ascii" if config.output.ascii else "auto")
+    if store is None:
+        store = SessionStore.create(session or f"runs/label-{time.strftime('%Y%m%d-%H%M%S')}",
+                                    {**rec, **({"ids": "file"} if is_folder else {})})
     from ..perception.backbone import get_backbone
     from ..perception.head import HIL_HEAD_CONFIG
     from ..perception.model import TraversabilityModel
-    from .loop import HilConfig, HilLearner
-    if threads:
-        # one thread by default: on 2 shared cores a frame took 3-6 s with 2 torch threads vs 0.3 s with 1
-        torch.set_num_threads(int(threads))
-    if model is None:
-        model = TraversabilityModel(get_backbone("auto"), HIL_HEAD_CONFIG, seed=int(seed))
-    learner = HilLearner(model, ann, hil_cfg, store=store, log=log)
+    from .loop import HilLearner
+    with _threads(config.perception):
+        if model is None:
+            model = TraversabilityModel(get_backbone("auto"), HIL_HEAD_CONFIG, seed=int(rec["seed"]))
+        learner = HilLearner(model, ann, _learner_config(config, rec), store=store, log=log)
+        return _label_loop(learner, store, rec, spec, is_folder, resume, log)
+
+
+def _label_loop(learner, store, rec: dict, spec, is_folder: bool, resume, log) -> dict:
+    """Show the learner every frame of the source until it ends or the annotator quits; the summary."""
+    src_path, frames = Path(rec["source"]), rec["frames"]
     t_wall = time.monotonic()
     asked_frames: list[int] = []
     unreadable: list[str] = []
@@ -278,28 +327,14 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
             start = learner.resume_frame() or 0
             log(f"resumed {store.root}: {n} labelled image(s), {len(learner.labels)} label(s); from frame {start}")
         if is_folder:
-            files, _ = folder_files(src_path)
             by_file = store.config.get("ids") == "file"     # (older sessions: ids without the suffix)
-            names = image_names(files, by_file)
-            if by_file:                                 # images/<file name>: the file's own bytes
-                store.originals = dict(zip(names, files))
-            total = min(len(names), frames) if frames is not None else len(names)
-            index = {n: k for k, n in enumerate(names)}
-            bad_at = {n: k for k, n in enumerate(p.name for p in files)}
-
-            def _position(image):
-                """'n of N' among the readable images (a corrupt file is only known once it is read)."""
-                if image not in index:
-                    return None
-                before = sum(1 for b in unreadable if bad_at.get(b, -1) < index[image])
-                return f"{index[image] + 1 - before} of {total - len(unreadable)}"
-            learner.position = _position
-            it = folder_frames(src_path, start=start, frames=frames, need_gt=annotator == "oracle", log=log,
+            learner.position = _folder_position(src_path, frames, by_file, store, unreadable)
+            it = folder_frames(src_path, start=start, frames=frames, need_gt=rec["annotator"] == "oracle", log=log,
                                unreadable=unreadable, by_file=by_file)
         else:
-            it = world_frames(spec, seed=int(seed), frames=frames, frame_every=int(frame_every), renderer=renderer,
-                              start=start, log=log)
-        every = AskRequest(Reason.NOVEL) if every_image else None
+            it = world_frames(spec, seed=int(rec["seed"]), frames=frames, frame_every=int(rec["frame_every"]),
+                              renderer=rec["renderer"], start=start, log=log)
+        every = AskRequest(Reason.NOVEL) if rec["every_image"] else None
         for i, frame in it:
             n_frames += 1
             res = learner.observe_frame(i, frame, request=every)
@@ -316,49 +351,25 @@ def run_label(source: str | None = None, *, annotator: str = "terminal", selecti
         store.close()
     tot = learner.totals()
     tot["labels"] = len(store.labels)          # every confirmed label, also of an unfinished image
-    summary = {"session": str(store.root), "source": str(source), "frames": n_frames,
-               "asked_frames": asked_frames, "quit": quit_, "unreadable": unreadable,
-               "labels_csv": str(csv_path), "wall_s": round(time.monotonic() - t_wall, 3), **tot}
-    return summary
+    return {"session": str(store.root), "source": rec["source"], "frames": n_frames, "asked_frames": asked_frames,
+            "quit": quit_, "unreadable": unreadable, "labels_csv": str(csv_path),
+            "wall_s": round(time.monotonic() - t_wall, 3), **tot}
 
 
-def _cmd_label(args) -> int:
-    s = run_label(args.source, annotator=args.annotator, selection=args.selection, alpha=args.alpha,
-                  metric=args.metric, session=args.session, resume=args.resume, show_image=args.show_image,
-                  ascii=args.ascii, label_noise=args.label_noise, replay_file=args.replay_file, seed=args.seed,
-                  frames=args.frames, frame_every=args.frame_every, renderer=args.renderer, threads=args.threads,
-                  every_image=args.every_image)
-    how = "stopped by the annotator; " if s["quit"] else ""
-    what = "images" if Path(s["source"]).is_dir() else "frames"
-    bad = f" ({len(s['unreadable'])} unreadable, skipped: {', '.join(s['unreadable'][:3])})" if s["unreadable"] else ""
-    print(f"label: {how}{s['frames']} {what}{bad}, asked on {s['pauses']}, {counted(s['images_labelled'], 'image')} / "
-          f"{counted(s['labels'], 'label')}; annotation {s['annotation_s']:.1f} s, retrain {s['retrain_s']:.1f} s; "
-          f"session {s['session']} (resume with --resume {s['session']}), labels {s['labels_csv']}")
-    return 0
+def _folder_position(src_path: Path, frames, by_file: bool, store, unreadable: list):
+    """The prompt's 'n of N' among a folder's readable images (a corrupt file is only known once it
+    is read); also points the store at each image's own file."""
+    files, _ = folder_files(src_path)
+    names = image_names(files, by_file)
+    if by_file:                                 # images/<file name>: the file's own bytes
+        store.originals = dict(zip(names, files))
+    total = min(len(names), frames) if frames is not None else len(names)
+    index = {n: k for k, n in enumerate(names)}
+    bad_at = {n: k for k, n in enumerate(p.name for p in files)}
 
-
-def register(subparsers) -> None:
-    ap = subparsers.add_parser("label", help="label traversability pairs in the HiL loop (terminal or scripted)",
-                               description=__doc__.split("\n\n")[0])
-    ap.add_argument("source", nargs="?", metavar="DIR_OR_WORLD",
-                    help="image folder, world .json, or world kind (forest|warehouse|lot|dark_lot)")
-    ap.add_argument("--annotator", default="terminal", metavar="WHO",
-                    help="who answers: terminal | oracle | replay | package.module:ClassName (default: terminal)")
-    ap.add_argument("--selection", choices=STRATEGIES, default="smart", help="pixel selection (default: smart)")
-    ap.add_argument("--alpha", type=float, default=1.0, help="novelty threshold mu + alpha*sigma (default: 1)")
-    ap.add_argument("--metric", choices=("l2", "cosine"), default="l2", help="novelty index metric (default: l2)")
-    ap.add_argument("--session", metavar="DIR", default=None, help="new session folder (default: runs/label-<time>)")
-    ap.add_argument("--resume", metavar="DIR", default=None, help="continue the session in DIR")
-    ap.add_argument("--show-image", metavar="PATH", default=None,
-                    help="also write every prompt as a full-resolution PNG to PATH (view it in an image viewer)")
-    ap.add_argument("--ascii", action="store_true", help="plain ASCII drawing for terminals without colour")
-    ap.add_argument("--label-noise", type=float, default=0.0, help="oracle: probability of a wrong answer")
-    ap.add_argument("--replay-file", metavar="FILE", default=None, help="replay: labels.jsonl, session dir or CSV")
-    ap.add_argument("--seed", type=int, default=0, help="seed of selection, oracle noise, head and drive")
-    ap.add_argument("--frames", type=int, default=None, help="stop after N frames (default: the whole drive)")
-    ap.add_argument("--every-image", action="store_true",
-                    help="ask about every image, not only the novel ones (labelling a folder of your own)")
-    ap.add_argument("--frame-every", type=int, default=5, help="control ticks (0.1 s) between frames (default: 5)")
-    ap.add_argument("--renderer", choices=("auto", "egl", "tiny"), default="auto", help="simulator renderer")
-    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1; 0 = torch's default)")
-    ap.set_defaults(func=_cmd_label)
+    def position(image):
+        if image not in index:
+            return None
+        before = sum(1 for b in unreadable if bad_at.get(b, -1) < index[image])
+        return f"{index[image] + 1 - before} of {total - len(unreadable)}"
+    return position

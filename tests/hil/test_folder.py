@@ -13,6 +13,7 @@ from chungus_bullet.hil.annotators import PairRequest, ScriptedAnnotator
 from chungus_bullet.hil.commands import run_label
 from chungus_bullet.hil.labelui import DISPLAY_MAX, LabelUI
 from chungus_bullet.labels import read_csv, relation_from_values
+from chungus_bullet.run.config import RunConfig
 
 from .conftest import scene
 
@@ -134,11 +135,39 @@ class Recorder(ScriptedAnnotator):
 
 def test_prompt_says_image_n_of_the_folder(folder, tmp_path):
     ann = Recorder()
-    s = run_label(str(folder), annotator="oracle", annotator_obj=ann, every_image=True,
+    s = run_label(str(folder), RunConfig().updated({"hil.annotator": "oracle"}), annotator_obj=ann, every_image=True,
                   session=str(tmp_path / "s"), log=lambda m: None)
     assert s["unreadable"] == ["broken.png"]
     firsts = [c.split(" | ")[0] for c in ann.contexts]
     assert firsts[0] == "image 1 of 3 (road_640x480.png)" and firsts[-1] == "image 3 of 3 (zz_tall.jpeg)"
+
+
+def test_label_takes_the_config_tree_and_a_resume_keeps_the_sessions_settings(folder, tmp_path, monkeypatch, capsys):
+    """label's flags, --config and --set are keys of the run's tree; the session records what it
+    labels with, and --resume goes on with that, whatever the command line says now."""
+    from chungus_bullet.hil import loop
+
+    seen = []
+    real = loop.HilLearner.__init__
+
+    def spy(self, model, annotator, config, **kw):
+        seen.append(config)
+        real(self, model, annotator, config, **kw)
+    monkeypatch.setattr(loop.HilLearner, "__init__", spy)
+    s = tmp_path / "s"
+    assert main(["label", str(folder), "--annotator", "oracle", "--alpha", "2", "--set", "hil.second_gap=2",
+                 "--frames", "1", "--session", str(s)]) == 0
+    meta = json.loads((s / "session.json").read_text())["config"]
+    assert (meta["alpha"], meta["second_gap"], meta["annotator"], meta["seed"]) == (2.0, 2, "oracle", 0)
+    assert seen[-1].alpha == 2.0 and seen[-1].second_gap == 2 and seen[-1].triggers.reroute is False
+    assert seen[-1].triggers.unfamiliar == "off" and seen[-1].min_snr == RunConfig().perception.min_snr
+    assert main(["label", "--resume", str(s), "--annotator", "oracle", "--alpha", "3", "--set", "hil.second_gap=5",
+                 "--seed", "4"]) == 0
+    assert (seen[-1].alpha, seen[-1].second_gap, seen[-1].seed) == (2.0, 2, 0)       # the session's own
+    capsys.readouterr()
+    assert main(["label", str(folder), "--set", "hil.alpah=2", "--session", str(tmp_path / "never")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: config: unknown key hil.alpah (did you mean hil.alpha?)"] and not (tmp_path / "never").exists()
 
 
 def _request(rgb_a, rgb_b, xa=5, ya=5, xb=7, yb=7, strategy="smart"):
