@@ -87,14 +87,16 @@ class PerceptionSection:
                                         "pass); none: min(2, the CPUs this process may use)")
     dinov2_precision: str = setting("auto", "auto | bf16 | fp32: DINOv2's matrix products in bf16 (faster, close "
                                             "to but not bit for bit fp32) or fp32 (the official model bit for "
-                                            "bit); auto: bf16 where the CPU has native bf16, else fp32")
+                                            "bit); auto: bf16 where the CPU has native bf16, else fp32 "
+                                            "(docs/ARCHITECTURE.md, \"Perception speed\")")
     dinov2_input: tuple[int, int] = setting((224, 224), "[px] DINOv2's network input H, W (multiples of 14); "
                                                         "(224, 392) keeps the camera's aspect (16x28 patches) at a "
-                                                        "higher cost (paper: 224x224)")
+                                                        "higher cost (paper: 224x224; docs/ARCHITECTURE.md, \"Perception "
+                                                        "speed\")")
     last_stage: str = setting("auto", "hidden | logit | auto: what the upsampler's last stage carries for the "
                                       "dense traversability; hidden is exact, logit runs the head on the 128x128 "
                                       "stage (close, not exact); auto: logit for DINOv2, hidden for the embedded "
-                                      "backbones")
+                                      "backbones (docs/ARCHITECTURE.md, \"Perception speed\")")
     evaluate: str = setting("reads", "reads | frame: the prediction evaluated only at the pixels the map and the "
                                      "unfamiliar trigger read (close to the whole frame's, not bit for bit: the "
                                      "episodes differ slightly from those of results/), or over the whole frame "
