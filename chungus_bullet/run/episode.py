@@ -51,11 +51,13 @@ def run_episode(config: RunConfig = RunConfig(), world=None, *, resume: str | No
     to continue; `annotator`: an Annotator object instead of `config.hil.annotator`; `sim_factory`:
     (spec, config) -> a simulator instead of PyBullet's; `wrappers`: callables env -> a
     gymnasium.Wrapper laid over the env (outermost last). Writes `config.output.dir` when set."""
+    from ..perception import workers
     from ..perception.train import torch_threads
     from ..sim.presets import resolve_world
 
     spec = world if world is not None else resolve_world(config.world)
-    with torch_threads(config.perception.torch_threads):
+    # torch's threads and the prediction's workers (perception/workers.py) for this episode
+    with torch_threads(config.perception.torch_threads), workers.using(config.perception.workers):
         return Episode(config, spec, resume, annotator, sim_factory, wrappers).run()
 
 
