@@ -407,9 +407,9 @@ def section_alternatives(rgb, repeats: int) -> None:
 def section_training(args, repeats: int) -> None:
     from chungus_bullet.labels import PairLabel
     from chungus_bullet.perception.backbone import EmbeddedBackbone
+    from chungus_bullet.perception.cache import FeatureCache
     from chungus_bullet.perception.head import HIL_HEAD_CONFIG, HeadConfig
     from chungus_bullet.perception.model import TraversabilityModel
-    from chungus_bullet.perception.cache import FeatureCache
     from chungus_bullet.perception.novelty import NoveltyIndex
     from chungus_bullet.perception.train import train_head
     from tests.perception.synth import scene
@@ -459,7 +459,7 @@ def section_training(args, repeats: int) -> None:
                  f"2 s floor; {gflop:.0f} GFLOP in the GEMMs = {gflop / sec:.0f} GFLOP/s"))
     a, b = torch.randn(2048, 2048), torch.randn(2048, 2048)
     best = min(med(lambda: a @ b, 1, 1) for _ in range(7))
-    rows.append((f"  this CPU: 2048^2 sgemm, best of 7", [best],
+    rows.append(("  this CPU: 2048^2 sgemm, best of 7", [best],
                  f"{2 * 2048 ** 3 / best / 1e9:.0f} GFLOP/s at {torch.get_num_threads()} threads: "
                  f"2 s would need {gflop / 2:.0f}"))
     idx = NoveltyIndex()
@@ -478,9 +478,8 @@ def section_episode(worlds: str, timeout_s: float = 60.0) -> None:
     import json
     import subprocess
 
-    from chungus_bullet.perception.dinov2 import DinoViTS14
-
     from chungus_bullet.perception.backbone import get_backbone
+    from chungus_bullet.perception.dinov2 import DinoViTS14
 
     stages = ("render", "perception", "mapping", "control", "physics")
     default = get_backbone("auto").name

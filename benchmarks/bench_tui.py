@@ -73,7 +73,7 @@ def build(cols, rows, mode, strategy="smart"):
 
     from chungus_bullet.hil.annotators import PairRequest
     from chungus_bullet.hil.selection import valid_mask
-    from chungus_bullet.hil.tui import COLOR_DEPTHS, build_label_app
+    from chungus_bullet.hil.tui import COLOR_DEPTHS
     rgb, sky = noisy_scene()
     if IMAGE:
         import cv2

@@ -33,13 +33,13 @@ def main(argv=None) -> int:
     import numpy as np
     import torch
 
-    from chungus_bullet.perception.checkpoints import hil_model
+    from chungus_bullet.perception.backbone import get_backbone
     from chungus_bullet.perception.cache import FeatureCache
+    from chungus_bullet.perception.checkpoints import hil_model
     from chungus_bullet.run.config import RunConfig
     from chungus_bullet.sim import planner
     from chungus_bullet.sim.presets import resolve_world
     from chungus_bullet.sim.simulator import SimConfig, Simulator
-    from chungus_bullet.perception.backbone import get_backbone
     from chungus_bullet.wvn.online import WvnPredictor
 
     torch.set_num_threads(1)

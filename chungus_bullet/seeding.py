@@ -33,5 +33,5 @@ class SeedTree:
     def int_seed(self, name: str) -> int:
         return int(self.sequence(name).generate_state(1, dtype=np.uint32)[0])
 
-    def child(self, name: str) -> "SeedTree":
+    def child(self, name: str) -> SeedTree:
         return SeedTree(self.int_seed(name))

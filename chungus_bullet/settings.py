@@ -16,7 +16,8 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import textwrap
-from typing import Any, Callable, TypeVar, overload
+from collections.abc import Callable
+from typing import Any, TypeVar, overload
 
 DOC = "doc"                  # the metadata key of a field's documentation
 T = TypeVar("T")

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 STAGES = ("render", "perception", "mapping", "control", "physics")
 
-_ACTIVE: ContextVar["Timings | None"] = ContextVar("chungus_bullet_timings", default=None)
+_ACTIVE: ContextVar[Timings | None] = ContextVar("chungus_bullet_timings", default=None)
 
 
 @dataclass

@@ -347,8 +347,8 @@ def main(argv=None) -> int:
         total = sum(r.get("mutants", 0) for r in results.values())
         killed = sum(r.get("killed", 0) for r in results.values())
         print()
-        print(f"| module | sites | mutants | killed | score |")
-        print(f"|---|---:|---:|---:|---:|")
+        print("| module | sites | mutants | killed | score |")
+        print("|---|---:|---:|---:|---:|")
         for m, r in results.items():
             if "mutants" in r:
                 print(f"| {m} | {r['sites']} | {r['mutants']} | {r['killed']} | {100 * r['killed'] / max(r['mutants'], 1):.0f} % |")

@@ -44,7 +44,13 @@ def main() -> int:
 
     from chungus_bullet.perception.backbone import Backbone, EmbeddedBackbone
     from chungus_bullet.perception.dataset import ENVIRONMENTS, DatasetConfig, _plan_world, world_seed
-    from chungus_bullet.perception.geometry import default_weights_path, groundness_target, neighbourhood, raisedness_target, train_geometry
+    from chungus_bullet.perception.geometry import (
+        default_weights_path,
+        groundness_target,
+        neighbourhood,
+        raisedness_target,
+        train_geometry,
+    )
     from chungus_bullet.perception.train import torch_threads
     from chungus_bullet.sim.generate import generate_world
     from chungus_bullet.sim.planner import plan_grid

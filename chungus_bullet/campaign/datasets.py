@@ -58,8 +58,8 @@ def novelty(root: Path, images: int, seed: int, backbone: str = "auto", log=prin
 def hdr(root: Path, images: int, seed: int, backbone: str = "auto", log=print) -> tuple[str, dict]:
     from ..perception.backbone import get_backbone
     from ..perception.commands import build_cache, cache_path, pair_predictions
-    from ..perception.metrics import hdr_table
     from ..perception.head import HeadConfig
+    from ..perception.metrics import hdr_table
     from ..perception.model import TraversabilityModel
 
     ds = dataset(root, images, seed, log)

@@ -100,8 +100,8 @@ def execute_episode(job: dict) -> dict:
     """Run one job's episode in this process (a worker); its results row. An episode folder that
     already holds this config's result.json is read, not run again."""
     from ..run.config import from_dict
-    from .identity import mismatch
     from ..run.episode import run_episode
+    from .identity import mismatch
 
     cfg = from_dict(job["config"])
     folder = Path(cfg.output.dir)

@@ -25,9 +25,10 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -82,7 +83,7 @@ class PairRequest:
                                          #     unfamiliar | reroute (pixel a closed the robot's way)
     labels_before: int | None = None     # the session's labels before this image's first pair (the
                                          #     prompt counts on with each pair confirmed here)
-    redraw: Callable[[], "PairRequest"] | None = None   # a fresh pair for this slot (the UI's `n`)
+    redraw: Callable[[], PairRequest] | None = None   # a fresh pair for this slot (the UI's `n`)
 
     @property
     def intra(self) -> bool:
@@ -271,7 +272,8 @@ class TerminalAnnotator:
 
     def __init__(self, mode: str = "auto", show_image: str | os.PathLike | None = None,
                  input=None, output=None, check_terminal: bool = True):
-        from .tui import check_terminal as _check, resolve_mode
+        from .tui import check_terminal as _check
+        from .tui import resolve_mode
         self.mode = resolve_mode(mode)
         self.show_image = Path(show_image) if show_image else None
         self.input = input
@@ -281,8 +283,9 @@ class TerminalAnnotator:
         self.started = None
 
     def annotate_image(self, requests, on_confirm=None, on_undo=None):
-        from .tui import run_label_app
         import time
+
+        from .tui import run_label_app
         if self.started is None:
             self.started = time.monotonic()
         return run_label_app(list(requests), on_confirm=on_confirm, on_undo=on_undo, mode=self.mode,
@@ -294,7 +297,7 @@ class TerminalAnnotator:
         return None if out is None else out[0]
 
 
-def load_annotator(spec: str, seed: int = 0) -> "Annotator":
+def load_annotator(spec: str, seed: int = 0) -> Annotator:
     """A user's annotator from "package.module:ClassName": the class is made with `seed=` when its
     constructor takes one, else with no arguments. A class with only `annotate` gets the scripted
     annotators' `annotate_image`. Anything wrong is one UserError line."""
@@ -343,7 +346,7 @@ class _Wrapped(ScriptedAnnotator):
 
 
 def make_annotator(name: str, *, label_noise: float = 0.0, seed: int = 0, replay_file=None,
-                   mode: str = "auto", show_image=None) -> "Annotator":
+                   mode: str = "auto", show_image=None) -> Annotator:
     if ":" in name:
         return load_annotator(name, seed)
     if name == "oracle":

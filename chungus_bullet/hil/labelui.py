@@ -5,16 +5,26 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 import cv2
 import numpy as np
 
 from ..labels import PairLabel, relation_from_values
 from .asks import SKIP, Reason, counted
-from .termimage import (LABEL_COLOURS, ROLE_CHARS, Crosshair, annotate_png, fit_cells, grid_fragments,
-                        overlay_prediction, render_cells, roles, traversability_colours)
+from .termimage import (
+    LABEL_COLOURS,
+    ROLE_CHARS,
+    Crosshair,
+    annotate_png,
+    fit_cells,
+    grid_fragments,
+    overlay_prediction,
+    render_cells,
+    roles,
+    traversability_colours,
+)
 
 MIN_COLS = 40     # smallest terminal that shows an image worth labelling
 MIN_ROWS = 12

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable
 
 import numpy as np
 
@@ -41,9 +41,16 @@ from .annotators import SKIP, AnnotatorError, PairRequest, as_answer
 from .asks import AskRequest, Reason, counted
 from .config import UNFAMILIAR_RAISED, HilConfig
 from .records import Assessment, ObserveResult, PauseRecord, image_id_for  # noqa: F401 (re-exported)
-from .selection import (UNFAMILIAR_NEAR, segment_map, select_cross, select_intra, select_target,
-                        select_unfamiliar, unfamiliar_blob, valid_mask)
-
+from .selection import (
+    UNFAMILIAR_NEAR,
+    segment_map,
+    select_cross,
+    select_intra,
+    select_target,
+    select_unfamiliar,
+    unfamiliar_blob,
+    valid_mask,
+)
 
 MIN_NEAR_PIXELS = 2000           # fewer near pixels than this: the far ones stay pickable
 
@@ -124,7 +131,7 @@ class HilLearner:
         """`assess`, then (if it says so) `on_pause` and `ask`: one image end to end."""
         return self._observe(self.assess(frame_id, rgb, gt, sky, segments, feats, depth, request, target, raised))
 
-    def _observe(self, a: "Assessment") -> ObserveResult:
+    def _observe(self, a: Assessment) -> ObserveResult:
         if a.reason is None:
             return a.result()
         self.paused = True
@@ -138,7 +145,7 @@ class HilLearner:
                 self.on_resume(a.image)
 
     def assess_frame(self, frame_id, frame, feats=None, request: AskRequest | None = None,
-                     visible: np.ndarray | None = None, target=None) -> "Assessment":
+                     visible: np.ndarray | None = None, target=None) -> Assessment:
         """`assess` for a simulator CameraFrame (rgb, traversability, sky, depth, segmentation,
         class_ids). Pixels beyond `max_label_depth` join the sky as never picked (they are stored
         with it, so a resumed session picks the same pixels), unless that leaves fewer than
@@ -180,7 +187,7 @@ class HilLearner:
     def assess(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
                segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,
                request: AskRequest | None = None, target=None, raised: np.ndarray | None = None,
-               sim_time: float | None = None) -> "Assessment":
+               sim_time: float | None = None) -> Assessment:
         """Predict one image and decide whether to ask about it; nothing is asked yet (`ask` does,
         after the caller has stopped the robot). gt: ground-truth traversability (oracle only);
         sky: (H, W) bool, never picked; segments: region ids (selection avoids two pixels of one
@@ -319,7 +326,7 @@ class HilLearner:
                            reason=Reason.NOVEL.value if req.intra else req.reason)
         return redraw
 
-    def ask(self, a: "Assessment") -> ObserveResult:
+    def ask(self, a: Assessment) -> ObserveResult:
         """Ask the annotator about an assessed frame (`assess` said why), add its labels, retrain the
         head from scratch on every label (paper Sec. III-B) and predict the frame again. The caller
         has stopped the robot; the annotator's time is charged to the episode clock."""
@@ -405,7 +412,7 @@ class HilLearner:
         return ObserveResult(image, True, novel, dist, thr, labels, annotation_s, wall, retrain_s, pred_after,
                              reason=reason)
 
-    def _context(self, image: str, a: "Assessment", n_labels: int) -> str:
+    def _context(self, image: str, a: Assessment, n_labels: int) -> str:
         """What the prompt says about this ask: which image, the labels so far (this image's
         confirmed ones included; the terminal UI counts on as pairs are confirmed), the sim time, why."""
         where = self.position(image) if self.position is not None else None

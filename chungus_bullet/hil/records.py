@@ -63,7 +63,7 @@ class Assessment:
     unfamiliar: tuple | None = None      # (blob mask, familiarity map) of an unfamiliar ask
     sim_time: float | None = None        # [s] the simulator's clock when the frame was taken
 
-    def result(self) -> "ObserveResult":
+    def result(self) -> ObserveResult:
         """The ObserveResult of a frame that was not asked about."""
         return ObserveResult(self.image, False, False, self.distance, self.threshold, prediction=self.prediction)
 

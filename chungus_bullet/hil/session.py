@@ -193,7 +193,7 @@ class SessionStore:
 
     # -- opening ----------------------------------------------------------------------------
     @classmethod
-    def create(cls, root: str | os.PathLike, config: dict | None = None) -> "SessionStore":
+    def create(cls, root: str | os.PathLike, config: dict | None = None) -> SessionStore:
         root = Path(root)
         if (root / "labels.jsonl").exists() or (root / "session.json").exists():
             raise UserError(f"{root}: already a session folder; continue it with --resume {root}")
@@ -209,7 +209,7 @@ class SessionStore:
         return cls(root, meta["config"], SessionState(), 0)
 
     @classmethod
-    def open(cls, root: str | os.PathLike, kind: str | None = None) -> "SessionStore":
+    def open(cls, root: str | os.PathLike, kind: str | None = None) -> SessionStore:
         """The session in `root`; `kind` ("run" or "label"): the wrong kind of session is refused
         before anything in the folder is touched."""
         root = Path(root)
@@ -339,6 +339,7 @@ class SessionStore:
     # -- head, cache, export ------------------------------------------------------------------
     def save_head(self, model, labels: list[PairLabel]) -> None:
         import io
+
         import torch
         bio = io.BytesIO()
         torch.save({"state": model.state_dict(), "n_labels": len(labels), "digest": labels_digest(labels)}, bio)

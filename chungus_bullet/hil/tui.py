@@ -27,7 +27,7 @@ import os
 import shutil
 import sys
 import time
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 from prompt_toolkit.application import Application
 from prompt_toolkit.key_binding import KeyBindings

@@ -42,10 +42,10 @@ def panel(img_bgr: np.ndarray, title: str) -> np.ndarray:
 def demonstrate(world: str, seed: int, demo_s: float | None):
     """(config, predictor, {node id: frame}, demonstration stats): WVN's demonstration in `world`
     as a WVN (5 min) episode with this seed runs it, the frame of each mission node kept."""
+    from ..envs.jackal_nav import JackalNavEnv
     from ..perception.backbone import get_backbone
     from ..run.config import RunConfig
     from ..seeding import SeedTree
-    from ..envs.jackal_nav import JackalNavEnv
     from ..sim.presets import resolve_world
     from ..wvn.demo import demo_tour, run_demo
     from ..wvn.online import WvnPredictor

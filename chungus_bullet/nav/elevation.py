@@ -234,7 +234,7 @@ class ElevationMap:
         reads = self.trav_reads(depth, K, T_world_cam)
         return self.fuse_reads(reads, trav.reshape(-1)[reads.pixels])
 
-    def trav_reads(self, depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> "TravReads":
+    def trav_reads(self, depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> TravReads:
         """Where `fuse_traversability` reads the image for this camera pose and the current height
         layer (call it after `update_depth`): the pixels it reads, and which cell each reading
         goes to. A prediction need only be evaluated at `reads.pixels` (docs/ARCHITECTURE.md,
@@ -285,7 +285,7 @@ class ElevationMap:
         top_reads = (cells_t, inv[n:]) if cells_t.size else None
         return TravReads((H, W), (r0, r1, q0, q1), pixels, cells_m, inv[:n], top_reads)
 
-    def fuse_reads(self, reads: "TravReads", values: np.ndarray) -> int:
+    def fuse_reads(self, reads: TravReads, values: np.ndarray) -> int:
         """Fuse `values` (P,), the prediction at `reads.pixels` (NaN: no reading), into the
         layer as `fuse_traversability` fuses a whole image; returns the cells updated."""
         c = self.config

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -81,9 +81,9 @@ def train_big_chungus(path, worlds=("forest", "warehouse", "lot", "dark_lot"), i
     from ..sim.presets import resolve_world
     from ..sim.simulator import SimConfig, Simulator
     from .backbone import get_backbone
+    from .cache import FeatureCache
     from .head import HeadConfig
     from .model import TraversabilityModel
-    from .cache import FeatureCache
 
     t0 = time.perf_counter()
     seeds = SeedTree(seed)

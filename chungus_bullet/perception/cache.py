@@ -109,7 +109,7 @@ class FeatureCache:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "FeatureCache":
+    def load(cls, path: str | os.PathLike) -> FeatureCache:
         path = Path(path)
         if not path.is_file():
             raise UserError(f"{path}: no such feature cache")

@@ -103,7 +103,7 @@ class LabelledFolder:
         self.by_name = {n: None for n in images}
 
     @classmethod
-    def load(cls, root) -> "LabelledFolder":
+    def load(cls, root) -> LabelledFolder:
         from ..labels import read_csv
         root = Path(root)
         csv_path = root / "labels.csv"
@@ -145,7 +145,7 @@ class LabelledFolder:
         return None
 
 
-def load_labelled(root) -> "object":
+def load_labelled(root) -> object:
     """A Dataset (`dataset make`) or a LabelledFolder; anything else is one line saying what it takes."""
     p = Path(root)
     if not p.exists():

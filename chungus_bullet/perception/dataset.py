@@ -373,7 +373,7 @@ class Dataset:
         self.labels = labels          # split -> list[PairLabel]
 
     @classmethod
-    def load(cls, root) -> "Dataset":
+    def load(cls, root) -> Dataset:
         root = Path(root)
         fpath = root / "frames.csv"
         if not fpath.is_file():

@@ -129,7 +129,7 @@ class DinoViTS14(nn.Module):
         self.norm = nn.LayerNorm(dim, eps=1e-6)
         self._pos_cache: dict = {}
 
-    def init_random(self, generator: torch.Generator) -> "DinoViTS14":
+    def init_random(self, generator: torch.Generator) -> DinoViTS14:
         """Random weights (for tests and timing), deterministic given the generator."""
         with torch.no_grad():
             for name, p in self.named_parameters():
@@ -280,7 +280,7 @@ class DinoV2Backbone(Backbone):
         self.grid_shape = (h // PATCH, w // PATCH)      # known before the backbone runs (model.features)
 
     @classmethod
-    def random(cls, seed: int = 0, **kwargs) -> "DinoV2Backbone":
+    def random(cls, seed: int = 0, **kwargs) -> DinoV2Backbone:
         return cls(model=DinoViTS14().init_random(torch.Generator().manual_seed(seed)), **kwargs)
 
     @property

@@ -56,14 +56,14 @@ class Cells:
     trav: np.ndarray          # (N,) float ground-truth traversability (mean over the cell)
     frame: np.ndarray         # (N,) int frame index
 
-    def where(self, mask) -> "Cells":
+    def where(self, mask) -> Cells:
         return Cells(self.features[mask], self.cls[mask], self.dist[mask], self.trav[mask], self.frame[mask])
 
     def band(self, band) -> np.ndarray:
         return (self.dist >= band[0]) & (self.dist < band[1])
 
     @staticmethod
-    def concat(parts: list["Cells"]) -> "Cells":
+    def concat(parts: list[Cells]) -> Cells:
         return Cells(*(np.concatenate([getattr(p, f) for p in parts]) for f in
                        ("features", "cls", "dist", "trav", "frame")))
 

@@ -19,7 +19,6 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-
 FEATURE_DIM = 384
 
 
@@ -74,7 +73,7 @@ class TraversabilityHead(nn.Module):
         self.fc2 = nn.Conv2d(config.hidden, 1, 1)
         self.recon = nn.Conv2d(config.hidden, config.in_dim, 1)
 
-    def init_seeded(self, generator: torch.Generator) -> "TraversabilityHead":
+    def init_seeded(self, generator: torch.Generator) -> TraversabilityHead:
         """PyTorch's default conv init (uniform +-1/sqrt(fan_in)), drawn from `generator`."""
         with torch.no_grad():
             for conv in (self.fc1, self.fc2, self.recon):

@@ -80,7 +80,7 @@ class InvariantProjection:
                  row_index=np.int64(self.row_index), n_in=np.int64(self.n_in))
 
     @classmethod
-    def load(cls, path: str | Path | None = None) -> "InvariantProjection":
+    def load(cls, path: str | Path | None = None) -> InvariantProjection:
         path = Path(path) if path is not None else default_weights_path()
         if not path.is_file():
             raise UserError(f"{path}: invariant projection missing (make it with tools/train_invariant.py)")

@@ -35,7 +35,7 @@ from .backbone import FEATURE_DIM, Backbone, CoarseFeatures, get_backbone
 from .cache import FeatureCache
 from .head import HeadConfig, TrainStats, TraversabilityHead
 from .train import train_head
-from .upsample import JBU, Upsampler, UpsamplePlan, make_upsampler, sample_points
+from .upsample import JBU, UpsamplePlan, Upsampler, make_upsampler, sample_points
 from .workers import n_workers, run_all, split
 
 IMAGE_SIZE = (240, 424)
@@ -288,7 +288,7 @@ class TraversabilityModel:
     def predict(self, rgb) -> Prediction:
         return self.predict_features(self.features(rgb))
 
-    def predict_deferred(self, feats: ImageFeatures) -> "DeferredPrediction":
+    def predict_deferred(self, feats: ImageFeatures) -> DeferredPrediction:
         """Evaluated where it is read (`.at(pixels)`; perception/pointwise.py)."""
         from .pointwise import DeferredPrediction
         return DeferredPrediction(self, feats)
@@ -308,7 +308,7 @@ class TraversabilityModel:
         return p.numpy()
 
     # ------------------------------------------------------------------ training
-    def retrain(self, cache: "FeatureCache", config: HeadConfig | None = None) -> TrainStats:
+    def retrain(self, cache: FeatureCache, config: HeadConfig | None = None) -> TrainStats:
         """Fresh head trained from scratch on the whole cache (seeded, deterministic)."""
         X, ia, ib, t = cache.training_arrays()
         basis = getattr(self.backbone, "basis", None)
@@ -427,7 +427,7 @@ class TraversabilityModel:
         lo, hi = self.calibration
         return np.clip((trav - lo) * (1.0 / (hi - lo)), 0.0, 1.0).astype(np.float32)
 
-    def add_label(self, cache: "FeatureCache", label: PairLabel, feats_a: ImageFeatures,
+    def add_label(self, cache: FeatureCache, label: PairLabel, feats_a: ImageFeatures,
                   feats_b: ImageFeatures | None = None) -> None:
         """Cache the features of a label's two pixels (and both images' class tokens)."""
         feats_b = feats_a if feats_b is None else feats_b
@@ -484,7 +484,7 @@ class TraversabilityModel:
 
     @classmethod
     def load(cls, path: str | os.PathLike, backbone_weights: str | None = None,
-             backbone: Backbone | None = None) -> "TraversabilityModel":
+             backbone: Backbone | None = None) -> TraversabilityModel:
         path = Path(path)
         if not path.is_file():
             raise UserError(f"{path}: no such checkpoint")

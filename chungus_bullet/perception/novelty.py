@@ -123,7 +123,7 @@ class NoveltyIndex:
         np.savez(path, metric=np.array(self.metric), dim=np.array(self.dim), vectors=self.vectors())
 
     @classmethod
-    def load(cls, path) -> "NoveltyIndex":
+    def load(cls, path) -> NoveltyIndex:
         with np.load(path, allow_pickle=False) as z:
             idx = cls(str(z["metric"]), int(z["dim"]))
             vec = z["vectors"]

@@ -245,7 +245,7 @@ class _Problem:
         return l_rizz + rec, grads
 
 
-def _params_from_head(head: "TraversabilityHead") -> dict:
+def _params_from_head(head: TraversabilityHead) -> dict:
     return {"W1": head.W1().detach().numpy().astype(np.float32).copy(),
             "b1": head.fc1.bias.detach().numpy().astype(np.float32).copy(),
             "w2": head.W2().detach().numpy()[0].astype(np.float32).copy(),
@@ -254,7 +254,7 @@ def _params_from_head(head: "TraversabilityHead") -> dict:
             "br": head.recon.bias.detach().numpy().astype(np.float32).copy()}
 
 
-def _params_to_head(prm: dict, head: "TraversabilityHead") -> None:
+def _params_to_head(prm: dict, head: TraversabilityHead) -> None:
     with torch.no_grad():
         head.fc1.weight.copy_(torch.from_numpy(prm["W1"]).view_as(head.fc1.weight))
         head.fc1.bias.copy_(torch.from_numpy(prm["b1"]))

@@ -149,7 +149,7 @@ def resume_command(args: argparse.Namespace, cfg, out: str) -> list[str]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from ..sim.presets import PRESETS, resolve_world
+    from ..sim.presets import resolve_world
     from .episode import check_output_dir, run_episode
     from .factory import resolve_annotator
 

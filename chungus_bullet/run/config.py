@@ -23,11 +23,12 @@ import dataclasses
 import json
 import math
 import textwrap
-import tomllib
 import types
 import typing
 from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
+
+import tomllib
 
 from ..errors import UserError
 from ..hil.config import HilConfig
@@ -187,7 +188,7 @@ class RunConfig:
         if not (isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0):
             raise UserError(f"seed must be a non-negative integer, got {self.seed!r}")
 
-    def updated(self, values: dict) -> "RunConfig":
+    def updated(self, values: dict) -> RunConfig:
         """A copy with dotted keys set ({"hil.alpha": 2, "output.dir": "out"}), validated."""
         tree = to_dict(self)
         for key, value in values.items():

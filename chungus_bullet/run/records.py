@@ -34,7 +34,7 @@ class NoveltyRow(NamedTuple):
     token: np.ndarray | None     # the class token the novelty check used
 
     @classmethod
-    def of(cls, tick: int, at, res, known: bool) -> "NoveltyRow":
+    def of(cls, tick: int, at, res, known: bool) -> NoveltyRow:
         token = None if res.prediction is None else np.asarray(res.prediction.class_token, np.float32).copy()
         return cls(tick, at[0], tuple(at[1:]), float(res.distance), float(res.threshold), bool(res.asked),
                    (res.reason or "") if res.asked else "", bool(known), token)

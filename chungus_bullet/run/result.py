@@ -64,13 +64,13 @@ class EpisodeResult:
         return json.dumps(asdict(self), indent=1, default=_json_default) + "\n"
 
     @classmethod
-    def from_json(cls, text: str) -> "EpisodeResult":
+    def from_json(cls, text: str) -> EpisodeResult:
         data = json.loads(text)
         names = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in data.items() if k in names})
 
     @classmethod
-    def load(cls, path: str | Path) -> "EpisodeResult":
+    def load(cls, path: str | Path) -> EpisodeResult:
         """An episode folder's result.json (or the file itself)."""
         p = Path(path)
         return cls.from_json((p / "result.json" if p.is_dir() else p).read_text())

@@ -70,7 +70,7 @@ ROBOT_ID = CLASSES["robot"].id
 MAX_CLASS_ID = max(CLASSES_BY_ID)
 
 
-def traversability_lut() -> "list[float]":
+def traversability_lut() -> list[float]:
     """Per-class-id traversability (index = class id), NaN-free; unused ids are 0."""
     lut = [0.0] * (MAX_CLASS_ID + 1)
     for c in _TABLE:
@@ -78,7 +78,7 @@ def traversability_lut() -> "list[float]":
     return lut
 
 
-def traction_lut() -> "list[float]":
+def traction_lut() -> list[float]:
     lut = [1.0] * (MAX_CLASS_ID + 1)
     for c in _TABLE:
         lut[c.id] = c.traction

@@ -18,9 +18,9 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -290,7 +290,7 @@ def run_drive(world: str, task: str | None = None, script: str | None = None, ke
         keys = sys.stdin.isatty() and sys.stdout.isatty() and input is None
         script = None if keys else "follow"
     out_dir = Path(out) if out else Path("out") / f"drive_{spec.name}"
-    from .simulator import SimConfig, Simulator      # pybullet prints a banner: after the checks
+    from .simulator import SimConfig, Simulator  # pybullet prints a banner: after the checks
 
     t_wall = time.monotonic()
     with Simulator(spec, SimConfig(renderer=renderer), seed=seed) as sim:

@@ -4,13 +4,12 @@ keep-out areas, and the small geometric helpers the generators share.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
 from .worldspec import SCHEMA_VERSION, Task, WorldObject, WorldSpec
-
 
 # ----------------------------------------------------------------------------- builder
 

@@ -14,13 +14,13 @@ renders reliably, instanced by many bodies).
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import trimesh
 
 from . import textures
-
 from .meshparts import ATLAS_CELL, CollisionPiece, MeshAsset, Parts, blob, box, frustum, param, rotate
 
 ROCK_MAX_HEIGHT = 0.36   # [m] rocks stay under the 2D LiDAR's scan plane (~0.40 m)

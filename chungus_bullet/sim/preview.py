@@ -169,7 +169,7 @@ def render_map(spec: WorldSpec, ppm: float | None = None, checks=None) -> np.nda
     return np.vstack([head, body, legend])
 
 
-def _canopies(spec: WorldSpec, cv: "_Canvas", img: np.ndarray, alpha: float = 0.35) -> None:
+def _canopies(spec: WorldSpec, cv: _Canvas, img: np.ndarray, alpha: float = 0.35) -> None:
     from .meshes import build_mesh
 
     radius: dict[str, float] = {}

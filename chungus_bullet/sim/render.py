@@ -158,7 +158,7 @@ class Lighting:
     shadow: bool = True
 
     @classmethod
-    def from_spec(cls, lighting: dict) -> "Lighting":
+    def from_spec(cls, lighting: dict) -> Lighting:
         lighting = lighting or {}
         noise = lighting.get("noise") or {}
         try:

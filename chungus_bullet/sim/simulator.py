@@ -346,7 +346,7 @@ class Simulator:
             pass
         self.client = -1
 
-    def __enter__(self) -> "Simulator":
+    def __enter__(self) -> Simulator:
         return self
 
     def __exit__(self, *exc) -> None:

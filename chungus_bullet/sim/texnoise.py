@@ -8,7 +8,6 @@ import math
 import cv2
 import numpy as np
 
-
 # ----------------------------------------------------------------------------- noise helpers
 
 def periodic_noise(shape: tuple[int, int], rng: np.random.Generator, beta: float = 2.0,

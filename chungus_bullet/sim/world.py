@@ -26,10 +26,11 @@ import cv2
 import numpy as np
 
 from . import meshes as M
-from .meshparts import entry_key
 from . import textures as T
 from .classes import CLASSES
+from .meshparts import entry_key
 from .worldspec import TerrainMap, WorldSpec
+
 
 def _code_version() -> str:
     """Hash of the asset-making code: a change to meshes/textures/world never reuses stale files."""

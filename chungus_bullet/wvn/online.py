@@ -25,7 +25,6 @@ from .learner import OnlineLearner
 from .segments import dense_features, grid_segments, kmeans_segments, segment_means
 from .supervision import SupervisionGenerator
 
-
 TRACE_S = 5.0              # [s] of simulated time between two rows of the stats' trace
 
 

@@ -10,8 +10,15 @@ import numpy as np
 import pytest
 
 from chungus_bullet.errors import UserError
-from chungus_bullet.hil.annotators import (SKIP, AnnotatorError, PairRequest, ScriptedAnnotator, as_answer,
-                                           load_annotator, make_annotator)
+from chungus_bullet.hil.annotators import (
+    SKIP,
+    AnnotatorError,
+    PairRequest,
+    ScriptedAnnotator,
+    as_answer,
+    load_annotator,
+    make_annotator,
+)
 from chungus_bullet.labels import PairLabel
 
 REPO = Path(__file__).resolve().parents[2]

@@ -15,7 +15,8 @@ from chungus_bullet.perception.model import TraversabilityModel
 
 FAST_HEAD = HeadConfig(steps=50)     # fewer Adam steps: same code path, a quarter of the retrain time
 
-from .conftest import W as W_IMG, scene
+from .conftest import W as W_IMG
+from .conftest import scene
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -380,6 +381,7 @@ def test_reroute_ask_asks_about_the_target_pixel(frames):
     """A re-route AskRequest with a target pixel asks a frame that is not novel, with the intra pair's first
     pixel on the target (what closed the robot's way) and the second on free ground."""
     from types import SimpleNamespace
+
     from chungus_bullet.hil.selection import FREE_ABOVE
     L, spy, _ = _learner("smart")
     _run(L, frames[:6])

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from chungus_bullet.errors import UserError
-from chungus_bullet.hil.selection import SelectionConfig, select_cross, select_intra, valid_mask, segment_map
+from chungus_bullet.hil.selection import SelectionConfig, segment_map, select_cross, select_intra, valid_mask
 
 from .conftest import H, W, scene
 

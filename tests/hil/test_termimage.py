@@ -3,8 +3,7 @@ and crosshair outlines that contrast with what is under them."""
 import cv2
 import numpy as np
 
-from chungus_bullet.hil.termimage import (LABEL_COLOURS, OUTLINE, OUTLINE_LIGHT, Crosshair, ascii_chars,
-                                          outline_for, render_cells)
+from chungus_bullet.hil.termimage import LABEL_COLOURS, OUTLINE, OUTLINE_LIGHT, Crosshair, ascii_chars, outline_for, render_cells
 
 
 def test_ascii_tells_a_brown_box_and_a_red_barrel_from_a_grey_road_of_their_brightness():

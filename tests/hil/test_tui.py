@@ -7,9 +7,9 @@ from prompt_toolkit.output import DummyOutput
 
 from chungus_bullet.errors import UserError
 from chungus_bullet.hil.annotators import PairRequest
+from chungus_bullet.hil.labelui import HELP
 from chungus_bullet.hil.selection import valid_mask
 from chungus_bullet.hil.session import SessionStore
-from chungus_bullet.hil.labelui import HELP
 from chungus_bullet.hil.tui import build_label_app, check_terminal
 
 from .conftest import H, W, scene

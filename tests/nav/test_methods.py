@@ -3,8 +3,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from chungus_bullet.nav.elevation import MapConfig
 from chungus_bullet.envs.jackal_nav import Sensors
+from chungus_bullet.nav.elevation import MapConfig
 from chungus_bullet.nav.methods import Ask, Method, MethodEvent, MethodName, Predictor, VisionMethod
 
 from .test_elevation import H, W, camera, render_depth

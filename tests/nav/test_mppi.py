@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from chungus_bullet.errors import UserError
-from chungus_bullet.nav.mppi import (MPPI, MPPIConfig, WaypointFollower, cost_to_go, lookup,
-                                     mppi_weights, rollout)
+from chungus_bullet.nav.mppi import MPPI, MPPIConfig, WaypointFollower, cost_to_go, lookup, mppi_weights, rollout
 
 RES = 0.1
 ORIGIN = np.array([-10.0, -10.0])

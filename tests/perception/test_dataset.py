@@ -8,7 +8,7 @@ import pytest
 from chungus_bullet.cli import main
 from chungus_bullet.errors import UserError
 from chungus_bullet.labels import read_csv
-from chungus_bullet.perception.dataset import DatasetConfig, Dataset, _drop_near_duplicates, _split_counts
+from chungus_bullet.perception.dataset import Dataset, DatasetConfig, _drop_near_duplicates, _split_counts
 
 
 def test_split_counts_and_config():
@@ -110,6 +110,7 @@ def test_approach_trajectories_drive_up_to_a_hazard():
     """The dataset's approach trajectories end next to (or, for water and mud, inside) a hazard
     and face it, so the model sees what a robot sees just before it drives into one."""
     import math
+
     from chungus_bullet.perception.dataset import ScriptedDriver
     from chungus_bullet.sim.generate import generate_world
     from chungus_bullet.sim.planner import plan_grid

@@ -4,8 +4,16 @@ import torch
 
 from chungus_bullet.errors import UserError
 from chungus_bullet.perception.backbone import EmbeddedBackbone, EmbeddedGeoBackbone, get_backbone
-from chungus_bullet.perception.geometry import (N_CHANNELS, RAISED_RANGE, default_weights_path, groundness_target,
-                                                load_geometry, neighbourhood, raisedness_target, train_geometry)
+from chungus_bullet.perception.geometry import (
+    N_CHANNELS,
+    RAISED_RANGE,
+    default_weights_path,
+    groundness_target,
+    load_geometry,
+    neighbourhood,
+    raisedness_target,
+    train_geometry,
+)
 from chungus_bullet.perception.model import TraversabilityModel
 
 from .synth import scene

@@ -5,11 +5,10 @@ import torch
 from chungus_bullet.errors import UserError
 from chungus_bullet.labels import PairLabel, relation_from_values
 from chungus_bullet.perception.backbone import EmbeddedBackbone
+from chungus_bullet.perception.cache import FeatureCache
 from chungus_bullet.perception.dinov2 import DinoV2Backbone
-from chungus_bullet.perception.head import HeadConfig
 from chungus_bullet.perception.metrics import hdr
 from chungus_bullet.perception.model import TraversabilityModel
-from chungus_bullet.perception.cache import FeatureCache
 
 from .synth import scene
 

@@ -448,7 +448,9 @@ def test_max_images_caps_the_images_asked(tmp_path):
 
 
 def test_the_python_api_runs_an_episode_and_returns_what_result_json_holds(tmp_path):
-    from chungus_bullet import EpisodeResult, RunConfig as TopConfig, run_episode as top_run
+    from chungus_bullet import EpisodeResult
+    from chungus_bullet import RunConfig as TopConfig
+    from chungus_bullet import run_episode as top_run
 
     cfg = TopConfig(method="lidar").updated({"output.status": False, "output.dir": str(tmp_path)})
     r = top_run(cfg, corridor_spec())

@@ -1,4 +1,3 @@
-from pathlib import Path
 
 import pytest
 
@@ -46,6 +45,7 @@ def test_preview_map_only(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == ["warehouse_map.png"]          # no start views
     # the map the preview module draws for that world, pixel for pixel
     import cv2
+
     from chungus_bullet.sim.preview import write_preview
     direct = write_preview(load_world(world), tmp_path / "direct", views=False)[0]
     a, b = cv2.imread(str(out / "warehouse_map.png")), cv2.imread(str(direct))

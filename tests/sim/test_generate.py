@@ -5,11 +5,11 @@ import pytest
 
 from chungus_bullet.errors import UserError
 from chungus_bullet.sim import generate as G
-from chungus_bullet.sim.layout import dist_to_polyline
-from chungus_bullet.sim.taskcheck import check_task, strip_samples
 from chungus_bullet.sim import planner as P
 from chungus_bullet.sim.classes import CLASSES
-from chungus_bullet.sim.worldspec import TerrainMap, dumps_world, load_world, spec_from_dict
+from chungus_bullet.sim.layout import dist_to_polyline
+from chungus_bullet.sim.taskcheck import check_task, strip_samples
+from chungus_bullet.sim.worldspec import TerrainMap, dumps_world, spec_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 _CACHE: dict = {}

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from chungus_bullet.sim import meshes as M
-from chungus_bullet.sim.meshparts import entry_key
 from chungus_bullet.sim.classes import CLASSES
+from chungus_bullet.sim.meshparts import entry_key
 from chungus_bullet.sim.worldspec import PROCEDURAL_MESHES
 
 LIDAR_PLANE = 0.40   # [m] the 2D LiDAR's scan height

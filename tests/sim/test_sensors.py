@@ -97,7 +97,7 @@ def test_a_pixel_of_a_known_object_projects_to_its_world_position(scene):
               & (local[:, 2] >= -tol) & (local[:, 2] <= 0.5 + tol))
     assert inside.mean() > 0.98
     # ground pixels land on z = 0
-    gy, gx = np.nonzero((f.class_ids == CLASSES["asphalt"].id))
+    gy, gx = np.nonzero(f.class_ids == CLASSES["asphalt"].id)
     g = sim.pixel_to_world(f, gx[::50], gy[::50])
     assert np.abs(g[:, 2]).max() < 0.02
 

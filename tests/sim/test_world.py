@@ -92,8 +92,8 @@ def test_shapes_are_shared_and_assets_cached(client, tmp_path):
 
 def test_ground_texture_shows_terrain_and_markings():
     spec = _small_spec()
-    from chungus_bullet.sim.worldspec import TerrainMap
     from chungus_bullet.sim import textures as T
+    from chungus_bullet.sim.worldspec import TerrainMap
 
     terrain = TerrainMap(spec)
     rng = np.random.default_rng(0)
@@ -147,6 +147,7 @@ def test_same_world_gives_the_same_first_camera_frame(tmp_path):
 
 def test_a_mesh_file_from_the_world_folder_is_built(client, tmp_path):
     import json
+
     from chungus_bullet.sim.worldspec import load_world as lw
 
     (tmp_path / "meshes").mkdir()

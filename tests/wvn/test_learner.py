@@ -3,7 +3,6 @@ reconstruction error as WVN's does, and the step clock runs on simulated time.""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
 
 from chungus_bullet.wvn.config import WvnConfig
