@@ -5,7 +5,7 @@ PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: install run test test-all bench clean
+.PHONY: install run test test-all lint bench clean
 
 $(BIN)/chungus-bullet: pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -14,6 +14,9 @@ $(BIN)/chungus-bullet: pyproject.toml
 	touch $@
 
 install: $(BIN)/chungus-bullet
+
+lint: install
+	$(BIN)/ruff check .
 
 run: install
 	$(BIN)/chungus-bullet run

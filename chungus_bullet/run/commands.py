@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..errors import UserError
 from ..hil.selection import STRATEGIES
-from ..nav.methods import METHODS
+from ..nav.methods import METHODS, MethodName
 from .config import BACKBONE_CHOICES, load_config, to_toml
 
 # everyday flag -> config key
@@ -105,7 +105,7 @@ def resolve_args(args: argparse.Namespace):
         base = {k: v for k, v in base.items() if k != "output"} | {
             "output": {k: v for k, v in base.get("output", {}).items() if k != "dir"}}
     cfg = load_config(args.config, [*flags, *args.overrides], base=base if isinstance(base, dict) else None)
-    if cfg.method != "chungus":
+    if not MethodName(cfg.method).learns_from_a_person:
         raise UserError("--resume continues a CHUNGUS labelling session; use it with --method chungus")
     for key, val in (("seed", cfg.seed), ("alpha", cfg.hil.alpha), ("selection", cfg.hil.selection)):
         if key in meta and meta[key] != val:
@@ -166,7 +166,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UserError(f"--resume {args.resume}: the session was recorded in world {recorded}, not {spec.name}; "
                         f"pass the world it ran in with --world")
     task = spec.task(cfg.task)
-    if cfg.method == "chungus" and cfg.hil.annotator == "auto":
+    if MethodName(cfg.method).learns_from_a_person and cfg.hil.annotator == "auto":
         who = resolve_annotator("auto")
         if who == "oracle":
             print("stdin is not a terminal: using the scripted oracle annotator "
@@ -191,13 +191,14 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"again at the task's start with every image the session labelled (the earlier result is kept "
               f"as {Path(out) / f'result.{k}.json'})", file=sys.stderr)
     annotator = None
-    if cfg.method == "chungus" and ":" in cfg.hil.annotator:      # a user's class: loaded before anything runs
+    # a user's class: loaded before anything runs
+    if MethodName(cfg.method).learns_from_a_person and ":" in cfg.hil.annotator:
         from ..hil.annotators import load_annotator
         from ..seeding import SeedTree
 
         annotator = load_annotator(cfg.hil.annotator, SeedTree(cfg.seed).int_seed("annotator"))
     who = (f", annotator {cfg.hil.annotator}, alpha {cfg.hil.alpha:g}, selection {cfg.hil.selection}"
-           if cfg.method == "chungus" else "")
+           if MethodName(cfg.method).learns_from_a_person else "")
     print(f"run: world {spec.name}, task {task.name} ({task.length():.0f} m, {len(task.waypoints)} waypoint(s)), "
           f"method {cfg.method}{who}, seed {cfg.seed} -> {out}", file=sys.stderr)
     result = run_episode(cfg, spec, resume=str(session) if session else None, annotator=annotator)
@@ -205,10 +206,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     wrote = [Path(out) / "result.json", Path(out) / "trajectory.png"]
     if cfg.output.video:
         wrote.append(Path(out) / "episode.mp4")
-    if cfg.output.record_novelty and cfg.method == "chungus":
+    if cfg.output.record_novelty and MethodName(cfg.method).learns_from_a_person:
         wrote.append(Path(out) / "novelty.npz")
     print("wrote " + ", ".join(str(p) for p in wrote))
-    if result.outcome == "quit" and cfg.method != "chungus":     # Ctrl-C: nothing to resume
+    if result.outcome == "quit" and not MethodName(cfg.method).learns_from_a_person:     # Ctrl-C: nothing to resume
         print("interrupted: result.json and trajectory.png hold the drive so far", file=sys.stderr)
         return 130
     if result.outcome in ("quit", "error"):   # quit: the user's choice, not a failure; say how to go on
