@@ -125,7 +125,25 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
                     style="class:header")
     layout = Layout(HSplit([header, image_window, legend, status]), focused_element=image_window)
 
-    # key bindings
+    kb = _key_bindings(ui)
+    style = Style.from_dict({
+        "status": "reverse",
+        "legend": "",
+        "label": "bold",
+        "help": "",
+        "header": "bold",
+        "message": "italic",
+        "warning": "bold",
+    })
+    app = Application(layout=layout, key_bindings=kb, style=style, full_screen=True, input=input, output=output,
+                      color_depth=COLOR_DEPTHS[mode], refresh_interval=refresh_interval, mouse_support=False)
+    out_ref.append(app.output)
+    app.label_ui = ui
+    return app
+
+
+def _key_bindings(ui: LabelUI) -> KeyBindings:
+    """The labelling keys (README, "Keys"), each a LabelUI action."""
     kb = KeyBindings()
     manual = lambda: ui.manual
     not_manual = lambda: not ui.manual
@@ -204,33 +222,25 @@ def build_label_app(requests: Sequence, *, on_confirm=None, on_undo=None, mode: 
         """Save and quit (confirmed labels are already on disk)."""
         event.app.exit(result=None)
 
+    _manual_bindings(kb, ui, _Cond(manual))
+    return kb
+
+
+def _manual_bindings(kb: KeyBindings, ui: LabelUI, manual) -> None:
+    """Manual mode's keys (`manual`: its filter): move or switch the active crosshair."""
     for keys, (dx, dy) in ((("left",), (-1, 0)), (("right",), (1, 0)), (("up",), (0, -1)), (("down",), (0, 1)),
                            (("h",), (-1, 0)), (("l",), (1, 0)), (("k",), (0, -1)), (("j",), (0, 1)),
                            (("H",), (-4, 0)), (("L",), (4, 0)), (("K",), (0, -4)), (("J",), (0, 4))):
         def _mover(event, dx=dx, dy=dy):
             """Manual mode: move the active crosshair."""
             ui.move(dx * STEP_PX, dy * STEP_PX)
-        kb.add(*keys, filter=_Cond(manual))(_mover)
+        kb.add(*keys, filter=manual)(_mover)
 
-    @kb.add("tab", filter=_Cond(manual))
+    @kb.add("tab", filter=manual)
     def _switch(event):
         """Manual mode: switch the active crosshair."""
         ui.switch()
 
-    style = Style.from_dict({
-        "status": "reverse",
-        "legend": "",
-        "label": "bold",
-        "help": "",
-        "header": "bold",
-        "message": "italic",
-        "warning": "bold",
-    })
-    app = Application(layout=layout, key_bindings=kb, style=style, full_screen=True, input=input, output=output,
-                      color_depth=COLOR_DEPTHS[mode], refresh_interval=refresh_interval, mouse_support=False)
-    out_ref.append(app.output)
-    app.label_ui = ui
-    return app
 
 
 def _Cond(fn):
