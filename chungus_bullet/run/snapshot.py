@@ -4,10 +4,11 @@
     snap.save(phase, loop, externals)          # at every ask (before it) and every label event (after)
     loop = snap.load(externals)                # run --resume: the loop's state, to drive on from
 
-A snapshot is the episode loop's own state (tick, trajectory, label events, clocks, the method
-with its map and the HiL learner - head, novelty index, feature cache, RNG streams -, the
-controller with its warm start and generator, the waypoint follower, the re-route detector) pickled,
-plus the simulator's (Simulator.snapshot: pybullet's .bullet state, the sim clock, the odometry,
+A snapshot is the episode loop's own state (trajectory, label events, clocks, the method with its
+map and the HiL learner - head, novelty index, feature cache, RNG streams -, the controller with its
+warm start and generator, the re-route trigger, the pending Ask) pickled, plus the env's
+(JackalNavEnv.snapshot: the tick, the waypoint follower, the stuck rule) and inside it the
+simulator's (Simulator.snapshot: pybullet's .bullet state, the sim clock, the odometry,
 the camera noise generator). What a fresh run builds the same way is not pickled but handed back
 on load (`externals`: the simulator, the annotator, the session store, the frozen backbone, the
 learner's callbacks). Each labelled image's arrays are written once, beside the snapshot
