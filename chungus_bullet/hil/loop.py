@@ -224,21 +224,16 @@ class HilLearner:
                           target, unfamiliar, sim_time)
 
     def _familiarity(self, pred):
-        """The head's per-pixel familiarity of `pred` (model.familiarity), or None (a model without
-        one, or an untrained head)."""
-        fam_fn = getattr(self.model, "familiarity", None)
-        return None if fam_fn is None else fam_fn(np.asarray(pred.novelty))
+        """The head's per-pixel familiarity of `pred` (model.familiarity), or None (an untrained head)."""
+        return self.model.familiarity(np.asarray(pred.novelty))
 
     def _calibrated(self, pred) -> np.ndarray:
         """The head's calibrated traversability of `pred` (its raw output without a calibration)."""
-        cal = getattr(self.model, "calibrated", None)
-        return cal(pred.traversability) if cal is not None else np.asarray(pred.traversability)
+        return self.model.calibrated(np.asarray(pred.traversability))
 
     def _unfamiliar(self, pred, valid, depth):
         """(blob, familiarity map) of the near unfamiliar blob among the `valid` pixels
         (selection.unfamiliar_blob), or None."""
-        if getattr(self.model, "familiarity", None) is None:
-            return None
         if hasattr(pred, "at") and depth is not None:    # a deferred prediction: only the near valid
             near = valid & (np.asarray(depth) <= UNFAMILIAR_NEAR)   # pixels can be the blob, so it
             px = np.flatnonzero(near)                    # is evaluated there (perception/pointwise.py)
@@ -256,11 +251,9 @@ class HilLearner:
 
     def _predict(self, rgb, feats):
         # evaluate "reads": deferred, evaluated where it is read, whole on the first whole read
-        deferred = getattr(self.model, "evaluate", "frame") == "reads"
-        fn = getattr(self.model, "predict_deferred" if deferred else "predict_features", None)
-        if fn is not None:
-            return fn(feats)
-        return self.model.predict(rgb)
+        if self.model.evaluate == "reads":
+            return self.model.predict_deferred(feats)
+        return self.model.predict_features(feats)
 
     def _requests(self, image, rgb, pred, gt, valid, segments, depth=None, reason: Reason = Reason.NOVEL,
                   unfamiliar=None, target=None) -> list[PairRequest]:
@@ -272,9 +265,8 @@ class HilLearner:
         if reason == Reason.UNFAMILIAR and unfamiliar is not None:
             pair = select_unfamiliar(rng, valid, *unfamiliar, depth, cfg.min_distance)
         elif reason == Reason.REROUTE and target is not None:
-            nav = getattr(self.model, "navigation_traversability", None)   # what the map fuses
-            pair = select_target(rng, valid, nav(pred) if nav is not None else trav, target, depth,
-                                 cfg.min_distance)
+            nav = self.model.navigation_traversability(pred)                # what the map fuses
+            pair = select_target(rng, valid, nav, target, depth, cfg.min_distance)
         shown = reason.value if pair is not None else Reason.NOVEL.value   # what the UI says of the intra pair
         if pair is None:
             pair = select_intra(cfg.selection, rng, valid, novelty=novelty, segments=segments,

@@ -49,7 +49,7 @@ def navigation(model, rgb, gate: bool):
     """What the map fuses of one image: with the model's `evaluate` "reads", evaluated only where
     the map reads it (perception/pointwise.py; docs/ARCHITECTURE.md, "Perception speed"), else
     the whole frame."""
-    if getattr(model, "evaluate", "frame") == "reads":
+    if model.evaluate == "reads":
         return model.navigation_deferred(model.predict_deferred(model.features(rgb)), gate)
     return model.navigation_traversability(model.predict(rgb), gate)
 
@@ -118,8 +118,8 @@ class HilPredictor:
         self.pending = req
 
     def _nav(self, pred):
-        model = self.learner.model           # deferred for a deferred prediction, else the array
-        return getattr(model, "navigation_deferred", model.navigation_traversability)(pred, self.gate)
+        # deferred for a deferred prediction, else the array
+        return self.learner.model.navigation_deferred(pred, self.gate)
 
     def assess(self, frame, tick, visible=None, at=None):
         self._at = at

@@ -331,7 +331,7 @@ def test_a_reroute_request_waits_for_a_frame_that_shows_its_cell():
             return SimpleNamespace(reason=None, prediction=pred, result=lambda: SimpleNamespace(threshold=1.0))
 
     class Model:
-        navigation_traversability = staticmethod(lambda pred, gate=True: pred.traversability)
+        navigation_deferred = staticmethod(lambda pred, gate=True: pred.traversability)
 
     learner = Learner()
     learner.model = Model()
