@@ -48,7 +48,7 @@ def main() -> int:
     trav[int((0 - origin[1]) / res) - 5 : int((0 - origin[1]) / res) + 5,
          int((-30 - origin[0]) / res) - 5 : int((-30 - origin[0]) / res) + 5] = 1.0
     solve_ms, guide_ms, solve_cpu = [], [], []
-    for i in range(args.solves):
+    for _ in range(args.solves):
         t0, c0 = time.perf_counter(), time.process_time()
         v, wz = ctrl.solve(state, goal, trav, origin, res)
         dt = (time.perf_counter() - t0) * 1e3

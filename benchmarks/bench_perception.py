@@ -13,8 +13,9 @@ under the same load. The header prints the load average.
    weights): the backbone forward, the JBU plan, the traversability and the novelty evaluated at
    the pixels the map reads (rendered lot frames, the map built along the drive), the total and
    the whole-frame prediction it replaced, alternated; each total / the backbone forward.
-1. One whole-frame prediction at 240x424 as an episode ran it before the deferred prediction (torch at 1 thread, the prediction split
-   across the perception workers, perception/workers.py), per stage, for the default backbone
+1. One whole-frame prediction at 240x424 as an episode ran it before the deferred prediction (torch
+   at 1 thread, the prediction split across the perception workers, perception/workers.py), per
+   stage, for the default backbone
    (embedded-geo: unchanged, bit-identical) and DINOv2 ViT-S/14 with random weights (the same
    FLOPs as the real ones): "before" is the pipeline as it was before issue 29 (fp32 ViT in one
    pass, then the JBU plan, the 128-D hidden layer through all four JBU stages), "after" the
@@ -30,10 +31,11 @@ under the same load. The header prints the load average.
 4. HiL retrain (30 images x 2 pairs), training on the 4000-image split (--dataset's cached pixel
    features, else a synthetic cache of the same size) and a novelty query (4000-entry index).
 5. --episode WORLDS: one CHUNGUS episode per backbone per world (oracle annotator, --episode-s of
-   driving, a fresh `chungus-bullet run` process each), its per-call stage times (render, perception, mapping, control, physics) and
-   its real-time factor. DINOv2 runs from a random checkpoint in a temporary torch hub cache,
-   twice: with the settings configs/paper.toml uses (fp32 ViT, the 128-D hidden layer through
-   every JBU stage: the numerics before issue 29) and with the defaults.
+   driving, a fresh `chungus-bullet run` process each), its per-call stage times (render,
+   perception, mapping, control, physics) and its real-time factor. DINOv2 runs from a random
+   checkpoint in a temporary torch hub cache, twice: with the settings configs/paper.toml uses
+   (fp32 ViT, the 128-D hidden layer through every JBU stage: the numerics before issue 29) and
+   with the defaults.
 """
 from __future__ import annotations
 
@@ -338,7 +340,8 @@ def section_accuracy(frames, what: str) -> None:
         ref = trained(dino("fp32", "hidden"), frames)
         sd = ref.state_dict()
         rows = []
-        for label, precision, last in (("DINOv2 bf16 ViT", "bf16", "hidden"), ("DINOv2 logit through last stage", "fp32", "logit"),
+        for label, precision, last in (("DINOv2 bf16 ViT", "bf16", "hidden"),
+                                       ("DINOv2 logit through last stage", "fp32", "logit"),
                                        ("DINOv2 both (the default)", "auto", "auto")):
             m = dino(precision, last)
             m.load_state_dict(sd)

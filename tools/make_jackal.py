@@ -209,7 +209,8 @@ def write_urdf() -> str:
                           ("lidar_link", [("lidar", "sensor")])):
         m = MOUNTS[link]
         out += [f'  <link name="{link}">',
-                '    <inertial><mass value="0.05"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>',
+                '    <inertial><mass value="0.05"/>'
+                '<inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>',
                 "".join(_visual(v, c) for v, c in visuals).rstrip("\n"),
                 '  </link>',
                 f'  <joint name="{link[:-5]}_joint" type="fixed">',

@@ -351,7 +351,8 @@ def main(argv=None) -> int:
         print("|---|---:|---:|---:|---:|")
         for m, r in results.items():
             if "mutants" in r:
-                print(f"| {m} | {r['sites']} | {r['mutants']} | {r['killed']} | {100 * r['killed'] / max(r['mutants'], 1):.0f} % |")
+                print(f"| {m} | {r['sites']} | {r['mutants']} | {r['killed']} | "
+                      f"{100 * r['killed'] / max(r['mutants'], 1):.0f} % |")
         print(f"| all | | {total} | {killed} | {100 * killed / max(total, 1):.1f} % |")
         print(f"\n{time.perf_counter() - t_all:.0f} s")
         surv = [(m, x) for m, r in results.items() for x in r.get("rows", []) if x["result"] == "survived"]

@@ -172,7 +172,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     errors = sum(1 for r in mine.values() if r.get("error"))
     head = (f"{args.kind} campaign: seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), {len(mine)} of {len(jobs)} episodes"
             + (f", {errors} errors" if errors else "") + "; success with its 95% Wilson interval; time = driving + "
-            "labelling + retraining, median over successes" + (" (labelling in parentheses)" if args.kind == "navigation" else ""))
+            "labelling + retraining, median over successes"
+            + (" (labelling in parentheses)" if args.kind == "navigation" else ""))
     envs, codes = environments(mine), code_versions(mine)
     text = "\n".join([head, "", table, ""] + [f"environment: {e}" for e in envs]
                      + (["(episodes made on different machines or installs: not comparable one to one)"]

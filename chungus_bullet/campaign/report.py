@@ -205,7 +205,7 @@ def compare(a: dict[str, dict], b: dict[str, dict], name_a: str, name_b: str) ->
     for key in pairs:
         cells.setdefault(key[:3], []).append((ia[key], ib[key]))
     tot_w = tot_l = 0
-    for (row, world, task), ab in cells.items():
+    for (row, _world, task), ab in cells.items():
         w = sum(1 for x, y in ab if x and not y)
         l_ = sum(1 for x, y in ab if y and not x)
         tot_w, tot_l = tot_w + w, tot_l + l_

@@ -36,10 +36,10 @@ import numpy as np
 from ..errors import UserError
 from .annotators import ANNOTATORS, make_annotator
 from .asks import AskRequest, Reason
+from .session import IMAGE_SUFFIXES, SessionStore
 
 IMAGE_SIZE = (240, 424)
 WORLD_KINDS = ("forest", "warehouse", "lot", "dark_lot")
-from .session import IMAGE_SUFFIXES, SessionStore
 
 
 @dataclass

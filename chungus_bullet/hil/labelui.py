@@ -344,15 +344,15 @@ class LabelUI:
                 frags.append(("", "R Y G"))
             else:
                 for v in np.linspace(0.0, 1.0, 8):
-                    frags.append(("fg:#%02x%02x%02x" % tuple(int(c) for c in traversability_colours(
-                        np.array([[v]]))[0, 0]), "\u2588"))
+                    frags.append(("fg:#{:02x}{:02x}{:02x}".format(*(int(c) for c in traversability_colours(
+                        np.array([[v]]))[0, 0])), "\u2588"))
             frags.append(("", " 1"))
             names = ()
         for role, text in names:
             if self.mode == "ascii":
                 frags.append(("", f" {ROLE_CHARS[role]} {text}"))
             else:
-                frags += [("fg:#%02x%02x%02x" % LABEL_COLOURS[role], " \u25a0"), ("", f" {text}")]
+                frags += [("fg:#{:02x}{:02x}{:02x}".format(*LABEL_COLOURS[role]), " \u25a0"), ("", f" {text}")]
         whose = "" if self.touched[self.i] else (" (network's guess)" if not short else " (guess)")
         frags += [("", " | answer: " if not short else " | "), ("class:label", LABEL_TEXT[self.t[self.i]]),
                   ("", whose)]

@@ -125,7 +125,7 @@ def _parse_journal(path: Path) -> tuple[list[dict], int]:
             except (ValueError, UnicodeDecodeError):
                 if last or all(not l.strip() for l in lines[i + 1:]):
                     break   # torn last line: the process died while writing it
-                raise UserError(f"{path}: line {i + 1} is not a label record; the journal was edited by hand?")
+                raise UserError(f"{path}: line {i + 1} is not a label record; the journal was edited by hand?") from None
             if last:
                 # complete JSON but no newline: keep it, the writer adds the newline
                 records.append(rec)

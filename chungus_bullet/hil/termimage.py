@@ -215,7 +215,7 @@ def _style_for(key: int) -> str:
     if s is None:
         if len(_STYLE_CACHE) > 200_000:
             _STYLE_CACHE.clear()
-        s = "fg:#%06x bg:#%06x" % (key >> 24, key & 0xFFFFFF)
+        s = f"fg:#{key >> 24:06x} bg:#{key & 0xFFFFFF:06x}"
         _STYLE_CACHE[key] = s
     return s
 

@@ -24,9 +24,10 @@ send u[0], shift u by one step (warm start).
 
 Terminal cost: "distance to the waypoint" measured on the map, i.e. a Dijkstra cost-to-go from
 the waypoint over the current BEV map (cell cost grows as traversability drops, obstacles cost
-`lethal_cost` per metre, risky cells `guide_risk_cost * risk` extra), recomputed every `guide_period` solves or when the goal changes. On a
-map with no obstacles it equals the Euclidean distance; with obstacles it keeps the controller
-out of dead ends that a straight-line terminal cost would drive it into.
+`lethal_cost` per metre, risky cells `guide_risk_cost * risk` extra), recomputed every
+`guide_period` solves or when the goal changes. On a map with no obstacles it equals the
+Euclidean distance; with obstacles it keeps the controller out of dead ends that a straight-line
+terminal cost would drive it into.
 
 All the numerics are pure batched numpy functions (K samples x T steps) testable without pybullet.
 """

@@ -303,8 +303,8 @@ def get_backbone(name: str = "auto", weights: str | None = None, allow_download:
                  dinov2_precision: str = "auto", dinov2_input: tuple[int, int] = (INPUT_SIZE, INPUT_SIZE)) -> Backbone:
     """Backbone by name. "auto": DINOv2 ViT-S/14 if weights are given or in the torch hub cache,
     else embedded-inv. `weights`: the DINOv2 file, for embedded-geo another geometry weights file,
-    for embedded-inv another projection file. `dinov2_precision` (auto | bf16 | fp32) and `dinov2_input` ((H, W), multiples of 14):
-    DinoV2Backbone's precision and input_shape."""
+    for embedded-inv another projection file. `dinov2_precision` (auto | bf16 | fp32) and
+    `dinov2_input` ((H, W), multiples of 14): DinoV2Backbone's precision and input_shape."""
     from . import dinov2
 
     opts = dict(precision=dinov2_precision, input_shape=tuple(dinov2_input))

@@ -9,8 +9,9 @@ A* on the ground truth) with random lateral offsets and heading noise, plus pose
 world. Labels: per image `intra_pairs` pixel pairs and `cross_pairs` pairs against a random
 earlier image, answered from the ground-truth traversability (the oracle's rule: equal within
 0.1); pixels are drawn class-balanced and half of each image's pairs join two classes, so thin
-obstacles (curbs, parking blocks, rocks) and bad ground are as well covered as the ground. The head is then trained from scratch once on every pair (HeadConfig with
-more steps), seeded and deterministic.
+obstacles (curbs, parking blocks, rocks) and bad ground are as well covered as the ground. The
+head is then trained from scratch once on every pair (HeadConfig with more steps), seeded and
+deterministic.
 """
 from __future__ import annotations
 

@@ -371,7 +371,8 @@ def _cmd_train(args) -> int:
     try:
         out = model.save(out_path)
     except (OSError, RuntimeError) as exc:      # torch.save reports an unwritable path as a RuntimeError
-        raise UserError(f"-o {out_path}: cannot write the checkpoint ({getattr(exc, 'strerror', None) or type(exc).__name__})") from None
+        why = getattr(exc, "strerror", None) or type(exc).__name__
+        raise UserError(f"-o {out_path}: cannot write the checkpoint ({why})") from None
     what = f"{len(ds.labels[split])} labels of {ds.root}: " if isinstance(ds, LabelledFolder) else ""
     print(f"features: {what}{cache.n_images} images, {len(cache.pixel_features())} pixels ({t_feat:.1f} s)")
     print(f"trained head on {stats.pairs} pairs in {stats.seconds:.2f} s ({stats.steps} steps, "

@@ -320,7 +320,8 @@ def make_dataset(cfg: DatasetConfig, out_dir, log=print) -> dict:
                             valid = np.argwhere(g != GT_INVALID)
                             if len(valid) == 0:
                                 valid = np.argwhere(np.ones_like(g, bool))
-                            sel = valid[pix_rng.choice(len(valid), size=cfg.pixels_per_image, replace=len(valid) < cfg.pixels_per_image)]
+                            sel = valid[pix_rng.choice(len(valid), size=cfg.pixels_per_image,
+                                                       replace=len(valid) < cfg.pixels_per_image)]
                             px = [(int(c), int(r)) for r, c in sel]
                             vals = [float(frame.traversability[r, c]) for r, c in sel]
                             names_, pixels_, values_ = per_split[split]

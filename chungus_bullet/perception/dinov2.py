@@ -5,7 +5,8 @@ key and shape for shape: cls_token [1,1,384], pos_embed [1,1370,384] (37x37 grid
 mask_token [1,384], patch_embed.proj.{weight [384,3,14,14], bias}, blocks.{0..11}.{norm1,
 attn.qkv, attn.proj, ls1.gamma, norm2, mlp.fc1, mlp.fc2, ls2.gamma}, norm. LayerNorm eps 1e-6,
 qkv bias on. Position embeddings are interpolated bicubically to the input's patch grid (16x16 for
-224) exactly as the official model does it. Speed and precision: DinoV2Backbone. Output: patch tokens and class token after the final norm.
+224) exactly as the official model does it. Speed and precision: DinoV2Backbone. Output: patch
+tokens and class token after the final norm.
 
 Weights, in this order: an explicit file (`--backbone-weights PATH`), the torch hub cache
 (`<torch.hub.get_dir()>/checkpoints/dinov2_vits14_pretrain.pth`), a download of the official URL

@@ -32,7 +32,8 @@ takes when no DINOv2 weights are present. The raisedness output cuts the unequal
 further offline (0.274 -> 0.177, 20 images, mean of 4 environments x 12 subsets; Big CHUNGUS's
 validation HDR_0.5 0.053 -> 0.044), but CHUNGUS with it failed more night episodes (night park
 2/4 on seeds 0-3 and dark lot 4/5 on seeds 0-3 and 5, against 9/10 and 10/10 on seeds 0-9
-without it; with the second image at frame 3, 7/10 and 8/10), so it is not shipped. A prediction costs ~12 ms more than the filter bank alone (110 vs 98 ms quiet,
+without it; with the second image at frame 3, 7/10 and 8/10), so it is not shipped. A
+prediction costs ~12 ms more than the filter bank alone (110 vs 98 ms quiet,
 benchmarks/bench_perception.py).
 """
 from __future__ import annotations

@@ -22,6 +22,7 @@ import os
 from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -37,6 +38,9 @@ from .head import HeadConfig, TrainStats, TraversabilityHead
 from .train import train_head
 from .upsample import JBU, UpsamplePlan, Upsampler, make_upsampler, sample_points
 from .workers import n_workers, run_all, split
+
+if TYPE_CHECKING:
+    from .pointwise import DeferredPrediction
 
 IMAGE_SIZE = (240, 424)
 NOVELTY_MIN_GRID = 56

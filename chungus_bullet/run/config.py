@@ -290,8 +290,8 @@ def _set(tree: dict, key: str, value) -> None:
     for p in parts[:-1]:
         known = {f.name: f for f in _public_fields(cls)}
         if p not in known or not is_dataclass(typing.get_type_hints(cls)[p]):
-            raise UserError(f"config: unknown section {path}{p}" + _did_you_mean(p, {k: f for k, f in known.items()
-                                                                                  if is_dataclass(typing.get_type_hints(cls)[k])}, path))
+            sections = {k: f for k, f in known.items() if is_dataclass(typing.get_type_hints(cls)[k])}
+            raise UserError(f"config: unknown section {path}{p}" + _did_you_mean(p, sections, path))
         cls = typing.get_type_hints(cls)[p]
         node = node.setdefault(p, {})
         path += p + "."

@@ -55,7 +55,8 @@ def _forest(rng: np.random.Generator, seed: int) -> Layout:
     for _ in range(3):
         x, y = rng.uniform(-26, 26, 2)
         if dist_to_polyline(x, y, route) > 8:
-            L.zone("gravel" if rng.random() < 0.3 else "dirt", "circle", center=[rnd(x), rnd(y)], radius=rnd(rng.uniform(1.5, 3.5)))
+            L.zone("gravel" if rng.random() < 0.3 else "dirt", "circle", center=[rnd(x), rnd(y)],
+                   radius=rnd(rng.uniform(1.5, 3.5)))
     route_keepout(L, route, 2.2)
 
     tree_meshes = [L.mesh(f"tree_{k}_{i}", "tree", {"kind": k}) for k in ("oak", "pine", "birch", "maple") for i in range(2)]
@@ -105,7 +106,8 @@ def _forest(rng: np.random.Generator, seed: int) -> Layout:
         for _ in range(30):
             x, y = rng.uniform(-25, 25, 2)
             if dist_to_polyline(x, y, route) > 7 and L.is_free(x, y, 4):
-                grass_patch(L, f"grass_extra_{len(L.objects)}", x, y, rng.uniform(4, 7), rng.uniform(4, 7), rng.uniform(0, math.pi))
+                grass_patch(L, f"grass_extra_{len(L.objects)}", x, y, rng.uniform(4, 7), rng.uniform(4, 7),
+                            rng.uniform(0, math.pi))
                 break
     for _ in range(2):
         for _ in range(30):
@@ -196,8 +198,10 @@ def _warehouse(rng: np.random.Generator, seed: int) -> Layout:
     route = [S, W1, W2]
     route_keepout(L, route, 1.6)
     pallet = [L.mesh(f"pallet_{i}", "pallet", {}) for i in range(2)]
-    boxes = [L.mesh(f"box_{i}", "box", {"size": [rnd(rng.uniform(0.5, 0.8)), rnd(rng.uniform(0.4, 0.6)), rnd(rng.uniform(0.35, 0.55))],
-                                        "stack": int(rng.integers(2, 4))}) for i in range(4)]   # >= 2 high: above the LiDAR plane (0.40 m)
+    # stacks >= 2 high: above the LiDAR plane (0.40 m)
+    boxes = [L.mesh(f"box_{i}", "box", {"size": [rnd(rng.uniform(0.5, 0.8)), rnd(rng.uniform(0.4, 0.6)),
+                                                 rnd(rng.uniform(0.35, 0.55))],
+                                        "stack": int(rng.integers(2, 4))}) for i in range(4)]
     # hazards in the aisle on the straight line: a loaded pallet (its boxes rise into the LiDAR
     # plane), a spill, a box stack; an empty pallet (under the LiDAR plane) at the aisle's side, so
     # the aisle has a low obstacle but the LiDAR baseline can get through (as in the paper, LiDAR
@@ -219,8 +223,9 @@ def _warehouse(rng: np.random.Generator, seed: int) -> Layout:
     L.add("pallet", pallet[0], x, y, yaw, radius=0.8)
     L.add("box", load, x, y, yaw, z=0.144)
     x, y, h = along(W1, W2, 0.75 + j(0.05), j(0.3))
-    L.zone("spill", "polygon", points=[[rnd(x + 0.9 * math.cos(a) * rng.uniform(0.6, 1.3)), rnd(y + 0.9 * math.sin(a) * rng.uniform(0.6, 1.3))]
-                                        for a in np.linspace(0, 2 * math.pi, 9, endpoint=False)])
+    L.zone("spill", "polygon", points=[[rnd(x + 0.9 * math.cos(a) * rng.uniform(0.6, 1.3)),
+                                        rnd(y + 0.9 * math.sin(a) * rng.uniform(0.6, 1.3))]
+                                       for a in np.linspace(0, 2 * math.pi, 9, endpoint=False)])
     # more clutter: pallets and boxes in other aisles and the staging area, spills
     def region_aisle():
         return float(rng.uniform(-19.5, 10.0)), float(aisles[int(rng.integers(len(aisles)))] + rng.uniform(-0.6, 0.6))
@@ -275,7 +280,7 @@ def _lot(rng: np.random.Generator, seed: int, night: bool = False) -> Layout:
         L.markings.append({"shape": "polyline", "points": [[rx, rnd(g1)], [rx, 26.0]], "width": 0.12, "color": white})
         for side in (-1, 1):
             xo = rx + side * LOT_BAY_D
-            for k, yc in enumerate(bay_y):
+            for _k, yc in enumerate(bay_y):
                 y0, y1 = yc - LOT_BAY_W / 2, yc + LOT_BAY_W / 2
                 if y1 > g0 and y0 < g1:
                     continue
@@ -325,7 +330,8 @@ def _lot(rng: np.random.Generator, seed: int, night: bool = False) -> Layout:
     Gs = (20.0 + j(2.0), -6.0 + j(3.0))
     route, route_s = [S, G], [Ss, Gs]
     for oc, _ in opens:
-        pts = [[curb_x + 1.0, rnd(oc)], [rnd(15 + j(1)), rnd(oc + j(3))], [rnd(22 + j(2)), rnd(oc * 0.4 + j(3))], [rnd(27.0), rnd(j(6))]]
+        pts = [[curb_x + 1.0, rnd(oc)], [rnd(15 + j(1)), rnd(oc + j(3))], [rnd(22 + j(2)), rnd(oc * 0.4 + j(3))],
+               [rnd(27.0), rnd(j(6))]]
         L.zone("dirt", "polyline", points=pts, width=1.5)
     route_keepout(L, route + route_s, 2.0)
     # hazards near the lot task's line in the park: tall grass across the line before the goal, mud beside it
@@ -345,7 +351,8 @@ def _lot(rng: np.random.Generator, seed: int, night: bool = False) -> Layout:
         if L.is_free(x, y, 3.5) and dist_to_polyline(x, y, route) > 4 and dist_to_polyline(x, y, route_s) > 4:
             mud_pit(L, x, y, rng.uniform(2.5, 3.5), water=True)
             break
-    rock_meshes = [L.mesh(f"rock_{i}", "rock", {"radius": rnd(rng.uniform(0.3, 0.5)), "height": rnd(rng.uniform(0.2, 0.32))}) for i in range(3)]
+    rock_meshes = [L.mesh(f"rock_{i}", "rock", {"radius": rnd(rng.uniform(0.3, 0.5)), "height": rnd(rng.uniform(0.2, 0.32))})
+                   for i in range(3)]
     # low obstacles in the park beside the lines (a LiDAR detour meets them)
     for rt in (route, route_s):
         for tt in (0.8, 0.93):

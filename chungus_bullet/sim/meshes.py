@@ -66,7 +66,7 @@ def _tree(seed: int, params: dict) -> MeshAsset:
             leaves = "dark_leaves"
         crown_r = param(params, "canopy_radius", {"oak": 2.4, "birch": 1.4, "maple": 2.0}[kind])
         n_blobs = int(rng.integers(2, 5))
-        for b in range(n_blobs):
+        for _ in range(n_blobs):
             a = rng.uniform(0, 2 * math.pi)
             off = rng.uniform(0.0, 0.6) * crown_r
             cz = trunk_h + rng.uniform(0.2, 0.9) * (height - trunk_h) * 0.6
@@ -197,7 +197,7 @@ def _grass(seed: int, params: dict) -> MeshAsset:
     for cx, cy in centers:
         th = h * rng.uniform(0.7, 1.2)
         tr = rng.uniform(0.12, 0.22)
-        for b in range(blades):
+        for _ in range(blades):
             a = rng.uniform(0, math.pi)
             ox, oy = rng.normal(0, tr * 0.4, 2)
             lean = rng.normal(0, 0.25)
@@ -258,7 +258,7 @@ def _shelf(seed: int, params: dict) -> MeshAsset:
             for i in range(bays):
                 x0 = -L / 2 + i * L / bays
                 bw = L / bays
-                for j in range(int(rng.integers(0, 4))):
+                for _ in range(int(rng.integers(0, 4))):
                     sx = rng.uniform(0.3, 0.6) * bw * 0.6
                     sz = rng.uniform(0.25, 0.5)
                     cx = x0 + rng.uniform(sx / 2 + 0.05, bw - sx / 2 - 0.05)

@@ -88,7 +88,7 @@ class MeshAsset:
         out = []
         for piece in self.collision:
             if piece.kind == "concave":
-                v, f = np.asarray(piece.vertices), np.asarray(piece.faces)
+                v = np.asarray(piece.vertices)
                 # concave pieces are built from 8-vertex boxes (see _grass): one hull per box
                 for k in range(0, len(v), 8):
                     out.append(hull2d(v[k:k + 8, :2]))

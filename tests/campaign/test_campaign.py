@@ -178,7 +178,8 @@ def test_compare_pairs_two_campaigns_on_their_seeds():
 
 def test_two_worlds_of_one_task_get_their_own_columns(tmp_path):
     from chungus_bullet.campaign.report import figure, navigation_table
-    tasks = [("runs/fresh/lot1001.json", "lot"), ("runs/fresh/lot1002.json", "lot"), ("lot", "lot"), ("w/corridor.json", "corridor")]
+    tasks = [("runs/fresh/lot1001.json", "lot"), ("runs/fresh/lot1002.json", "lot"), ("lot", "lot"),
+             ("w/corridor.json", "corridor")]
     rows = {f"k{i}": {"kind": "episode", "row": "WVN", "world": w, "task": t, "seed": 0, "error": None,
                       "success": i == 1, "elapsed_s": 60.0, "labelling_time_s": 0.0, "images_annotated": 0}
             for i, (w, t) in enumerate(tasks)}

@@ -44,9 +44,11 @@ def parse(text: str) -> list[list[tuple[str, tuple | None, tuple | None]]]:
                         bg = None
                     elif c in (38, 48) and i + 1 < len(codes):
                         if codes[i + 1] == 2:
-                            col = tuple(codes[i + 2:i + 5]); i += 4
+                            col = tuple(codes[i + 2:i + 5])
+                            i += 4
                         else:
-                            col = _xterm256(codes[i + 2]); i += 2
+                            col = _xterm256(codes[i + 2])
+                            i += 2
                         if c == 38:
                             fg = col
                         else:

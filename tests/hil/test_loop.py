@@ -13,10 +13,10 @@ from chungus_bullet.hil.session import SessionStore
 from chungus_bullet.perception.head import HeadConfig
 from chungus_bullet.perception.model import TraversabilityModel
 
-FAST_HEAD = HeadConfig(steps=50)     # fewer Adam steps: same code path, a quarter of the retrain time
-
 from .conftest import W as W_IMG
 from .conftest import scene
+
+FAST_HEAD = HeadConfig(steps=50)     # fewer Adam steps: same code path, a quarter of the retrain time
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -183,7 +183,8 @@ def test_replay_reproduces_a_recorded_session(frames, tmp_path):
     with SessionStore.create(tmp_path / "s") as st:
         L, _, _ = _learner("random", store=st, label_noise=0.3, seed=5)
         _run(L, frames)
-    R = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), ReplayAnnotator(tmp_path / "s"), HilConfig(selection="random"))
+    R = HilLearner(TraversabilityModel(head_config=FAST_HEAD, seed=0), ReplayAnnotator(tmp_path / "s"),
+                   HilConfig(selection="random"))
     _run(R, frames)
     assert R.labels == L.labels
 

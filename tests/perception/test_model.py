@@ -106,7 +106,9 @@ def _hdr_on(model, seeds, rng, dark=False):
         ground = np.argwhere(~sky)
         for _ in range(100):
             (ya, xa), (yb, xb) = ground[rng.integers(0, len(ground), 2)]
-            pa.append(pred[ya, xa]); pb.append(pred[yb, xb]); t.append(relation_from_values(gt[ya, xa], gt[yb, xb]))
+            pa.append(pred[ya, xa])
+            pb.append(pred[yb, xb])
+            t.append(relation_from_values(gt[ya, xa], gt[yb, xb]))
     return hdr(pa, pb, t, 0.1)
 
 

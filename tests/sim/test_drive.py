@@ -69,7 +69,7 @@ def test_scripted_drive_is_deterministic_and_stops_at_a_crash(tmp_path):
     script = tmp_path / "s.json"
     script.write_text("[[0.5, 0.3, 1.0], [0.5, -0.3, 1.0], [1.0, 0.0, 10.0]]")
     a = run_drive(str(path), script=str(script), out=str(tmp_path / "a"), renderer="tiny", frame_every=0)
-    b = run_drive(str(path), script=str(script), out=str(tmp_path / "b"), renderer="tiny", frame_every=0)
+    run_drive(str(path), script=str(script), out=str(tmp_path / "b"), renderer="tiny", frame_every=0)
     ra = json.loads((tmp_path / "a" / "trajectory.json").read_text())["records"]
     rb = json.loads((tmp_path / "b" / "trajectory.json").read_text())["records"]
     assert ra == rb

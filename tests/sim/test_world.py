@@ -135,7 +135,7 @@ def test_same_world_gives_the_same_first_camera_frame(tmp_path):
     from chungus_bullet.sim.simulator import SimConfig, Simulator
 
     frames = []
-    for k in range(2):
+    for _ in range(2):
         spec = generate_world("warehouse", 0)
         with Simulator(spec, SimConfig(renderer="auto")) as sim:
             frames.append(sim.camera())
