@@ -25,6 +25,7 @@ test: install
 	$(BIN)/python -m pytest -q -m "not slow"
 
 test-all: install
+	$(BIN)/pip install -q -e '.[test,rl]'
 	$(BIN)/python -m pytest -q
 
 bench: install
