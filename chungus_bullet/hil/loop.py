@@ -154,9 +154,8 @@ class HilLearner:
         `min_snr`, pixels too dark to show anything (perception/visibility.py) join them;
         the first of sky + far + dark, sky + far, sky that leaves enough to pick from is used
         (`visible`: the caller's visibility mask of this frame, saves computing it again)."""
-        sky = getattr(frame, "sky", None)
-        depth = getattr(frame, "depth", None)
-        segments = segment_map(getattr(frame, "segmentation", None), getattr(frame, "class_ids", None))
+        sky, depth = frame.sky, frame.depth
+        segments = segment_map(frame.segmentation, frame.class_ids)
         md = self.config.max_label_depth
         if sky is not None:
             # never picked, most restrictive first: sky + far + too dark, sky + far, sky
@@ -178,11 +177,11 @@ class HilLearner:
                     break
         raised = None
         if (self.config.triggers.unfamiliar == "raised" and depth is not None
-                and getattr(frame, "K", None) is not None and getattr(frame, "T_world_cam", None) is not None):
+                and frame.K is not None and frame.T_world_cam is not None):
             raised = pixel_heights(np.asarray(depth), frame.K, frame.T_world_cam) >= UNFAMILIAR_RAISED
-        return self.assess(frame_id, frame.rgb, gt=getattr(frame, "traversability", None), sky=sky,
+        return self.assess(frame_id, frame.rgb, gt=frame.traversability, sky=sky,
                            segments=segments, feats=feats, depth=depth, request=request, target=target,
-                           raised=raised, sim_time=getattr(frame, "t", None))
+                           raised=raised, sim_time=frame.t)
 
     def assess(self, frame_id, rgb: np.ndarray, gt: np.ndarray | None = None, sky: np.ndarray | None = None,
                segments: np.ndarray | None = None, feats=None, depth: np.ndarray | None = None,

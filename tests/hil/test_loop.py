@@ -1,4 +1,6 @@
 """The HiL loop against the real perception model on small real scenes."""
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import torch
@@ -17,6 +19,13 @@ from .conftest import W as W_IMG
 from .conftest import scene
 
 FAST_HEAD = HeadConfig(steps=50)     # fewer Adam steps: same code path, a quarter of the retrain time
+
+
+def camera_frame(**fields):
+    """A CameraFrame's fields (sim/simulator.py) for HilLearner.assess_frame: those not given are None."""
+    base = dict.fromkeys(("rgb", "depth", "segmentation", "class_ids", "traversability", "sky", "K",
+                          "T_world_cam", "t"))
+    return SimpleNamespace(**{**base, **fields})
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -232,13 +241,12 @@ def test_world_drive_asks_first_then_less_then_again_when_the_lot_goes_dark():
 def test_simulator_frames_never_get_labels_beyond_the_map_range(frames):
     """Pixels farther than max_label_depth are not picked (they never reach the map), unless too
     few near pixels are left."""
-    from types import SimpleNamespace
     L, spy, _ = _learner("random")
     rgb, gt, sky, seg = frames[0]
     depth = np.full(gt.shape, 20.0, np.float32)
     depth[170:] = 3.0                                     # only the bottom band is near
     for i in range(3):
-        frame = SimpleNamespace(rgb=frames[i][0], traversability=frames[i][1], sky=frames[i][2],
+        frame = camera_frame(rgb=frames[i][0], traversability=frames[i][1], sky=frames[i][2],
                                 depth=depth, segmentation=None, class_ids=None)
         r = L.observe_frame(i, frame)
         for req in r.labels if r.asked else []:
@@ -249,7 +257,7 @@ def test_simulator_frames_never_get_labels_beyond_the_map_range(frames):
     L2, spy2, _ = _learner("random")
     far = np.full(gt.shape, 20.0, np.float32)
     far[235:] = 3.0
-    r = L2.observe_frame(0, SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=far,
+    r = L2.observe_frame(0, camera_frame(rgb=rgb, traversability=gt, sky=sky, depth=far,
                                             segmentation=None, class_ids=None))
     assert r.asked and any(req.ya < 235 or req.yb < 235 for req in r.labels)
     with pytest.raises(UserError):
@@ -257,13 +265,12 @@ def test_simulator_frames_never_get_labels_beyond_the_map_range(frames):
 
 
 def test_far_pixels_stay_pickable_when_the_near_ones_are_one_region(frames):
-    from types import SimpleNamespace
     rgb, gt, sky, seg = frames[0]
     depth = np.full(gt.shape, 20.0, np.float32)
     depth[200:] = 3.0
     one = np.where(np.arange(gt.shape[0])[:, None] >= 200, 2, seg)        # near band: one region
     L, spy, _ = _learner("random")
-    r = L.observe_frame(0, SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth,
+    r = L.observe_frame(0, camera_frame(rgb=rgb, traversability=gt, sky=sky, depth=depth,
                                            segmentation=one, class_ids=np.zeros_like(one)))
     assert r.asked and any(req.ya < 200 or req.yb < 200 for req in r.labels)
 
@@ -271,7 +278,6 @@ def test_far_pixels_stay_pickable_when_the_near_ones_are_one_region(frames):
 def _rock_frame(frames, flat=False):
     """frames[0] seen by a level camera 0.5 m up, with an unfamiliar blob that is a rock face 2 m
     ahead (or, `flat`, a patch of the ground), and that blob's familiarity map."""
-    from types import SimpleNamespace
     rgb, gt, sky, seg = frames[0]
     H, W = gt.shape
     K = np.array([[300.0, 0, (W - 1) / 2], [0, 300.0, (H - 1) / 2], [0, 0, 1]])
@@ -285,7 +291,7 @@ def _rock_frame(frames, flat=False):
         depth[150:200, 100:200] = 2.0               # a face 2 m ahead: up to ~0.3 m above the ground
     fam = np.ones(gt.shape, np.float32)
     fam[150:200, 100:200] = 0.0                     # something never labelled
-    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth.astype(np.float32),
+    frame = camera_frame(rgb=rgb, traversability=gt, sky=sky, depth=depth.astype(np.float32),
                             segmentation=None, class_ids=None, K=K, T_world_cam=T)
     return frame, fam
 
@@ -353,7 +359,6 @@ def test_assess_decides_and_ask_asks_with_nothing_in_between(frames):
 def test_pixels_too_dark_to_see_are_never_asked_about(frames):
     """With min_snr, pixels the camera cannot resolve from its noise join the sky as never picked
     (perception/visibility.py); without it, they may be."""
-    from types import SimpleNamespace
     rgb, gt, sky, seg = frames[0]
     rgb = rgb.copy()
     rgb[:, : 2 * W_IMG // 3] = 2                          # unlit: the left two thirds
@@ -367,7 +372,7 @@ def test_pixels_too_dark_to_see_are_never_asked_about(frames):
         ref.append(L)
         xs = []
         for i in range(4):                                 # every frame id is new: all novel at first
-            frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=seg,
+            frame = camera_frame(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=seg,
                                     class_ids=np.zeros_like(seg), noise=(0.04, 0.03))
             r = L.observe_frame(i, frame)
             xs += [x for req in (r.labels if r.asked else []) for x in (req.xa, req.xb)]
@@ -381,14 +386,13 @@ def test_pixels_too_dark_to_see_are_never_asked_about(frames):
 def test_reroute_ask_asks_about_the_target_pixel(frames):
     """A re-route AskRequest with a target pixel asks a frame that is not novel, with the intra pair's first
     pixel on the target (what closed the robot's way) and the second on free ground."""
-    from types import SimpleNamespace
 
     from chungus_bullet.hil.selection import FREE_ABOVE
     L, spy, _ = _learner("smart")
     _run(L, frames[:6])
     rgb, gt, sky, seg = frames[0]
     depth = np.full(gt.shape, 3.0, np.float32)
-    frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
+    frame = camera_frame(rgb=rgb, traversability=gt, sky=sky, depth=depth, segmentation=None, class_ids=None)
     assert not L.observe_frame(100, frame).asked
     nav = np.full(gt.shape, 0.9, np.float32)
     nav[150:170, 200:220] = 0.1
@@ -401,10 +405,9 @@ def test_reroute_ask_asks_about_the_target_pixel(frames):
 
 
 def test_every_request_says_which_image_how_many_labels_and_why(frames):
-    from types import SimpleNamespace
     L, spy, _ = _learner("smart")
     rgb, gt, sky, seg = frames[0]
-    L.observe_frame(0, SimpleNamespace(rgb=rgb, traversability=gt, sky=sky, t=12.34))
+    L.observe_frame(0, camera_frame(rgb=rgb, traversability=gt, sky=sky, t=12.34))
     L.observe(1, *frames[1])
     first, second = spy.requests[0][0], spy.requests[1][0]
     assert first.context == "image 1 (000000) | 0 labels so far | sim time 12.3 s | why: " + Reason.NOVEL.words
@@ -463,7 +466,6 @@ def test_an_annotator_that_quits_pauses_without_a_retrain(frames):
 def test_far_pixels_join_the_sky_only_with_min_near_pixels_left(frames):
     """Pixels beyond max_label_depth (6 m) are never picked unless that leaves fewer than
     MIN_NEAR_PIXELS (2000) near ones: 2000 near pixels are enough, 1999 are not."""
-    from types import SimpleNamespace
 
     rgb, gt, _, _ = frames[0]
     h, w = rgb.shape[:2]
@@ -475,7 +477,7 @@ def test_far_pixels_join_the_sky_only_with_min_near_pixels_left(frames):
         depth[100:200, 50:350] = flat.reshape(100, 300)
         cls = np.zeros((h, w), np.uint8)
         cls[100:200, 50:60] = 4                            # two regions among the near pixels
-        frame = SimpleNamespace(rgb=rgb, traversability=gt, sky=np.zeros((h, w), bool), depth=depth,
+        frame = camera_frame(rgb=rgb, traversability=gt, sky=np.zeros((h, w), bool), depth=depth,
                                 segmentation=np.zeros((h, w), np.int32), class_ids=cls)
         a = L.assess_frame(0, frame)
         assert a.sky.sum() == ((depth > 6.0).sum() if far_joins else 0), n_near
