@@ -339,17 +339,9 @@ class HilLearner:
             r.context = context
             r.labels_before = before
 
-        # pairs of this image already confirmed (a resumed session) are not asked again
-        have: dict[int, PairLabel] = {}
-        earlier = 0.0                               # ... and the time they were charged then
-        if self.store is not None:
-            for rec in self.store.state.labels_of(image):
-                have[rec.pair] = rec.label
-                earlier += rec.annotation_s
+        have, earlier = self._confirmed_before(image)
         pending = [r for r in reqs if r.index not in have]
-
         charged = 0.0
-
         confirmed: list[PairLabel] = []             # this image's labels confirmed in this ask
 
         def on_confirm(req: PairRequest, label: PairLabel, seconds: float) -> None:
@@ -402,6 +394,17 @@ class HilLearner:
         pred_after = self._predict(rgb, feats)
         return ObserveResult(image, True, novel, dist, thr, labels, annotation_s, wall, retrain_s, pred_after,
                              reason=reason)
+
+    def _confirmed_before(self, image: str) -> tuple[dict[int, PairLabel], float]:
+        """The pairs of `image` already confirmed (a resumed session: not asked again), by pair
+        index, and the annotation time they were charged then."""
+        have: dict[int, PairLabel] = {}
+        earlier = 0.0
+        if self.store is not None:
+            for rec in self.store.state.labels_of(image):
+                have[rec.pair] = rec.label
+                earlier += rec.annotation_s
+        return have, earlier
 
     def _context(self, image: str, a: Assessment, n_labels: int) -> str:
         """What the prompt says about this ask: which image, the labels so far (this image's
