@@ -22,6 +22,7 @@ import torch
 import torch.nn.functional as F
 
 from .upsample import JBU
+from .workers import run_all
 
 DENSE_FRACTION = 0.9   # a stage whose needed pixels are more than this share of its grid runs whole
 WEIGHTS_AT_FRACTION = 0.15   # below this share a stage's weights are computed at its pixels only
@@ -95,9 +96,8 @@ class DeferredPrediction:
             return (self.full.traversability.reshape(-1)[pixels], self.full.novelty.reshape(-1)[pixels])
         if pixels.size == 0:
             return np.zeros(0, np.float32), np.zeros(0, np.float32)
-        with torch.no_grad():
-            trav = self._traversability_at(pixels)
-            nov = self._novelty_at(pixels)
+        with torch.no_grad():            # the two at once on two perception workers (each op as alone)
+            trav, nov = run_all([lambda: self._traversability_at(pixels), lambda: self._novelty_at(pixels)])
         return np.clip(trav, 0.0, 1.0).astype(np.float32), np.maximum(nov, 0.0).astype(np.float32)
 
     def _at_grid(self, pixels, grid_size, fn) -> np.ndarray:

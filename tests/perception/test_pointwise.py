@@ -49,6 +49,24 @@ def test_deferred_prediction_equals_the_whole_frame_at_its_pixels(geo_model):
     assert d.at(np.zeros(0, np.int64))[0].size == 0
 
 
+@pytest.mark.parametrize("backbone", ["embedded-inv", "embedded-geo"])
+def test_the_two_outputs_at_once_are_bit_for_bit_those_of_one_thread(backbone):
+    """`at` evaluates the traversability and the novelty side by side on the perception workers:
+    every element as in one serial pass."""
+    from chungus_bullet.perception.backbone import get_backbone
+    from chungus_bullet.perception.workers import using
+
+    model = TraversabilityModel(get_backbone(backbone), seed=0)
+    f = model.features(scene(5)[0])
+    px = _map_like_pixels(f.image_size, seed=1)
+    out = {}
+    for n in (1, 2, 3):
+        with using(n):
+            out[n] = model.predict_deferred(f).at(px)
+    for n in (2, 3):
+        assert np.array_equal(out[n][0], out[1][0]) and np.array_equal(out[n][1], out[1][1])
+
+
 def test_deferred_prediction_dinov2_logit_path():
     """A 384-D grid through four stages, the logit through the last (DINOv2 with random weights)."""
     from chungus_bullet.perception.dinov2 import DinoV2Backbone
