@@ -49,11 +49,26 @@ def test_the_same_episode_as_before_the_run_package(method):
     """The trajectory, point for point, that the episode runner gave before the config tree and the
     run/ package (tests/run/data, made at 9a458e3 with the default config): the redesign changed no
     episode. (Within 1e-6: the physics and the controller's numpy may round differently on
-    another CPU.)"""
+    another CPU.) Then the episode replayed as JackalNavEnv's."""
     want = json.loads((DATA / f"corridor_{method}_trajectory.json").read_text())
     r = run_episode(cfg(method), corridor_spec())
     assert r.outcome == want["outcome"] and len(r.trajectory) == len(want["trajectory"])
     assert np.allclose(np.array(r.trajectory), np.array(want["trajectory"]), atol=1e-6, rtol=0)
+    # and it is JackalNavEnv's own episode: its commands replayed in a bare env give the same
+    # poses bit for bit, and the env ends it the same way (envs/endings.py)
+    from chungus_bullet.envs import JackalNavEnv
+
+    c = cfg(method)
+    env = JackalNavEnv(world_spec=corridor_spec(), config=c, sensors={})
+    try:
+        env.reset(seed=c.seed)
+        for row in r.trajectory[1:]:
+            _, _, terminated, truncated, info = env.step((row[4], row[5]))
+            assert [float(v) for v in env.state.pose[:3]] == row[1:4]
+        assert terminated or truncated
+        assert info["outcome"] == r.outcome and info["reason"] == r.failure_reason and env.tick == r.ticks
+    finally:
+        env.close()
 
 
 def test_blind_drives_straight_into_the_low_block(tmp_path):
@@ -532,3 +547,4 @@ def test_resume_without_a_drive_snapshot_keeps_the_earlier_result(tmp_path, monk
     first = (out / "result.json").read_text()
     main([*base, "--resume", str(out)])
     assert (out / "result.1.json").read_text() == first and (out / "result.json").is_file()
+
