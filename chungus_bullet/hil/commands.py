@@ -44,12 +44,17 @@ WORLD_KINDS = ("forest", "warehouse", "lot", "dark_lot")
 
 @dataclass
 class Frame:
-    """What the learner needs of one camera frame (a CameraFrame has the same fields)."""
+    """An image of a folder as HilLearner.assess_frame reads a camera frame (a CameraFrame's
+    fields, sim/simulator.py): what a photo does not have is None."""
     rgb: np.ndarray
     traversability: np.ndarray | None = None
     sky: np.ndarray | None = None
     segmentation: np.ndarray | None = None
     class_ids: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    K: np.ndarray | None = None
+    T_world_cam: np.ndarray | None = None
+    t: float | None = None
 
 
 # ----------------------------------------------------------------------------- frame sources
