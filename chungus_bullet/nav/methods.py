@@ -213,7 +213,7 @@ class FixedPredictor:
         return self.fn(frame), None
 
     def ask(self, assessment):
-        raise RuntimeError("a FixedPredictor never asks")
+        raise RuntimeError(f"{type(self).__name__} never asks")
 
     def request(self, req) -> None:
         pass

@@ -10,39 +10,21 @@ import numpy as np
 
 from ..hil.asks import AskRequest
 from ..hil.loop import image_id_for
-from ..nav.methods import MethodEvent
+from ..nav.methods import FixedPredictor, MethodEvent
 from .records import NoveltyRow
 
 
-class ModelPredictor:
+class ModelPredictor(FixedPredictor):
     """Big CHUNGUS: a fixed head, no labels asked."""
-    can_request = False
 
     def __init__(self, model, familiarity_gate: bool = True):
         self.model = model
         self.gate = familiarity_gate
+        super().__init__(lambda frame: navigation(self.model, frame.rgb, self.gate))
 
     @property
     def backbone_name(self) -> str:
         return self.model.backbone.name
-
-    def on_tick(self, state) -> None:
-        pass
-
-    def assess(self, frame, tick, visible=None, at=None):
-        return navigation(self.model, frame.rgb, self.gate), None
-
-    def ask(self, assessment):
-        raise RuntimeError("Big CHUNGUS never asks")
-
-    def request(self, req) -> None:
-        pass
-
-    def stats(self) -> dict:
-        return {}
-
-    def status(self) -> str:
-        return ""
 
 
 def navigation(model, rgb, gate: bool):
