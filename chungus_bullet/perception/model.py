@@ -32,6 +32,7 @@ import torch.nn.functional as F
 from ..errors import UserError
 from ..labels import PairLabel
 from ..seeding import SeedTree
+from . import scale
 from .backbone import FEATURE_DIM, Backbone, CoarseFeatures, get_backbone
 from .cache import FeatureCache
 from .head import HeadConfig, TrainStats, TraversabilityHead
@@ -66,8 +67,6 @@ class ImageFeatures:
     def class_token(self) -> np.ndarray:
         return self.coarse.class_token
 
-
-NEUTRAL_TRAVERSABILITY = 0.5     # calibrated value when the labels carry no scale (all "equal")
 
 class TraversabilityModel:
     LAST_STAGES = ("auto", "hidden", "logit")
@@ -329,107 +328,44 @@ class TraversabilityModel:
         self.head = head
         self.trained = stats.pairs > 0
         self.last_stats = stats
-        self.calibration = self._fit_calibration(X, ia, ib, t) if self.trained else None
+        self.calibration = scale.fit_calibration(self._outputs(X), ia, ib, t) if self.trained else None
         self.labels_alike = self.trained and self.calibration is None
         self.familiar_error = self._fit_familiarity(X) if self.trained else None
         return stats
 
     COLLAPSE_RETRIES = 2
-    COLLAPSE_SPREAD = 0.05       # 5-95 % spread of the outputs on the labelled pixels below this ...
-    COLLAPSE_LOSS = 0.1          # ... with the loss still above this, and unequal pairs to separate
 
     def _collapsed(self, head, stats: TrainStats, X, t) -> bool:
-        """A fit that failed: there are unequal pairs, the loss stayed high and the head gives every
-        labelled pixel the same output (healthy HiL fits end at a loss of 0.01-0.03 with a spread of
-        0.7-0.9)."""
-        t = np.asarray(t).reshape(-1)
-        if stats.pairs == 0 or not (t != 0).any() or not stats.loss_last > self.COLLAPSE_LOSS:
+        """The fit saturated (perception/scale.py collapsed); the head's outputs are computed only
+        when the loss stayed high."""
+        if stats.pairs == 0 or not stats.loss_last > scale.COLLAPSE_LOSS:
             return False
-        with torch.no_grad():
-            p = head.forward_pixels(torch.as_tensor(np.asarray(X, dtype=np.float32)))[0].numpy()
-        lo, hi = np.percentile(p, [5.0, 95.0])
-        return bool(hi - lo < self.COLLAPSE_SPREAD)
+        return scale.collapsed(self._outputs(X, head), t, stats.loss_last)
 
-    # Familiarity (navigation): the head ranks only what resembles its labelled pixels; on a thing
-    # it has never been asked about (a parking block in the first minute at night) its output is
-    # an extrapolation. The reconstruction error says which pixels those are: below
-    # FAMILIAR_LO x the 95th percentile of the labelled pixels' error a pixel is familiar, above
-    # FAMILIAR_HI x it unfamiliar, linear between; an unfamiliar pixel may still say "obstacle",
-    # but it cannot vouch for more than UNFAMILIAR_CAP (risky ground the controller avoids when it
-    # can; the smart selection labels the highest-error pixels next).
-    FAMILIAR_PERCENTILE = 95.0
-    FAMILIAR_LO, FAMILIAR_HI = 2.5, 5.0
-    UNFAMILIAR_CAP = 0.4
+    def _outputs(self, X, head=None) -> np.ndarray:
+        """The head's outputs on cached feature rows X (N, 384)."""
+        with torch.no_grad():
+            return (head or self.head).forward_pixels(torch.as_tensor(np.asarray(X, dtype=np.float32)))[0].numpy()
 
     def _fit_familiarity(self, X) -> float | None:
-        X = torch.as_tensor(np.asarray(X, dtype=np.float32))
-        if X.shape[0] < 2:
-            return None
         with torch.no_grad():
-            e = self.head.pixel_mse(X).numpy()
-        return max(float(np.percentile(e, self.FAMILIAR_PERCENTILE)), 1e-12)
+            e = self.head.pixel_mse(torch.as_tensor(np.asarray(X, dtype=np.float32))).numpy()
+        return scale.fit_familiarity(e)
 
     def familiarity(self, novelty: np.ndarray) -> np.ndarray | None:
         """Per-pixel familiarity in [0, 1] from a novelty (reconstruction error) map; None
-        without a reference (untrained)."""
-        if self.familiar_error is None:
-            return None
-        ref = self.familiar_error
-        lo, hi = self.FAMILIAR_LO * ref, self.FAMILIAR_HI * ref
-        return np.clip((hi - np.asarray(novelty, np.float32)) * (1.0 / (hi - lo)), 0.0, 1.0).astype(np.float32)
+        without a reference (untrained). perception/scale.py familiarity."""
+        return scale.familiarity(novelty, self.familiar_error)
 
     def navigation_traversability(self, pred: Prediction, familiarity_gate: bool = True) -> np.ndarray:
         """What the map fuses: the calibrated traversability, with unfamiliar pixels capped."""
         trav = self.calibrated(pred.traversability)
-        conf = self.familiarity(pred.novelty) if familiarity_gate else None
-        if conf is None:
-            return trav
-        cap = np.float32(self.UNFAMILIAR_CAP)
-        # above the cap the value is pulled toward it; below, cap + (trav - cap) conf >= trav
-        return np.minimum(trav, cap + (trav - cap) * conf).astype(np.float32)
-
-    CALIBRATION_PERCENTILES = (5.0, 95.0)   # fallback while the head does not separate the sides
-
-    def _fit_calibration(self, X, ia, ib, t) -> tuple[float, float] | None:
-        """The ranking loss fixes only the order of the head's outputs, not where on [0, 1] they
-        lie (a session may rank asphalt above curbs with asphalt at 0.55). The navigation map needs
-        an absolute scale, taken from the labels themselves: the median output over the pixels
-        that were the more traversable side of an unequal pair -> 1, over the less traversable
-        sides -> 0 (a monotone map: the ranking, and every HDR, is unchanged). Percentiles of
-        all labelled outputs (5th -> 0, 95th -> 1) were fragile: at night after 7 images, mostly
-        asphalt = asphalt, the asphalt cluster sat near the 5th percentile and the whole map
-        fused ~0. No unequal pair: None (the labels fix no scale)."""
-        X = torch.as_tensor(np.asarray(X, dtype=np.float32))
-        if X.shape[0] < 2:
-            return None
-        with torch.no_grad():
-            p = self.head.forward_pixels(X)[0].numpy()
-        ia, ib, t = (np.asarray(a).reshape(-1) for a in (ia, ib, t))
-        up, dn = t > 0, t < 0
-        if not (up.any() or dn.any()):
-            return None                             # only "equal" answers
-        better = np.concatenate([ib[up], ia[dn]])
-        worse = np.concatenate([ia[up], ib[dn]])
-        lo, hi = float(np.median(p[worse])), float(np.median(p[better]))
-        if hi - lo < 0.05:                          # the head does not (yet) separate them
-            lo, hi = (float(v) for v in np.percentile(p, self.CALIBRATION_PERCENTILES))
-        if hi - lo < 0.05:                          # everything scored alike: nothing to stretch
-            return None
-        return lo, hi
+        return scale.cap_unfamiliar(trav, self.familiarity(pred.novelty) if familiarity_gate else None)
 
     def calibrated(self, trav: np.ndarray) -> np.ndarray:
         """Head output -> calibrated traversability in [0, 1] for the navigation map (identity
-        without a calibration)."""
-        trav = np.asarray(trav, dtype=np.float32)
-        if self.calibration is None:
-            if self.labels_alike:
-                # every label so far says "equal" (two asphalt pixels at night): the ranking has
-                # no scale, and the raw outputs are wherever training left them (a whole map at
-                # 0.1 froze the robot, which then saw nothing new to ask about) - no information
-                return np.full(trav.shape, NEUTRAL_TRAVERSABILITY, dtype=np.float32)
-            return trav
-        lo, hi = self.calibration
-        return np.clip((trav - lo) * (1.0 / (hi - lo)), 0.0, 1.0).astype(np.float32)
+        without a calibration; perception/scale.py calibrate)."""
+        return scale.calibrate(trav, self.calibration, self.labels_alike)
 
     def add_label(self, cache: FeatureCache, label: PairLabel, feats_a: ImageFeatures,
                   feats_b: ImageFeatures | None = None) -> None:

@@ -200,6 +200,7 @@ def test_labels_that_are_all_equal_give_a_neutral_map_not_the_raw_outputs():
 
 
 def test_unfamiliar_pixels_cannot_vouch_for_more_than_risky_ground(tmp_path):
+    from chungus_bullet.perception import scale
     from chungus_bullet.perception.model import Prediction
     model = TraversabilityModel(EmbeddedBackbone(), seed=0)
     cache = _label_scenes(model, range(100, 106), 6, np.random.default_rng(0))
@@ -210,14 +211,14 @@ def test_unfamiliar_pixels_cannot_vouch_for_more_than_risky_ground(tmp_path):
     trav[0, 0] = 0.1                                              # an obstacle stays an obstacle
     nov = np.full((4, 4), 0.5 * ref, np.float32)                  # familiar
     nov[:2] = 10.0 * ref                                          # unfamiliar top half
-    nov[3, 3] = 0.5 * (model.FAMILIAR_LO + model.FAMILIAR_HI) * ref   # half familiar
+    nov[3, 3] = 0.5 * (scale.FAMILIAR_LO + scale.FAMILIAR_HI) * ref   # half familiar
     pred = Prediction(trav, nov, np.zeros(384, np.float32))
     nav = model.navigation_traversability(pred)
     cal = model.calibrated(trav)
     assert nav[0, 0] == pytest.approx(cal[0, 0])
-    assert np.all(nav[:2][trav[:2] > 0.5] <= model.UNFAMILIAR_CAP + 1e-6)
+    assert np.all(nav[:2][trav[:2] > 0.5] <= scale.UNFAMILIAR_CAP + 1e-6)
     assert np.allclose(nav[2], cal[2])
-    assert nav[3, 3] == pytest.approx(model.UNFAMILIAR_CAP + 0.5 * (cal[3, 3] - model.UNFAMILIAR_CAP), abs=1e-5)
+    assert nav[3, 3] == pytest.approx(scale.UNFAMILIAR_CAP + 0.5 * (cal[3, 3] - scale.UNFAMILIAR_CAP), abs=1e-5)
     assert np.array_equal(model.navigation_traversability(pred, familiarity_gate=False), cal)
     model.save(tmp_path / "m.pt")
     assert TraversabilityModel.load(tmp_path / "m.pt").familiar_error == pytest.approx(ref)
