@@ -120,7 +120,6 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         return _dataset_table(args, root)
     from ..run.config import load_config
     from ..sim.presets import preset_tasks
-    from .report import code_versions, environments, figure, to_csv
     from .runner import ResultsLog, run_jobs
 
     if args.report:
@@ -160,13 +159,18 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         print(f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
         names, tasks, seeds = spec["rows"], spec["tasks"], spec["seeds"]      # the report: the whole folder
         jobs = P.plan(rows, names, tasks, seeds, base, str(root))
+    return _write_report(args, root, rows, names, tasks, seeds, jobs, results)
+
+
+def _write_report(args, root: Path, rows, names, tasks, seeds, jobs, results) -> int:
+    """table.md, table.csv and figure.png of the folder's jobs from the finished episodes."""
+    from .report import ablation_table, code_versions, environments, figure, navigation_table, to_csv
+
     # each job's episode under the job's own row: a finished episode is reused by key from whatever
     # campaign made it (Table III's Smart rows are Table I's CHUNGUS episodes, recorded as "CHUNGUS a=1")
     mine = {f"{j.key}/{j.row}": {**results[j.key], "row": j.row, "world": j.world, "task": j.task}
             for j in jobs if j.key in results}
     labels = [rows[n][0] for n in names]
-    from .report import ablation_table, navigation_table
-
     table, records = (navigation_table(mine, labels, tasks) if args.kind == "navigation"
                       else ablation_table(mine, labels, tasks))
     errors = sum(1 for r in mine.values() if r.get("error"))

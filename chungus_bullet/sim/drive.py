@@ -179,21 +179,10 @@ def drive_scripted(sim, policy: Callable, recorder: Recorder, seconds: float, dt
     return "timeout"
 
 
-def drive_keys(sim, recorder: Recorder, seconds: float, dt: float, input=None, output=None) -> str:
-    """Full-screen terminal driving: arrows/wasd change the twist, space stops, q quits.
-    The simulation runs in real time (or slower) while the app is up; `input`/`output` are
-    injectable (tests use a pipe input and a dummy output)."""
-    import asyncio
-
-    from prompt_toolkit.application import Application
+def _drive_bindings(cmd: dict, status: dict, limits):
+    """The driving keys: each nudges the commanded twist `cmd` (clipped to the robot's limits)."""
     from prompt_toolkit.key_binding import KeyBindings
-    from prompt_toolkit.layout import HSplit, Layout, Window
-    from prompt_toolkit.layout.controls import FormattedTextControl
 
-    limits = sim.config
-    cmd = {"v": 0.0, "w": 0.0}
-    status = {"state": sim.state(), "reason": "timeout"}
-    recorder.record(status["state"])
     kb = KeyBindings()
 
     def nudge(dv: float, dw: float) -> None:
@@ -236,18 +225,35 @@ def drive_keys(sim, recorder: Recorder, seconds: float, dt: float, input=None, o
         status["reason"] = "quit"
         event.app.exit()
 
-    def text():
-        st = status["state"]
-        return (f" chungus-bullet drive  {sim.spec.name}   t = {st.t:6.1f} s / {seconds:g} s\n"
-                f" cmd  v = {cmd['v']:+.2f} m/s  w = {cmd['w']:+.2f} rad/s\n"
-                f" vel  v = {st.vel[0]:+.2f} m/s  w = {st.vel[1]:+.2f} rad/s\n"
-                f" pose x = {st.pose[0]:+7.2f}  y = {st.pose[1]:+7.2f}  yaw = {math.degrees(st.pose[2]):+6.1f} deg\n"
-                f" terrain {st.terrain:12s} {'CRASHED into ' + str(st.crash_with) if st.crashed else ''}"
-                f"{' STUCK' if st.stuck else ''}\n"
-                f" frames saved: {len(recorder.frames)}\n\n"
-                " arrows / wasd: speed and turn   space: stop   q: quit")
+    return kb
 
-    app = Application(layout=Layout(HSplit([Window(FormattedTextControl(text))])), key_bindings=kb,
+
+def _drive_text(name: str, st, cmd: dict, seconds: float, frames: int) -> str:
+    return (f" chungus-bullet drive  {name}   t = {st.t:6.1f} s / {seconds:g} s\n"
+            f" cmd  v = {cmd['v']:+.2f} m/s  w = {cmd['w']:+.2f} rad/s\n"
+            f" vel  v = {st.vel[0]:+.2f} m/s  w = {st.vel[1]:+.2f} rad/s\n"
+            f" pose x = {st.pose[0]:+7.2f}  y = {st.pose[1]:+7.2f}  yaw = {math.degrees(st.pose[2]):+6.1f} deg\n"
+            f" terrain {st.terrain:12s} {'CRASHED into ' + str(st.crash_with) if st.crashed else ''}"
+            f"{' STUCK' if st.stuck else ''}\n"
+            f" frames saved: {frames}\n\n"
+            " arrows / wasd: speed and turn   space: stop   q: quit")
+
+
+def drive_keys(sim, recorder: Recorder, seconds: float, dt: float, input=None, output=None) -> str:
+    """Full-screen terminal driving: arrows/wasd change the twist, space stops, q quits.
+    The simulation runs in real time (or slower) while the app is up; `input`/`output` are
+    injectable (tests use a pipe input and a dummy output)."""
+    import asyncio
+
+    from prompt_toolkit.application import Application
+    from prompt_toolkit.layout import HSplit, Layout, Window
+    from prompt_toolkit.layout.controls import FormattedTextControl
+
+    cmd = {"v": 0.0, "w": 0.0}
+    status = {"state": sim.state(), "reason": "timeout"}
+    recorder.record(status["state"])
+    text = FormattedTextControl(lambda: _drive_text(sim.spec.name, status["state"], cmd, seconds, len(recorder.frames)))
+    app = Application(layout=Layout(HSplit([Window(text)])), key_bindings=_drive_bindings(cmd, status, sim.config),
                       full_screen=True, input=input, output=output)
 
     async def loop():

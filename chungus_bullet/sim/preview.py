@@ -122,32 +122,7 @@ def render_map(spec: WorldSpec, ppm: float | None = None, checks=None) -> np.nda
 
         checks = [check_task(spec, t, grid, terrain) for t in spec.tasks]
     for panel in (left, right):
-        for k, (task, chk) in enumerate(zip(spec.tasks, checks)):
-            col = ROUTE_COLOURS[k % len(ROUTE_COLOURS)]
-            route = cv.px(task.route())
-            _dashed(panel, route, (255, 255, 255), 4)
-            _dashed(panel, route, col, 2)
-            if chk is not None and chk.path is not None:
-                pth = cv.ipx(chk.path).reshape(-1, 1, 2)
-                cv2.polylines(panel, [pth], False, (0, 0, 0), 4, cv2.LINE_AA, 3)
-                cv2.polylines(panel, [pth], False, col, 2, cv2.LINE_AA, 3)
-            sx, sy, syaw = task.start
-            p0 = cv.px([sx, sy])
-            p1 = cv.px([sx + 2.5 * math.cos(syaw), sy + 2.5 * math.sin(syaw)])
-            cv2.circle(panel, tuple(int(v) for v in p0), 6, (255, 255, 255), -1, cv2.LINE_AA)
-            cv2.circle(panel, tuple(int(v) for v in p0), 6, col, 2, cv2.LINE_AA)
-            cv2.arrowedLine(panel, tuple(int(v) for v in p0), tuple(int(v) for v in p1), col, 2, cv2.LINE_AA, tipLength=0.35)
-            cv2.putText(panel, task.name, (int(p0[0]) + 8, int(p0[1]) - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                        (0, 0, 0), 3, cv2.LINE_AA)
-            cv2.putText(panel, task.name, (int(p0[0]) + 8, int(p0[1]) - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                        (255, 255, 255), 1, cv2.LINE_AA)
-            for i, wp in enumerate(task.waypoints):
-                q = tuple(int(v) for v in cv.px(wp))
-                r = max(5, int(task.reach_tolerance * ppm))
-                cv2.circle(panel, q, r, (255, 255, 255), -1, cv2.LINE_AA)
-                cv2.circle(panel, q, r, col, 2, cv2.LINE_AA)
-                cv2.putText(panel, str(i + 1), (q[0] - 4, q[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
-                            cv2.LINE_AA)
+        _draw_tasks(panel, spec, checks, cv)
     # scale bar (10 m)
     for panel in (left, right):
         y0 = cv.h - 12
@@ -167,6 +142,37 @@ def render_map(spec: WorldSpec, ppm: float | None = None, checks=None) -> np.nda
     names = [n for n in CLASS_COLOURS if n in present]
     legend = _legend(names, W, spec, checks)
     return np.vstack([head, body, legend])
+
+
+def _draw_tasks(panel: np.ndarray, spec: WorldSpec, checks, cv: _Canvas) -> None:
+    """Each task on a panel: its route (dashed), its feasible path, the start arrow and numbered waypoints."""
+    ppm = cv.ppm
+    for k, (task, chk) in enumerate(zip(spec.tasks, checks)):
+        col = ROUTE_COLOURS[k % len(ROUTE_COLOURS)]
+        route = cv.px(task.route())
+        _dashed(panel, route, (255, 255, 255), 4)
+        _dashed(panel, route, col, 2)
+        if chk is not None and chk.path is not None:
+            pth = cv.ipx(chk.path).reshape(-1, 1, 2)
+            cv2.polylines(panel, [pth], False, (0, 0, 0), 4, cv2.LINE_AA, 3)
+            cv2.polylines(panel, [pth], False, col, 2, cv2.LINE_AA, 3)
+        sx, sy, syaw = task.start
+        p0 = cv.px([sx, sy])
+        p1 = cv.px([sx + 2.5 * math.cos(syaw), sy + 2.5 * math.sin(syaw)])
+        cv2.circle(panel, tuple(int(v) for v in p0), 6, (255, 255, 255), -1, cv2.LINE_AA)
+        cv2.circle(panel, tuple(int(v) for v in p0), 6, col, 2, cv2.LINE_AA)
+        cv2.arrowedLine(panel, tuple(int(v) for v in p0), tuple(int(v) for v in p1), col, 2, cv2.LINE_AA, tipLength=0.35)
+        cv2.putText(panel, task.name, (int(p0[0]) + 8, int(p0[1]) - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(panel, task.name, (int(p0[0]) + 8, int(p0[1]) - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    (255, 255, 255), 1, cv2.LINE_AA)
+        for i, wp in enumerate(task.waypoints):
+            q = tuple(int(v) for v in cv.px(wp))
+            r = max(5, int(task.reach_tolerance * ppm))
+            cv2.circle(panel, q, r, (255, 255, 255), -1, cv2.LINE_AA)
+            cv2.circle(panel, q, r, col, 2, cv2.LINE_AA)
+            cv2.putText(panel, str(i + 1), (q[0] - 4, q[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
+                        cv2.LINE_AA)
 
 
 def _canopies(spec: WorldSpec, cv: _Canvas, img: np.ndarray, alpha: float = 0.35) -> None:
