@@ -11,10 +11,11 @@ result is identical because the upsampler is linear.
 
 Registry: `get_backbone("auto" | "embedded" | "embedded-geo" | "embedded-inv" | "dinov2-vits14",
 weights=None)`. "auto" is DINOv2 when its weights are present locally (an explicit file or the
-torch hub cache), else "embedded-inv": embedded-geo's channels (the filter bank plus the
-surface-orientation net, geometry.py) projected onto the directions that read one world point the
-same near and far (invariant.py; `chungus-bullet eval features`, docs/RESULTS.md). "embedded" and
-"embedded-geo" stay as named comparisons.
+torch hub cache), else "embedded-geo": the filter bank plus the surface-orientation net
+(geometry.py). "embedded" (the filter bank alone) and "embedded-inv" (embedded-geo's channels
+projected onto the directions that read one world point the same near and far, invariant.py: it
+passes `chungus-bullet eval features` and asks more images, docs/RESULTS.md section 2) are named
+comparisons.
 """
 from __future__ import annotations
 
@@ -302,7 +303,7 @@ class EmbeddedInvBackbone(EmbeddedGeoBackbone):
 def get_backbone(name: str = "auto", weights: str | None = None, allow_download: bool = False,
                  dinov2_precision: str = "auto", dinov2_input: tuple[int, int] = (INPUT_SIZE, INPUT_SIZE)) -> Backbone:
     """Backbone by name. "auto": DINOv2 ViT-S/14 if weights are given or in the torch hub cache,
-    else embedded-inv. `weights`: the DINOv2 file, for embedded-geo another geometry weights file,
+    else embedded-geo. `weights`: the DINOv2 file, for embedded-geo another geometry weights file,
     for embedded-inv another projection file. `dinov2_precision` (auto | bf16 | fp32) and
     `dinov2_input` ((H, W), multiples of 14): DinoV2Backbone's precision and input_shape."""
     from . import dinov2
@@ -311,7 +312,7 @@ def get_backbone(name: str = "auto", weights: str | None = None, allow_download:
     if name == "auto":
         if weights is not None or dinov2.cached_weights_path() is not None:
             return dinov2.DinoV2Backbone(weights=weights, **opts)
-        return EmbeddedInvBackbone()
+        return EmbeddedGeoBackbone()
     if name == "embedded":
         return EmbeddedBackbone()
     if name == "embedded-geo":

@@ -20,7 +20,7 @@ ASSETS = Path(__file__).resolve().parents[2] / "assets"
 
 def hil_model(seed: int, backbone: str = "auto", backbone_options: dict | None = None, last_stage: str = "auto"):
     """A fresh model (no labels) for a HiL session; backbone "auto": DINOv2 if its weights are
-    on this machine, else embedded-inv; `backbone_options`: get_backbone's keyword arguments."""
+    on this machine, else embedded-geo; `backbone_options`: get_backbone's keyword arguments."""
     from .backbone import get_backbone
     from .head import HIL_HEAD_CONFIG
     from .model import TraversabilityModel

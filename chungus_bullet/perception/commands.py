@@ -29,7 +29,7 @@ from .backbone import BACKBONES
 
 def _add_backbone_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backbone", default="auto", choices=("auto",) + BACKBONES,
-                   help="feature backbone (auto: DINOv2 if its weights are present, else embedded-inv)")
+                   help="feature backbone (auto: DINOv2 if its weights are present, else embedded-geo)")
     p.add_argument("--backbone-weights", default=None, metavar="PATH",
                    help="dinov2_vits14_pretrain.pth (default: the torch hub cache)")
 

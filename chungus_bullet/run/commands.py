@@ -49,7 +49,7 @@ def register(subparsers) -> None:
     p.add_argument("--selection", default=None, choices=STRATEGIES, help="pixel selection (default: smart)")
     p.add_argument("--seed", type=int, default=None, help="seed of the episode (default: 0)")
     p.add_argument("--backbone", default=None, choices=BACKBONE_CHOICES,
-                   help="feature backbone (default auto: DINOv2 if its weights are present, else embedded-inv)")
+                   help="feature backbone (default auto: DINOv2 if its weights are present, else embedded-geo)")
     p.add_argument("--video", action="store_true", default=None, help="also write episode.mp4")
     p.add_argument("--show-image", default=None, metavar="PNG",
                    help="terminal annotator: also write every prompt as a full-size PNG (view it in an image viewer)")

@@ -71,9 +71,9 @@ class PerceptionSection:
     """The traversability prediction: backbone, head checkpoint, the rules on its pixels, and the
     CPU threads it runs on (docs/ARCHITECTURE.md, "Perception speed")."""
     backbone: str = setting("auto", "auto | embedded | embedded-geo | embedded-inv | dinov2-vits14; auto: DINOv2 "
-                                    "when its weights are on this machine, else embedded-inv (ours: the filter bank "
-                                    "and a self-supervised surface-orientation net, projected onto what reads the "
-                                    "same near and far; docs/ARCHITECTURE.md, \"Backbones without DINOv2\")")
+                                    "when its weights are on this machine, else embedded-geo (ours: the filter bank "
+                                    "and a self-supervised surface-orientation net; docs/ARCHITECTURE.md, "
+                                    "\"Backbones without DINOv2\")")
     checkpoint: str | None = setting(None, "big-chungus: the head checkpoint (none: the one shipped for the "
                                            "backbone, else one trained on a generated dataset, and says so)")
     familiarity_gate: bool = setting(True, "ours: a pixel the head's reconstruction marks as unlike anything "

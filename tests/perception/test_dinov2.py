@@ -123,7 +123,7 @@ def test_hub_cache_is_used(tmp_path, monkeypatch):
 def test_missing_weights_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("TORCH_HOME", str(tmp_path))
     monkeypatch.setattr(dinov2, "_online", lambda *a, **k: False)
-    assert get_backbone("auto").name == "embedded-inv"
+    assert get_backbone("auto").name == "embedded-geo"
     with pytest.raises(UserError) as e:
         get_backbone("dinov2-vits14")
     assert "dinov2_vits14_pretrain.pth" in str(e.value) and str(tmp_path) in str(e.value)
