@@ -21,6 +21,8 @@ def corridor(tmp_path_factory):
     return str(p)
 
 
+# the raw env's actions are in the robot's units (m/s, rad/s); NormalizedActions gives [-1, 1]^2
+@pytest.mark.filterwarnings("ignore:.*symmetric and normalized space")
 def test_the_env_is_registered_and_passes_gymnasiums_checker(corridor):
     env = gym.make("chungus_bullet/JackalNav-v0", world=corridor, render_mode="rgb_array")
     try:
