@@ -1,9 +1,9 @@
 """The navigation scale of a trained head: calibration, familiarity and the collapse check.
 
-Arrays in, arrays out; TraversabilityModel.retrain fits these on its labelled pixels and the map
-fuses `cap_unfamiliar(calibrate(trav), familiarity(novelty))` (docs/ARCHITECTURE.md, "What the
-map fuses"). None of it is in the paper: the ranking loss (Sec. III-B) fixes only the order of
-the head's outputs, and the map needs a scale.
+Arrays in, arrays out; TraversabilityModel.retrain fits these on its labelled pixels, and the map
+fuses the calibrated value with unfamiliar pixels capped (docs/ARCHITECTURE.md, "Design choices
+worth knowing"). None of it is in the paper: the ranking loss (Sec. III-B) fixes only the order
+of the head's outputs, and the map needs a scale.
 
     cal = fit_calibration(p, ia, ib, t)        # p: the head's outputs on the labelled pixels
     trav = calibrate(raw, cal, labels_alike)   # [0, 1], monotone: every HDR unchanged
