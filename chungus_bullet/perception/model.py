@@ -344,8 +344,9 @@ class TraversabilityModel:
 
     def _outputs(self, X, head=None) -> np.ndarray:
         """The head's outputs on cached feature rows X (N, 384)."""
+        head = self.head if head is None else head
         with torch.no_grad():
-            return (head or self.head).forward_pixels(torch.as_tensor(np.asarray(X, dtype=np.float32)))[0].numpy()
+            return head.forward_pixels(torch.as_tensor(np.asarray(X, dtype=np.float32)))[0].numpy()
 
     def _fit_familiarity(self, X) -> float | None:
         with torch.no_grad():
