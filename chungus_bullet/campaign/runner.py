@@ -121,6 +121,17 @@ def execute_episode(job: dict) -> dict:
     return episode_row(job, asdict(result))
 
 
+def _other_backbone(jobs, rows: dict[str, dict], here: str) -> set[str]:
+    """The keys of finished episodes made with `perception.backbone = "auto"` when it stood for
+    another backbone than it does on this machine (DINOv2 weights added or taken away, or our
+    default changed): a job's key holds "auto", not what it resolved to (campaign/identity.py);
+    `here`: what it stands for now."""
+    return {j.key for j in jobs
+            if j.key in rows and rows[j.key].get("error") is None
+            and (j.config.get("perception") or {}).get("backbone") == "auto"
+            and rows[j.key].get("backbone") not in (None, here)}
+
+
 def run_jobs(jobs, backend, root: str | Path, execute=execute_episode, retries: int = 1,
              desc: str = "episodes", stream=None, rerun: bool = False) -> dict[str, dict]:
     """Run every job that has no good row in <root>/results.jsonl (rerun: every job, its new row
@@ -130,7 +141,16 @@ def run_jobs(jobs, backend, root: str | Path, execute=execute_episode, retries: 
     log.repair(warn=lambda msg: print(msg, file=stream, flush=True))
     rows = log.load()
     unique = list({j.key: j for j in jobs}.values())
-    todo = deque(j for j in unique if rerun or not (j.key in rows and rows[j.key].get("error") is None))
+    from ..perception.backbone import resolve_name
+
+    here = resolve_name("auto")
+    stale = _other_backbone(unique, rows, here)
+    if stale:
+        made = ", ".join(sorted({rows[k]["backbone"] for k in stale}))
+        print(f"{len(stale)} finished episodes were made when `auto` was {made}; here it is {here}: "
+              "they run again", file=stream, flush=True)
+    todo = deque(j for j in unique
+                 if rerun or j.key in stale or not (j.key in rows and rows[j.key].get("error") is None))
     bar = Progress(len(unique), desc, initial=len(unique) - len(todo), unit="episode", stream=stream)
     if not todo:
         bar.close()
@@ -143,7 +163,7 @@ def run_jobs(jobs, backend, root: str | Path, execute=execute_episode, retries: 
         while todo or inflight:
             while todo and len(inflight) < backend.workers:
                 job = todo.popleft()
-                inflight[backend.submit(execute, {**job.to_dict(), "rerun": rerun})] = job
+                inflight[backend.submit(execute, {**job.to_dict(), "rerun": rerun or job.key in stale})] = job
             handle, value, exc = backend.next_done(list(inflight))
             job = inflight.pop(handle)
             attempts[job.key] = attempts.get(job.key, 0) + 1

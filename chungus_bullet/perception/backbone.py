@@ -300,6 +300,16 @@ class EmbeddedInvBackbone(EmbeddedGeoBackbone):
 # registry
 # --------------------------------------------------------------------------------------------
 
+def resolve_name(name: str = "auto", weights: str | None = None) -> str:
+    """The backbone `name` stands for on this machine: "auto" is "dinov2-vits14" when DINOv2
+    weights are given or in the torch hub cache, else "embedded-geo" (what get_backbone builds)."""
+    from . import dinov2
+
+    if name == "auto":
+        return "dinov2-vits14" if weights is not None or dinov2.cached_weights_path() is not None else "embedded-geo"
+    return "dinov2-vits14" if name == "dinov2" else name
+
+
 def get_backbone(name: str = "auto", weights: str | None = None, allow_download: bool = False,
                  dinov2_precision: str = "auto", dinov2_input: tuple[int, int] = (INPUT_SIZE, INPUT_SIZE)) -> Backbone:
     """Backbone by name. "auto": DINOv2 ViT-S/14 if weights are given or in the torch hub cache,
@@ -310,9 +320,7 @@ def get_backbone(name: str = "auto", weights: str | None = None, allow_download:
 
     opts = dict(precision=dinov2_precision, input_shape=tuple(dinov2_input))
     if name == "auto":
-        if weights is not None or dinov2.cached_weights_path() is not None:
-            return dinov2.DinoV2Backbone(weights=weights, **opts)
-        return EmbeddedGeoBackbone()
+        name = resolve_name(name, weights)
     if name == "embedded":
         return EmbeddedBackbone()
     if name == "embedded-geo":

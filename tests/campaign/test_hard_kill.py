@@ -127,3 +127,35 @@ def test_no_worker_outlives_a_killed_campaign(tmp_path):
                 pass
         if proc.poll() is None:
             proc.kill()
+
+
+def _record_rerun(job: dict) -> dict:
+    return {**quick(job), "backbone": "ran", "rerun": job["rerun"]}
+
+
+def test_an_episode_made_when_auto_meant_another_backbone_runs_again(tmp_path):
+    """A job's key holds `perception.backbone = "auto"`; an episode made when auto stood for another
+    backbone (DINOv2 weights since added, or our default changed) is not reused as if it were this
+    machine's, and its episode folder's result.json is not read back either (rerun)."""
+    from chungus_bullet.perception.backbone import resolve_name
+
+    jobs = P.plan(P.NAVIGATION_ROWS, ["chungus", "big-chungus"], [("corridor.json", "corridor")], [0], RunConfig(),
+                  str(tmp_path))
+    here = resolve_name("auto")
+    old = {**quick(jobs[0].to_dict()), "backbone": "embedded-inv" if here != "embedded-inv" else "embedded"}
+    same = {**quick(jobs[1].to_dict()), "backbone": here}
+    (tmp_path / "results.jsonl").write_text(json.dumps(old) + "\n" + json.dumps(same) + "\n")
+    said = []
+    class Stream:
+        def write(self, s):
+            said.append(s)
+
+        def flush(self):
+            pass
+
+    rows = run_jobs(jobs, LocalBackend(1), tmp_path, execute=_record_rerun, stream=Stream())
+    assert rows[jobs[0].key]["backbone"] == "ran" and rows[jobs[0].key]["rerun"] is True   # run again, folder too
+    assert rows[jobs[1].key] == same                                                     # reused
+    lines = [json.loads(x) for x in (tmp_path / "results.jsonl").read_text().splitlines()]
+    assert [x["key"] for x in lines] == [jobs[0].key, jobs[1].key, jobs[0].key]
+    assert any(f"1 finished episodes were made when `auto` was {old['backbone']}" in s for s in said)
