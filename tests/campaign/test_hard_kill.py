@@ -22,6 +22,18 @@ def quick(job: dict) -> dict:
             "labelling_time_s": 0.0, "images_annotated": 0}
 
 
+class Said:
+    """A stream that keeps what was written to it (`lines`)."""
+    def __init__(self):
+        self.lines = []
+
+    def write(self, s):
+        self.lines.append(s)
+
+    def flush(self):
+        pass
+
+
 def sleeper(job: dict) -> dict:
     """A job that says where it runs, then takes a long time."""
     Path(os.environ["PIDS"], f"{os.getpid()}").write_text(str(job["seed"]))
@@ -60,20 +72,12 @@ def test_a_torn_last_line_is_dropped_and_its_job_runs_again(tmp_path):
     first = quick(jobs[0].to_dict())
     torn = json.dumps(quick(jobs[1].to_dict()))[:40]           # the write a crash cut off
     (tmp_path / "results.jsonl").write_text(json.dumps(first) + "\n" + torn)
-    said = []
-
-    class Stream:
-        def write(self, s):
-            said.append(s)
-
-        def flush(self):
-            pass
-
-    rows = run_jobs(jobs, LocalBackend(1), tmp_path, execute=quick, stream=Stream())
+    said = Said()
+    rows = run_jobs(jobs, LocalBackend(1), tmp_path, execute=quick, stream=said)
     lines = (tmp_path / "results.jsonl").read_text().splitlines()
     assert [json.loads(x)["key"] for x in lines] == [jobs[0].key, jobs[1].key]     # every line whole
     assert set(rows) == {jobs[0].key, jobs[1].key} and all(r["error"] is None for r in rows.values())
-    assert any("dropped a torn last line" in s for s in said)
+    assert any("dropped a torn last line" in s for s in said.lines)
     # a terminated line that is not JSON is torn too; a whole file is left as it is
     path = tmp_path / "results.jsonl"
     path.write_text("\n".join(lines) + "\n" + torn + "\n")
@@ -145,17 +149,10 @@ def test_an_episode_made_when_auto_meant_another_backbone_runs_again(tmp_path):
     old = {**quick(jobs[0].to_dict()), "backbone": "embedded-inv" if here != "embedded-inv" else "embedded"}
     same = {**quick(jobs[1].to_dict()), "backbone": here}
     (tmp_path / "results.jsonl").write_text(json.dumps(old) + "\n" + json.dumps(same) + "\n")
-    said = []
-    class Stream:
-        def write(self, s):
-            said.append(s)
-
-        def flush(self):
-            pass
-
-    rows = run_jobs(jobs, LocalBackend(1), tmp_path, execute=_record_rerun, stream=Stream())
+    said = Said()
+    rows = run_jobs(jobs, LocalBackend(1), tmp_path, execute=_record_rerun, stream=said)
     assert rows[jobs[0].key]["backbone"] == "ran" and rows[jobs[0].key]["rerun"] is True   # run again, folder too
     assert rows[jobs[1].key] == same                                                     # reused
     lines = [json.loads(x) for x in (tmp_path / "results.jsonl").read_text().splitlines()]
     assert [x["key"] for x in lines] == [jobs[0].key, jobs[1].key, jobs[0].key]
-    assert any(f"1 finished episodes were made when `auto` was {old['backbone']}" in s for s in said)
+    assert any(f"1 finished episodes were made when `auto` was {old['backbone']}" in s for s in said.lines)
